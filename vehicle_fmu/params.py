@@ -77,3 +77,22 @@ class SurfaceParams:
     def z_axes(self):
         """Axis positions z_i = i B + (i - 1/2) BZ of the centre beams [m]."""
         return [i * self.B + (i - 0.5) * self.BZ for i in range(1, N_CB + 1)]
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """Scenario of one crossing as the vehicle sees it (MODEL.md §2, §6)."""
+
+    v: float = 60.0 / 3.6        # driving speed [m/s] (0 = parked)
+    z_start: float = -1.0        # front-axle position at t = 0 [m]
+    x_LR: float = 6.0            # lateral path of the left-rear wheel [m]
+    belt: bool = True            # belt rigid displacement on (True) or off [-]
+    patch_variable: bool = True  # distributed tread stiffness follows the patch (True) or is frozen at static [-]
+    dt: float = 5e-5             # internal (Zhai) time step [s]
+
+    def validate(self):
+        if not self.v >= 0:
+            raise ValueError(f"parameter v = {self.v!r} is out of range: it must be >= 0 m/s")
+        if not (0 < self.dt <= 1e-3):
+            raise ValueError(f"parameter dt = {self.dt!r} is out of range: it must be in (0, 1e-3] s")
+        return self

@@ -1,0 +1,262 @@
+"""The 7-DOF two-axle vehicle on flexible-roller tires, integrated with Zhai's method.
+
+DOFs (MODEL.md §2), in this order: body bounce y_C [m], pitch theta_C [rad, nose up +],
+roll phi_C [rad, left side up +], wheel displacements y_w of FL, FR, RL, RR [m].  All are
+measured from static equilibrium on flat rigid ground; y is up positive.
+
+The suspension is linear, so  M X'' + C X' + K X = R(X, X', t)  with constant M, C, K and the
+tire contact forces in R: R_w = F_T,w - F_Ts,w for the four wheels.
+
+The vehicle reads the joint through its *beam inputs*: the displacement and velocity of each
+centre beam under each wheel, set with `set_beam`.  Within a communication step the beam
+displacement is extrapolated linearly, y(t) = y_set + v_set (t - t_set), so one internal step
+after `set_beam` uses exactly the values that were set (the monolithic case).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mbej_common.zhai import zhai_update
+from .params import G, N_CB, WHEELS, RunParams, SurfaceParams, VehicleParams
+from .tire import FlexibleRollerTire
+
+_INF = float("inf")
+N_DOF = 7  # vehicle degrees of freedom [-]
+
+
+def static_tire_loads(vp: VehicleParams):
+    """Static tire loads F_Ts of FL, FR, RL, RR [N] (MODEL.md §2)."""
+    L = vp.l1 + vp.l2
+    F1 = vp.m_C * G * vp.l2 / (2 * L) + vp.m_w1 * G
+    F2 = vp.m_C * G * vp.l1 / (2 * L) + vp.m_w2 * G
+    return np.array([F1, F1, F2, F2])
+
+
+def vehicle_matrices(vp: VehicleParams):
+    """Mass, damping and stiffness matrices of the 7-DOF vehicle.
+
+    Returns
+    -------
+    M, C, K : ndarray, shape (7, 7)
+        [kg, kg m^2], [N s/m ...], [N/m ...] in the DOF order of this module.
+    T : ndarray, shape (4, 7)
+        Suspension strokes u = T X of FL, FR, RL, RR [m].
+    """
+    arms = [vp.l1, vp.l1, -vp.l2, -vp.l2]          # lever a_k [m]
+    sides = [1.0, -1.0, 1.0, -1.0]                  # s: +1 left, -1 right
+    half = [vp.b1, vp.b1, vp.b2, vp.b2]             # half track b_k [m]
+    T = np.zeros((4, N_DOF))
+    for w in range(4):
+        T[w, 0] = 1.0
+        T[w, 1] = arms[w]
+        T[w, 2] = sides[w] * half[w]
+        T[w, 3 + w] = -1.0
+    ks = np.diag([vp.k_s1, vp.k_s1, vp.k_s2, vp.k_s2])
+    cs = np.diag([vp.c_s1, vp.c_s1, vp.c_s2, vp.c_s2])
+    M = np.diag([vp.m_C, vp.I_theta, vp.I_phi, vp.m_w1, vp.m_w1, vp.m_w2, vp.m_w2])
+    return M, T.T @ cs @ T, T.T @ ks @ T, T
+
+
+def wheel_paths(vp: VehicleParams, x_LR: float):
+    """Lateral paths x of FL, FR, RL, RR [m]: centreline x_c = x_LR + b2, left = x_c - b_k."""
+    xc = x_LR + vp.b2
+    return np.array([xc - vp.b1, xc + vp.b1, xc - vp.b2, xc + vp.b2])
+
+
+class Vehicle:
+    """The vehicle driving at constant speed over the joint surface.
+
+    Parameters
+    ----------
+    vp, sp, rp : VehicleParams, SurfaceParams, RunParams
+        Vehicle, joint-surface and run parameters (validated here).
+
+    Attributes (valid after `reset`, `set_beam` and `advance`)
+    ----------
+    t : float
+        Time since reset, ``n_steps * dt`` [s].
+    F_beam : ndarray, shape (4, 5)
+        Contact force of wheel w on centre beam i [N, >= 0, pressing down].
+    F_tire : ndarray, shape (4,)
+        Total contact force of each tire [N] (beams and decks).
+    F_static : ndarray, shape (4,)
+        Static tire loads [N].
+    z_front, z_rear : float
+        Axle positions along the driving direction [m].
+    x_wheels : ndarray, shape (4,)
+        Lateral wheel paths [m].
+    y_C, theta_C, phi_C : float
+        Body bounce [m], pitch [rad], roll [rad].
+    y_w, v_w, acc_w : ndarray, shape (4,)
+        Wheel displacement [m], velocity [m/s], acceleration [m/s^2].
+    a_patch, f_b : ndarray, shape (4,)
+        Contact-patch half-length [m] and belt displacement [m].
+    """
+
+    def __init__(self, vp: VehicleParams, sp: SurfaceParams, rp: RunParams):
+        self.vp = vp.validate()
+        self.sp = sp.validate()
+        self.rp = rp.validate()
+        self.F_static = static_tire_loads(vp)
+        self.M, self.C, self.K, self.T = vehicle_matrices(vp)
+        self.Minv = 1.0 / np.diag(self.M)
+        K_T = [vp.K_T1, vp.K_T1, vp.K_T2, vp.K_T2]
+        C_T = [vp.C_T1, vp.C_T1, vp.C_T2, vp.C_T2]
+        self.tires = [
+            FlexibleRollerTire(self.F_static[w], K_T[w], C_T[w], vp.r0, vp.a_s, rp.belt, rp.patch_variable)
+            for w in range(4)
+        ]
+        self.x_wheels = wheel_paths(vp, rp.x_LR)
+        self.wheelbase = vp.l1 + vp.l2  # [m]
+        # supporting segments along z: (lo, hi, beam index or -1 for a deck)
+        tops = sp.cb_tops()
+        self._segments = [(-_INF, 0.0, -1)] + [(lo, hi, i) for i, (lo, hi) in enumerate(tops)] + [(sp.W, _INF, -1)]
+        self._static = [t.f_b_static for t in self.tires]
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self):
+        """Static equilibrium on flat rigid ground at t = 0, beam inputs zero."""
+        self.n_steps = 0
+        self.X = np.zeros(N_DOF)
+        self.V = np.zeros(N_DOF)
+        self.A_prev = np.zeros(N_DOF)
+        self._first = True
+        self._fb = list(self._static)
+        self._beam_y = [[0.0] * N_CB for _ in range(4)]
+        self._beam_v = [[0.0] * N_CB for _ in range(4)]
+        self._t_set = 0.0
+        self.set_beam(np.zeros((4, N_CB)), np.zeros((4, N_CB)))
+
+    def get_state(self):
+        """The whole internal state as a dict of copies (restored bit-identically by set_state)."""
+        return {
+            "n_steps": self.n_steps, "X": self.X.copy(), "V": self.V.copy(), "A": self.A.copy(),
+            "A_prev": self.A_prev.copy(), "first": self._first, "fb": list(self._fb),
+            "beam_y": [list(r) for r in self._beam_y], "beam_v": [list(r) for r in self._beam_v],
+            "t_set": self._t_set, "F_beam": self.F_beam.copy(), "F_tire": self.F_tire.copy(),
+            "a_patch": self.a_patch.copy(), "f_b": self.f_b.copy(),
+        }
+
+    def set_state(self, s):
+        """Restore a state returned by `get_state`."""
+        self.n_steps = int(s["n_steps"])
+        self.X, self.V, self.A, self.A_prev = (np.array(s[k], float) for k in ("X", "V", "A", "A_prev"))
+        self._first = bool(s["first"])
+        self._fb = list(s["fb"])
+        self._beam_y = [list(r) for r in s["beam_y"]]
+        self._beam_v = [list(r) for r in s["beam_v"]]
+        self._t_set = float(s["t_set"])
+        self.F_beam, self.F_tire, self.a_patch, self.f_b = (
+            np.array(s[k], float) for k in ("F_beam", "F_tire", "a_patch", "f_b"))
+
+    # ------------------------------------------------------------------ kinematics
+    @property
+    def t(self):
+        return self.n_steps * self.rp.dt
+
+    def axle_positions(self, t=None):
+        """Front and rear axle positions z [m] at time t (default: now)."""
+        t = self.t if t is None else t
+        zf = self.rp.z_start + self.rp.v * t
+        return zf, zf - self.wheelbase
+
+    @property
+    def z_front(self):
+        return self.axle_positions()[0]
+
+    @property
+    def z_rear(self):
+        return self.axle_positions()[1]
+
+    @property
+    def y_C(self):
+        return float(self.X[0])
+
+    @property
+    def theta_C(self):
+        return float(self.X[1])
+
+    @property
+    def phi_C(self):
+        return float(self.X[2])
+
+    @property
+    def y_w(self):
+        return self.X[3:7].copy()
+
+    @property
+    def v_w(self):
+        return self.V[3:7].copy()
+
+    @property
+    def acc_w(self):
+        return self.A[3:7].copy()
+
+    # ------------------------------------------------------------------ dynamics
+    def _contact(self, t):
+        """Contact forces at time t from the current X, V and the (extrapolated) beam inputs."""
+        zf, zr = self.axle_positions(t)
+        tau = t - self._t_set
+        r0 = self.vp.r0
+        F_beam = np.zeros((4, N_CB))
+        F_tire = np.empty(4)
+        a_patch = np.empty(4)
+        X = self.X
+        V = self.V
+        for w in range(4):
+            zk = zf if w < 2 else zr
+            by = self._beam_y[w]
+            bv = self._beam_v[w]
+            segs = []
+            tags = []
+            for lo, hi, i in self._segments:
+                lo_k = lo - zk
+                hi_k = hi - zk
+                if hi_k <= -r0 or lo_k >= r0:
+                    continue
+                lo_k = -r0 if lo_k < -r0 else lo_k
+                hi_k = r0 if hi_k > r0 else hi_k
+                if i < 0:
+                    segs.append((lo_k, hi_k, 0.0, 0.0, i))
+                else:
+                    segs.append((lo_k, hi_k, by[i] + bv[i] * tau, bv[i], i))
+                tags.append(i)
+            out = [0.0] * len(segs)
+            F, fb, a = self.tires[w].contact(float(X[3 + w]), float(V[3 + w]), segs, self._fb[w], out)
+            if not math.isfinite(F):
+                raise FloatingPointError(f"tire {WHEELS[w]}: non-finite contact force at t = {t!r} s")
+            self._fb[w] = fb
+            F_tire[w] = F
+            a_patch[w] = a
+            for k, i in enumerate(tags):
+                if i >= 0:
+                    F_beam[w, i] = out[k]
+        self.F_beam = F_beam
+        self.F_tire = F_tire
+        self.a_patch = a_patch
+        self.f_b = np.array(self._fb)
+        R = np.zeros(N_DOF)
+        R[3:7] = F_tire - self.F_static
+        self.A = self.Minv * (R - self.C @ self.V - self.K @ self.X)
+
+    def set_beam(self, y, v):
+        """Set the beam displacement y and velocity v under each wheel, shape (4, 5) [m, m/s, up +],
+        at the current time, and recompute the contact forces and accelerations."""
+        self._beam_y = np.asarray(y, float).reshape(4, N_CB).tolist()
+        self._beam_v = np.asarray(v, float).reshape(4, N_CB).tolist()
+        self._t_set = self.t
+        self._contact(self._t_set)
+
+    def advance(self, n=1):
+        """Advance by n internal Zhai steps of dt (beam inputs extrapolated linearly)."""
+        dt = self.rp.dt
+        for _ in range(int(n)):
+            A = self.A
+            self.X, self.V = zhai_update(self.X, self.V, A, self.A_prev, dt, self._first)
+            self._first = False
+            self.A_prev = A
+            self.n_steps += 1
+            self._contact(self.n_steps * dt)
