@@ -325,12 +325,14 @@ class ModalStepper:
             Z = np.zeros_like(Lw)
             self._Cout = np.vstack([np.hstack([Lw, Z]), np.hstack([Z, Lw]),
                                     np.hstack([Lm, np.zeros_like(Lm)])])
-        # residual static flexibility of the truncated modes, wheel rows (20, 20) [m/N]
-        Lfull = self._rows_wi(x_wheels)
+        # residual static flexibility of the truncated modes (25, 20) [m/N]: rows wheels then
+        # monitor, columns wheel forces; used only with static_correction=True
+        Lw_full = self._rows_wi(x_wheels)
+        Lo_full = np.vstack([Lw_full, self._rows_wi([self._x_monitor])])
         if self.model._chol is None:
             self.model._chol = sla.cho_factor(self.model.K)
-        Kinv_Lt = sla.cho_solve(self.model._chol, Lfull.T)
-        self._D = -(Lfull @ Kinv_Lt - (Lw / self._w2) @ Lw.T)
+        Kinv_Lt = sla.cho_solve(self.model._chol, Lw_full.T)
+        self._D = -(Lo_full @ Kinv_Lt - (np.vstack([Lw, Lm]) / self._w2) @ Lw.T)
         self._cache_n = {}
         self._out = None
 
@@ -422,7 +424,7 @@ class ModalStepper:
         """Displacement (4, N_CB) of CB i under wheel w [m, up +] at the current time."""
         y = self._outputs()[:4 * N_CB].reshape(self.N_WHEELS, N_CB)
         if self.static_correction:
-            y = y + (self._D @ self._f_last).reshape(self.N_WHEELS, N_CB)
+            y = y + (self._D[:4 * N_CB] @ self._f_last).reshape(self.N_WHEELS, N_CB)
         return y
 
     @property
@@ -433,7 +435,10 @@ class ModalStepper:
     @property
     def y_monitor(self):
         """Displacement (N_CB,) of each CB at the monitor position [m, up +]."""
-        return self._outputs()[8 * N_CB:]
+        y = self._outputs()[8 * N_CB:]
+        if self.static_correction:
+            y = y + self._D[4 * N_CB:] @ self._f_last
+        return y
 
     def modal_state(self):
         """Real modal coordinates q (m,) and velocities qdot (m,) of the current state."""

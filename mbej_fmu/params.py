@@ -49,9 +49,9 @@ class MBEJParams:
     k2: float = 1.0e8        # XB box bearing stiffness [N/m]
     c2: float = 2.0e4        # XB box bearing damping [N s/m]
     zeta_s: float = 0.0      # modal damping ratio of the steel (all modes) [-]
-    n_el_cb: int = 4         # Hermite elements per XB spacing along a CB [-]
+    n_el_cb: int = 8         # Hermite elements per XB spacing along a CB [-]
     n_el_xb: int = 2         # Hermite elements per interval between nodes of an XB [-]
-    f_cut: float = 3000.0    # modal cut-off frequency of the reduced stepper [Hz]
+    f_cut: float = 4000.0    # modal cut-off frequency of the reduced stepper [Hz]
 
     def validate(self):
         """Check every value; return ``self`` or raise ``ValueError`` naming the parameter."""
