@@ -1,0 +1,80 @@
+"""FMI 2.0 co-simulation slave of the MBEJ (thin: the physics is ``mbej_fmu.model``).
+
+Built by ``master/build.py`` into ``fmus/mbej.fmu``, where this file is renamed
+``mbej_cosim_joint_slave.py`` (module names are global in the host interpreter).
+Interface: ``mbej_fmu/interface.py``.  Per communication step: ``set_wheel_paths`` if the
+paths changed, then ``step_n(F, n)`` with the wheel forces held over the step.  The outputs
+depend on the state only, except that ``y_beam``/``v_beam`` are read at the current wheel
+paths (feedthrough from ``x_<W>``, applied lazily before a getReal).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
+from mbej_common.fmi_table import TableSlave as Fmi2Slave
+from mbej_fmu.interface import INTERFACE, N_XB_OUT
+from mbej_fmu.model import MBEJModel, ModalStepper
+from mbej_fmu.params import MBEJParams
+
+
+class MbejJoint(Fmi2Slave):
+    """The MBEJ as a pythonfmu slave driven by :data:`mbej_fmu.interface.INTERFACE`."""
+
+    INTERFACE = INTERFACE
+    FEEDTHROUGH = True  # y_beam / v_beam follow x_<W> at once
+
+    def _build(self):
+        p = INTERFACE.parameters_of(MBEJParams, self.par).validate()
+        if p.n_xb > N_XB_OUT:
+            raise ValueError(f"parameter n_xb = {p.n_xb!r} is out of range: this FMU reports the "
+                             f"bearing forces of at most {N_XB_OUT} crossbeams")
+        dt = float(self.par["dt"])
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"parameter dt = {dt!r} is out of range: it must be > 0 s")
+        x_mon = float(self.par["x_monitor"])
+        if not (0 <= x_mon <= p.L_Z):
+            raise ValueError(f"parameter x_monitor = {x_mon!r} is out of range: it must be in "
+                             f"[0, L_Z = {p.L_Z!r}] m")
+        x = INTERFACE.unpack_inputs(self.u)["x"]
+        self._check_paths(x, p.L_Z)
+        self.physics = ModalStepper(MBEJModel(p), dt, x, x_mon)
+        self._F_H = np.zeros((N_XB_OUT, 5))
+        self._F_box = np.zeros((N_XB_OUT, 2))
+        return dt
+
+    @staticmethod
+    def _check_paths(x, L_Z):
+        for W, xw in zip(("FL", "FR", "RL", "RR"), x):
+            if not (0 <= xw <= L_Z):
+                raise ValueError(f"input x_{W} = {xw!r} is out of range: it must be in "
+                                 f"[0, L_Z = {L_Z!r}] m")
+
+    def _reset(self):
+        self.physics.reset()
+
+    def _set_paths(self, x):
+        if not np.array_equal(x, self.physics.x_wheels):
+            self._check_paths(x, self.physics.model.p.L_Z)
+            self.physics.set_wheel_paths(x)
+
+    def _refresh(self, inputs):
+        self._set_paths(inputs["x"])
+
+    def _advance(self, n, inputs):
+        self._set_paths(inputs["x"])
+        self.physics.step_n(inputs["F"], n)
+
+    def _sources(self):
+        s = self.physics
+        F_H, F_0 = s.bearing_forces()
+        self._F_H[:len(F_H)] = F_H
+        self._F_box[:len(F_0)] = F_0
+        return {"y": s.y, "ydot": s.ydot, "y_mon": s.y_monitor, "F_H": self._F_H,
+                "F_box": self._F_box}
+
+    def _physics_state(self):
+        return self.physics.get_state()
+
+    def _set_physics_state(self, d):
+        self.physics.set_state(d)
