@@ -1,0 +1,56 @@
+"""FMI 2.0 co-simulation slave of the vehicle (thin: the physics is ``vehicle_fmu.model``).
+
+Built by ``master/build.py`` into ``fmus/vehicle.fmu``, where this file is renamed
+``mbej_cosim_vehicle_slave.py`` (module names are global in the host interpreter).
+Interface: ``vehicle_fmu/interface.py``.
+
+Per communication step: ``set_beam(y_beam, v_beam)`` if the beam inputs were written since
+the last evaluation, then ``advance(n)``; within the step the physics extrapolates the beam
+displacement with the set velocity, and without new inputs the next step continues that
+extrapolation.  Direct feedthrough: after the beam inputs are written, a getReal evaluates
+``set_beam`` at the current time first, so the contact forces (and F_<W>, acc_w_<W>, a_<W>,
+f_b_<W>) reflect them.
+"""
+from __future__ import annotations
+
+# pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
+from mbej_common.fmi_table import TableSlave as Fmi2Slave
+from vehicle_fmu.interface import INTERFACE
+from vehicle_fmu.model import Vehicle
+from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams
+
+
+class MbejVehicle(Fmi2Slave):
+    """The vehicle as a pythonfmu slave driven by :data:`vehicle_fmu.interface.INTERFACE`."""
+
+    INTERFACE = INTERFACE
+    FEEDTHROUGH = True  # contact forces follow the beam inputs at once
+
+    def _build(self):
+        vp, sp, rp = (INTERFACE.parameters_of(cls, self.par).validate()
+                      for cls in (VehicleParams, SurfaceParams, RunParams))
+        self.physics = Vehicle(vp, sp, rp)
+        return rp.dt
+
+    def _reset(self):
+        self.physics.reset()
+
+    def _refresh(self, inputs):
+        self.physics.set_beam(inputs["y_beam"], inputs["v_beam"])
+
+    def _advance(self, n, inputs):
+        if self.stale:
+            self._refresh(inputs)
+        self.physics.advance(n)
+
+    def _sources(self):
+        v = self.physics
+        return {"F_beam": v.F_beam, "F_tire": v.F_tire, "z_front": v.z_front, "z_rear": v.z_rear,
+                "x_wheels": v.x_wheels, "y_C": v.y_C, "theta_C": v.theta_C, "phi_C": v.phi_C,
+                "y_w": v.y_w, "acc_w": v.acc_w, "a_patch": v.a_patch, "f_b": v.f_b}
+
+    def _physics_state(self):
+        return self.physics.get_state()
+
+    def _set_physics_state(self, d):
+        self.physics.set_state(d)
