@@ -72,9 +72,9 @@ class MBEJParams:
         x_last = self.x_xb1 + (self.n_xb - 1) * self.s_xb
         if not x_last <= self.L_Z * (1 + 1e-12):
             raise ValueError(
-                f"parameter s_xb = {self.s_xb!r} is out of range: crossbeams must lie within "
-                f"[0, L_Z = {self.L_Z!r}] m, but XB {self.n_xb} would be at x = {x_last!r} m "
-                f"(x_xb1 + (n_xb - 1) s_xb <= L_Z)")
+                f"parameters x_xb1 = {self.x_xb1!r}, s_xb = {self.s_xb!r}, n_xb = {self.n_xb!r} are "
+                f"out of range: crossbeams must lie within [0, L_Z = {self.L_Z!r}] m, but XB "
+                f"{self.n_xb} would be at x = {x_last!r} m (need x_xb1 + (n_xb - 1) s_xb <= L_Z)")
         return self
 
     @property
