@@ -146,11 +146,38 @@ def build_fmus(out_dir="fmus", force=False, only=None):
     return result
 
 
+def update_readmes():
+    """Write the generated "## FMI interface" section into each package's README.md.
+
+    The section is replaced if present, else appended; the rest of the README is kept.  A
+    package without a README.md is skipped.  Returns the paths written.  (``tests/test_fmus.py`` checks that they are up to date.)
+    """
+    from mbej_common.fmi_table import replace_section
+    written = []
+    for spec in SPECS:
+        iface = importlib.import_module(f"{spec.package}.interface").INTERFACE
+        readme = _package_dir(spec.package) / "README.md"
+        if not readme.exists():
+            continue
+        old = readme.read_text()
+        new = replace_section(old, iface.readme_section())
+        if new != old:
+            readme.write_text(new)
+            written.append(readme)
+    return written
+
+
 if __name__ == "__main__":
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--out-dir", default="fmus")
-    ap.add_argument("-f", "--force", action="store_true")
+    ap.add_argument("-f", "--force", action="store_true", help="rebuild even if up to date")
+    ap.add_argument("--readme", action="store_true",
+                    help="only regenerate the README interface sections")
     args = ap.parse_args()
-    for k, v in build_fmus(args.out_dir, args.force).items():
-        print(k, v)
+    if args.readme:
+        for path in update_readmes():
+            print("wrote", path)
+    else:
+        for k, v in build_fmus(args.out_dir, args.force).items():
+            print(k, v)

@@ -128,7 +128,8 @@ class Vehicle:
         self._beam_y = [[0.0] * N_CB for _ in range(4)]
         self._beam_v = [[0.0] * N_CB for _ in range(4)]
         self._t_set = 0.0
-        self.set_beam(np.zeros((4, N_CB)), np.zeros((4, N_CB)))
+        self._stale = True
+        self._refresh()
 
     def get_state(self):
         """The whole internal state as a dict of copies (restored bit-identically by set_state)."""
@@ -136,8 +137,8 @@ class Vehicle:
             "n_steps": self.n_steps, "X": self.X.copy(), "V": self.V.copy(), "A": self.A.copy(),
             "A_prev": self.A_prev.copy(), "first": self._first, "fb": list(self._fb),
             "beam_y": [list(r) for r in self._beam_y], "beam_v": [list(r) for r in self._beam_v],
-            "t_set": self._t_set, "F_beam": self.F_beam.copy(), "F_tire": self.F_tire.copy(),
-            "a_patch": self.a_patch.copy(), "f_b": self.f_b.copy(),
+            "t_set": self._t_set, "stale": self._stale, "F_beam": self._F_beam.copy(),
+            "F_tire": self._F_tire.copy(), "a_patch": self._a_patch.copy(),
         }
 
     def set_state(self, s):
@@ -149,8 +150,8 @@ class Vehicle:
         self._beam_y = [list(r) for r in s["beam_y"]]
         self._beam_v = [list(r) for r in s["beam_v"]]
         self._t_set = float(s["t_set"])
-        self.F_beam, self.F_tire, self.a_patch, self.f_b = (
-            np.array(s[k], float) for k in ("F_beam", "F_tire", "a_patch", "f_b"))
+        self._stale = bool(s["stale"])
+        self._F_beam, self._F_tire, self._a_patch = (np.array(s[k], float) for k in ("F_beam", "F_tire", "a_patch"))
 
     # ------------------------------------------------------------------ kinematics
     @property
@@ -193,7 +194,28 @@ class Vehicle:
 
     @property
     def acc_w(self):
+        self._refresh()
         return self.A[3:7].copy()
+
+    @property
+    def F_beam(self):
+        self._refresh()
+        return self._F_beam
+
+    @property
+    def F_tire(self):
+        self._refresh()
+        return self._F_tire
+
+    @property
+    def a_patch(self):
+        self._refresh()
+        return self._a_patch
+
+    @property
+    def f_b(self):
+        self._refresh()
+        return np.array(self._fb)
 
     # ------------------------------------------------------------------ dynamics
     def _contact(self, t):
@@ -234,29 +256,37 @@ class Vehicle:
             for k, i in enumerate(tags):
                 if i >= 0:
                     F_beam[w, i] = out[k]
-        self.F_beam = F_beam
-        self.F_tire = F_tire
-        self.a_patch = a_patch
-        self.f_b = np.array(self._fb)
+        self._F_beam = F_beam
+        self._F_tire = F_tire
+        self._a_patch = a_patch
         R = np.zeros(N_DOF)
         R[3:7] = F_tire - self.F_static
         self.A = self.Minv * (R - self.C @ self.V - self.K @ self.X)
 
+    def _refresh(self):
+        """Evaluate the contact (forces, belt, accelerations) at the current time if anything changed.
+
+        Evaluation is lazy so that a step followed by `set_beam` costs one contact evaluation."""
+        if self._stale:
+            self._contact(self.t)
+            self._stale = False
+
     def set_beam(self, y, v):
         """Set the beam displacement y and velocity v under each wheel, shape (4, 5) [m, m/s, up +],
-        at the current time, and recompute the contact forces and accelerations."""
+        at the current time; the contact forces and accelerations follow from them."""
         self._beam_y = np.asarray(y, float).reshape(4, N_CB).tolist()
         self._beam_v = np.asarray(v, float).reshape(4, N_CB).tolist()
         self._t_set = self.t
-        self._contact(self._t_set)
+        self._stale = True
 
     def advance(self, n=1):
         """Advance by n internal Zhai steps of dt (beam inputs extrapolated linearly)."""
         dt = self.rp.dt
         for _ in range(int(n)):
+            self._refresh()
             A = self.A
             self.X, self.V = zhai_update(self.X, self.V, A, self.A_prev, dt, self._first)
             self._first = False
             self.A_prev = A
             self.n_steps += 1
-            self._contact(self.n_steps * dt)
+            self._stale = True
