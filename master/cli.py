@@ -101,15 +101,23 @@ def make_parser():
     run.add_argument("--monolithic", action="store_true", help="monolithic reference run (no FMI)")
     run.add_argument("--out", metavar="DIR", help="write time histories (CSV), summary.json and plots here")
     run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    try:
-        from .cosim import add_cosim_options
-        add_cosim_options(run)
-    except ImportError:  # the co-simulation master is not installed in this build
-        pass
+    from .cosim import add_cosim_options
+    add_cosim_options(run)
 
     build = sub.add_parser("build", help="build fmus/vehicle.fmu and fmus/mbej.fmu (only when stale)")
     build.add_argument("--fmu-dir", default="fmus", metavar="DIR")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    run.set_defaults(handler=cmd_run)
+    build.set_defaults(handler=cmd_build)
+    # further subcommands register themselves: add_parser(sub) adds theirs and sets handler=
+    for module in ("study", "ssp"):
+        try:
+            mod = __import__(f"master.{module}", fromlist=["add_parser"])
+        except ModuleNotFoundError as exc:
+            if exc.name != f"master.{module}":
+                raise
+            continue
+        mod.add_parser(sub)
     return parser
 
 
@@ -118,9 +126,8 @@ def main(argv=None):
 
     parser = make_parser()
     args = parser.parse_args(argv)
-    handlers = {"run": cmd_run, "build": cmd_build}
     try:
-        return handlers[args.command](args)
+        return args.handler(args)
     except ScenarioError as exc:
         print(f"mbej-cosim: error: {exc}", file=sys.stderr)
         return 2
