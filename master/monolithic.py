@@ -7,7 +7,14 @@ step equals the internal step):
 1. the joint's displacement/velocity under the wheels at t_n go to the vehicle (`set_beam`);
 2. the vehicle's contact forces at t_n follow from them (the vehicle feeds through, the joint
    does not), and are recorded with the rest of the state at t_n;
-3. the joint advances exactly under those forces held over the step, the vehicle by one Zhai step.
+3. the joint advances exactly under a force held over the step, the vehicle by one Zhai step.
+
+The held force is the Adams-Bashforth mean over the step, 1.5 F_n - 0.5 F_{n-1} (F_0 on the
+first step): the modal stepper is exact for a constant force, so this makes the exchange
+second order in dt instead of the first order of a plain hold (measured: at dt = 5e-5 the
+hold moves mu by 5e-6 from its dt -> 0 limit, the extrapolated mean by 3e-8).  The
+co-simulation reproduces this run exactly with ``--step`` equal to ``--dt`` and
+``--extrapolation 1``.
 """
 from __future__ import annotations
 
@@ -111,6 +118,7 @@ def run_monolithic(sc: Scenario, n_steps=None):
     n_steps = sc.n_steps if n_steps is None else int(n_steps)
     rec = Recorder(n_steps + 1, veh.F_static)
     dt = sc.dt
+    F_prev = None
     for n in range(n_steps + 1):
         veh.set_beam(beam.y, beam.ydot)
         F = veh.F_beam
@@ -118,7 +126,8 @@ def run_monolithic(sc: Scenario, n_steps=None):
         rec.record(n * dt, zf, zr, veh.F_tire, F, veh.X[3:7], veh.acc_w, veh.a_patch, beam.y_monitor)
         if n == n_steps:
             break
-        beam.step(F)
+        beam.step(F if F_prev is None else 1.5 * F - 0.5 * F_prev)
+        F_prev = F
         veh.advance(1)
     return rec.history()
 
