@@ -229,10 +229,13 @@ class Interface:
     default_experiment : tuple (start, stop, step) [s]
     legend : str
         Meaning of the placeholders of the families (README).
+    notes : str
+        Further README text (Markdown) printed after the table: call order, statuses.
     """
 
-    def __init__(self, rows, model_name, description, default_experiment, legend=""):
+    def __init__(self, rows, model_name, description, default_experiment, legend="", notes=""):
         self.legend = legend
+        self.notes = notes
         self.rows = [r.check() for r in rows]
         self.model_name = model_name
         self.description = description
@@ -285,18 +288,25 @@ class Interface:
                 out[name] = a
         return out
 
-    def gather_outputs(self, sources):
-        """dict source name -> array or float, as the physics holds them -> new output vector.
+    def gather_outputs(self, sources, y=None):
+        """dict source name -> array or float, as the physics holds them -> output vector.
 
         An array may be larger than the table's indices need (only those elements are read).
+        With ``y`` given, only the outputs of the sources present are written into a copy of it.
         """
-        y = np.empty(len(self.outputs))
+        y = np.empty(len(self.outputs)) if y is None else np.array(y, float)
         for name, (pos, index, shape) in self._out_plan.items():
+            if name not in sources:
+                continue
             if index is None:
                 y[pos[0]] = sources[name]
             else:
                 y[pos] = np.asarray(sources[name], float)[index]
         return y
+
+    def output_positions(self, source_names):
+        """Positions in the output vector of the outputs read from these sources."""
+        return np.sort(np.concatenate([self._out_plan[n][0] for n in source_names]))
 
     def parameters_of(self, cls, par):
         """The dataclass ``cls`` built from the parameter values ``par`` (not validated)."""
@@ -337,6 +347,8 @@ class Interface:
                 dep = ", ".join(f"`{d}`" for d in r.depends_on)
             lines.append(f"| {name} | {r.causality} | {r.variability} | {r.type} | "
                          f"{r.unit or ''} | {start} | {desc} | {dep} |")
+        if self.notes:
+            lines += ["", self.notes.strip()]
         return "\n".join(lines) + "\n"
 
 def _fmt(v):
@@ -394,7 +406,9 @@ class TableSlave(Fmi2Slave):
     * ``_physics_state()`` / ``_set_physics_state(d)``: copies of the internal state;
 
     and optionally ``_refresh(inputs)`` for direct feedthrough (recompute the outputs at the
-    current time from new inputs) with ``FEEDTHROUGH = True``.
+    current time from new inputs) with ``FEEDTHROUGH = True``, and ``_lazy_sources()`` for
+    sources named in ``LAZY_SOURCES``: outputs that are costly and feed nothing back (computed
+    only when a getReal asks for one of them, once per communication point).
 
     The pythonfmu wrapper finds the slave class by the text ``class X(Fmi2Slave):`` in the
     slave module, so a slave module imports this class under the name ``Fmi2Slave``.
@@ -402,6 +416,7 @@ class TableSlave(Fmi2Slave):
 
     INTERFACE: Interface = None
     FEEDTHROUGH = False
+    LAZY_SOURCES = ()
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -420,6 +435,12 @@ class TableSlave(Fmi2Slave):
         self.stale = True     # an input was written since the outputs were last computed
         self.failed = False   # a step went non-finite: no further steps
         self._built_par = None
+        self._lazy_fresh = False  # lazy outputs computed for the current point
+        self._lazy_vr = set()
+        if self.LAZY_SOURCES:
+            pos = set(iface.output_positions(self.LAZY_SOURCES).tolist())
+            out_vr = [k for k, r in enumerate(iface.rows) if r.causality == "output"]
+            self._lazy_vr = {out_vr[k] for k in pos}  # value references (registration order)
         for r in iface.rows:
             self.register_variable(self._variable(r))
 
@@ -467,6 +488,9 @@ class TableSlave(Fmi2Slave):
     def _refresh(self, inputs):
         pass
 
+    def _lazy_sources(self):
+        return {}
+
     # --- FMI calls ------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.t0 = float(start_time)
@@ -476,7 +500,8 @@ class TableSlave(Fmi2Slave):
         self._reset()
         self.n_done = 0
         self.failed = False
-        self._publish(self._sources(), "initialisation")
+        if not self._guarded(lambda: None, "initialisation"):
+            raise ValueError(f"{self.instance_name}: initialisation gave non-finite outputs")
         self.stale = True
 
     def _construct(self):
@@ -506,24 +531,36 @@ class TableSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: doStep from t = {current_time!r} s, but the FMU is at "
                      f"t = {t_own!r} s (t0 + {self.n_done} dt)", Fmi2Status.error)
             return False
-        try:
-            with np.errstate(all="ignore"):
-                self._advance(n, self.INTERFACE.unpack_inputs(self.u))
-            ok = self._publish(self._sources(), f"the step from t = {current_time!r} s, h = {step_size!r} s")
-        except (FloatingPointError, ArithmeticError, np.linalg.LinAlgError) as e:
-            self.log(f"{self.instance_name}: the step from t = {current_time!r} s failed: {e!r}",
-                     Fmi2Status.error)
-            ok = False
+        ok = self._guarded(lambda: self._advance(n, self.INTERFACE.unpack_inputs(self.u)),
+                           f"the step from t = {current_time!r} s, h = {step_size!r} s")
         self.n_done += n
         self.stale = False
         if not ok:
             self.failed = True
         return ok
 
+    def _guarded(self, call, when):
+        """Run a physics call and publish the outputs; False (error logged) if either fails.
+
+        Numerical failures inside the physics (ArithmeticError, ValueError such as a math
+        domain error, LinAlgError) are reported like non-finite outputs instead of escaping as
+        an exception (which pythonfmu turns into fmi2Fatal and a dead instance).
+        """
+        try:
+            with np.errstate(all="ignore"):
+                call()
+                sources = self._sources()   # may evaluate lazily inside the physics
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as e:
+            self.log(f"{self.instance_name}: {when} failed: {e!r}; the last finite outputs are kept",
+                     Fmi2Status.error)
+            return False
+        return self._publish(sources, when)
+
     def _publish(self, sources, when):
         """Copy the outputs into ``self.y`` if all are finite; else log and keep the old ones."""
         with np.errstate(all="ignore"):
-            y = self.INTERFACE.gather_outputs(sources)
+            y = self.INTERFACE.gather_outputs(sources, self.y)
+        self._lazy_fresh = False
         bad = ~np.isfinite(y)
         if bad.any():
             names = [self.INTERFACE.outputs[k].name for k in np.flatnonzero(bad)[:5]]
@@ -535,11 +572,24 @@ class TableSlave(Fmi2Slave):
 
     def get_real(self, vrs):
         if self.FEEDTHROUGH and self.stale and self.physics is not None and not self.failed:
+            # direct feedthrough: evaluate the new inputs at the current time.  A failure is
+            # logged as an error and the last finite outputs stay visible; the next doStep
+            # then returns fmi2Discard (raising here would make pythonfmu free the instance).
             self.stale = False
-            with np.errstate(all="ignore"):
-                self._refresh(self.INTERFACE.unpack_inputs(self.u))
-            if not self._publish(self._sources(), "the new inputs"):
+            if not self._guarded(lambda: self._refresh(self.INTERFACE.unpack_inputs(self.u)),
+                                 f"evaluating the new inputs at t = {self.t0 + self.n_done * self.dt!r} s"):
                 self.failed = True
+        if self._lazy_vr and not self._lazy_fresh and self.physics is not None \
+                and not self._lazy_vr.isdisjoint(vrs):
+            try:
+                with np.errstate(all="ignore"):
+                    lazy = self._lazy_sources()
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as e:
+                self.log(f"{self.instance_name}: evaluating {', '.join(self.LAZY_SOURCES)} failed: "
+                         f"{e!r}", Fmi2Status.error)
+            else:
+                self._publish(lazy, f"evaluating {', '.join(self.LAZY_SOURCES)}")
+            self._lazy_fresh = True
         return super().get_real(vrs)
 
     # --- FMU state ------------------------------------------------------------------------
@@ -562,6 +612,7 @@ class TableSlave(Fmi2Slave):
         self.y[:] = state["y"]
         self.t0, self.n_done = state["t0"], state["n_done"]
         self.stale, self.failed = state["stale"], state["failed"]
+        self._lazy_fresh = False
         if state["physics"] is not None:
             self._set_physics_state(state["physics"])
 

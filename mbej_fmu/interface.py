@@ -69,4 +69,18 @@ INTERFACE = Interface(
                 "reduced modal model stepped exactly under wheel loads held over each step",
     default_experiment=(0.0, STOP_TIME, STEP),
     legend="`<W>`: wheel FL, FR, RL, RR; `<i>`: centre beam (CB) 1..5; `<j>`: crossbeam (XB) "
-           "1..10; `<h>`: box bearing 1 (z = -c_box), 2 (z = W + c_box).")
+           "1..10; `<h>`: box bearing 1 (z = -c_box), 2 (z = W + c_box).",
+    notes="""\
+The wheel forces are held constant over a communication step (the modal stepper is exact
+for that).  No output depends directly on the forces; `y_beam_<W>_<i>` and `v_beam_<W>_<i>`
+are read at the wheel path `x_<W>` and follow a new path at once.  The start values of
+`x_<W>` are the default vehicle's wheel paths.  `B`, `BZ`, `HZ` must equal the vehicle
+FMU's.
+
+Statuses: a parameter out of range makes `fmi2ExitInitializationMode` fail with the FMU's
+own message naming the parameter (pythonfmu reports it as fmi2Fatal: free the instance).  A
+communication step that is not a positive integer multiple of `dt`, a `doStep` from a time
+other than the FMU's own, or a step whose outputs would be non-finite returns fmi2Discard
+with an error message in the log; the last finite outputs stay visible and further steps
+are refused until an earlier FMU state is restored (`fmi2SetFMUstate`, which copies the
+whole internal state; states serialise).""")

@@ -23,6 +23,7 @@ class MbejJoint(Fmi2Slave):
 
     INTERFACE = INTERFACE
     FEEDTHROUGH = True  # y_beam / v_beam follow x_<W> at once
+    LAZY_SOURCES = ("F_H", "F_box")  # bearing forces need the full displacement: on request
 
     def _build(self):
         p = INTERFACE.parameters_of(MBEJParams, self.par).validate()
@@ -67,11 +68,13 @@ class MbejJoint(Fmi2Slave):
 
     def _sources(self):
         s = self.physics
-        F_H, F_0 = s.bearing_forces()
+        return {"y": s.y, "ydot": s.ydot, "y_mon": s.y_monitor}
+
+    def _lazy_sources(self):
+        F_H, F_0 = self.physics.bearing_forces()
         self._F_H[:len(F_H)] = F_H
         self._F_box[:len(F_0)] = F_0
-        return {"y": s.y, "ydot": s.ydot, "y_mon": s.y_monitor, "F_H": self._F_H,
-                "F_box": self._F_box}
+        return {"F_H": self._F_H, "F_box": self._F_box}
 
     def _physics_state(self):
         return self.physics.get_state()

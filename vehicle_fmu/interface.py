@@ -71,4 +71,20 @@ INTERFACE = Interface(
     description="7-DOF two-axle truck on flexible-roller tires crossing the joint surface at "
                 "constant speed (Zhai integration); contact forces feed through from the beam inputs",
     default_experiment=(0.0, STOP_TIME, STEP),
-    legend="`<W>`: wheel FL, FR, RL, RR; `<i>`: centre beam (CB) 1..5.")
+    legend="`<W>`: wheel FL, FR, RL, RR; `<i>`: centre beam (CB) 1..5.",
+    notes="""\
+Direct feedthrough: the contact quantities of wheel `<W>` depend on that wheel's beam inputs
+at the same instant, so a master can evaluate MBEJ outputs -> vehicle inputs -> vehicle
+outputs -> MBEJ inputs at each communication point.  Writing beam inputs re-evaluates the
+contact at the current time (lazily, at the next getReal or doStep); over a step the beam
+displacement is extrapolated as `y_beam + v_beam (t - t_set)`, and a step without new inputs
+continues that extrapolation.  The surface parameters `B`, `BZ`, `HZ` must equal the MBEJ
+FMU's.
+
+Statuses: a parameter out of range makes `fmi2ExitInitializationMode` fail with the FMU's
+own message naming the parameter (pythonfmu reports it as fmi2Fatal: free the instance).  A
+communication step that is not a positive integer multiple of `dt`, a `doStep` from a time
+other than the FMU's own, or a step whose outputs would be non-finite returns fmi2Discard
+with an error message in the log; the last finite outputs stay visible and further steps
+are refused until an earlier FMU state is restored (`fmi2SetFMUstate`, which copies the
+whole internal state; states serialise).""")

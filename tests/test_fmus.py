@@ -1,0 +1,419 @@
+"""The two FMUs (vehicle, MBEJ) as FMI 2.0 co-simulation units, run in fmpy.
+
+The FMUs are built once per session into a temporary folder with ``master.build.build_fmus``.
+Tolerances: an FMU runs the same numpy code as the physics called directly, in the same
+order, so results agree to round-off; 1e-12 relative to each output's largest magnitude
+leaves room for nothing but reordering.  After an fmi2Error/fmi2Fatal only freeInstance
+is called (FMI_NOTES: anything else can crash the host).
+"""
+from __future__ import annotations
+
+import ctypes
+import gc
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,  # noqa: E402
+                       fmi2CallbackLoggerTYPE)
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from master.build import build_fmus, source_hash, SPECS  # noqa: E402
+from mbej_common.fmi_table import UNITS, extract_section  # noqa: E402
+from mbej_fmu import interface as mbej_if  # noqa: E402
+from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
+from mbej_fmu.params import MBEJParams  # noqa: E402
+from vehicle_fmu import interface as veh_if  # noqa: E402
+from vehicle_fmu.model import Vehicle  # noqa: E402
+from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+H = 1e-4          # communication step [s] (2 internal steps of 5e-5 s)
+RTOL = 1e-12      # FMU vs physics called directly, relative to each output's max |value|
+FAST_MBEJ = {"f_cut": 1500.0}  # fewer modes where the MBEJ is only a test object [Hz]
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    paths = build_fmus(out)
+    return {k: {"path": p, "md": read_model_description(str(p)),
+                "dir": extract(str(p), str(out / f"{k}_x"))} for k, p in paths.items()}
+
+
+class Instance:
+    """One fmpy FMU2Slave instance with a log collector and name-based access."""
+
+    def __init__(self, fmu, name="inst"):
+        md = fmu["md"]
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.log = []
+
+        def logger(env, instance, status, category, message):
+            self.log.append((status, message.decode(errors="replace")))
+
+        self._cb = fmi2CallbackFunctions()
+        self._cb.logger = fmi2CallbackLoggerTYPE(logger)
+        self._cb.allocateMemory = defaultCallbacks.allocateMemory
+        self._cb.freeMemory = defaultCallbacks.freeMemory
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmu["dir"],
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
+
+    def init(self, **params):
+        f = self.fmu
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        for k, v in params.items():
+            ref = [self.vr[k]]
+            {"Real": f.setReal, "Integer": f.setInteger, "Boolean": f.setBoolean}[self.types[k]](ref, [v])
+        f.exitInitializationMode()
+        return self
+
+    def refs(self, names):
+        return [self.vr[n] for n in names]
+
+    def messages(self):
+        return " | ".join(m for _, m in self.log)
+
+    def free(self):
+        self.fmu.freeInstance()
+
+
+def _vehicle_sources(v):
+    return {"F_beam": v.F_beam, "F_tire": v.F_tire, "z_front": v.z_front, "z_rear": v.z_rear,
+            "x_wheels": v.x_wheels, "y_C": v.y_C, "theta_C": v.theta_C, "phi_C": v.phi_C,
+            "y_w": v.y_w, "acc_w": v.acc_w, "a_patch": v.a_patch, "f_b": v.f_b}
+
+
+def _mbej_sources(s):
+    F_H, F_0 = s.bearing_forces()
+    pad_H = np.zeros((mbej_if.N_XB_OUT, 5))
+    pad_0 = np.zeros((mbej_if.N_XB_OUT, 2))
+    pad_H[:len(F_H)], pad_0[:len(F_0)] = F_H, F_0
+    return {"y": s.y, "ydot": s.ydot, "y_mon": s.y_monitor, "F_H": pad_H, "F_box": pad_0}
+
+
+def _moving_load(n):
+    """A prescribed moving load (4, 5) [N] at step n: each axle's wheels cross CB 1..5."""
+    F = np.zeros((4, 5))
+    z = -0.1 + 16.67 * n * H                  # a front-axle position [m]
+    tops = np.array([(i * 0.06 + (i - 1) * 0.08, i * 0.14) for i in range(1, 6)])
+    for w, zw in enumerate((z, z, z - 0.3, z - 0.3)):
+        on = (zw > tops[:, 0] - 0.1) & (zw < tops[:, 1] + 0.1)
+        F[w, on] = (3e4 if w < 2 else 5.6e4) * (1 + 0.2 * np.sin(40 * n * H + w))
+    return F
+
+
+def _beam_signal(n):
+    """Small prescribed beam motion (y (4, 5) [m], v (4, 5) [m/s]) at step n."""
+    t = n * H
+    k = np.arange(20).reshape(4, 5)
+    return 1e-3 * np.sin(60 * t + k), 60e-3 * np.cos(60 * t + k)
+
+
+# --------------------------------------------------------------------------- description
+def test_fmus_validate(fmus):
+    for k, f in fmus.items():
+        assert validate_fmu(str(f["path"])) == [], k
+
+
+@pytest.mark.parametrize("name,iface", [("vehicle", veh_if.INTERFACE), ("mbej", mbej_if.INTERFACE)])
+def test_model_description_units_descriptions_structure(fmus, name, iface):
+    md = fmus[name]["md"]
+    assert md.generationTool.startswith("PythonFMU 0.7") and "mbej-cosim" in md.generationTool
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    units = {u.name for u in md.unitDefinitions}
+    assert units <= set(UNITS)
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit in units, v.name
+    # the table itself: every Real has a unit, every variable a description
+    for r in iface.rows:
+        assert r.description and (r.type != "Real" or r.unit in UNITS), r.name
+    names = {v.name: v for v in md.modelVariables}
+    assert set(names) == set(iface.by_name)
+    deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
+    for r in iface.outputs:
+        assert deps[r.name] == sorted(r.depends_on), r.name
+    de = md.defaultExperiment
+    assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == iface.default_experiment
+
+
+def test_declared_dependencies():
+    # vehicle: contact quantities of wheel W feed through from W's beam inputs only
+    deps = {r.name: set(r.depends_on) for r in veh_if.INTERFACE.outputs}
+    beam_FL = {f"{q}_FL_{i}" for q in ("y_beam", "v_beam") for i in range(1, 6)}
+    for name in ("F_FL_3", "F_FL", "acc_w_FL", "a_FL", "f_b_FL"):
+        assert deps[name] == beam_FL
+    for name in ("y_C", "theta_C", "phi_C", "z_front", "x_FL", "y_w_FL"):
+        assert deps[name] == set()
+    # MBEJ: nothing feeds through from the forces; y/v_beam are read at the wheel path
+    deps = {r.name: set(r.depends_on) for r in mbej_if.INTERFACE.outputs}
+    assert deps["y_beam_RL_2"] == {"x_RL"} and deps["F_H_3_2"] == set() == deps["y_mon_1"]
+
+
+def test_parameters_follow_the_dataclasses():
+    for iface, classes in ((veh_if.INTERFACE, (VehicleParams, SurfaceParams, RunParams)),
+                           (mbej_if.INTERFACE, (MBEJParams,))):
+        for cls in classes:
+            assert iface.parameters_of(cls, {r.name: r.start for r in iface.params}) == cls()
+    assert [r.type for r in veh_if.INTERFACE.params if r.name in ("belt", "patch_variable")] == ["Boolean"] * 2
+    assert {r.name: r.type for r in mbej_if.INTERFACE.params}["n_xb"] == "Integer"
+
+
+def test_default_experiment_and_wheel_paths_are_consistent():
+    vp, sp, rp = VehicleParams(), SurfaceParams(), RunParams()
+    stop = (-rp.z_start + sp.W + 3.0 + vp.l1 + vp.l2) / rp.v
+    assert veh_if.STOP_TIME == mbej_if.STOP_TIME and abs(veh_if.STOP_TIME - stop) < 1e-4
+    v = Vehicle(vp, sp, rp)
+    np.testing.assert_allclose(v.x_wheels, [mbej_if.X_WHEELS_START[w] for w in mbej_if.WHEELS],
+                               rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("pkg,iface", [("vehicle_fmu", veh_if.INTERFACE), ("mbej_fmu", mbej_if.INTERFACE)])
+def test_readme_interface_section_is_generated(pkg, iface):
+    readme = ROOT / pkg / "README.md"
+    assert readme.exists(), f"{readme} missing: run python -m master.build --readme"
+    assert extract_section(readme.read_text()) == iface.readme_section(), \
+        f"{readme}: '## FMI interface' is out of date: run python -m master.build --readme"
+
+
+def test_rebuild_only_when_sources_change(tmp_path):
+    path = build_fmus(tmp_path, only=("mbej",))["mbej"]
+    stamp = Path(str(path) + ".sha256").read_text()
+    assert source_hash([s for s in SPECS if s.name == "mbej"][0]) in stamp
+    mtime = path.stat().st_mtime_ns
+    assert build_fmus(tmp_path, only=("mbej",))["mbej"].stat().st_mtime_ns == mtime  # reused
+    assert build_fmus(tmp_path, force=True, only=("mbej",))["mbej"].stat().st_mtime_ns != mtime
+
+
+# --------------------------------------------------------------------------- each FMU alone
+def test_vehicle_fmu_matches_physics_over_the_crossing(fmus):
+    """Rigid joint (beam inputs 0) for the whole default crossing."""
+    iface = veh_if.INTERFACE
+    inst = Instance(fmus["vehicle"]).init()
+    f = inst.fmu
+    ins, outs = inst.refs(r.name for r in iface.inputs), inst.refs(r.name for r in iface.outputs)
+    veh = Vehicle(VehicleParams(), SurfaceParams(), RunParams())
+    veh.reset()
+    n_steps = round(veh_if.STOP_TIME / H)
+    got, ref = np.empty((n_steps, len(outs))), np.empty((n_steps, len(outs)))
+    zero = np.zeros((4, 5))
+    for n in range(n_steps):
+        f.setReal(ins, [0.0] * len(ins))
+        f.doStep(n * H, H)
+        got[n] = f.getReal(outs)
+        veh.set_beam(zero, zero)
+        veh.advance(2)
+        ref[n] = iface.gather_outputs(_vehicle_sources(veh))
+    inst.free()
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-300)
+    assert np.max(np.abs(got - ref) / scale) <= RTOL
+    assert ref[:, [iface.outputs.index(iface.by_name["F_RL_3"])]].max() > 1e4  # CBs were loaded
+
+
+def test_vehicle_contact_forces_feed_through(fmus):
+    iface = veh_if.INTERFACE
+    inst = Instance(fmus["vehicle"]).init()
+    f = inst.fmu
+    ins, outs = inst.refs(r.name for r in iface.inputs), inst.refs(r.name for r in iface.outputs)
+    veh = Vehicle(VehicleParams(), SurfaceParams(), RunParams())
+    veh.reset()
+    n0 = round((1.0 + 0.3) / RunParams().v / H)   # front axle near CB 3
+    for n in range(n0):
+        y, v = _beam_signal(n)
+        f.setReal(ins, list(np.concatenate([y.ravel(), v.ravel()])))
+        f.doStep(n * H, H)
+        veh.set_beam(y, v)
+        veh.advance(2)
+        _vehicle_sources(veh)  # the FMU evaluates its outputs after each step; the belt
+        # root solve starts from the last evaluation, so keep the same call sequence
+    before = np.array(f.getReal(outs))
+    y, v = _beam_signal(n0)
+    y[0] -= 2e-3                                # push the FL beams down by 2 mm
+    f.setReal(ins, list(np.concatenate([y.ravel(), v.ravel()])))
+    after = np.array(f.getReal(outs))           # same instant, new inputs
+    veh.set_beam(y, v)
+    ref = iface.gather_outputs(_vehicle_sources(veh))
+    inst.free()
+    np.testing.assert_allclose(after, ref, rtol=RTOL, atol=0)
+    names = [r.name for r in iface.outputs]
+    changed = {names[k] for k in np.flatnonzero(after != before)}
+    assert "F_FL" in changed and changed & {f"F_FL_{i}" for i in range(1, 6)}
+    declared = {r.name for r in iface.outputs if r.depends_on}
+    assert changed <= declared                  # nothing changed that was declared independent
+
+
+def test_mbej_fmu_matches_physics_under_a_moving_load(fmus):
+    iface = mbej_if.INTERFACE
+    inst = Instance(fmus["mbej"]).init(**FAST_MBEJ)
+    f = inst.fmu
+    ins, outs = inst.refs(r.name for r in iface.inputs[:20]), inst.refs(r.name for r in iface.outputs)
+    st = ModalStepper(MBEJModel(MBEJParams(**FAST_MBEJ)), 5e-5,
+                      [mbej_if.X_WHEELS_START[w] for w in mbej_if.WHEELS], 6.0)
+    st.reset()
+    n_steps = 600
+    got, ref = np.empty((n_steps, len(outs))), np.empty((n_steps, len(outs)))
+    for n in range(n_steps):
+        F = _moving_load(n)
+        f.setReal(ins, list(F.ravel()))
+        f.doStep(n * H, H)
+        got[n] = f.getReal(outs)
+        st.step_n(F, 2)
+        ref[n] = iface.gather_outputs(_mbej_sources(st))
+    inst.free()
+    scale = np.abs(ref).max(axis=0)
+    live = scale > 0                            # bearing outputs of XBs beyond n_xb are 0
+    assert np.max(np.abs(got - ref)[:, live] / scale[live]) <= RTOL
+    assert np.all(got[:, ~live] == 0)
+    assert ref[:, iface.outputs.index(iface.by_name["y_beam_RL_3"])].min() < -1e-4
+
+
+# --------------------------------------------------------------------------- state
+def _drive(inst, kind, n_from, n_to):
+    f = inst.fmu
+    iface = veh_if.INTERFACE if kind == "vehicle" else mbej_if.INTERFACE
+    outs = inst.refs(r.name for r in iface.outputs)
+    if kind == "vehicle":
+        ins = inst.refs(r.name for r in iface.inputs)
+    else:
+        ins = inst.refs(r.name for r in iface.inputs[:20])
+    rows = []
+    for n in range(n_from, n_to):
+        if kind == "vehicle":
+            y, v = _beam_signal(n)
+            f.setReal(ins, list(np.concatenate([y.ravel(), v.ravel()]) * 0.5))
+        else:
+            f.setReal(ins, list(_moving_load(n).ravel()))
+        f.doStep(n * H, H)
+        rows.append(f.getReal(outs))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("kind,params", [("vehicle", {}), ("mbej", FAST_MBEJ)])
+def test_rollback_and_serialisation_are_bit_identical(fmus, kind, params):
+    a = Instance(fmus[kind], "a").init(**params)
+    n0 = 700 if kind == "vehicle" else 150       # the vehicle's front axle is on the joint
+    _drive(a, kind, 0, n0)
+    state = a.fmu.getFMUstate()
+    first = _drive(a, kind, n0, n0 + 60)
+    a.fmu.setFMUstate(state)
+    again = _drive(a, kind, n0, n0 + 60)
+    assert np.array_equal(first, again)
+    blob = a.fmu.serializeFMUstate(state)
+    a.fmu.freeFMUstate(state)
+    a.free()
+    b = Instance(fmus[kind], "b").init(**params)  # a fresh instance
+    st = b.fmu.deSerializeFMUstate(blob)
+    b.fmu.setFMUstate(st)
+    b.fmu.freeFMUstate(st)
+    restored = _drive(b, kind, n0, n0 + 60)
+    b.free()
+    assert np.array_equal(first, restored)
+
+
+@pytest.mark.parametrize("kind,params", [("vehicle", {}), ("mbej", FAST_MBEJ)])
+def test_two_instances_do_not_interfere(fmus, kind, params):
+    solo = Instance(fmus[kind], "solo").init(**params)
+    ref = _drive(solo, kind, 0, 120)
+    solo.free()
+    other = {"v": 30 / 3.6} if kind == "vehicle" else {**params, "k1": 3e7}
+    a = Instance(fmus[kind], "a").init(**params)
+    b = Instance(fmus[kind], "b").init(**other)
+    got_a, got_b = [], []
+    for n in range(0, 120, 20):                  # interleave the two instances
+        got_a.append(_drive(a, kind, n, n + 20))
+        got_b.append(_drive(b, kind, n, n + 20))
+    a.free()
+    b.free()
+    assert np.array_equal(np.vstack(got_a), ref)
+    assert not np.array_equal(np.vstack(got_b), ref)
+
+
+def _rss_kb():
+    with open("/proc/self/status") as fh:
+        return int(re.search(r"VmRSS:\s+(\d+)", fh.read()).group(1))
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc (Linux)")
+def test_instantiate_free_cycles_do_not_leak(fmus):
+    """200 instantiate/free cycles of each FMU (the vehicle also initialised each time).
+
+    Bound 8 MB: a leaked Python slave with its numpy arrays costs ~50-100 kB for the vehicle
+    (400 cycles would grow RSS by ~20-40 MB), while allocator noise after a warm-up is ~1-3 MB.
+    """
+    def cycle(kind, init):
+        inst = Instance(fmus[kind], "cycle")
+        if init:
+            inst.init()
+            inst.fmu.doStep(0.0, H)
+            inst.fmu.terminate()
+        inst.free()
+
+    for _ in range(20):                          # warm-up: imports, allocator pools
+        cycle("vehicle", True)
+        cycle("mbej", False)
+    gc.collect()
+    rss0 = _rss_kb()
+    for _ in range(200):
+        cycle("vehicle", True)
+        cycle("mbej", False)
+    gc.collect()
+    grown = (_rss_kb() - rss0) / 1024
+    assert grown < 8.0, f"RSS grew by {grown:.1f} MB over 200 cycles"
+
+
+# --------------------------------------------------------------------------- errors
+@pytest.mark.parametrize("kind,param,value", [("vehicle", "m_C", -1.0), ("vehicle", "dt", 0.5),
+                                              ("mbej", "k1", -5.0), ("mbej", "zeta_s", 1.5)])
+def test_parameter_out_of_range_fails_initialisation(fmus, kind, param, value):
+    inst = Instance(fmus[kind])
+    with pytest.raises(FMICallException) as exc:
+        inst.init(**{param: value})
+    assert exc.value.function == "fmi2ExitInitializationMode"
+    assert re.search(rf"parameter {param} = {value!r} is out of range", inst.messages()), inst.messages()
+    inst.free()                                  # nothing else after an error/fatal
+
+
+# the vehicle's tire law fails on a 1e300 m beam input; the linear MBEJ stays finite under
+# 1e300 N (it scales), so it gets an infinite force
+@pytest.mark.parametrize("kind,absurd,value", [("vehicle", "y_beam_FL_2", 1e300),
+                                               ("mbej", "F_RL_2", float("inf"))])
+def test_non_finite_step_is_an_error_without_nan_outputs(fmus, kind, absurd, value):
+    iface = veh_if.INTERFACE if kind == "vehicle" else mbej_if.INTERFACE
+    inst = Instance(fmus[kind]).init(**({} if kind == "vehicle" else FAST_MBEJ))
+    # vehicle: front axle over CB 2 (z_F = 0.2 m), so the absurd beam input is felt
+    n0 = round((1.0 + 0.2) / RunParams().v / H) if kind == "vehicle" else 10
+    outs = inst.refs(r.name for r in iface.outputs)
+    _drive(inst, kind, 0, n0)
+    last = np.array(inst.fmu.getReal(outs))
+    inst.fmu.setReal([inst.vr[absurd]], [value])
+    with pytest.raises(FMICallException) as exc:
+        inst.fmu.doStep(n0 * H, H)
+    assert exc.value.status == 2                 # fmi2Discard (pythonfmu's non-fatal failure)
+    assert any(s >= 3 for s, _ in inst.log), inst.log   # logged with status fmi2Error
+    assert "failed" in inst.messages() or "non-finite" in inst.messages()
+    now = np.array(inst.fmu.getReal(outs))
+    assert np.all(np.isfinite(now))
+    with pytest.raises(FMICallException):        # further steps are refused
+        inst.fmu.doStep((n0 + 1) * H, H)
+    assert "refused" in inst.messages()
+    inst.free()
+    assert np.isfinite(last).all()
+
+
+def test_step_size_must_be_a_multiple_of_dt(fmus):
+    inst = Instance(fmus["vehicle"]).init()
+    with pytest.raises(FMICallException) as exc:
+        inst.fmu.doStep(0.0, 7.5e-5)
+    assert exc.value.status == 2
+    assert "dt = 5e-05" in inst.messages() and "7.5e-05" in inst.messages()
+    inst.free()
