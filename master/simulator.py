@@ -1,0 +1,217 @@
+"""One FMU instance behind a small interface, over fmpy's ``FMU2Slave``.
+
+The master knows an FMU only through its model description: variables are looked up by name,
+checked against the causality and unit the master expects, and exchanged through prebuilt
+ctypes arrays (one get or set call per group of variables per communication point).
+
+Failure rules (../shared/FMI_NOTES.md): any call that returns error or fatal raises
+`FMUError` with the FMU's own logged messages; after that the instance is only ever freed
+(another call on a failed pythonfmu instance can crash the host).
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
+                       fmi2ValueReference)
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+class InterfaceError(ValueError):
+    """An FMU does not offer the interface the master expects (the message names the variable)."""
+
+
+class FMUError(RuntimeError):
+    """An FMI call failed; ``messages`` holds what the FMU logged."""
+
+    def __init__(self, name, call, status, messages):
+        text = "; ".join(m for m in messages[-5:]) or "(the FMU logged nothing)"
+        super().__init__(f"FMU {name!r}: {call} returned {status}: {text}")
+        self.fmu_name, self.call, self.status, self.messages = name, call, status, list(messages)
+
+
+def check_interface(md, expected, fmu_label):
+    """Check a model description against the expected variables.
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+    expected : dict
+        name -> (causality, unit or None).
+    fmu_label : str
+        Name for messages.
+
+    Returns
+    -------
+    dict
+        name -> ScalarVariable.
+    """
+    if md.coSimulation is None:
+        raise InterfaceError(f"{fmu_label}: {md.modelName!r} is not a co-simulation FMU")
+    if md.fmiVersion != "2.0":
+        raise InterfaceError(f"{fmu_label}: FMI version {md.fmiVersion} is not 2.0")
+    by_name = {v.name: v for v in md.modelVariables}
+    for name, (causality, unit) in expected.items():
+        v = by_name.get(name)
+        if v is None:
+            raise InterfaceError(f"{fmu_label} ({md.modelName}): variable {name!r} is missing")
+        if v.causality != causality:
+            raise InterfaceError(f"{fmu_label} ({md.modelName}): variable {name!r} has causality "
+                                 f"{v.causality!r}, expected {causality!r}")
+        if unit is not None:
+            got = v.unit if v.unit is not None else (v.declaredType.unit if v.declaredType is not None else None)
+            if got != unit:
+                raise InterfaceError(f"{fmu_label} ({md.modelName}): variable {name!r} has unit {got!r}, "
+                                     f"expected {unit!r}")
+    return by_name
+
+
+class RealGroup:
+    """Prebuilt value references and a value buffer for a list of Real variables."""
+
+    def __init__(self, variables):
+        n = len(variables)
+        self.n = n
+        self.vr = (fmi2ValueReference * n)(*[v.valueReference for v in variables])
+        self.buf = (fmi2Real * n)()
+        self.values = np.ctypeslib.as_array(self.buf)  # numpy view of the buffer (no copy)
+
+
+class Simulator:
+    """An FMU instance: instantiate, parameterise, step, exchange, save/restore, free.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .fmu file.
+    name : str
+        Instance name (also used in messages).
+    expected : dict
+        name -> (causality, unit) the master needs; checked before anything is loaded.
+    """
+
+    def __init__(self, path, name, expected):
+        self.name = name
+        self.md = read_model_description(str(path), validate=False)
+        self.vars = check_interface(self.md, expected, name)
+        self.messages = []
+        self.failed = False
+        self.fmu = None
+        self._tmp = tempfile.mkdtemp(prefix=f"mbej-{name}-")
+        self._path = str(path)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _logger(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append(f"[{label}] {text}")
+
+    def _call(self, what, fn, *args):
+        if self.failed:
+            raise FMUError(self.name, what, "refused", self.messages + ["instance failed before; not called again"])
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            self.failed = True
+            status = str(exc).rsplit("(", 1)[-1].rstrip(").")
+            raise FMUError(self.name, what, status, self.messages) from None
+        except Exception as exc:  # a failure of fmpy itself: treat the instance as failed
+            self.failed = True
+            raise FMUError(self.name, what, type(exc).__name__, self.messages + [str(exc)]) from None
+
+    def instantiate(self, parameters, start_time=0.0):
+        """Load, instantiate (logging on), set parameters by name, initialise."""
+        unzip = extract(self._path, unzipdir=self._tmp)
+        cs = self.md.coSimulation
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=cs.modelIdentifier,
+                             instanceName=self.name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.allocateMemory = defaultCallbacks.allocateMemory
+        cb.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks = cb  # keep the ctypes callbacks alive
+        try:
+            self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        except Exception as exc:
+            self.failed = True
+            raise FMUError(self.name, "fmi2Instantiate", "failed", self.messages + [str(exc)]) from None
+        self._call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
+        self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        self.set_parameters(parameters)
+        self._call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def set_parameters(self, parameters):
+        for name, value in parameters.items():
+            v = self.vars.get(name)
+            if v is None:
+                raise InterfaceError(f"{self.name} ({self.md.modelName}): parameter {name!r} is missing")
+            if v.causality not in ("parameter", "input"):
+                raise InterfaceError(f"{self.name}: {name!r} is not a parameter (causality {v.causality!r})")
+            vr = [v.valueReference]
+            if v.type == "Real":
+                self._call(f"fmi2SetReal({name})", self.fmu.setReal, vr, [float(value)])
+            elif v.type == "Integer":
+                self._call(f"fmi2SetInteger({name})", self.fmu.setInteger, vr, [int(value)])
+            elif v.type == "Boolean":
+                self._call(f"fmi2SetBoolean({name})", self.fmu.setBoolean, vr, [bool(value)])
+            else:
+                raise InterfaceError(f"{self.name}: parameter {name!r} has unsupported type {v.type}")
+
+    def group(self, names):
+        """A `RealGroup` of the named Real variables (order kept)."""
+        return RealGroup([self.vars[n] for n in names])
+
+    def get(self, g: RealGroup):
+        """Read a group into its buffer; returns the numpy view ``g.values``."""
+        self._call("fmi2GetReal", self.fmu.fmi2GetReal, self.fmu.component, g.vr, g.n, g.buf)
+        return g.values
+
+    def set(self, g: RealGroup, values=None):
+        """Write a group (from ``values`` if given, else from its buffer)."""
+        if values is not None:
+            g.values[:] = values
+        self._call("fmi2SetReal", self.fmu.fmi2SetReal, self.fmu.component, g.vr, g.n, g.buf)
+
+    def set_from(self, g: RealGroup, buf, n):
+        """Write a group from another group's ctypes buffer (same order, first n values)."""
+        self._call("fmi2SetReal", self.fmu.fmi2SetReal, self.fmu.component, g.vr, n, buf)
+
+    def do_step(self, t, h):
+        self._call(f"fmi2DoStep(t={t!r}, h={h!r})", self.fmu.fmi2DoStep, self.fmu.component, t, h, 1)
+
+    def get_state(self):
+        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
+
+    def set_state(self, state):
+        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
+
+    def free_state(self, state):
+        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
+
+    def free(self):
+        """Terminate (if healthy) and free the instance; never raises, never calls a failed instance
+        other than freeInstance."""
+        if self.fmu is not None:
+            if not self.failed:
+                try:
+                    self.fmu.terminate()
+                except Exception as exc:  # noqa: BLE001 - report and go on freeing
+                    self.messages.append(f"[master] terminate failed: {exc}")
+            try:
+                self.fmu.freeInstance()
+            except Exception as exc:  # noqa: BLE001
+                self.messages.append(f"[master] freeInstance failed: {exc}")
+            self.fmu = None
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+        return False
