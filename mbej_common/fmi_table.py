@@ -626,17 +626,6 @@ class TableSlave(Fmi2Slave):
         return pickle.loads(state)
 
 
-def copy_state(d):
-    """Deep copy of a physics state dict (arrays copied, nested dicts recursed)."""
-    if isinstance(d, dict):
-        return {k: copy_state(v) for k, v in d.items()}
-    if isinstance(d, np.ndarray):
-        return d.copy()
-    if isinstance(d, (list, tuple)):
-        return type(d)(copy_state(v) for v in d)
-    return d
-
-
 # ------------------------------------------------------------------------------------------
 # modelDescription.xml post-processing
 # ------------------------------------------------------------------------------------------

@@ -277,6 +277,20 @@ def test_mbej_fmu_matches_physics_under_a_moving_load(fmus):
     assert ref[:, iface.outputs.index(iface.by_name["y_beam_RL_3"])].min() < -1e-4
 
 
+def test_mbej_beam_outputs_follow_a_new_wheel_path_at_once(fmus):
+    """y/v_beam are read at x_<W> (declared dependency), the forces do not feed through."""
+    inst = Instance(fmus["mbej"]).init(**FAST_MBEJ)
+    _drive(inst, "mbej", 0, 100)
+    names = [f"y_beam_RL_{i}" for i in range(1, 6)] + ["y_mon_3", "F_H_5_3"]
+    before = np.array(inst.fmu.getReal(inst.refs(names)))
+    inst.fmu.setReal(inst.refs([f"F_RL_{i}" for i in range(1, 6)]), [1e5] * 5)
+    assert np.array_equal(np.array(inst.fmu.getReal(inst.refs(names))), before)
+    inst.fmu.setReal([inst.vr["x_RL"]], [3.0])
+    after = np.array(inst.fmu.getReal(inst.refs(names)))
+    inst.free()
+    assert np.all(after[:5] != before[:5]) and np.array_equal(after[5:], before[5:])
+
+
 # --------------------------------------------------------------------------- state
 def _drive(inst, kind, n_from, n_to):
     f = inst.fmu
