@@ -78,8 +78,8 @@ class CosimOptions:
     """How to co-simulate (validated before any FMU is loaded)."""
 
     algorithm: str = "jacobi"   # jacobi | gauss-seidel | iterative
-    step: float = 1e-4          # communication step [s] (a multiple of the internal step dt)
-    extrapolation: int = 0      # order of the force extrapolation into the joint: 0, 1, 2
+    step: float = 2e-4          # communication step [s] (a multiple of the internal step dt)
+    extrapolation: int = 1      # order of the force extrapolation into the joint: 0, 1, 2
     rtol: float = 1e-6          # iterative: relative tolerance [-]
     atol: float = 1e-6          # iterative: absolute tolerance on normalised values [-]
     max_iter: int = 10          # iterative: most iterations per step [-]
@@ -128,9 +128,9 @@ class CosimOptions:
 
 def add_cosim_options(p):
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="coupling algorithm (default jacobi)")
-    p.add_argument("--step", type=float, metavar="S", help="communication step [s] (default 1e-4)")
+    p.add_argument("--step", type=float, metavar="S", help="communication step [s] (default 2e-4)")
     p.add_argument("--extrapolation", type=int, choices=[0, 1, 2],
-                   help="order of the force extrapolation into the joint (default 0)")
+                   help="order of the force extrapolation into the joint (default 1)")
     p.add_argument("--rtol", type=float, help="iterative: relative tolerance (default 1e-6)")
     p.add_argument("--atol", type=float, help="iterative: absolute tolerance, normalised values (default 1e-6)")
     p.add_argument("--max-iter", type=int, dest="max_iter", help="iterative: iterations per step (default 10)")
