@@ -1,0 +1,82 @@
+"""Plots of a parametric study in the style of a paper's parameter figures (matplotlib, Agg).
+
+One figure per study: (a) mu of the front-left and rear-left wheels, (b) IM of each centre beam
+for the front axle, (c) the same for the rear axle, all against the swept parameter, with the
+code values 0.3 (JTG D60 / EN 1991-2) and 0.75 (AASHTO LRFD) drawn.  A grid study is plotted
+against its first parameter, one figure per combination of the others (at most 12).
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from vehicle_fmu.params import N_CB
+
+from .impact import CODE_VALUES
+
+_LABELS = {"speed": "speed v [km/h]", "gap": "gap width B [mm]", "k1": "bearing stiffness k1 [kN/mm]",
+           "position": "vehicle position p [-]", "wheel_x": "left-rear wheel path x [m]"}
+MAX_FIGURES = 12  # figures per grid study
+
+
+def _codes(ax):
+    for (name, value), style in zip(CODE_VALUES.items(), ("--", ":")):
+        ax.axhline(value, color="k", ls=style, lw=0.9, label=f"{value:g} ({name})")
+
+
+def _figure(path, x_name, pts, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [p for p in pts if p["status"] == "ok"]
+    if not pts:
+        return None
+    x = [p["params"][x_name] for p in pts]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharex=True)
+    ax = axes[0]
+    for w, m in (("FL", "o"), ("RL", "s")):
+        ax.plot(x, [p["mu"][w] for p in pts], marker=m, label=f"{w} wheel")
+    ax.set_ylabel("tire load impact factor μ [-]")
+    ax.set_title("(a) μ, left wheels")
+    for ax, ev, tag in ((axes[1], "front", "(b)"), (axes[2], "rear", "(c)")):
+        for i in range(N_CB):
+            ax.plot(x, [p["IM"][ev][i] for p in pts], marker="os^vD"[i], ms=4, label=f"CB{i + 1}")
+        ax.set_ylabel("CB displacement impact factor IM [-]")
+        ax.set_title(f"{tag} IM, {ev} axle")
+    for ax in axes:
+        _codes(ax)
+        ax.set_xlabel(_LABELS.get(x_name, x_name))
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize="x-small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _slug(text):
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text)
+
+
+def plot_studies(out_dir, points):
+    """Draw one figure per study (see module doc) into ``out_dir``; returns the paths."""
+    out_dir = Path(out_dir)
+    studies = {}
+    for p in points:
+        studies.setdefault(p["study"], []).append(p)
+    paths = []
+    for name, pts in studies.items():
+        x_name = next(iter(pts[0]["params"]))
+        groups = {}
+        for p in pts:
+            rest = tuple((k, v) for k, v in p["params"].items() if k != x_name)
+            groups.setdefault(rest, []).append(p)
+        for rest, g in list(groups.items())[:MAX_FIGURES]:
+            tag = ",".join(f"{k}={v}" for k, v in rest)
+            stem = _slug(f"study_{name}" + (f"_{tag}" if tag else ""))
+            path = _figure(out_dir / f"{stem}.png", x_name, g, f"study {name}" + (f" ({tag})" if tag else ""))
+            if path is not None:
+                paths.append(path)
+    return paths
