@@ -143,7 +143,13 @@ class Simulator:
         self._call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
         self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
         self.set_parameters(parameters)
+        n_before = len(self.messages)
         self._call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        # a pythonfmu FMU cannot fail this call without damaging the host (see FMI_NOTES): ours
+        # log the error and refuse to step, so an error logged here is a failed initialisation
+        errors = [m for m in self.messages[n_before:] if m.startswith(("[error]", "[fatal]"))]
+        if errors:
+            raise FMUError(self.name, "fmi2ExitInitializationMode", "error (logged)", errors)
 
     def set_parameters(self, parameters):
         for name, value in parameters.items():

@@ -17,8 +17,9 @@ Storage and call order of a :class:`TableSlave`
 * inputs live in one float vector ``self.u`` (table order), outputs in ``self.y``,
   parameters in the dict ``self.par``; registered getters/setters index into them.
 * ``exit_initialization_mode``: build the parameter dataclasses, ``validate()`` them (a
-  ``ValueError`` is logged and re-raised: initialisation fails with the message naming the
-  parameter), build the physics, ``_reset()``, read the outputs.
+  ``ValueError`` is logged at error level, naming the parameter; no exception leaves the
+  call, see there), build the physics, ``_reset()``, read the outputs.  After a failed
+  initialisation every ``doStep`` returns fmi2Discard with the same message.
 * ``do_step(t, h)``: check ``h = n dt`` (n >= 1) and ``t`` against the slave's own clock
   ``t0 + n_done dt``, then ``_advance(n)``; outputs are copied into ``self.y`` only if all
   are finite, otherwise an error is logged, ``False`` is returned (pythonfmu reports
@@ -434,6 +435,7 @@ class TableSlave(Fmi2Slave):
         self.n_done = 0       # internal steps done since t0 [-]
         self.stale = True     # an input was written since the outputs were last computed
         self.failed = False   # a step went non-finite: no further steps
+        self.init_error = None  # message of a failed initialisation
         self._built_par = None
         self._lazy_fresh = False  # lazy outputs computed for the current point
         self._lazy_vr = set()
@@ -496,29 +498,43 @@ class TableSlave(Fmi2Slave):
         self.t0 = float(start_time)
 
     def exit_initialization_mode(self):
-        self._construct()
+        # No exception may leave this call: pythonfmu 0.7 turns one into fmi2Fatal and, after
+        # the host's fmi2FreeInstance, the interpreter crashes at a later garbage collection
+        # (measured: 2 of 3 runs of four such initialisations segfaulted).  pythonfmu also
+        # ignores the return value here, so a bad parameter is logged at error level now and
+        # every later doStep returns fmi2Discard with the same message.
+        self.failed = False
+        self.init_error = None
+        if not self._construct():
+            return True
         self._reset()
         self.n_done = 0
-        self.failed = False
         if not self._guarded(lambda: None, "initialisation"):
-            raise ValueError(f"{self.instance_name}: initialisation gave non-finite outputs")
+            self._fail_init(f"{self.instance_name}: initialisation gave non-finite outputs")
+            return True
         self.stale = True
+        return True
+
+    def _fail_init(self, msg):
+        self.log(msg, Fmi2Status.error)
+        self.init_error = msg
+        self.failed = True
+        self.physics = None
 
     def _construct(self):
         try:
             self.dt = float(self._build())
-        except ValueError as e:
-            msg = f"{self.instance_name}: initialisation failed: {e}"
-            self.log(msg, Fmi2Status.error)
-            # pythonfmu ignores the return value of exit_initialization_mode: only an
-            # exception makes initialisation fail (fmi2Fatal, the message is logged)
-            raise ValueError(msg) from None
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+            self._fail_init(f"{self.instance_name}: initialisation failed: {e}")
+            return False
         self._built_par = dict(self.par)
+        return True
 
     def do_step(self, current_time, step_size):
         if self.physics is None or self.failed:
-            self.log(f"{self.instance_name}: doStep at t = {current_time!r} s refused: "
-                     + ("an earlier step failed" if self.failed else "not initialised"),
+            reason = (self.init_error if self.init_error
+                      else "an earlier step failed" if self.failed else "not initialised")
+            self.log(f"{self.instance_name}: doStep at t = {current_time!r} s refused: {reason}",
                      Fmi2Status.error)
             return False
         n = round(step_size / self.dt)

@@ -389,12 +389,19 @@ def test_instantiate_free_cycles_do_not_leak(fmus):
 @pytest.mark.parametrize("kind,param,value", [("vehicle", "m_C", -1.0), ("vehicle", "dt", 0.5),
                                               ("mbej", "k1", -5.0), ("mbej", "zeta_s", 1.5)])
 def test_parameter_out_of_range_fails_initialisation(fmus, kind, param, value):
+    """pythonfmu 0.7 cannot return an error status from fmi2ExitInitializationMode without an
+    exception, and an exception there corrupts the host interpreter (a segfault at a later
+    garbage collection); so the FMU logs the error at exitInitializationMode and refuses every
+    step with the same message."""
     inst = Instance(fmus[kind])
+    inst.init(**{param: value})
+    pattern = rf"initialisation failed: parameter {param} = {value!r} is out of range"
+    assert any(s >= 3 and re.search(pattern, m) for s, m in inst.log), inst.log  # logged as fmi2Error
     with pytest.raises(FMICallException) as exc:
-        inst.init(**{param: value})
-    assert exc.value.function == "fmi2ExitInitializationMode"
-    assert re.search(rf"parameter {param} = {value!r} is out of range", inst.messages()), inst.messages()
-    inst.free()                                  # nothing else after an error/fatal
+        inst.fmu.doStep(0.0, H)
+    assert exc.value.status == 2                 # fmi2Discard
+    assert len(re.findall(pattern, inst.messages())) == 2, inst.messages()  # repeated by the step
+    inst.free()
 
 
 # the vehicle's tire law fails on a 1e300 m beam input; the linear MBEJ stays finite under

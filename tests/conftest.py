@@ -1,0 +1,13 @@
+"""Shared test set-up."""
+import gc
+
+import pytest
+
+
+@pytest.fixture(autouse=True)
+def _collect_garbage_after_each_test():
+    """Collect after every test, so that memory corrupted by an FMU call (pythonfmu turns a Python
+    exception into fmi2Fatal and leaves the interpreter damaged) crashes in the test that did it,
+    not somewhere later."""
+    yield
+    gc.collect()
