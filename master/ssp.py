@@ -431,6 +431,11 @@ def _role(comp: SspComponent):
                    f"ours ({', '.join(MODEL_NAMES.values())})")
 
 
+def _round12(x):
+    """x to 12 significant digits: undoes the round-off of km/h -> m/s -> km/h and of d_out."""
+    return float(f"{x:.12g}")
+
+
 def scenario_from_ssp(system: SspSystem):
     """The Scenario the archive's parameters describe (validated; d_out from the stop time)."""
     from mbej_fmu.params import MBEJParams
@@ -449,14 +454,19 @@ def scenario_from_ssp(system: SspSystem):
     try:
         vehicle = VehicleParams(**pick(VehicleParams, pv))
         joint = MBEJParams(**pick(MBEJParams, pj))
-        speed = pv["v"] * 3.6
+        speed = _round12(pv["v"] * 3.6)
         sc = Scenario(vehicle=vehicle, joint=joint, speed_kmh=speed, wheel_x=pv["x_LR"], belt=bool(pv["belt"]),
                       patch="variable" if pv["patch_variable"] else "static", dt=pv["dt"], d_in=-pv["z_start"],
                       x_monitor=pj["x_monitor"])
     except KeyError as exc:
         raise SspError(f"parameter {exc.args[0]!r} has neither a bound value nor a start value") from None
     if system.stop_time is not None:
-        d_out = system.stop_time * sc.v - sc.d_in - sc.W - sc.wheelbase
+        d_out = _round12(system.stop_time * sc.v - sc.d_in - sc.W - sc.wheelbase)
+        if not d_out >= sc.vehicle.r0:
+            need = (sc.d_in + sc.W + sc.vehicle.r0 + sc.wheelbase) / sc.v
+            raise SspError(f"{system.path.name}: DefaultExperiment stopTime = {system.stop_time!r} s ends before "
+                           f"the rear tire has left the joint (W = {sc.W:g} m at B = {sc.joint.B:g} m); "
+                           f"it must be >= {need:.6g} s")
         sc = dataclasses.replace(sc, d_out=d_out)
     if sc.x_monitor == sc.wheel_x:
         sc = dataclasses.replace(sc, x_monitor=None)
@@ -649,8 +659,10 @@ def run_fmpy(path, step=None, stop=None, check=True):
     joint sees wheel paths x_<W> = 0 and zero forces and the vehicle zero beam inputs.  Both
     FMUs start at rest and the tires start on the approach deck (the scenario requires d_in >= r0),
     so the joint's state stays exactly zero over that step whatever x it is given, and from the
-    second step on every input is the partner's real output.  The returned times are the ends of
-    the steps (fmpy labels each row with the step's start).
+    second step on every input is the partner's real output.  fmpy's clock is a running sum
+    (``time += step``), so the times passed to doStep drift from n h by round-off (1e-14 s here;
+    the FMUs accept a communication point within a relative 1e-9 of their own).  The returned
+    times are the ends of the steps (fmpy labels each row with the step's start).
     """
     from fmpy.ssp.simulation import simulate_ssp
 
