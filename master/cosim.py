@@ -172,8 +172,9 @@ class CosimRun:
     iterations: int            # coupling iterations in all (= steps unless iterative)
     max_iterations: int
     error: str | None = None   # the failing FMU's message, if any
-    wall_time: float = 0.0
+    wall_time: float = 0.0     # the time loop [s]
     messages: dict = field(default_factory=dict)
+    init_time: float = 0.0     # loading, instantiating and initialising both FMUs [s]
 
 
 def _fmu_paths(opts: CosimOptions):
@@ -214,12 +215,14 @@ def run_cosim(sc: Scenario, opts: CosimOptions, speed_kmh=None, paths=None):
     # both model descriptions are checked before either FMU is instantiated
     vehicle = Simulator(paths["vehicle"], "vehicle", expected_vehicle(sc))
     joint = Simulator(paths["mbej"], "mbej", expected_joint(sc))
-    t0 = time.perf_counter()
+    t_init = time.perf_counter()
+    t0 = None
     steps = iterations = max_it = 0
     error = None
     try:
         vehicle.instantiate(vehicle_parameters(sc))
         joint.instantiate(joint_parameters(sc))
+        t0 = time.perf_counter()
         # the wheel paths are constant during a crossing: connected once, after initialisation
         x = vehicle.get(vehicle.group(PATH_NAMES)).copy()
         joint.set(joint.group(PATH_NAMES), x)
@@ -248,11 +251,13 @@ def run_cosim(sc: Scenario, opts: CosimOptions, speed_kmh=None, paths=None):
     except (FMUError, InterfaceError) as exc:
         error = str(exc)
     finally:
-        wall = time.perf_counter() - t0
+        t_end = time.perf_counter()
+        init_time = (t_end if t0 is None else t0) - t_init
+        wall = 0.0 if t0 is None else t_end - t0
         messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}
         vehicle.free()
         joint.free()
-    return CosimRun(rec.history(), steps, iterations, max_it, error, wall, messages)
+    return CosimRun(rec.history(), steps, iterations, max_it, error, wall, messages, init_time)
 
 
 @dataclass
@@ -274,6 +279,7 @@ def run_crossing(sc: Scenario, opts: CosimOptions, ref_cache=None):
     paths = _fmu_paths(opts)
     run = run_cosim(sc, opts, paths=paths)
     extra = {"algorithm": opts.algorithm, "communication_step": opts.step, "extrapolation": opts.extrapolation,
+             "init_time_s": run.init_time,
              "iterations": {"total": run.iterations, "mean": run.iterations / max(run.steps, 1),
                             "max": run.max_iterations}}
     if opts.step_far is not None:

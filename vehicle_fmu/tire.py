@@ -36,6 +36,7 @@ import math
 from scipy.optimize import brentq
 
 _INF = float("inf")
+_ACCEPT = 1e-8  # belt Newton step [m] below which the updated root is accepted without re-evaluation
 
 
 def half_chord(r0, e):
@@ -262,10 +263,20 @@ class FlexibleRollerTire:
             dR = -dF - kb
             step = -R / dR
             x_new = x + step
-            if not (lo < x_new < hi):
+            newton = lo < x_new < hi
+            if not newton:
                 x_new = 0.5 * (lo + hi)
                 step = x_new - x
-            if abs(step) <= 1e-14 + 1e-12 * x:
+            elif abs(step) <= _ACCEPT:
+                # Newton's own error after this step is ~ F'' step^2 / F' < 1e-12 relative:
+                # accept the root and the belt force there (consistent: F = k_b f_b), scaling the
+                # per-segment forces to it, without another evaluation
+                if F > 0.0 and out is not None:
+                    scale = kb * x_new / F
+                    for k in range(len(out)):
+                        out[k] *= scale
+                return (kb * x_new if F > 0.0 else 0.0), x_new, (a if F > 0.0 else 0.0)
+            if abs(step) <= 1e-14 + 1e-12 * x:  # a bisection step: the bracket is closed
                 return F, x, (a if F > 0.0 else 0.0)
             x = x_new
         raise FloatingPointError(f"belt displacement did not converge (bracket {lo!r}..{hi!r})")
