@@ -1,4 +1,4 @@
-"""Command line: ``mbej-cosim run | build | study | export-ssp``.
+"""Command line: ``mbej-cosim run | build | study | export-ssp | check-ssp | run-ssp``.
 
 Every input is checked before anything is computed or any FMU is loaded; a bad value ends the
 command with a message naming the parameter and its range, and exit status 2.

@@ -669,6 +669,10 @@ def run_fmpy(path, step=None, stop=None, check=True):
     system = check_ssp(path) if check else read_ssp(path)
     step_ns, n = _grid(system, step, stop)
     h = step_ns * 1e-9
+    for slave, var, _ in _recorded(system):  # fmpy records connectors only
+        if var not in system.components[slave].connectors:
+            raise SspError(f"{system.path.name}: component {slave!r} declares no connector {var!r}; fmpy's runner "
+                           f"records only connectors (declare {', '.join(RESULT_OUTPUTS[system.components[slave].role])})")
     t0 = time.perf_counter()
     try:
         res = simulate_ssp(str(path), start_time=0.0, stop_time=(n - 0.5) * h, step_size=h,
