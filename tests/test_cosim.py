@@ -142,9 +142,11 @@ def test_time_grid_is_exact_and_both_fmus_see_every_point(short, cosim):
     assert not any("refused" in m or "but the FMU is at" in m for msgs in run.messages.values() for m in msgs)
 
 
-def test_iterative_reports_its_iterations_in_the_json(fmus, capsys):
-    rc = main(["run", "--json", "--algorithm", "iterative", "--speed", "60", "--vehicle-fmu", str(fmus["vehicle"]),
-               "--joint-fmu", str(fmus["mbej"])])
+def test_iterative_reports_its_iterations_in_the_json(fmus, capsys, tmp_path):
+    scenario = tmp_path / "short.toml"
+    scenario.write_text("[run]\nd_out = 0.6\nref_speed_kmh = 30.0\n")  # the short scenario, from a file
+    rc = main(["run", "--json", "--algorithm", "iterative", "--scenario", str(scenario),
+               "--vehicle-fmu", str(fmus["vehicle"]), "--joint-fmu", str(fmus["mbej"])])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("mu", "IM", "static_tire_force", "peak_tire_force", "static_beam_deflection",
@@ -153,6 +155,7 @@ def test_iterative_reports_its_iterations_in_the_json(fmus, capsys):
         assert key in out
     assert out["algorithm"] == "iterative" and out["iterations"]["mean"] > 1.0
     assert len(out["IM"]["front"]) == 5 and set(out["mu"]) == {"FL", "FR", "RL", "RR"}
+    assert out["scenario"]["d_out"] == 0.6
 
 
 # --------------------------------------------------------------------------- wrong or failing FMUs
