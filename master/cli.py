@@ -35,11 +35,9 @@ def scenario_from_args(args):
 
 
 def cmd_run(args):
-    from dataclasses import asdict
-
     from .impact import evaluate, format_table
     from .monolithic import crossing
-    from .report import write_outputs
+    from .report import run_summary, write_outputs
 
     sc = scenario_from_args(args)
     extra = {}
@@ -56,14 +54,8 @@ def cmd_run(args):
         h, ref, wall, steps, failure = result.history, result.reference, result.wall_time, result.steps, result.error
         extra = result.extra
         label = f"co-simulation ({opts.algorithm})"
-    summary = {}
-    if failure is None:
-        summary.update(evaluate(h, ref, sc.W))
-    summary.update({"stop_time": sc.stop_time, "steps": steps, "wall_time_s": wall, "mode": label})
-    summary.update(extra)
-    summary["scenario"] = {k: v for k, v in asdict(sc).items()}
-    if failure is not None:
-        summary["error"] = failure
+    factors = evaluate(h, ref, sc.W) if failure is None else None
+    summary = run_summary(sc, factors, steps, wall, label, extra, failure)
     if args.out:
         write_outputs(args.out, h, ref, summary, sc.W, title=f"{sc.speed_kmh:g} km/h, B = {sc.joint.B * 1e3:g} mm")
     if args.json:
@@ -123,12 +115,13 @@ def make_parser():
 
 def main(argv=None):
     from .scenario import ScenarioError
+    from .simulator import InterfaceError
 
     parser = make_parser()
     args = parser.parse_args(argv)
     try:
         return args.handler(args)
-    except ScenarioError as exc:
+    except (ScenarioError, InterfaceError) as exc:  # bad input or an FMU of another interface
         print(f"mbej-cosim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -177,7 +177,8 @@ class CosimRun:
     init_time: float = 0.0     # loading, instantiating and initialising both FMUs [s]
 
 
-def _fmu_paths(opts: CosimOptions):
+def fmu_paths(opts: CosimOptions):
+    """The FMU files of a run: ``--vehicle-fmu``/``--joint-fmu`` if given, else built (if stale) in fmu_dir."""
     from .build import build_fmus
 
     if opts.vehicle_fmu and opts.joint_fmu:
@@ -205,7 +206,7 @@ def run_cosim(sc: Scenario, opts: CosimOptions, speed_kmh=None, paths=None):
         sc = dataclasses.replace(sc, speed_kmh=speed_kmh)
     sc.validate()
     opts.validate(sc)
-    paths = paths or _fmu_paths(opts)
+    paths = paths or fmu_paths(opts)
     h = opts.step
     far = 1 if opts.step_far is None else int(round(opts.step_far / h))
     n_total = int(math.ceil(sc.stop_time / h - 1e-9))
@@ -272,11 +273,12 @@ class CrossingResult:
     extra: dict
 
 
-def run_crossing(sc: Scenario, opts: CosimOptions, ref_cache=None):
-    """The main job: co-simulate the crossing and its 10 km/h reference (shared via ``ref_cache``)."""
+def run_crossing(sc: Scenario, opts: CosimOptions, ref_cache=None, reference=True):
+    """The main job: co-simulate the crossing and its 10 km/h reference (shared via ``ref_cache``;
+    ``reference=False`` runs the crossing alone, ``reference`` is then None)."""
     sc.validate()
     opts.validate(sc)
-    paths = _fmu_paths(opts)
+    paths = fmu_paths(opts)
     run = run_cosim(sc, opts, paths=paths)
     extra = {"algorithm": opts.algorithm, "communication_step": opts.step, "extrapolation": opts.extrapolation,
              "init_time_s": run.init_time,
@@ -284,7 +286,7 @@ def run_crossing(sc: Scenario, opts: CosimOptions, ref_cache=None):
                             "max": run.max_iterations}}
     if opts.step_far is not None:
         extra["communication_step_far"] = opts.step_far
-    if run.error is not None:
+    if run.error is not None or not reference:
         return CrossingResult(run.history, None, run.wall_time, run.steps, run.error, extra)
     key = repr((sc.reference(), opts))
     if ref_cache is not None and key in ref_cache:

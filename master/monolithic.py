@@ -132,13 +132,16 @@ def run_monolithic(sc: Scenario, n_steps=None):
     return rec.history()
 
 
-def crossing(sc: Scenario, runner=run_monolithic, ref_cache=None):
+def crossing(sc: Scenario, runner=run_monolithic, ref_cache=None, reference=True):
     """A run and its 10 km/h reference; returns (history, reference history, wall time of the run [s]).
 
-    ``ref_cache`` (a dict) shares reference runs between scenarios that differ only in speed."""
+    ``ref_cache`` (a dict) shares reference runs between scenarios that differ only in speed;
+    ``reference=False`` runs the crossing alone (the reference history is then None)."""
     t0 = time.perf_counter()
     h = runner(sc)
     wall = time.perf_counter() - t0
+    if not reference:
+        return h, None, wall
     ref_sc = sc.reference()
     key = repr(ref_sc)
     if ref_cache is not None and key in ref_cache:

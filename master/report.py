@@ -1,6 +1,7 @@
 """Writing a crossing's results: time histories (CSV), the JSON summary and the plots."""
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -9,6 +10,34 @@ import numpy as np
 from vehicle_fmu.params import N_CB, WHEELS
 
 from .impact import History
+
+
+def run_summary(sc, factors, steps, wall_time, mode, extra=None, error=None):
+    """The JSON summary of one run (``mbej-cosim run --json``; a study point adds to it).
+
+    Parameters
+    ----------
+    sc : Scenario
+    factors : dict or None
+        `master.impact.evaluate` of the run (None when it failed).
+    steps : int
+        Steps taken (internal steps monolithic, communication steps co-simulated).
+    wall_time : float
+        Wall time of the run's time loop [s].
+    mode : str
+        "monolithic" or "co-simulation (<algorithm>)".
+    extra : dict, optional
+        Co-simulation keys (algorithm, communication_step, extrapolation, iterations, ...).
+    error : str, optional
+        Why the run failed.
+    """
+    summary = dict(factors or {})
+    summary.update({"stop_time": sc.stop_time, "steps": steps, "wall_time_s": wall_time, "mode": mode})
+    summary.update(extra or {})
+    summary["scenario"] = dataclasses.asdict(sc)
+    if error is not None:
+        summary["error"] = error
+    return summary
 
 
 def write_csv(path, h: History):

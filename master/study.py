@@ -44,6 +44,7 @@ import numpy as np
 from vehicle_fmu.params import N_CB, WHEELS
 
 from .impact import History, evaluate, peaks
+from .report import run_summary as report_summary
 from .scenario import RUN_KEYS, ScenarioError
 
 # ---------------------------------------------------------------------------------------------
@@ -245,17 +246,6 @@ class FmuBlobs:
         return tuple(out)
 
 
-class _ReferenceElsewhere(dict):
-    """A ``ref_cache`` that holds every reference: the crossing runs alone, its reference is
-    another task (run_crossing and monolithic.crossing then return reference None)."""
-
-    def __contains__(self, key):
-        return True
-
-    def __getitem__(self, key):
-        return None
-
-
 def compute_crossing(sc, engine: Engine, fmus=None):
     """Run one crossing in a worker; returns a small JSON-able record with its peaks.
 
@@ -264,13 +254,13 @@ def compute_crossing(sc, engine: Engine, fmus=None):
     """
     if engine.monolithic:
         from .monolithic import crossing
-        h, _, wall = crossing(sc, ref_cache=_ReferenceElsewhere())
+        h, _, wall = crossing(sc, reference=False)
         steps, error, extra, mode = len(h.t) - 1, None, {}, "monolithic"
     else:
         from .cosim import run_crossing
         vehicle, mbej = fmus.paths()
         opts = dataclasses.replace(engine.opts, vehicle_fmu=vehicle, joint_fmu=mbej)
-        r = run_crossing(sc, opts, ref_cache=_ReferenceElsewhere())
+        r = run_crossing(sc, opts, reference=False)
         h, wall, steps, error, extra = r.history, r.wall_time, r.steps, r.error, r.extra
         mode = f"co-simulation ({opts.algorithm})"
     rec = {"mode": mode, "stop_time": sc.stop_time, "steps": steps, "wall_time_s": wall, "extra": extra,
@@ -294,21 +284,14 @@ def peak_history(rec, W):
 
 
 def run_summary(sc, run, ref):
-    """The ``run --json`` object of a point from its crossing and reference records
-    (the same keys and values as ``master.cli.cmd_run`` assembles)."""
-    summary = {}
+    """The ``run --json`` object of a point from its crossing and reference records (built by
+    the same `master.report.run_summary` as ``mbej-cosim run``)."""
     error = run["error"]
     if error is None and ref["error"] is not None:
         error = f"reference run at {sc.ref_speed_kmh:g} km/h: {ref['error']}"
-    if error is None:
-        summary.update(evaluate(peak_history(run, sc.W), peak_history(ref, sc.W), sc.W))
-    summary.update({"stop_time": run["stop_time"], "steps": run["steps"], "wall_time_s": run["wall_time_s"],
-                    "mode": run["mode"]})
-    summary.update(run["extra"])
+    factors = None if error is not None else evaluate(peak_history(run, sc.W), peak_history(ref, sc.W), sc.W)
+    summary = report_summary(sc, factors, run["steps"], run["wall_time_s"], run["mode"], run["extra"], error)
     summary["reference_wall_time_s"] = ref["wall_time_s"]
-    summary["scenario"] = dataclasses.asdict(sc)
-    if error is not None:
-        summary["error"] = error
     return summary
 
 
@@ -690,10 +673,10 @@ def make_engine(args, base_sc):
     """Engine and FMU source for the study; validates the options and builds the FMUs (parent only)."""
     if args.monolithic:
         return Engine(True), None
-    from .cosim import CosimOptions, _fmu_paths
+    from .cosim import CosimOptions, fmu_paths
 
     opts = CosimOptions.from_args(args).validate(base_sc)
-    paths = _fmu_paths(opts)
+    paths = fmu_paths(opts)
     blobs = {n: Path(paths[n]).read_bytes() for n in ("vehicle", "mbej")}
     digests = tuple((n, hashlib.sha256(b).hexdigest()) for n, b in blobs.items())
     engine = Engine(False, dataclasses.replace(opts, vehicle_fmu=None, joint_fmu=None), digests)

@@ -7,7 +7,8 @@ and both axle events while halving the suite's time.
 """
 import functools
 import json
-import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -192,7 +193,7 @@ def test_a_wrong_fmu_is_refused_by_the_cli_before_anything_runs(fmus, tmp_path, 
     assert "'z_front' is missing" in capsys.readouterr().err
 
 
-def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fmus, tmp_path, capsys):
+def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fmus, tmp_path):
     slave = "resources/mbej_cosim_joint_slave.py"
     inject = ("    def _advance(self, n, inputs):\n"
               "        if self.n_done * self.dt > 0.1:\n"
@@ -203,10 +204,13 @@ def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fm
     faulty = _patched(fmus["mbej"], tmp_path / "faulty.fmu",
                       edit_file={slave: lambda s: s.replace("    def _advance(self, n, inputs):\n", inject, 1)})
     out = tmp_path / "out"
-    rc = main(["run", "--vehicle-fmu", str(fmus["vehicle"]), "--joint-fmu", str(faulty), "--out", str(out)])
-    captured = capsys.readouterr()
-    assert rc != 0
-    assert "injected failure for the test" in captured.err  # the FMU's own message
+    # in a fresh interpreter: module names are global, and this one already runs the intact
+    # joint slave under the same module name (FMI_NOTES), which the patched FMU would reuse
+    proc = subprocess.run([sys.executable, "-m", "master.cli", "run", "--vehicle-fmu", str(fmus["vehicle"]),
+                           "--joint-fmu", str(faulty), "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 1, proc.stderr
+    assert "injected failure for the test" in proc.stderr  # the FMU's own message
     summary = json.loads((out / "summary.json").read_text())
     assert "injected failure" in summary["error"]
     rows = np.loadtxt(out / "crossing.csv", delimiter=",", skiprows=1)
