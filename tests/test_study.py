@@ -42,10 +42,19 @@ def _study(capsys, *argv):
 
 
 def _table(path):
-    """The CSV table without the wall-time columns (the only ones that differ between runs)."""
+    """The CSV table without the wall-time columns (the only ones that differ between runs);
+    numbers rounded to 9 significant digits: worker processes may run numpy's BLAS with other
+    thread counts (other summation order), which moves results by ~1e-14 relative."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    return [{k: v for k, v in r.items() if k not in TIMES} for r in rows]
+
+    def cell(v):
+        try:
+            return float(f"{float(v):.9g}")
+        except ValueError:
+            return v
+
+    return [{k: cell(v) for k, v in r.items() if k not in TIMES} for r in rows]
 
 
 @pytest.fixture(scope="module")
@@ -70,11 +79,18 @@ def test_a_study_gives_the_impact_factors_of_separate_runs(pool_study, scenario_
     for p, v in zip(pts, SPEEDS):
         assert main(["run", "--speed", v, "--scenario", scenario_file, *FAST, "--json"]) == 0
         single = json.loads(capsys.readouterr().out)
-        # the same computation in another process: identical to the last bit
-        assert p["mu"] == single["mu"]
-        assert p["IM"] == single["IM"]
-        for key in ("static_tire_force", "peak_tire_force", "static_beam_deflection", "peak_beam_deflection",
-                    "stop_time", "steps", "algorithm", "communication_step", "extrapolation", "iterations",
+        # the same computation in another process; that process may run numpy's BLAS with another
+        # thread count (other summation order, ~1e-16), which the dynamics amplify to ~1e-14:
+        # 1e-9 relative leaves five orders of margin and still catches any real difference
+        assert p["mu"] == pytest.approx(single["mu"], rel=1e-9, abs=1e-12)
+        for ev in ("front", "rear"):
+            assert p["IM"][ev] == pytest.approx(single["IM"][ev], rel=1e-9, abs=1e-12)
+        for key in ("static_tire_force", "peak_tire_force"):
+            assert p[key] == pytest.approx(single[key], rel=1e-9), key
+        for key in ("static_beam_deflection", "peak_beam_deflection"):
+            for ev in ("front", "rear"):
+                assert p[key][ev] == pytest.approx(single[key][ev], rel=1e-9), key
+        for key in ("stop_time", "steps", "algorithm", "communication_step", "extrapolation", "iterations",
                     "mode"):
             assert p[key] == single[key], key
     with open(out / "study.csv") as fh:
@@ -163,7 +179,7 @@ def test_an_invalid_point_is_a_failed_row_with_its_message_and_the_others_comple
     assert "gap" in bad["status"] and "out of range" in bad["status"]
     rows = _table(tmp_path / "study.csv")
     assert rows[1]["status"] == bad["status"] and rows[1]["mu_FL"] == ""
-    assert float(rows[2]["mu_FL"]) == ok2["mu"]["FL"]
+    assert rows[2]["mu_FL"] == pytest.approx(ok2["mu"]["FL"], rel=1e-8)  # _table keeps 9 digits
 
 
 @pytest.mark.parametrize("argv, word", [
