@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
-from master.build import build_fmus
-from master.cosim import CosimOptions, run_cosim
-from master.monolithic import joint_stepper, run_monolithic
-from master.scenario import build_scenario
-from master.simulator import Simulator
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from master.build import build_fmus  # noqa: E402
+from master.cosim import CosimOptions, run_cosim  # noqa: E402
+from master.monolithic import joint_stepper, run_monolithic  # noqa: E402
+from master.scenario import build_scenario  # noqa: E402
+from master.simulator import Simulator  # noqa: E402
 
 
 class _Timed:
