@@ -217,6 +217,18 @@ def dataclass_rows(cls, variability="fixed", skip=()):
     return rows
 
 
+STATUS_NOTES = """
+Statuses: a parameter out of range is logged at error level by `fmi2ExitInitializationMode`
+with the FMU's own message naming the parameter, and every later `fmi2DoStep` returns
+fmi2Discard with that message (pythonfmu 0.7 cannot fail that call without an exception,
+and an exception raised into pythonfmu damages the host interpreter; a host should check
+the log after initialisation).  A communication step that is not a positive integer
+multiple of `dt`, a `doStep` from a time other than the FMU's own, or a step whose outputs
+would be non-finite returns fmi2Discard with an error message in the log; the last finite
+outputs stay visible and further steps are refused until an earlier FMU state is restored
+(`fmi2SetFMUstate`, which copies the whole internal state; states serialise)."""
+
+
 class Interface:
     """The interface table of one FMU.
 

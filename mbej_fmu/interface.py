@@ -7,7 +7,7 @@ are connected (``F_<W>_<i>``, ``x_<W>``, ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>``)
 """
 from __future__ import annotations
 
-from mbej_common.fmi_table import Interface, Var, dataclass_rows, family
+from mbej_common.fmi_table import STATUS_NOTES, Interface, Var, dataclass_rows, family
 
 from .params import N_CB, MBEJParams
 
@@ -76,11 +76,4 @@ for that).  No output depends directly on the forces; `y_beam_<W>_<i>` and `v_be
 are read at the wheel path `x_<W>` and follow a new path at once.  The start values of
 `x_<W>` are the default vehicle's wheel paths.  `B`, `BZ`, `HZ` must equal the vehicle
 FMU's.
-
-Statuses: a parameter out of range makes `fmi2ExitInitializationMode` fail with the FMU's
-own message naming the parameter (pythonfmu reports it as fmi2Fatal: free the instance).  A
-communication step that is not a positive integer multiple of `dt`, a `doStep` from a time
-other than the FMU's own, or a step whose outputs would be non-finite returns fmi2Discard
-with an error message in the log; the last finite outputs stay visible and further steps
-are refused until an earlier FMU state is restored (`fmi2SetFMUstate`, which copies the
-whole internal state; states serialise).""")
+""" + STATUS_NOTES)

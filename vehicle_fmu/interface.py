@@ -7,7 +7,7 @@ connected (``F_<W>_<i>``, ``x_<W>``, ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>``).
 """
 from __future__ import annotations
 
-from mbej_common.fmi_table import Interface, Var, dataclass_rows, family
+from mbej_common.fmi_table import STATUS_NOTES, Interface, Var, dataclass_rows, family
 
 from .params import N_CB, WHEELS, RunParams, SurfaceParams, VehicleParams
 
@@ -80,11 +80,4 @@ contact at the current time (lazily, at the next getReal or doStep); over a step
 displacement is extrapolated as `y_beam + v_beam (t - t_set)`, and a step without new inputs
 continues that extrapolation.  The surface parameters `B`, `BZ`, `HZ` must equal the MBEJ
 FMU's.
-
-Statuses: a parameter out of range makes `fmi2ExitInitializationMode` fail with the FMU's
-own message naming the parameter (pythonfmu reports it as fmi2Fatal: free the instance).  A
-communication step that is not a positive integer multiple of `dt`, a `doStep` from a time
-other than the FMU's own, or a step whose outputs would be non-finite returns fmi2Discard
-with an error message in the log; the last finite outputs stay visible and further steps
-are refused until an earlier FMU state is restored (`fmi2SetFMUstate`, which copies the
-whole internal state; states serialise).""")
+""" + STATUS_NOTES)
