@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vehicle_fmu.model import static_tire_loads
 from vehicle_fmu.params import N_CB, WHEELS
 
 from .algorithms import ALGORITHMS, N_F
@@ -32,15 +33,13 @@ VEHICLE_OUT = (FORCE_NAMES + [f"F_{w}" for w in WHEELS] + [f"y_w_{w}" for w in W
                + [f"acc_w_{w}" for w in WHEELS] + [f"a_{w}" for w in WHEELS] + ["z_front", "z_rear"])
 JOINT_OUT = BEAM_NAMES + [f"y_mon_{i}" for i in CB]
 
-_UNITS = {"y_beam": "m", "v_beam": "m/s", "F": "N", "x": "m", "y_w": "m", "acc_w": "m/s2", "a": "m",
-          "z": "m", "y_mon": "m"}
+# unit of each exchanged or recorded variable, by name prefix (longest prefix first)
+_UNITS = (("y_beam", "m"), ("v_beam", "m/s"), ("y_mon", "m"), ("y_w", "m"), ("acc_w", "m/s2"), ("F", "N"),
+          ("x", "m"), ("a", "m"), ("z", "m"))
 
 
 def _unit(name):
-    for prefix in ("y_beam", "v_beam", "y_mon", "y_w", "acc_w"):
-        if name.startswith(prefix):
-            return _UNITS[prefix]
-    return _UNITS[name.split("_")[0]]
+    return next(unit for prefix, unit in _UNITS if name.startswith(prefix))
 
 
 def vehicle_parameters(sc: Scenario, speed_kmh=None):
@@ -210,7 +209,6 @@ def run_cosim(sc: Scenario, opts: CosimOptions, speed_kmh=None, paths=None):
     h = opts.step
     far = 1 if opts.step_far is None else int(round(opts.step_far / h))
     n_total = int(math.ceil(sc.stop_time / h - 1e-9))
-    from vehicle_fmu.model import static_tire_loads
     F_static = static_tire_loads(sc.vehicle)
     rec = Recorder(n_total + 1, F_static)
     # both model descriptions are checked before either FMU is instantiated
