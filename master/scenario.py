@@ -197,9 +197,10 @@ def build_scenario(data=None, **overrides):
     vehicle = _coerce(VehicleParams, "vehicle", vehicle_values)
     joint = _coerce(MBEJParams, "joint", joint_values)
     position = run_values.pop("position", None)
-    if position is not None:
-        if "wheel_x" in overrides and "position" in overrides:
-            raise ScenarioError("parameters position and wheel_x exclude each other: give one")
+    if "position" in overrides and "wheel_x" in overrides:
+        raise ScenarioError("parameters position and wheel_x exclude each other: give one")
+    # a CLI wheel_x overrides a file's position, a CLI position a file's wheel_x
+    if position is not None and not ("wheel_x" in overrides and "position" not in overrides):
         run_values["wheel_x"] = position_to_wheel_x(position, joint)
     kwargs = {}
     for key, value in run_values.items():

@@ -50,3 +50,9 @@ def test_scenario_file_and_options_combine_options_winning(tmp_path):
     assert sc.speed_kmh == 80.0 and sc.wheel_x == 5.0 and sc.joint.B == 0.04
     assert build_scenario(gap_mm=70.0, k1_kN_per_mm=20.0).joint.k1 == 2.0e7
     assert build_scenario(position=2).wheel_x == pytest.approx(position_to_wheel_x(2, sc.joint)) == pytest.approx(1.2)
+
+
+def test_cli_wheel_path_overrides_the_files_position_and_back():
+    assert build_scenario({"run": {"position": 1}}, wheel_x=5.0).wheel_x == 5.0
+    assert build_scenario({"run": {"wheel_x": 5.0}}, position=1).wheel_x == pytest.approx(0.6)
+    assert build_scenario({"run": {"position": 3}}).wheel_x == pytest.approx(1.8)
