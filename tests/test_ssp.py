@@ -128,11 +128,11 @@ def test_fmpy_ssp_runner_matches_master_and_libcosim(archive, ours, libcosim_run
     # wheel paths libcosim passes at initialisation; the joint starts at rest and gets zero force
     # (the tires start on the deck), so this changes nothing: the two tools agree to round-off
     # (fmpy's clock is a running sum, time += step: it drifts by round-off from n h; the tire's
-    # belt root solve stops at its tolerance, from an iterate that depends on the history, so
-    # round-off can move a value by up to ~3e-7 relative, measured: the patch length a_FL)
+    # belt root solve starts from an iterate that depends on the call history, and its accepted
+    # Newton update leaves ~1e-14 relative of it, which the dynamics may amplify a hundredfold)
     np.testing.assert_allclose(res.t, libcosim_run.t, rtol=0, atol=1e-12)
     for key, values in libcosim_run.values.items():
-        np.testing.assert_allclose(res.values[key], values, rtol=1e-6, atol=1e-6 * np.abs(values).max(),
+        np.testing.assert_allclose(res.values[key], values, rtol=1e-10, atol=1e-10 * np.abs(values).max(),
                                    err_msg=key)
 
 

@@ -127,7 +127,7 @@ class FlexibleRollerTire:
         """Contact-patch half-length in the static state [m]."""
         return self.a_static
 
-    def _tread_force(self, c_minus_fb, ydot_w, segs, out):
+    def _tread_force(self, c_minus_fb, ydot_w, segs, out, dout=None):
         """Tread force for a given c - f_b [m].
 
         Parameters
@@ -140,6 +140,9 @@ class FlexibleRollerTire:
             Supporting segments in patch coordinates [m], their elevation [m] and velocity [m/s].
         out : list or None
             If a list, the force on each segment [N] is written into it (same order as segs).
+        dout : list or None
+            If a list (with ``out``), the derivative of each segment's force with respect to
+            c - f_b [N/m] is written into it; they add up to ``dF_dd``.
 
         Returns
         -------
@@ -164,6 +167,8 @@ class FlexibleRollerTire:
         if out is not None:
             for k in range(len(out)):
                 out[k] = 0.0
+                if dout is not None:
+                    dout[k] = 0.0
         if f <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
         if self.patch_variable:
@@ -205,15 +210,18 @@ class FlexibleRollerTire:
             dQ += dq
             if out is not None:
                 out[k] = q
+                if dout is not None:
+                    dout[k] = dq
         inv2a = 0.5 / a
         F = Q * inv2a
-        if self.patch_variable:
-            dF = dQ * inv2a - F * (r0 - f) / (a * a)
-        else:
-            dF = dQ * inv2a
+        # with the variable patch a follows f = max Delta, which moves one to one with c - f_b
+        shrink = (r0 - f) / (a * a) if self.patch_variable else 0.0
+        dF = dQ * inv2a - F * shrink
         if out is not None:
             for k in range(len(out)):
                 out[k] *= inv2a
+                if dout is not None:
+                    dout[k] = dout[k] * inv2a - out[k] * shrink
         return F, dF, f, a
 
     def contact(self, y_w, ydot_w, segs, f_b_guess, out=None):
@@ -253,8 +261,9 @@ class FlexibleRollerTire:
                     out[k] = 0.0
             return 0.0, 0.0, 0.0
         x = f_b_guess if 0.0 < f_b_guess < hi else 0.5 * hi
+        dout = None if out is None else [0.0] * len(out)
         for _ in range(100):
-            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out)
+            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out, dout)
             R = F - kb * x
             if R > 0.0:
                 lo = x
@@ -263,21 +272,23 @@ class FlexibleRollerTire:
             dR = -dF - kb
             step = -R / dR
             x_new = x + step
-            newton = lo < x_new < hi
-            if not newton:
+            if not lo < x_new < hi:  # Newton left the bracket: bisect
                 x_new = 0.5 * (lo + hi)
                 step = x_new - x
+                if abs(step) <= 1e-14 + 1e-12 * x:  # the bracket is closed
+                    return F, x, (a if F > 0.0 else 0.0)
             elif abs(step) <= _ACCEPT:
-                # Newton's own error after this step is ~ F'' step^2 / F' < 1e-12 relative:
-                # accept the root and the belt force there (consistent: F = k_b f_b), scaling the
-                # per-segment forces to it, without another evaluation
-                if F > 0.0 and out is not None:
-                    scale = kb * x_new / F
+                # accept the Newton update without another evaluation: forces, patch and belt
+                # moved to first order (each segment by its own derivative), so the remaining
+                # error is ~ F'' step^2 < 1e-12 relative and F = k_b f_b holds to that order
+                if F <= 0.0:
+                    return 0.0, x_new, 0.0
+                if out is not None:
                     for k in range(len(out)):
-                        out[k] *= scale
-                return (kb * x_new if F > 0.0 else 0.0), x_new, (a if F > 0.0 else 0.0)
-            if abs(step) <= 1e-14 + 1e-12 * x:  # a bisection step: the bracket is closed
-                return F, x, (a if F > 0.0 else 0.0)
+                        out[k] -= dout[k] * step  # d = c - f_b falls by the step
+                f_new = f - step
+                a_new = math.sqrt(f_new * (2.0 * self.r0 - f_new)) if self.patch_variable else a
+                return F - dF * step, x_new, a_new
             x = x_new
         raise FloatingPointError(f"belt displacement did not converge (bracket {lo!r}..{hi!r})")
 
