@@ -75,7 +75,7 @@ def observed_orders(errors):
     return np.log2(e[:-1] / e[1:])
 
 
-@pytest.mark.parametrize("extrapolation", [0, 1])
+@pytest.mark.parametrize("extrapolation", [0, 1, 2])
 def test_jacobi_converges_to_the_monolithic_reference(cosim, extrapolation):
     res = [cosim("jacobi", H, extrapolation) for H in STEPS]
     print(f"\njacobi, extrapolation {extrapolation}: H, RMS tire force / F_s, RMS CB deflection / peak, max |d mu, IM|")
