@@ -168,7 +168,7 @@ def main(argv=None):
         rows = [("vehicle", bench_vehicle(paths["vehicle"], str(Path(tmp) / "v"), args.calls, args.repeats)),
                 ("mbej", bench_mbej(paths["mbej"], str(Path(tmp) / "m"), args.calls, args.repeats))]
     print(f"median of {args.repeats} repeats x {args.calls} calls; h = {H} s = 2 internal steps")
-    print(f"| FMU | call | FMU (fmpy) µs | physics direct µs | overhead µs |")
+    print("| FMU | call | FMU (fmpy) µs | physics direct µs | overhead µs |")
     print("|---|---|---|---|---|")
     for name, res in rows:
         for call, (t_fmu, t_dir) in res.items():

@@ -33,11 +33,6 @@ class History:
     y_mon: np.ndarray
     F_static: np.ndarray
 
-    def truncated(self, n):
-        """The first n rows (partial results of a failed run)."""
-        return History(*(getattr(self, k)[:n] for k in ("t", "z_front", "z_rear", "F_tire", "F_beam", "y_w",
-                                                          "acc_w", "a_patch", "y_mon")), self.F_static)
-
 
 def peaks(h: History, W):
     """Peak tire forces (4,) [N] and peak downward CB deflections {front, rear} (5,) [m].

@@ -94,8 +94,9 @@ class Recorder:
                        self.a_patch[:n].copy(), self.y_mon[:n].copy(), self.F_static)
 
 
-def make_vehicle(sc: Scenario, speed_kmh=None):
-    return Vehicle(sc.vehicle, sc.surface, sc.run_params(speed_kmh))
+def make_vehicle(sc: Scenario):
+    """The vehicle physics of a scenario, in static equilibrium at the start."""
+    return Vehicle(sc.vehicle, sc.surface, sc.run_params())
 
 
 def run_monolithic(sc: Scenario, n_steps=None):

@@ -12,7 +12,6 @@ CLI options override the file.  Unknown keys are an error.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -230,9 +229,3 @@ def load_scenario_file(path):
         raise ScenarioError(f"scenario file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
-
-
-def scenario_to_dict(sc: Scenario):
-    """Plain dict of the scenario (for JSON output and for study keys)."""
-    d = {k: v for k, v in dataclasses.asdict(sc).items()}
-    return d

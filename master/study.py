@@ -30,7 +30,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import math
 import os
 import sys
 import tempfile
@@ -45,7 +44,7 @@ from vehicle_fmu.params import N_CB, WHEELS
 
 from .impact import History, evaluate, peaks
 from .report import run_summary as report_summary
-from .scenario import RUN_KEYS, ScenarioError
+from .scenario import ScenarioError
 
 # ---------------------------------------------------------------------------------------------
 # parameters and studies

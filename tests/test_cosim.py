@@ -10,7 +10,6 @@ import json
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +17,7 @@ import pytest
 from master.build import build_fmus
 from master.cli import main
 from master.cosim import CosimOptions, run_cosim
-from master.impact import History, evaluate
+from master.impact import evaluate
 from master.monolithic import run_monolithic
 from master.scenario import build_scenario
 from master.simulator import InterfaceError, Simulator
@@ -114,7 +113,7 @@ def test_iterative_is_closer_than_jacobi_and_buys_a_larger_step(cosim):
     line = "RMS F {F:.3e}, RMS y {y:.3e}, max |d mu, IM| {factors:.3e}"
     print(f"\nat H = {H:g} s: jacobi                  " + line.format(**jac))
     print("             jacobi, extrapolation 1  " + line.format(**jac1))
-    print(f"             iterative                " + line.format(**it) + f", {it['iterations']:.2f} iterations/step")
+    print("             iterative                " + line.format(**it) + f", {it['iterations']:.2f} iterations/step")
     assert it["F"] < jac["F"] and it["y"] < jac["y"] and it["factors"] < jac["factors"]
     assert it["iterations"] > 1.0  # it really iterated
     for m in (2, 4):

@@ -8,7 +8,6 @@ is called (FMI_NOTES: anything else can crash the host).
 """
 from __future__ import annotations
 
-import ctypes
 import gc
 import re
 from pathlib import Path

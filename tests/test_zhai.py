@@ -1,6 +1,5 @@
 """Zhai's method against the exact damped oscillator, and its stability limit."""
 import numpy as np
-import pytest
 
 from mbej_common.zhai import integrate_linear, spectral_radius
 
