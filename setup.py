@@ -1,31 +1,44 @@
 """Build step beyond pyproject.toml: the compiled vehicle kernel (vehicle_fmu/_kernel.c).
 
 It is a plain C library (no Python API) that vehicle_fmu/kernel.py loads with ctypes; it is
-declared as an *optional* extension so that ``pip install .`` compiles it with the system
-compiler where there is one, and a failed or impossible compile (no compiler, not Linux) leaves
-the pure-Python implementation, which is selected automatically.  Flags and the source hash come
-from vehicle_fmu/kernel_build.py (the same as for the FMU build).
+declared as an *optional* extension so that ``pip install .`` compiles it where there is a
+compiler, and a failed or impossible compile (no compiler, not Linux) leaves the pure-Python
+implementation, which is selected automatically.
+
+The library is compiled by vehicle_fmu/kernel_build.py's ``compile_kernel``, not by setuptools'
+compiler: setuptools adds the flags the Python itself was built with (``-O3 -g -fwrapv ...``),
+and one set of flags for every build path (this one, the FMU build, the tests' session build) is
+what keeps the results independent of how the kernel was installed (issue 17).
 """
 import importlib.util
 import sys
 from pathlib import Path
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+from setuptools.errors import CompileError
 
 HERE = Path(__file__).resolve().parent
 _spec = importlib.util.spec_from_file_location("_kernel_build", HERE / "vehicle_fmu" / "kernel_build.py")
 kb = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(kb)
 
+
+class BuildKernel(build_ext):
+    """Each extension is the kernel: compiled by ``kernel_build.compile_kernel`` to the path
+    setuptools expects (an optional extension that fails is skipped with a warning)."""
+
+    def build_extension(self, ext):
+        dest = Path(self.get_ext_fullpath(ext.name))
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            kb.compile_kernel(dest)
+        except RuntimeError as exc:  # no compiler, or it failed: what setuptools skips for an optional extension
+            raise CompileError(str(exc)) from None
+
+
 ext_modules = []
 if sys.platform.startswith("linux"):
-    ext_modules.append(Extension(
-        "vehicle_fmu._kernel",
-        sources=["vehicle_fmu/_kernel.c"],
-        define_macros=[("MBEJ_KERNEL_HASH", f'"{kb.source_hash()}"')],
-        extra_compile_args=[f for f in kb.CFLAGS if f not in ("-O2", "-fPIC", "-Wall")],
-        libraries=["m"],
-        optional=True,
-    ))
+    ext_modules.append(Extension("vehicle_fmu._kernel", sources=["vehicle_fmu/_kernel.c"], optional=True))
 
-setup(ext_modules=ext_modules)
+setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildKernel})

@@ -156,7 +156,20 @@ def loader_config():
     if cc is None:
         return None
     path, soname = libpython()
-    return {"cc": cc, "libpython": path, "soname": soname, "python": sys.executable}
+    return {"cc": cc, "libpython": path, "soname": soname, "python": build_python()}
+
+
+def build_python():
+    """The build's Python executable as the loader names it to an embedded interpreter (which
+    finds its ``sys.prefix``, a venv's site-packages included, from it): one spelling per
+    installation, ``<prefix>/bin/python3.X`` where it exists, so that ``venv/bin/python`` and
+    ``venv/bin/python3`` (a console script's) make the same FMUs instead of rebuilding each
+    other's (issue 17)."""
+    for name in (f"python{sys.version_info[0]}.{sys.version_info[1]}", f"python{sys.version_info[0]}"):
+        candidate = Path(sys.prefix) / "bin" / name
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return str(candidate)
+    return sys.executable
 
 
 def source_hash(spec):

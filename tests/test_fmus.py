@@ -190,6 +190,22 @@ def test_readme_interface_section_is_generated(pkg, iface):
         f"{readme}: '## FMI interface' is out of date: run python -m master.build --readme"
 
 
+def test_staleness_does_not_depend_on_how_the_python_is_spelled(monkeypatch, tmp_path):
+    """venv/bin/python and venv/bin/python3 (a console script's) are one interpreter: the FMUs'
+    source hash is the same for both, so pytest and mbej-cosim do not rebuild each other's
+    fmus/ (issue 17).  Another installation (another prefix) is another build input."""
+    import sys
+    spec = [s for s in SPECS if s.name == "vehicle"][0]
+    hashes = set()
+    for name in ("python", "python3", f"python{sys.version_info[0]}.{sys.version_info[1]}"):
+        monkeypatch.setattr(sys, "executable", str(Path(sys.prefix) / "bin" / name))
+        hashes.add(source_hash(spec))
+    assert len(hashes) == 1
+    monkeypatch.setattr(sys, "prefix", str(tmp_path))  # another installation (no python there: its executable)
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "bin" / "python3"))
+    assert source_hash(spec) not in hashes
+
+
 def test_rebuild_only_when_sources_change(tmp_path):
     path = build_fmus(tmp_path, only=("mbej",))["mbej"]
     stamp = Path(str(path) + ".sha256").read_text()

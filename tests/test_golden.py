@@ -2,11 +2,24 @@
 
 ``tests/data/golden_0dec72c`` holds ``mbej-cosim run --json`` of commit 0dec72c for a short
 scenario with each engine and coupling algorithm (see its README).  A refactor moves code, not
-arithmetic: with the vehicle's Python implementation every number those files hold comes out
-bit-identical (compared as the exact floats JSON round-trips).  The compiled kernel (issue 12)
-runs the same algorithm with the 7x7 products summed in another order than numpy's BLAS: the
-summaries then agree to 1e-12 relative (measured: at most 1.6e-13).  Wall times are not
-compared; keys added since are allowed, keys removed are not.
+arithmetic, so the numbers must come out as they were, to within what the machine itself changes:
+
+* numpy hands the joint's modal products (and the Python vehicle's 7x7 ones) to OpenBLAS, which
+  picks its kernel by the CPU, each kernel with its own summation order.  The files were written
+  on a SkylakeX machine; the same runs there with the kernels of other CPUs
+  (``OPENBLAS_CORETYPE=Haswell``, ``Prescott``) moved every physical value by at most 2.3e-10
+  relative (the peak deflection of CB 3, a sum of 305 modes that largely cancel) and every impact
+  factor by at most 1.8e-10 absolute (issue 17: on another machine the suite failed here at
+  1e-12).  Physical values are compared at `RTOL` relative, the impact factors (differences of
+  ratios, near 0 for some beams) at `ATOL` absolute: 10x the largest measured.
+* The compiled kernel runs the same algorithm with the 7x7 products summed in another order than
+  numpy's BLAS (measured 1.6e-13 relative): within the same bounds.
+
+A coupling or algorithm change moves these values by 1e-7 and more (the test below checks that
+such a change is caught).  Wall times are not compared; keys added since are allowed, keys
+removed are not.  Bit-identity on one machine is what a refactor should still show: run
+``python tests/data/golden_0dec72c/compare.py`` before and after (it prints the largest
+difference to these files).
 """
 import json
 import math
@@ -15,7 +28,6 @@ from pathlib import Path
 import pytest
 
 from master.cli import main
-from vehicle_fmu import kernel
 
 GOLDEN = Path(__file__).parent / "data" / "golden_0dec72c"
 TIMES = {"wall_time_s", "init_time_s"}
@@ -26,9 +38,15 @@ CASES = {
 }
 
 
-def _same(old, new, where="", rtol=0.0):
-    """Every key of ``old`` in ``new`` with an equal value (within ``rtol`` relative for floats;
-    timings skipped); returns the differences."""
+RTOL = 2e-9   # physical values, relative (see above)
+ATOL = 2e-9   # impact factors mu, IM, absolute (see above)
+FACTORS = {"mu", "IM", "IM_static"}
+
+
+def _same(old, new, where="", rtol=0.0, atol=0.0):
+    """Every key of ``old`` in ``new`` with an equal value (floats within ``rtol`` relative, and
+    those under an impact-factor key within ``atol`` absolute; timings skipped); returns the
+    differences."""
     diffs = []
     if isinstance(old, dict):
         if not isinstance(new, dict):
@@ -38,15 +56,17 @@ def _same(old, new, where="", rtol=0.0):
                 continue
             if k not in new:
                 diffs.append(f"{where}.{k}: missing")
+            elif k in FACTORS and atol > 0:
+                diffs += _same(v, new[k], f"{where}.{k}", 0.0, atol)
             else:
-                diffs += _same(v, new[k], f"{where}.{k}", rtol)
+                diffs += _same(v, new[k], f"{where}.{k}", rtol, atol)
     elif isinstance(old, list):
         if not isinstance(new, list) or len(new) != len(old):
             return [f"{where}: {new!r} != {old!r}"]
         for k, (a, b) in enumerate(zip(old, new)):
-            diffs += _same(a, b, f"{where}[{k}]", rtol)
-    elif isinstance(old, float) and isinstance(new, float) and rtol > 0:
-        if not math.isclose(old, new, rel_tol=rtol, abs_tol=0.0):
+            diffs += _same(a, b, f"{where}[{k}]", rtol, atol)
+    elif isinstance(old, float) and isinstance(new, float) and (rtol > 0 or atol > 0):
+        if not math.isclose(old, new, rel_tol=rtol, abs_tol=atol):
             diffs.append(f"{where}: {new!r} != {old!r}")
     elif old != new or type(old) is not type(new):
         diffs.append(f"{where}: {new!r} != {old!r}")
@@ -58,19 +78,21 @@ def test_the_comparison_can_fail():
     new = json.loads((GOLDEN / "mono_short.json").read_text())
     new["mu"]["FL"] = math.nextafter(new["mu"]["FL"], 1.0)  # the last bit changed
     assert _same(old, new) and not _same(old, old)
-    assert not _same(old, new, rtol=1e-12)
-    new["mu"]["FL"] *= 1 + 1e-11
-    assert _same(old, new, rtol=1e-12)
+    assert not _same(old, new, rtol=RTOL, atol=ATOL)
+    new["mu"]["FL"] += 1e-8       # a factor 1e-8 off: a change of the arithmetic, not of the BLAS kernel
+    assert _same(old, new, rtol=RTOL, atol=ATOL)
+    new = json.loads((GOLDEN / "mono_short.json").read_text())
+    new["peak_tire_force"]["RL"] *= 1 + 1e-8
+    assert _same(old, new, rtol=RTOL, atol=ATOL)
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_run_summary_is_bit_identical_to_main_before_the_refactor(name, fmus_built, capsys):
+def test_run_summary_is_that_of_main_before_the_refactor(name, fmus_built, capsys):
     old = json.loads((GOLDEN / name).read_text())
     args = ["run", "--json", "--scenario", str(GOLDEN / "short.toml"), *CASES[name]]
     if "--monolithic" not in CASES[name]:
         args += ["--vehicle-fmu", str(fmus_built["vehicle"]), "--joint-fmu", str(fmus_built["mbej"])]
     assert main(args) == 0
     new = json.loads(capsys.readouterr().out)
-    compiled = kernel.select() == "c"  # in this process; the FMUs choose alike (same build)
-    diffs = _same(old, new, rtol=1e-12 if compiled else 0.0)
+    diffs = _same(old, new, rtol=RTOL, atol=ATOL)
     assert not diffs, "\n".join(diffs[:20])

@@ -338,10 +338,12 @@ def test_our_fmus_leave_no_freed_memory_to_touch_at_process_exit(fmus_built, tmp
     (measured: one "Invalid read of size 4 at finalizePythonInterpreter ... _dl_fini")."""
     log = tmp_path / "valgrind.log"
     # (pymalloc stays: the block in question is C++'s operator new, which valgrind sees anyway;
-    # PYTHONMALLOC=malloc only made the run 20 % slower)
+    # PYTHONMALLOC=malloc only made the run 20 % slower).  The interpreter is sys.executable as
+    # spelled: a venv's python is a link to the base one, and only through the link's folder does
+    # it find the venv's site-packages (fmpy) - its real path is a Python without them (issue 17)
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
     run = subprocess.run(["valgrind", "--undef-value-errors=no", "--leak-check=no", "--error-limit=no",
-                          f"--log-file={log}", os.path.realpath(sys.executable), "-c", textwrap.dedent(_STEP_FMUS),
+                          f"--log-file={log}", sys.executable, "-c", textwrap.dedent(_STEP_FMUS),
                           str(fmus_built["vehicle"])],
                          capture_output=True, text=True, env=env, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]

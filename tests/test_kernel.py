@@ -15,6 +15,8 @@ from __future__ import annotations
 import shutil
 import time
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -351,6 +353,33 @@ def test_a_library_built_from_another_source_is_refused(monkeypatch):
     monkeypatch.setattr(kernel, "source_hash", lambda: "0" * 16)
     with pytest.raises(RuntimeError, match="built from another source"):
         kernel._open(kernel.Path(path))
+
+
+@needs_kernel
+def test_a_library_compiled_with_other_flags_is_refused(monkeypatch):
+    """One set of flags for every build path (setup.py, the FMU build, the session build here):
+    a library that records others is refused, since they could change the results' last bits."""
+    path = kernel.status()["path"]
+    assert kernel.library().mbej_build_flags().decode() == kernel.flags_text()
+    monkeypatch.setattr(kernel, "flags_text", lambda: "-O3 -ffast-math")
+    with pytest.raises(RuntimeError, match="compiled with other flags"):
+        kernel._open(kernel.Path(path))
+
+
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="needs a C compiler")
+def test_setup_py_builds_the_kernel_with_the_flags_of_kernel_build(tmp_path):
+    """pip's build step (setup.py build_ext) compiles with kernel_build's flags, not setuptools'
+    (-O3 -g -fwrapv from the Python build): the library it makes loads here."""
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--build-lib", str(tmp_path / "lib"),
+                          "--build-temp", str(tmp_path / "tmp")], cwd=root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    built = list((tmp_path / "lib" / "vehicle_fmu").glob("_kernel*.so"))
+    assert len(built) == 1
+    lib, _ = kernel._open(built[0])  # refused if its flags were not kernel_build's
+    assert lib.mbej_build_flags().decode() == kernel.flags_text()
 
 
 def test_deepcopy_and_pickle_keep_the_state():

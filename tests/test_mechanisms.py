@@ -464,7 +464,8 @@ def test_slow_crossing_approaches_the_static_reference():
     best = peak.front[0]
     assert 0.01 < peak.z_front[0] - z_ax[0] < 0.03 and 0.01 < z_ax[4] - peak.z_front[4] < 0.03
     assert peak.front[2] == pytest.approx(axis.front[2], rel=1e-9)
-    assert np.all(peak.front >= axis.front) and np.all(peak.rear >= axis.rear)
+    # (CB 3's peak is its axis value, found by the same search: equal to the 1e-9 above, either side)
+    assert np.all(peak.front >= axis.front * (1 - 1e-9)) and np.all(peak.rear >= axis.rear * (1 - 1e-9))
     assert peak_dyn == pytest.approx(best, rel=5e-3)
     assert peak_dyn / axis.front[0] - 1 > 0.02
     print(f"\n2 km/h: CB 1 at its axis {np.interp(z_ax[0], h.z_front, down[:, 0]) / axis.front[0] - 1:+.2e}, "

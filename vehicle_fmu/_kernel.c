@@ -58,9 +58,18 @@ enum {
 #define MBEJ_KERNEL_HASH "" /* set by the build: hash of this file (vehicle_fmu/kernel.py source_hash) */
 #endif
 
+#ifndef MBEJ_KERNEL_FLAGS
+#define MBEJ_KERNEL_FLAGS "" /* set by the build: the compiler flags (vehicle_fmu/kernel_build.py flags_text) */
+#endif
+
 EXPORT const char *mbej_source_hash(void)
 {
     return MBEJ_KERNEL_HASH;
+}
+
+EXPORT const char *mbej_build_flags(void)
+{
+    return MBEJ_KERNEL_FLAGS;
 }
 
 EXPORT const char *mbej_layout(void)

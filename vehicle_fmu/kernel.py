@@ -9,7 +9,9 @@ an optional extension: a failed compile leaves the Python path), compiled into t
 resources by ``master/build.py``, or by hand with ``python -m vehicle_fmu.kernel_build``.
 
 A library is used only if its recorded source hash equals that of the ``_kernel.c`` beside it
-(a stale build of an older source is refused, with the reason) and its memory layout has this
+(a stale build of an older source is refused, with the reason), it was compiled with the flags of
+``kernel_build`` (another optimisation or contraction setting could change the last bits of the
+results: every build path uses ``kernel_build.compile_kernel``) and its memory layout has this
 module's version.
 
 Selection (`select`), the first that is set: the ``impl`` argument of ``Vehicle``, the module
@@ -24,7 +26,7 @@ import os
 import platform
 from pathlib import Path
 
-from .kernel_build import source_hash
+from .kernel_build import flags_text, source_hash
 
 ENV = "MBEJ_VEHICLE_KERNEL"  # auto | c | python
 LAYOUT_VERSION = 1
@@ -41,6 +43,7 @@ def _bind(lib):
     sigs = {
         "mbej_layout": ([], ctypes.c_char_p),
         "mbej_source_hash": ([], ctypes.c_char_p),
+        "mbej_build_flags": ([], ctypes.c_char_p),
         "mbej_tread_force": ([p, d, d, n, p, n, p, p, p, p, p, p], n),
         "mbej_contact": ([p, d, d, n, p, n, p, d, p, p, p], n),
         "mbej_vehicle_contact": ([p, d], n),
@@ -61,6 +64,10 @@ def _open(path):
     if SOURCE.exists() and built_from != source_hash():
         raise RuntimeError(f"{path.name} was built from another source (hash {built_from or 'none'}, "
                            f"_kernel.c here: {source_hash()}): rebuild it")
+    flags = lib.mbej_build_flags().decode()
+    if flags != flags_text():
+        raise RuntimeError(f"{path.name} was compiled with other flags ({flags or 'none recorded'!r}, "
+                           f"kernel_build.py: {flags_text()!r}): rebuild it with kernel_build.compile_kernel")
     layout = {}
     for item in lib.mbej_layout().decode().split():
         k, v = item.split("=")

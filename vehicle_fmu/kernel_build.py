@@ -2,7 +2,7 @@
 
 Used by ``setup.py`` (``pip install .`` builds it as an optional extension, a plain C library
 that ``vehicle_fmu.kernel`` loads with ctypes), by ``master/build.py`` (compiled into the vehicle
-FMU's resources) and by hand in a source tree::
+FMU's resources), by the tests (a source tree has none) and by hand in a source tree::
 
     python -m vehicle_fmu.kernel_build          # writes vehicle_fmu/_kernel.so beside the source
 
@@ -13,6 +13,11 @@ The flags matter for the results: ``-ffp-contract=off`` keeps every multiply and
 separately rounded IEEE operation (no fused multiply-add, which would change the last bits
 where the hardware has it), and nothing like ``-ffast-math`` may be added (reassociation).
 ``-fno-math-errno`` only drops the ``errno`` bookkeeping of ``sqrt`` and friends.
+
+Every build path runs :func:`compile_kernel` (setup.py's build step calls it instead of
+setuptools' compiler, whose flags come from the Python build: ``-O3 -g -fwrapv ...``), so there
+is one set of flags; they are compiled into the library (``mbej_build_flags()``) and
+``vehicle_fmu.kernel`` refuses a library built with other flags (issue 17).
 """
 from __future__ import annotations
 
@@ -36,6 +41,11 @@ def source_hash():
     return hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
 
 
+def flags_text():
+    """The flags as the library records them (``MBEJ_KERNEL_FLAGS``): compiler flags, then linker flags."""
+    return " ".join(CFLAGS + LDFLAGS)
+
+
 def find_compiler():
     """The C compiler: ``$CC`` (its first word; None if not found), else ``cc`` or ``gcc``."""
     if "CC" in os.environ:
@@ -55,7 +65,8 @@ def compile_kernel(dest, cc=None):
     dest = Path(dest)
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
     extra = os.environ.get("CC", "").split()[1:] if "CC" in os.environ else []
-    cmd = [cc, *extra, *CFLAGS, f'-DMBEJ_KERNEL_HASH="{source_hash()}"', "-o", str(tmp), str(SOURCE), *LDFLAGS]
+    cmd = [cc, *extra, *CFLAGS, f'-DMBEJ_KERNEL_HASH="{source_hash()}"', f'-DMBEJ_KERNEL_FLAGS="{flags_text()}"',
+           "-o", str(tmp), str(SOURCE), *LDFLAGS]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0 or not tmp.exists():
         tmp.unlink(missing_ok=True)
