@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from master.build import build_fmus  # noqa: E402
+from mbej_build import build_fmus  # noqa: E402
 from master.cosim import CoSimulation, CosimOptions  # noqa: E402
 from master.monolithic import Monolithic, joint_stepper  # noqa: E402
 from master.scenario import build_scenario  # noqa: E402

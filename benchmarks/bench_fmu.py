@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from master.build import build_fmus  # noqa: E402
+from mbej_build import build_fmus  # noqa: E402
 from mbej_fmu import interface as mbej_if  # noqa: E402
 from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
 from mbej_fmu.params import MBEJParams  # noqa: E402

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from master import ssp
-from master.build import build_fmus
+from mbej_build import build_fmus
 from master.cosim import CoSimulation, CosimOptions
 from master.scenario import build_scenario
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from master.build import build_fmus  # noqa: E402
+from mbej_build import build_fmus  # noqa: E402
 from master.cli import main  # noqa: E402
 
 

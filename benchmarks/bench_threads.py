@@ -124,7 +124,7 @@ def main(argv=None):
         if os.environ.get(var):
             print(f"warning: {var}={os.environ[var]} is set: the host's BLAS is limited anyway")
     if args.fmu is None:
-        from master.build import build_fmus
+        from mbej_build import build_fmus
         path = build_fmus(Path(tempfile.mkdtemp()), only=("mbej",))["mbej"]
     else:
         path = args.fmu

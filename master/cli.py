@@ -115,7 +115,7 @@ def check_fmus(fmu_dir, vehicle_fmu=None, joint_fmu=None):
     """The FMUs a co-simulated command will use, checked without loading or building anything:
     the given files (--vehicle-fmu, --joint-fmu: FMUs for this platform with our interface) and,
     if any FMU must be built, a writable --fmu-dir.  Returns the names that would be built."""
-    from .build import stale_fmus
+    from mbej_build import stale_fmus
     from .cosim import check_fmu_files
     from .outputs import check_output_dir
 
@@ -279,7 +279,7 @@ def _scenario_line(sc):
 
 
 def cmd_build(args):
-    from .build import build_fmus, stale_fmus
+    from mbej_build import build_fmus, stale_fmus
     from .outputs import check_output_dir
 
     check_output_dir(args.fmu_dir, "--fmu-dir")

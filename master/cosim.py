@@ -91,7 +91,7 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
 def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None, log=None):
     """The FMU files of a run: the given ones, else built (only if stale) in ``fmu_dir`` (``log``:
     `build.build_fmus`'s)."""
-    from .build import build_fmus
+    from mbej_build import build_fmus
 
     check_fmu_files(vehicle_fmu, joint_fmu)
     if vehicle_fmu and joint_fmu:

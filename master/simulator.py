@@ -55,7 +55,7 @@ def _release_pythonfmu_state(dll):
     in 50 then aborts with "corrupted double-linked list" after the results were printed).
     Calling that function once after freeing the instance releases the state properly (its
     thread is joined; in a Python host nothing else happens) and leaves nothing for exit.  Our
-    own FMUs' loader does this itself (master/fmi_loader/loader.c) and exports no such symbol."""
+    own FMUs' loader does this itself (mbej_build/fmi_loader/loader.c) and exports no such symbol."""
     try:
         release = dll.finalizePythonInterpreter
     except AttributeError:

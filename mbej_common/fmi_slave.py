@@ -31,7 +31,7 @@ after releasing the instance's Python objects once too often (a double decref: a
 a later collection).  So the slave never raises; a refused call (a fixed parameter set after
 initialisation, an output set, a value reference of the wrong type, a state that cannot be
 restored) is logged at error level and reported through the FMU's loader
-(``master/fmi_loader/loader.c``, the FMUs' linux64 binary), which returns fmi2Error for that
+(``mbej_build/fmi_loader/loader.c``, the FMUs' linux64 binary), which returns fmi2Error for that
 call: ``mbej_fmi2_report_status``, a per-thread status the loader resets before and reads
 after each fmi2 function it forwards (:func:`_status_channel`).  An FMU without the loader
 (built without a C compiler, or on win64) can only log the error; the value stays unchanged
@@ -62,7 +62,7 @@ from .blas_threads import single_blas_thread
 from .blas_threads import unavailable as blas_unavailable
 from .fmi_table import Interface
 
-try:  # written into an FMU's copy of this package by master/build.py; absent in the source tree
+try:  # written into an FMU's copy of this package by mbej_build; absent in the source tree
     from . import _fmu_build
 except ImportError:
     _fmu_build = None

@@ -4,7 +4,7 @@ One :class:`Interface` (a list of :class:`Var` rows) per FMU is the single decla
 variables.  From it come
 
 * the pythonfmu registration and the slave's storage (``mbej_common.fmi_slave.TableSlave``),
-* at build time only (``master/fmi_build.py``, not shipped in the FMUs): the README interface
+* at build time only (``mbej_build/model_description.py``, not shipped in the FMUs): the README interface
   table and the post-processing of ``modelDescription.xml`` that pythonfmu 0.7 cannot express
   (units, ``ModelStructure`` dependencies, ``generationTool``, state capabilities).
 

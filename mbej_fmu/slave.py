@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave of the MBEJ (thin: the physics is ``mbej_fmu.model``).
 
-Built by ``master/build.py`` into ``fmus/mbej.fmu``, where this file is renamed
+Built by ``mbej_build`` into ``fmus/mbej.fmu``, where this file is renamed
 ``mbej_cosim_joint_slave_<digest>.py`` and every absolute import is renamed to its build's names
 (module names are global in the host interpreter).
 Interface: ``mbej_fmu/interface.py``.  Per communication step: ``set_wheel_paths`` if the

@@ -72,5 +72,5 @@ def _collect_garbage_after_fmu_tests():
 @pytest.fixture(scope="session")
 def fmus_built(tmp_path_factory):
     """Both FMUs, built once per test run: {"vehicle": Path, "mbej": Path}."""
-    from master.build import build_fmus
+    from mbej_build import build_fmus
     return build_fmus(tmp_path_factory.mktemp("fmus"))

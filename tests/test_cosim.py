@@ -199,7 +199,7 @@ def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fm
               "        if self.n_done * self.dt > 0.1:\n"
               "            raise FloatingPointError('injected failure for the test')\n")
     with zipfile.ZipFile(fmus["mbej"]) as z:
-        # the slave module's name carries the build's digest (master/build.py)
+        # the slave module's name carries the build's digest (mbej_build)
         slave = f"resources/{z.read('resources/slavemodule.txt').decode().strip()}.py"
         src = z.read(slave).decode()
     assert "    def _advance(self, n, last, inputs):\n" in src

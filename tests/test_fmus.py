@@ -23,8 +23,8 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,  # no
                        fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from master.build import build_fmus, source_hash, SPECS  # noqa: E402
-from master.fmi_build import extract_section, readme_section  # noqa: E402
+from mbej_build import build_fmus, source_hash, SPECS  # noqa: E402
+from mbej_build.model_description import extract_section, readme_section  # noqa: E402
 from mbej_common.fmi_table import UNITS  # noqa: E402
 from mbej_fmu import interface as mbej_if  # noqa: E402
 from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
@@ -185,9 +185,9 @@ def test_default_experiment_and_wheel_paths_are_consistent():
 @pytest.mark.parametrize("pkg,iface", [("vehicle_fmu", veh_if.INTERFACE), ("mbej_fmu", mbej_if.INTERFACE)])
 def test_readme_interface_section_is_generated(pkg, iface):
     readme = ROOT / pkg / "README.md"
-    assert readme.exists(), f"{readme} missing: run python -m master.build --readme"
+    assert readme.exists(), f"{readme} missing: run python -m mbej_build --readme"
     assert extract_section(readme.read_text()) == readme_section(iface), \
-        f"{readme}: '## FMI interface' is out of date: run python -m master.build --readme"
+        f"{readme}: '## FMI interface' is out of date: run python -m mbej_build --readme"
 
 
 def test_staleness_does_not_depend_on_how_the_python_is_spelled(monkeypatch, tmp_path):

@@ -2,7 +2,7 @@
 
 An FMU runs in its host's interpreter, whose ``sys.modules`` is shared with the host and every
 other FMU, and pythonfmu puts each FMU's ``resources/`` first on ``sys.path``: the first module
-loaded under a name wins.  ``master/build.py`` therefore ships every module of an FMU, its copy
+loaded under a name wins.  ``mbej_build`` therefore ships every module of an FMU, its copy
 of pythonfmu included, under names carrying the build's digest.  These tests run their FMUs in
 fresh interpreters (a subprocess each: what a process has imported is the point), check the
 exit status (a damaged interpreter dies with a signal: conftest's rule, ``gc.collect()`` after
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from master.build import check_isolated, rewrite_imports
+from mbej_build.isolation import check_isolated, rewrite_imports
 
 pytestmark = pytest.mark.slow  # every check runs fresh interpreters loading FMUs (and one valgrind)
 
@@ -120,7 +120,7 @@ def test_two_builds_with_other_defaults_keep_their_own_results_in_one_process(fm
     assert '    z_start: float = parameter(-1.0, "m"' in text
     params.write_text(text.replace('    z_start: float = parameter(-1.0, "m"', '    z_start: float = parameter(-2.0, "m"', 1))
     env = dict(os.environ, PYTHONPATH=str(src))
-    subprocess.run([sys.executable, "-c", "import sys; from master.build import build_fmus; "
+    subprocess.run([sys.executable, "-c", "import sys; from mbej_build import build_fmus; "
                     "build_fmus(sys.argv[1], only=('vehicle',))", str(tmp_path / "other")],
                    check=True, env=env, cwd=src, capture_output=True, text=True, timeout=300)  # cwd: sys.path[0]
     a, b = str(fmus_built["vehicle"]), str(tmp_path / "other" / "vehicle.fmu")

@@ -469,7 +469,7 @@ def test_an_fmu_built_without_a_compiler_runs_on_python_and_says_so(tmp_path, mo
     import json
     import zipfile
 
-    from master.build import NoCompilerWarning, build_fmus
+    from mbej_build import NoCompilerWarning, build_fmus
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.warns(NoCompilerWarning):
         path = build_fmus(tmp_path / "fmus", only=("vehicle",))["vehicle"]

@@ -6,7 +6,7 @@ Python code stays the reference and the fallback); ``compiled.CompiledVehicle`` 
 build serves any CPython of the host (an FMU may run in another Python than the one that built
 it).  It is found beside this file as ``_kernel*.so``: built by ``pip install .`` (``setup.py``,
 an optional extension: a failed compile leaves the Python path), compiled into the vehicle FMU's
-resources by ``master/build.py``, or by hand with ``python -m vehicle_fmu.kernel_build``.
+resources by ``mbej_build``, or by hand with ``python -m vehicle_fmu.kernel_build``.
 
 A library is used only if its recorded source hash equals that of the ``_kernel.c`` beside it
 (a stale build of an older source is refused, with the reason), it was compiled with the flags of

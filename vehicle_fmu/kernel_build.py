@@ -1,7 +1,7 @@
 """How the compiled kernel (``_kernel.c``) is built: one place for the compiler flags.
 
 Used by ``setup.py`` (``pip install .`` builds it as an optional extension, a plain C library
-that ``vehicle_fmu.kernel`` loads with ctypes), by ``master/build.py`` (compiled into the vehicle
+that ``vehicle_fmu.kernel`` loads with ctypes), by ``mbej_build`` (compiled into the vehicle
 FMU's resources), by the tests (a source tree has none) and by hand in a source tree::
 
     python -m vehicle_fmu.kernel_build          # writes vehicle_fmu/_kernel.so beside the source

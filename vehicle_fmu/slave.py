@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave of the vehicle (thin: the physics is ``vehicle_fmu.model``).
 
-Built by ``master/build.py`` into ``fmus/vehicle.fmu``, where this file is renamed
+Built by ``mbej_build`` into ``fmus/vehicle.fmu``, where this file is renamed
 ``mbej_cosim_vehicle_slave_<digest>.py`` and every absolute import is renamed to its build's names
 (module names are global in the host interpreter).
 Interface: ``vehicle_fmu/interface.py``.  The physics runs on the compiled kernel the build ships

@@ -36,7 +36,7 @@ def export_ssp(sc: Scenario, out, step=2e-4, fmu_dir="fmus", fmu_paths=None, nam
 
     dt = sc.internal_step_within(step)
     if fmu_paths is None:
-        from ..build import build_fmus
+        from mbej_build import build_fmus
         fmu_paths = build_fmus(fmu_dir)
     sources = {VEHICLE: Path(fmu_paths["vehicle"]), JOINT: Path(fmu_paths["mbej"])}
     mds = {c: read_model_description(str(p), validate=False) for c, p in sources.items()}

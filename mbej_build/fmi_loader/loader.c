@@ -5,7 +5,7 @@
  * pythonfmu's library (libpythonfmu-export.so) calls the Python C API but does not link
  * libpython: in a Python host (fmpy, libcosimpy) the interpreter's symbols are already in
  * the process, in a C host (the FMI compliance checker, OMSimulator, Simulink, Dymola)
- * dlopen fails with "undefined symbol: _Py_NoneStruct".  master/build.py compiles this file
+ * dlopen fails with "undefined symbol: _Py_NoneStruct".  mbej_build compiles this file
  * into binaries/linux64/<modelIdentifier>.so and ships pythonfmu's library beside it as
  * binaries/linux64/libpythonfmu-export.so.  At the first fmi2Instantiate this loader
  *
@@ -31,7 +31,7 @@
  * returns NULL.  Nothing is ever unloaded: an interpreter with numpy cannot be finalised and
  * initialised again, and pythonfmu's library finalises it itself at process exit.
  *
- * Configuration (a header made by master/build.py, given with -include):
+ * Configuration (a header made by mbej_build, given with -include):
  *   MBEJ_DEFAULT_LIBPYTHON    path of the build's shared libpython ("" if it has none)
  *   MBEJ_DEFAULT_LIBPYTHON_SONAME   its soname, e.g. "libpython3.11.so.1.0" ("" if none)
  *   MBEJ_DEFAULT_PYTHON       the build's Python executable (sys.executable)

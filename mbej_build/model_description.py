@@ -1,7 +1,7 @@
 """Build-time side of the FMI interface tables (not shipped in the FMUs).
 
 From an ``mbej_common.fmi_table.Interface``: the README section "## FMI interface"
-(:func:`readme_section`, kept in each package README by ``python -m master.build --readme``
+(:func:`readme_section`, kept in each package README by ``python -m mbej_build --readme``
 and checked by a test) and the post-processing of pythonfmu's ``modelDescription.xml``
 (:func:`postprocess_fmu`): units, ``ModelStructure`` dependencies, ``generationTool``, state
 capabilities.

@@ -1,0 +1,119 @@
+"""The C-host loader of the pythonfmu FMUs (``fmi_loader/loader.c``): configuration and compiling.
+
+pythonfmu's Linux library does not link libpython, so a host without Python fails at
+``dlopen``.  Where a C compiler is found (``$CC``, ``cc``, ``gcc``), the loader is compiled into
+``binaries/linux64/<modelIdentifier>.so`` and pythonfmu's library is shipped beside it as
+``libpythonfmu-export.so``; the loader loads libpython when the process has none
+(``$MBEJ_LIBPYTHON``, else the build's shared libpython) and forwards every fmi2 function.
+Without a compiler the FMU keeps pythonfmu's library (Python hosts only) and the build warns.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import sysconfig
+import warnings
+from pathlib import Path
+
+HERE = Path(__file__).resolve()
+LOADER_SOURCE = HERE.parent / "fmi_loader" / "loader.c"
+
+
+REAL_LIBRARY = "libpythonfmu-export.so"  # pythonfmu's library beside the loader (loader.c)
+
+
+LIBPYTHON_ENV = "MBEJ_LIBPYTHON"          # run-time override of the libpython path (loader.c)
+
+
+class NoCompilerWarning(UserWarning):
+    """The FMUs were built without the C-host loader (no C compiler)."""
+
+
+def _compiler():
+    """Path of the C compiler for the loader: ``$CC`` if set (None if not found), else cc/gcc."""
+    if "CC" in os.environ:
+        cc = os.environ["CC"].split()
+        return shutil.which(cc[0]) if cc else None
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def libpython():
+    """(path, soname) of this Python's shared libpython; ("", "") if it has none."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return "", ""
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    for name in (soname, sysconfig.get_config_var("LDLIBRARY") or ""):
+        if name.endswith(".so") or ".so." in name:
+            if (libdir / name).exists():
+                return str(libdir / name), soname
+    return "", soname
+
+
+def loader_config():
+    """What the C-host loader is built with (part of the source hash); None without a compiler
+    or off Linux x86-64 (the only platform the loader is for)."""
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        return None
+    cc = _compiler()
+    if cc is None:
+        return None
+    path, soname = libpython()
+    return {"cc": cc, "libpython": path, "soname": soname, "python": build_python()}
+
+
+def build_python():
+    """The build's Python executable as the loader names it to an embedded interpreter (which
+    finds its ``sys.prefix``, a venv's site-packages included, from it): one spelling per
+    installation, ``<prefix>/bin/python3.X`` where it exists, so that ``venv/bin/python`` and
+    ``venv/bin/python3`` (a console script's) make the same FMUs instead of rebuilding each
+    other's (issue 17)."""
+    for name in (f"python{sys.version_info[0]}.{sys.version_info[1]}", f"python{sys.version_info[0]}"):
+        candidate = Path(sys.prefix) / "bin" / name
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return str(candidate)
+    return sys.executable
+
+
+# ------------------------------------------------------------------------------------------
+# The C-host loader
+# ------------------------------------------------------------------------------------------
+def _c_string(text):
+    out = []
+    for b in text.encode("utf-8"):
+        c = chr(b)
+        out.append(c if 32 <= b < 127 and c not in '"\\?' else f"\\{b:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def compile_loader(out_dir, config):
+    """Compile ``loader.c`` into ``out_dir/loader.so`` as ``config`` (:func:`loader_config`)
+    says; returns its path, or None (with a ``NoCompilerWarning``) if ``config`` is None (no
+    compiler, or not Linux x86-64).  A compiler that fails raises ``RuntimeError``."""
+    if config is None:
+        warnings.warn("no C compiler found (set CC, or install cc/gcc): the FMUs are built without "
+                      "the loader for C hosts; they run in Python hosts (fmpy, libcosimpy) only, "
+                      "a host without Python fails to load them ('undefined symbol: _Py_NoneStruct')",
+                      NoCompilerWarning, stacklevel=3)
+        return None
+    out_dir = Path(out_dir)
+    header = out_dir / "loader_config.h"
+    header.write_text(
+        f"#define MBEJ_DEFAULT_LIBPYTHON {_c_string(config['libpython'])}\n"
+        f"#define MBEJ_DEFAULT_LIBPYTHON_SONAME {_c_string(config['soname'])}\n"
+        f"#define MBEJ_DEFAULT_PYTHON {_c_string(config['python'])}\n")
+    so = out_dir / "loader.so"
+    cmd = [config["cc"], *os.environ.get("CC", "").split()[1:], "-shared", "-fPIC", "-O2", "-Wall",
+           "-fvisibility=hidden", "-include", str(header), "-o", str(so), str(LOADER_SOURCE),
+           "-ldl", "-lpthread"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0 or not so.exists():
+        raise RuntimeError(f"compiling the FMU loader failed ({run.returncode}): {' '.join(cmd)}\n"
+                           f"{run.stdout}\n{run.stderr}")
+    if not config["libpython"]:
+        warnings.warn(f"this Python has no shared libpython: in a host without Python the FMUs need "
+                      f"{LIBPYTHON_ENV}=/path/to/libpython3.X.so", RuntimeWarning, stacklevel=3)
+    return so
