@@ -93,8 +93,8 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
     * ``description`` on every variable (checked: pythonfmu writes it from the table);
     * ``generationTool``; ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` true;
     * ``ModelStructure``: every output with its direct dependencies on inputs
-      (``dependencies=""`` = none), and every output as an initial unknown (outputs are
-      ``initial="calculated"``; no ``dependencies`` attribute = may depend on all knowns).
+      (``dependencies=""`` = none), and every output and calculated parameter as an initial
+      unknown (``initial="calculated"``; no ``dependencies`` attribute = may depend on all knowns).
     """
     root = ET.fromstring(xml_bytes)
     root.set("generationTool", generation_tool)
@@ -138,8 +138,8 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
         if r.depends_on:
             attrs["dependenciesKind"] = " ".join("dependent" for _ in r.depends_on)
         ET.SubElement(outs, "Unknown", attrs)
-    init = ET.SubElement(ms, "InitialUnknowns")
-    for r in iface.outputs:
+    init = ET.SubElement(ms, "InitialUnknowns")  # outputs and calculated parameters, by index (FMI 2.0 §2.2.8)
+    for r in sorted(iface.outputs + iface.calculated, key=lambda r: index[r.name]):
         ET.SubElement(init, "Unknown", {"index": str(index[r.name])})
     root.insert(pos, ms)
     ET.indent(root)

@@ -146,7 +146,7 @@ def check_own_pythonfmu(model="this FMU"):
 
 
 _CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
-         "output": Fmi2Causality.output}
+         "output": Fmi2Causality.output, "calculatedParameter": Fmi2Causality.calculatedParameter}
 _VARI = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
          "continuous": Fmi2Variability.continuous}
 _TYPE = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -169,7 +169,8 @@ class TableSlave(Fmi2Slave):
       numbers, numeric arrays or sequences, and None; ``d`` may hold arrays where the state
       had sequences, as a serialised state is read back);
 
-    and optionally ``_refresh(inputs)`` for direct feedthrough (recompute the outputs at the
+    and optionally ``_calculated_sources()`` (the calculated parameters' sources, read once
+    after initialisation), ``_refresh(inputs)`` for direct feedthrough (recompute the outputs at the
     current time from new inputs) with ``FEEDTHROUGH = True``, and ``_lazy_sources(names)`` for
     sources named in ``LAZY_SOURCES``: outputs that are costly and feed nothing back (computed
     only when a getReal asks for one of them, once per communication point).
@@ -192,6 +193,7 @@ class TableSlave(Fmi2Slave):
         self.default_experiment = DefaultExperiment(start_time=t0, stop_time=t1, step_size=h)
         self.u = iface.input_start.copy()        # input values, table order
         self.y = np.zeros(len(iface.outputs))    # last finite outputs, table order
+        self.c = np.zeros(len(iface.calculated))  # calculated parameters, table order (set at initialisation)
         self.par = {r.name: r.start for r in iface.params}
         self.physics = None
         self.dt = None
@@ -214,6 +216,8 @@ class TableSlave(Fmi2Slave):
         self._vr_out = {vr: k for k, vr in enumerate(out_vr)}  # value reference -> index in self.y
         self._vr_in = {vr: k for k, vr in enumerate(in_vr)}    # value reference -> index in self.u
         self._out_vr = frozenset(out_vr)  # value references (registration order)
+        # what a getReal in Initialization Mode may ask for that initialisation computes
+        self._init_vr = self._out_vr | {k for k, r in enumerate(iface.rows) if r.causality == "calculatedParameter"}
         for src in self.LAZY_SOURCES:
             for k in iface.output_positions([src]).tolist():
                 self._lazy_src[out_vr[k]] = src
@@ -251,6 +255,14 @@ class TableSlave(Fmi2Slave):
             def setter(v):
                 self.u[k] = v
                 self.stale = True
+        elif r.causality == "calculatedParameter":
+            k = self.INTERFACE.calculated.index(r)
+            kw["initial"] = Fmi2Initial.calculated
+            getter = lambda: self.c[k]
+
+            def setter(v):
+                self._refuse(f"{self.instance_name}: {name} is a calculated parameter: it cannot be set (to {v!r}); "
+                             f"refused")
         else:
             k = self.INTERFACE.outputs.index(r)
             kw["initial"] = Fmi2Initial.calculated
@@ -291,6 +303,10 @@ class TableSlave(Fmi2Slave):
 
     def _refresh(self, inputs):
         pass
+
+    def _calculated_sources(self):
+        """The sources of the calculated parameters (dict as for `_sources`), after `_reset`."""
+        return {}
 
     def _lazy_sources(self, names):
         """The lazy sources ``names`` (a subset of LAZY_SOURCES) at the current point."""
@@ -334,6 +350,8 @@ class TableSlave(Fmi2Slave):
         if not self._guarded(lambda: None, "initialisation"):
             self._fail_init(f"{self.instance_name}: initialisation gave non-finite outputs")
             return False
+        if len(self.c):
+            self.c[:] = self.INTERFACE.gather_calculated(self._calculated_sources())
         self.stale = True
         return True
 
@@ -444,7 +462,7 @@ class TableSlave(Fmi2Slave):
         return True
 
     def get_real(self, vrs):
-        if self._mode is _INIT and not self._out_vr.isdisjoint(vrs):
+        if self._mode is _INIT and not self._init_vr.isdisjoint(vrs):
             self._init_outputs()
         if self.FEEDTHROUGH and self.stale and self.physics is not None and not self.failed:
             # direct feedthrough: evaluate the new inputs at the current time.  A failure is
@@ -548,7 +566,7 @@ class TableSlave(Fmi2Slave):
     # --- FMU state ------------------------------------------------------------------------
     def _get_fmu_state(self):
         return {
-            "u": self.u.copy(), "y": self.y.copy(), "par": dict(self.par),
+            "u": self.u.copy(), "y": self.y.copy(), "c": self.c.copy(), "par": dict(self.par),
             "t0": self.t0, "n_done": self.n_done, "t_part": self.t_part,
             "stale": self.stale, "failed": self.failed,
             "built_par": None if self._built_par is None else dict(self._built_par),
@@ -580,6 +598,7 @@ class TableSlave(Fmi2Slave):
             self.par = dict(state["par"])
             self.u[:] = state["u"]
             self.y[:] = state["y"]
+            self.c[:] = state["c"]
             self.t0, self.n_done = float(state["t0"]), int(state["n_done"])
             self.t_part = tuple(float(v) for v in state["t_part"])
             self.stale, self.failed = bool(state["stale"]), bool(state["failed"])
@@ -590,9 +609,10 @@ class TableSlave(Fmi2Slave):
 
     def _state_mismatch(self, state):
         """Why ``state`` does not fit this instance (None if it does): keys and array shapes."""
-        if np.shape(state["u"]) != self.u.shape or np.shape(state["y"]) != self.y.shape:
-            return (f"inputs/outputs of shapes {np.shape(state['u'])}/{np.shape(state['y'])}, this FMU has "
-                    f"{self.u.shape}/{self.y.shape}")
+        if np.shape(state["u"]) != self.u.shape or np.shape(state["y"]) != self.y.shape \
+                or np.shape(state["c"]) != self.c.shape:
+            return (f"inputs/outputs/calculated parameters of shapes {np.shape(state['u'])}/{np.shape(state['y'])}/"
+                    f"{np.shape(state['c'])}, this FMU has {self.u.shape}/{self.y.shape}/{self.c.shape}")
         if set(state["par"]) != set(self.par):
             return "its parameters are not this FMU's"
         phys = state["physics"]
@@ -611,7 +631,7 @@ class TableSlave(Fmi2Slave):
     @classmethod
     def _flatten(cls, state):
         names = [r.name for r in cls.INTERFACE.params]
-        flat = {k: state[k] for k in ("u", "y", "t0", "n_done", "t_part", "stale", "failed")}
+        flat = {k: state[k] for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
         flat["par"] = np.array([state["par"][n] for n in names], float)
         bp = state["built_par"]
         flat["built_par"] = None if bp is None else np.array([bp[n] for n in names], float)
@@ -624,7 +644,7 @@ class TableSlave(Fmi2Slave):
     @classmethod
     def _unflatten(cls, flat):
         rows = cls.INTERFACE.params
-        need = ("u", "y", "par", "built_par", "t0", "n_done", "t_part", "stale", "failed", "physics")
+        need = ("u", "y", "c", "par", "built_par", "t0", "n_done", "t_part", "stale", "failed", "physics")
         missing = [k for k in need if k not in flat]
         if missing:
             raise fmi_state.StateError(f"entries {missing} are missing")
@@ -639,7 +659,7 @@ class TableSlave(Fmi2Slave):
             return {r.name: {"Real": float, "Integer": int, "Boolean": bool}[r.type](v)
                     for r, v in zip(rows, a.tolist())}
 
-        state = {k: fmi_state.scalar(flat[k]) for k in ("u", "y", "t0", "n_done", "t_part", "stale", "failed")}
+        state = {k: fmi_state.scalar(flat[k]) for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
         if np.shape(state["t_part"]) != (2,):
             raise fmi_state.StateError("entry t_part must hold 2 values")
         state["par"] = params(flat["par"])

@@ -39,7 +39,7 @@ UNITS = {
     "Pa": {"kg": 1, "m": -1, "s": -2},
 }
 
-_CAUSALITIES = ("parameter", "input", "output")
+_CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
 _VARIABILITIES = ("fixed", "tunable", "continuous")
 _TYPES = ("Real", "Integer", "Boolean")
 
@@ -52,17 +52,20 @@ class Var:
     ----------
     name : str
         FMI variable name (connected variables carry the same name in both FMUs).
-    causality : {"parameter", "input", "output"}
+    causality : {"parameter", "calculatedParameter", "input", "output"}
+        A calculated parameter is fixed, computed from the parameters at initialisation (a
+        quantity a master needs before the first step, such as the vehicle's static tire loads).
     variability : {"fixed", "tunable", "continuous"}
     type : {"Real", "Integer", "Boolean"}
     unit : str or None
         FMI unit name, a key of :data:`UNITS` (required for Real, None otherwise).
     start : float, int, bool or None
-        Start value (None for outputs: they are ``initial="calculated"``).
+        Start value (None for outputs and calculated parameters: they are ``initial="calculated"``).
     description : str
     source : tuple
         Where the physics keeps the value.  Parameters: ``(dataclass_name, field)``, or
-        ``(None, name)`` for a parameter the slave uses itself.  Inputs and outputs:
+        ``(None, name)`` for a parameter the slave uses itself.  Inputs, outputs and calculated
+        parameters:
         ``(array_name, *index)``, e.g. ``("F_beam", 0, 2)`` = element [0, 2] of the array the
         slave hands over as ``F_beam``.
     depends_on : tuple of str
@@ -99,8 +102,10 @@ class Var:
             raise ValueError(f"{self.name}: only Real variables carry a unit in FMI 2.0")
         if not self.description:
             raise ValueError(f"{self.name}: no description")
-        if (self.causality == "output") != (self.start is None):
-            raise ValueError(f"{self.name}: outputs (only) have no start value")
+        if (self.causality in ("output", "calculatedParameter")) != (self.start is None):
+            raise ValueError(f"{self.name}: outputs and calculated parameters (only) have no start value")
+        if self.causality == "calculatedParameter" and self.variability != "fixed":
+            raise ValueError(f"{self.name}: a calculated parameter is fixed")
         if self.depends_on and self.causality != "output":
             raise ValueError(f"{self.name}: only outputs have dependencies")
         return self
@@ -224,6 +229,7 @@ class Interface:
         self.inputs = [r for r in self.rows if r.causality == "input"]
         self.outputs = [r for r in self.rows if r.causality == "output"]
         self.params = [r for r in self.rows if r.causality == "parameter"]
+        self.calculated = [r for r in self.rows if r.causality == "calculatedParameter"]
         inputs = {r.name for r in self.inputs}
         for r in self.outputs:
             bad = set(r.depends_on) - inputs
@@ -232,6 +238,7 @@ class Interface:
         self.input_start = np.array([r.start for r in self.inputs], float)
         self._in_plan = self._plan(self.inputs)
         self._out_plan = self._plan(self.outputs)
+        self._calc_plan = self._plan(self.calculated)
 
     @staticmethod
     def _plan(rows):
@@ -270,8 +277,16 @@ class Interface:
         An array may be larger than the table's indices need (only those elements are read).
         With ``y`` given, only the outputs of the sources present are written into a copy of it.
         """
-        y = np.empty(len(self.outputs)) if y is None else np.array(y, float)
-        for name, (pos, index, shape) in self._out_plan.items():
+        return self._gather(self._out_plan, len(self.outputs), sources, y)
+
+    def gather_calculated(self, sources, c=None):
+        """The calculated parameters' vector from the sources, as `gather_outputs`."""
+        return self._gather(self._calc_plan, len(self.calculated), sources, c)
+
+    @staticmethod
+    def _gather(plan, n, sources, y):
+        y = np.empty(n) if y is None else np.array(y, float)
+        for name, (pos, index, shape) in plan.items():
             if name not in sources:
                 continue
             if index is None:

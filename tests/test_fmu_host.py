@@ -134,6 +134,24 @@ def test_a_parameter_changed_after_an_initialization_mode_read_is_taken(unpacked
     h.free()
 
 
+def test_the_static_tire_loads_are_calculated_parameters_known_in_initialization_mode(unpacked):
+    """F_static_<W> (what a master needs for mu before the first step, without the vehicle's
+    physics of its own) read in Initialization Mode are the loads of the masses set, unchanged by
+    exitInitializationMode, and refused as a write."""
+    from vehicle_fmu.model import static_tire_loads
+    h = Host(unpacked["vehicle"]).enter(m_C=20000.0, l1=3.1)
+    names = [f"F_static_{w}" for w in ("FL", "FR", "RL", "RR")]
+    during = h.get(names)
+    np.testing.assert_array_equal(during, static_tire_loads(VehicleParams(m_C=20000.0, l1=3.1)))
+    h.fmu.exitInitializationMode()
+    np.testing.assert_array_equal(h.get(names), during)
+    with pytest.raises(FMICallException):
+        h.set(F_static_FL=1.0)
+    assert any("F_static_FL is a calculated parameter" in m for m in h.errors())
+    np.testing.assert_array_equal(h.get(names), during)
+    h.free()
+
+
 def test_a_bad_parameter_read_in_initialization_mode_is_an_error(unpacked):
     h = Host(unpacked["mbej"]).enter(**FAST_MBEJ, k1=-5.0)
     with pytest.raises(FMICallException) as exc:

@@ -64,6 +64,10 @@ ROWS = [
     *dataclass_rows(VehicleParams),
     *dataclass_rows(SurfaceParams),
     *dataclass_rows(RunParams),
+    # calculated parameters (last: the value references above stay those of earlier builds)
+    *family("F_static_<W>", "calculatedParameter", "N",
+            "static load of tire <W> on flat rigid ground (from the mass and axle parameters)",
+            lambda W: ("F_static", W), variability="fixed", W=WHEELS),
 ]
 
 INTERFACE = Interface(

@@ -62,6 +62,9 @@ class MbejVehicle(Fmi2Slave):
                 "x_wheels": v.x_wheels, "y_C": v.y_C, "theta_C": v.theta_C, "phi_C": v.phi_C,
                 "y_w": v.y_w, "acc_w": v.acc_w, "a_patch": v.a_patch, "f_b": v.f_b}
 
+    def _calculated_sources(self):
+        return {"F_static": self.physics.F_static}
+
     def _physics_state(self):
         return self.physics.get_state()
 
