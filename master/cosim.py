@@ -1,10 +1,13 @@
 """The co-simulation engine: the two FMUs coupled by an algorithm of `master.algorithms`.
 
-`CoSimulation(options, fmus).run(scenario)` loads both FMUs through `FMUSimulator` (which checks
-their model descriptions against `master.coupling` before anything is instantiated), sets the
-scenario as FMU parameters, and owns the time loop: communication points on the integer grid
-t_n = n h (h the base communication step; an event-aware run takes far steps of m h while no
-tire patch is near the joint), an `Algorithm` per step, a `Recorder` row per point.
+`CoSimulation(options, fmus).run(scenario)` loads both FMU files through `FMUSimulator` (which
+checks their model descriptions against `master.coupling` before anything is instantiated), sets
+the scenario as FMU parameters, reads the vehicle's static tire loads from it, and runs the
+crossing through the one time loop (`master.engine.simulate`): communication points on the
+integer grid t_n = n h (h the base communication step; an event-aware run takes far steps of m h
+while no tire patch is near the joint), an `Algorithm` per step, a recorded row per point.  The
+engine knows the FMUs by their files and model descriptions only; building them is the command
+line's (`mbej_build`).
 """
 from __future__ import annotations
 
@@ -16,18 +19,17 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
+import numpy as np
 from threadpoolctl import threadpool_limits
 
 from mbej_common.parameters import ParameterError, in_range, integer, one_of, positive, require
-from vehicle_fmu.model import static_tire_loads
 
-from . import interrupt, progress
-from .algorithms import ALGORITHMS, Coupling
-from .coupling import (JOINT_OUT, JOINT_SIGMA, VEHICLE_OUT, expected_variables, joint_parameters,
-                       vehicle_parameters)
+from .algorithms import ALGORITHMS
+from .coupling import expected_variables, joint_parameters, vehicle_parameters
+from .engine import FarSteps, read_static_loads, simulate
 from .recorder import History, Recorder
 from .scenario import Scenario, check_exchanges, steps_per
-from .simulator import FMUError, FMUSimulator, InterfaceError, check_interface, read_fmu
+from .simulator import FMUSimulator, InterfaceError, SimulatorError, check_interface, read_fmu
 
 MAX_ITER = 100  # most iterations per step of the iterative coupling
 
@@ -88,32 +90,6 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
         check_interface(md, expected_variables(role), f"{role} FMU {str(path)!r}")
 
 
-def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None, log=None):
-    """The FMU files of a run: the given ones, else built (only if stale) in ``fmu_dir`` (``log``:
-    `build.build_fmus`'s)."""
-    from mbej_build import build_fmus
-
-    check_fmu_files(vehicle_fmu, joint_fmu)
-    if vehicle_fmu and joint_fmu:
-        return {"vehicle": Path(vehicle_fmu), "mbej": Path(joint_fmu)}
-    paths = build_fmus(fmu_dir, only=[n for n, p in (("vehicle", vehicle_fmu), ("mbej", joint_fmu)) if not p],
-                       log=log)
-    if vehicle_fmu:
-        paths["vehicle"] = Path(vehicle_fmu)
-    if joint_fmu:
-        paths["mbej"] = Path(joint_fmu)
-    return paths
-
-
-def _near_joint(zf, zr, reach, sc: Scenario, h):
-    """Whether any tire patch can touch [0, W] during the next step of length h."""
-    travel = sc.v * h
-    for z in (zf, zr):
-        if z + travel + reach > 0.0 and z - reach < sc.W:
-            return True
-    return False
-
-
 @dataclass(frozen=True)
 class CoSimulation:
     """The co-simulation engine: ``options`` and the two FMU files ``fmus`` {"vehicle", "mbej"}."""
@@ -137,47 +113,49 @@ class CoSimulation:
         """Relative cost of a crossing (communication steps), for scheduling the longest first."""
         return sc.stop_time / self.options.step
 
-    def run(self, sc: Scenario) -> History:
+    def run(self, sc: Scenario, observers=()) -> History:
         """Co-simulate one crossing.  An FMU that fails ends the run with its message in
-        ``error``, its instance freed and the rows up to the failure kept; Ctrl-C ends it the
-        same way between two communication steps (``interrupted``): SIGINT only sets a flag while
-        the FMUs are loaded (`master.interrupt`), so no KeyboardInterrupt is raised in an FMU."""
-        with threadpool_limits(limits=1), interrupt.deferred_sigint():
-            return self._run(sc)
+        ``error``, its instance freed and the rows up to the failure kept; an observer that asks to
+        stop (`observers.StopOnRequest`: Ctrl-C) ends it the same way between two communication
+        steps (``interrupted``).  BLAS runs single-threaded in this process meanwhile."""
+        with threadpool_limits(limits=1):
+            return self._run(sc, observers)
 
-    def _run(self, sc: Scenario) -> History:
+    def _run(self, sc: Scenario, observers) -> History:
         opts = self.options.check(sc)
         # both model descriptions are checked before either FMU is instantiated
         vehicle = FMUSimulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))
         joint = FMUSimulator(self.fmus["mbej"], "mbej", expected_variables("mbej"))
+        dt = sc.internal_step_within(opts.step)
         t_init = time.perf_counter()
         try:
-            dt = sc.internal_step_within(opts.step)
-            vehicle.instantiate(vehicle_parameters(sc, dt=dt))
-            joint.instantiate(joint_parameters(sc, dt=dt))
-        except (FMUError, InterfaceError) as exc:
-            init_error = str(exc)
-        else:
-            init_error = None
-        init_time = time.perf_counter() - t_init
-        try:
-            if init_error is None:
-                h = run_coupled(sc, opts, vehicle, joint, self.fatigue)
+            try:
+                vehicle.instantiate(vehicle_parameters(sc, dt=dt))
+                joint.instantiate(joint_parameters(sc, dt=dt))
+                F_static = read_static_loads(vehicle)
+            except (SimulatorError, InterfaceError) as exc:
+                init_time = time.perf_counter() - t_init
+                history = Recorder(1, np.full(4, np.nan)).history(error=str(exc))
+                iterations = {"total": 0, "mean": 0.0, "max": 0, "not_converged": 0}
             else:
-                h = Recorder(1, static_tire_loads(sc.vehicle)).history(error=init_error)
-                h.info.update(options_info(opts), iterations={"total": 0, "mean": 0.0, "max": 0, "not_converged": 0})
+                init_time = time.perf_counter() - t_init
+                n_total = int(math.ceil(sc.stop_time / opts.step - 1e-9))
+                far = None if opts.step_far is None else FarSteps(sc, opts.step, round(opts.step_far / opts.step),
+                                                                  n_total)
+                history, outcome = simulate(sc, vehicle, joint, opts.make_algorithm(), opts.step, n_total, F_static,
+                                            self.fatigue, observers, far)
+                iterations = outcome.iterations
         finally:
-            h_messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}
+            messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}
             vehicle.free()
             joint.free()
-        h.info["init_time_s"] = init_time
-        h.info["internal_step"] = sc.internal_step_within(opts.step)
+        history.info.update(options_info(opts), iterations=iterations, init_time_s=init_time, internal_step=dt)
         missing = {name: sim.missing + sim.missing_parameters for name, sim in (("vehicle", vehicle),
                                                                                  ("mbej", joint))}
         if any(missing.values()):
-            h.info["missing"] = {k: v for k, v in missing.items() if v}
-        h.messages = h_messages
-        return h
+            history.info["missing"] = {k: v for k, v in missing.items() if v}
+        history.messages = messages
+        return history
 
 
 def options_info(o: CosimOptions):
@@ -186,76 +164,3 @@ def options_info(o: CosimOptions):
     if o.step_far is not None:
         info["communication_step_far"] = o.step_far
     return info
-
-
-def run_coupled(sc: Scenario, opts: CosimOptions, vehicle, joint, fatigue=False) -> History:
-    """The time loop over two initialised simulators (any `simulator.Simulator`: FMUs, or fakes in
-    the tests): the algorithm's initialise phase, then at every communication point t_n = n h
-    observe, record, step.  A failing call (`FMUError`) ends the loop; the rows so far are kept.
-
-    Returns the `History` with ``info``: algorithm, communication_step, extrapolation,
-    iterations {total, mean, max, not_converged} (and communication_step_far).  With ``fatigue``
-    (and a joint that has them) the weld stresses ``sigma_<j>_<i>`` are read at every point too.
-    Between two steps the loop ends if Ctrl-C was pressed (`master.interrupt.requested`; the
-    History is ``interrupted``)."""
-    h = opts.step
-    far = 1 if opts.step_far is None else int(round(opts.step_far / h))
-    n_total = int(math.ceil(sc.stop_time / h - 1e-9))
-    F_static = static_tire_loads(sc.vehicle)
-    fatigue = fatigue and not set(JOINT_SIGMA["sigma"].names) & set(getattr(joint, "missing", ()))
-    n_xb = sc.joint.n_xb
-    rec = Recorder(n_total + 1, F_static, (n_xb, JOINT_SIGMA["sigma"].shape[1]) if fatigue else None)
-    steps = iterations = max_it = 0
-    error = None
-    stopped = False
-    state = interrupt._state  # the SIGINT flag, tested between steps
-    algo = opts.make_algorithm()
-    t0 = time.perf_counter()
-    try:
-        missing_v, missing_j = set(getattr(vehicle, "missing", ())), set(getattr(joint, "missing", ()))
-        c = Coupling(vehicle, joint, F_static,
-                     [s.key for s in VEHICLE_OUT.signals if not set(s.names) & missing_v],
-                     [s.key for s in JOINT_OUT.signals if not set(s.names) & missing_j])
-        algo.initialise(c)
-        sig = joint.bind(JOINT_SIGMA) if fatigue else None
-        reach = 1.5 * sc.vehicle.a_s + 0.05  # patch half-length bound for the event-aware step [m]
-        z = sc.run_params()
-        n = 0
-        last_m = 1
-        while True:
-            c.observe()
-            t = n * h
-            stress = None
-            if sig is not None:
-                joint.get(sig)
-                stress = sig["sigma"][:n_xb]
-            if "z_front" in c.vehicle_out:
-                zf, zr = float(c.vehicle_out["z_front"]), float(c.vehicle_out["z_rear"])
-                rec.record(t, c.vehicle_out, c.joint_out, sigma=stress)
-            else:  # a foreign vehicle without axle positions: the scenario's kinematics
-                zf = z.z_start + z.v * t
-                zr = zf - sc.wheelbase
-                rec.record(t, c.vehicle_out, c.joint_out, {"z_front": zf, "z_rear": zr}, sigma=stress)
-            if n >= n_total:
-                break
-            if state["requested"]:
-                stopped = True
-                break
-            if not steps & 63:
-                progress.update(t)
-            m = 1
-            if far > 1 and n + far <= n_total and not _near_joint(zf, zr, reach, sc, far * h):
-                m = far
-            k = algo.step(c, t, m * h, equal_steps=(m == last_m))
-            last_m = m
-            n += m
-            steps += 1
-            iterations += k
-            max_it = max(max_it, k)
-    except (FMUError, InterfaceError) as exc:
-        error = str(exc)
-    wall = time.perf_counter() - t0
-    info = options_info(opts)
-    info["iterations"] = {"total": iterations, "mean": iterations / max(steps, 1), "max": max_it,
-                          "not_converged": algo.not_converged}
-    return rec.history(steps=steps, wall_time=wall, error=error, info=info, interrupted=stopped)

@@ -16,8 +16,11 @@ descriptions):
 
 The vehicle's contact outputs feed through from its beam inputs; the joint's outputs do not
 depend on its forces.  Signals the master only records (tire forces, wheel motion, axle
-positions, monitor deflections) are *optional*: a foreign FMU without them still couples, and
-the run reports them as missing.
+positions, monitor deflections) and the vehicle's static tire loads ``F_static`` (calculated
+parameters ``F_static_<W>``, read once after initialisation) are *optional*: a foreign FMU without
+them still couples, and the run reports them as missing (a vehicle without ``F_static_<W>`` is
+taken to start, as ours does, in static equilibrium on the flat approach deck: its tire forces at
+t = 0 are the static loads).
 """
 from __future__ import annotations
 
@@ -127,6 +130,7 @@ def _layout(table, causality, keys):
 VEHICLE_IN = _layout(VEHICLE_TABLE, "input", ("y_beam", "v_beam"))
 VEHICLE_OUT = _layout(VEHICLE_TABLE, "output", ("F_beam", "F_tire", "y_w", "acc_w", "a_patch", "z_front", "z_rear"))
 VEHICLE_PATHS = _layout(VEHICLE_TABLE, "output", ("x_wheels",))
+VEHICLE_STATIC = _layout(VEHICLE_TABLE, "calculatedParameter", ("F_static",))  # static tire loads, once
 JOINT_IN = _layout(JOINT_TABLE, "input", ("F",))
 JOINT_PATHS = _layout(JOINT_TABLE, "input", ("x",))
 JOINT_OUT = _layout(JOINT_TABLE, "output", ("y", "ydot", "y_mon"))
@@ -152,7 +156,8 @@ def coupling_pairs():
 def expected_variables(role):
     """name -> (causality, unit, required) of every variable the master exchanges with an FMU."""
     if role == "vehicle":
-        groups = (("input", VEHICLE_IN), ("output", VEHICLE_OUT), ("output", VEHICLE_PATHS))
+        groups = (("input", VEHICLE_IN), ("output", VEHICLE_OUT), ("output", VEHICLE_PATHS),
+                  ("calculatedParameter", VEHICLE_STATIC))
     else:
         groups = (("input", JOINT_IN), ("input", JOINT_PATHS), ("output", JOINT_OUT), ("output", JOINT_SIGMA))
     out = {}

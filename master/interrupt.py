@@ -1,17 +1,19 @@
-"""Ctrl-C between steps: SIGINT sets a flag that the time loops check, so that no
-KeyboardInterrupt is ever raised inside an FMU call.
+"""Ctrl-C between steps: SIGINT sets a `StopRequest` that the runs are given (an
+`observers.StopOnRequest` in their time loop), so that no KeyboardInterrupt is ever raised inside
+an FMU call.
 
 A pythonfmu FMU runs its model in this interpreter, called back from C; an exception raised in
-such a callback becomes fmi2Fatal and can damage the host (a segfault later: README, "Model
-decisions").
+such a callback becomes fmi2Fatal and can damage the host (a segfault later: docs/decisions.md).
 Python runs a signal handler at the next bytecode of the main thread, wherever that is, often
 inside an FMU's ``do_step``: the default handler raises KeyboardInterrupt there.  Inside
-`deferred_sigint` the handler only records the request; the engines' time loops
-(`master.cosim.run_coupled`, `master.monolithic.Monolithic`) test `requested()` between steps,
-end the run with ``History.interrupted`` set, and the FMUs are freed as after any run.
+`deferred_sigint` the handler only sets the block's request; whoever holds the request (a run's
+time loop, a job between its parts) ends what it does and reports the interruption.
 
 A second Ctrl-C while the first is pending stops the process at once (exit status 130, nothing
 more written): the way out of a step that does not end.
+
+The signal handler is the process's, so the request it sets is this module's one piece of state
+(`_active`); nothing else reads it.
 """
 from __future__ import annotations
 
@@ -23,56 +25,57 @@ from contextlib import contextmanager
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a process ended by Ctrl-C
 
-_state = {"depth": 0, "requested": False}
+
+class StopRequest:
+    """A request to stop between two steps: ``requested`` becomes true once, on Ctrl-C (inside
+    `deferred_sigint`) or when `set` is called."""
+
+    __slots__ = ("requested",)
+
+    def __init__(self):
+        self.requested = False
+
+    def set(self):
+        self.requested = True
+
+    def __bool__(self):
+        return self.requested
 
 
-def requested():
-    """Whether SIGINT arrived inside the current `deferred_sigint` block."""
-    return _state["requested"]
-
-
-def request():
-    """Ask the running loop to stop (what the handler does; tests and callers may too)."""
-    _state["requested"] = True
+_active = None  # the StopRequest the SIGINT handler sets (the outermost deferred_sigint block's)
 
 
 def _handler(signum, frame):
-    if _state["requested"]:
+    request = _active
+    if request is None or request.requested:
         try:
             os.write(2, b"\nmbej-cosim: interrupted again: stopping at once, nothing more is written\n")
         finally:
             os._exit(EXIT_INTERRUPTED)
-    _state["requested"] = True
+    request.set()
 
 
 @contextmanager
-def deferred_sigint():
-    """SIGINT sets `requested()` instead of raising KeyboardInterrupt, for the duration of the
-    block; the previous handler is restored afterwards.  Nested blocks share the outermost one's
-    flag.  Outside the main thread, or where SIGINT is ignored (a pool worker), nothing changes."""
-    if _state["depth"]:
-        _state["depth"] += 1
-        try:
-            yield
-        finally:
-            _state["depth"] -= 1
+def deferred_sigint(request=None):
+    """SIGINT sets a `StopRequest` instead of raising KeyboardInterrupt, for the duration of the
+    block, which yields that request (``request``, or a new one); the previous handler is restored
+    afterwards.  A nested block yields the outermost block's request.  Outside the main thread, or
+    where SIGINT is ignored (a pool worker), the handler is left alone and the block yields
+    ``request`` (or a new one that only a caller can set)."""
+    global _active
+    if _active is not None:
+        yield _active
         return
+    request = StopRequest() if request is None else request
     if threading.current_thread() is not threading.main_thread() \
             or signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, None):
-        yield
+        yield request
         return
-    _state["requested"] = False
     previous = signal.signal(signal.SIGINT, _handler)
-    _state["depth"] = 1
+    _active = request
     try:
-        yield
+        yield request
     finally:
-        _state["depth"] = 0
+        _active = None
         signal.signal(signal.SIGINT, previous)
         sys.stderr.flush()
-
-
-def raise_if_requested():
-    """KeyboardInterrupt if SIGINT arrived (outside any FMU call: safe to raise here)."""
-    if _state["requested"]:
-        raise KeyboardInterrupt

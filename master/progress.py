@@ -1,53 +1,16 @@
 """What a long computation tells a terminal while it runs.
 
-The library reports, the command line decides whether anyone sees it: `run_with_reference`
-names each phase (`phase`: the crossing, the reference run, with their simulated durations) and
-the engines' time loops report the simulated time now and then (`update`, every few hundred
-steps: a function call and a test, nothing when nobody listens).  ``mbej-cosim`` installs a
-`TerminalProgress` (tqdm bars on stderr) with `reporting` only when stderr is a terminal, so
-pipes, files and tests get no bars.
+The library reports to a *progress sink* it is given (None: nobody listens), the command line
+decides whether there is one: a job names each phase (``sink.phase(name, total)``: the crossing,
+the reference run, with their simulated durations), the runs' time loops report the simulated
+time now and then (``sink.update(t)``, through an `observers.ProgressReport`) and the job closes
+the sink at the end (``sink.close()``).  ``mbej-cosim`` makes a `TerminalProgress` (tqdm bars on
+stderr) only when stderr is a terminal (`for_terminal`), so pipes, files and tests get no bars.
 """
 from __future__ import annotations
 
 import os
 import sys
-from contextlib import contextmanager
-
-_sink = [None]
-
-
-def update(t):
-    """The running phase has simulated up to ``t`` [s]."""
-    sink = _sink[0]
-    if sink is not None:
-        sink.update(t)
-
-
-def phase(name, total=None):
-    """A new phase ``name`` of ``total`` simulated seconds (None: not a time loop) begins."""
-    sink = _sink[0]
-    if sink is not None:
-        sink.phase(name, total)
-
-
-def done():
-    """The phases are over (the bar closes)."""
-    sink = _sink[0]
-    if sink is not None:
-        sink.close()
-
-
-@contextmanager
-def reporting(sink):
-    """Send `phase` and `update` to ``sink`` (None: nowhere) for the duration of the block."""
-    previous = _sink[0]
-    _sink[0] = sink
-    try:
-        yield sink
-    finally:
-        if sink is not None:
-            sink.close()
-        _sink[0] = previous
 
 
 class TerminalProgress:

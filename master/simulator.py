@@ -32,7 +32,12 @@ class InterfaceError(ValueError):
     """An FMU does not offer the interface the master expects (the message names the variable)."""
 
 
-class FMUError(RuntimeError):
+class SimulatorError(RuntimeError):
+    """A simulator failed during a run (an FMU's error status, the in-process physics' numerical
+    failure): the run ends with this message, the points so far kept."""
+
+
+class FMUError(SimulatorError):
     """An FMI call failed; ``messages`` holds what the FMU logged."""
 
     def __init__(self, name, call, status, messages):

@@ -1,14 +1,8 @@
-"""The coupling algorithms and the time loop driven by fake simulators (no FMU is built).
-
-The fakes implement the `master.simulator.Simulator` protocol over dicts of named values and log
-every call, so the tests check what the algorithms promise in their docstrings: the call order
-at each communication point, which values each exchanges when (held or extrapolated forces,
+"""The coupling algorithms and the time loop driven by fake simulators (``tests/fakes.py``: no FMU
+is built), so the tests check what the algorithms promise in their docstrings: the call order at
+each communication point, which values each exchanges when (held or extrapolated forces,
 Gauss-Seidel's mean, the iterative secant velocity), the iteration count and the reporting of
 steps that did not converge.
-
-The fake system is linear: the vehicle's force on each beam is F = F0 (1 + t) - k y_beam(t)
-(with y_beam extrapolated over a step by its velocity, as the vehicle FMU does); the joint is
-first order, dy/dt = -F / c, integrated exactly for a force held over the step.
 """
 from __future__ import annotations
 
@@ -16,109 +10,12 @@ import numpy as np
 import pytest
 
 from master.algorithms import EXTRAPOLATION_WEIGHTS, Coupling, GaussSeidel, Iterative, Jacobi
-from master.coupling import JOINT_OUT, VEHICLE_OUT, Signals
-from master.cosim import CosimOptions, run_coupled
+from master.coupling import JOINT_OUT, VEHICLE_OUT
+from master.cosim import CosimOptions
+from master.engine import simulate
 from master.scenario import build_scenario
 
-F0, K, C = 1000.0, 2e5, 5e3  # fake force scale [N], contact stiffness [N/m], joint damping [N s/m]
-
-
-class Fake:
-    """A simulator over named values; ``log`` receives (name, call, detail) of every call."""
-
-    def __init__(self, name, log):
-        self.name, self.log = name, log
-        self.values = {}   # variable name -> float (inputs and outputs)
-        self.t = 0.0
-        self.failed = False
-        self.states = {}
-
-    def bind(self, layout):
-        return Signals(layout)
-
-    def get(self, sig):
-        self.outputs()
-        sig.values[:] = [self.values.get(n, 0.0) for n in sig.layout.names]
-        self.log.append((self.name, "get", tuple(sig.layout.keys)))
-        return sig.values
-
-    def set(self, sig):
-        self.values.update(zip(sig.layout.names, sig.values.tolist()))
-        self.log.append((self.name, "set", tuple(sig.layout.keys), sig.values.copy()))
-
-    def do_step(self, t, h):
-        assert t == pytest.approx(self.t, abs=1e-15), (self.name, t, self.t)
-        self.log.append((self.name, "do_step", t, h))
-        self.advance(h)
-        self.t = t + h
-
-    def get_state(self):
-        key = len(self.states)
-        self.states[key] = (self.t, dict(self.values), self.state())
-        self.log.append((self.name, "get_state"))
-        return key
-
-    def set_state(self, key):
-        self.t, values, state = self.states[key]
-        self.values = dict(values)
-        self.restore(state)
-        self.log.append((self.name, "set_state"))
-
-    def free_state(self, key):
-        del self.states[key]
-        self.log.append((self.name, "free_state"))
-
-
-def _names(prefix):
-    return [f"{prefix}_{w}_{i}" for w in ("FL", "FR", "RL", "RR") for i in range(1, 6)]
-
-
-class FakeVehicle(Fake):
-    def __init__(self, log):
-        super().__init__("vehicle", log)
-        self.t_set = 0.0
-        self.values.update({f"x_{w}": x for w, x in zip(("FL", "FR", "RL", "RR"), (5.93, 7.93, 6.0, 7.86))})
-
-    def set(self, sig):
-        super().set(sig)
-        self.t_set = self.t
-
-    def outputs(self):
-        y = np.array([self.values.get(n, 0.0) for n in _names("y_beam")])
-        v = np.array([self.values.get(n, 0.0) for n in _names("v_beam")])
-        F = F0 * (1 + self.t) - K * (y + v * (self.t - self.t_set))
-        self.values.update(zip(_names("F"), F.tolist()))
-
-    def advance(self, h):
-        pass
-
-    def state(self):
-        return self.t_set
-
-    def restore(self, s):
-        self.t_set = s
-
-
-class FakeJoint(Fake):
-    def __init__(self, log):
-        super().__init__("mbej", log)
-        self.y = np.zeros(20)
-        self.ydot = np.zeros(20)
-
-    def outputs(self):
-        self.values.update(zip(_names("y_beam"), self.y.tolist()))
-        self.values.update(zip(_names("v_beam"), self.ydot.tolist()))
-
-    def advance(self, h):
-        F = np.array([self.values.get(n, 0.0) for n in _names("F")])
-        self.ydot = -F / C
-        self.y = self.y + self.ydot * h
-
-    def state(self):
-        return self.y.copy(), self.ydot.copy()
-
-    def restore(self, s):
-        self.y, self.ydot = s[0].copy(), s[1].copy()
+from fakes import C, F0, K, FakeJoint, FakeVehicle  # noqa: E402  (tests/ is on the path)
 
 
 @pytest.fixture
@@ -232,7 +129,7 @@ def test_iterative_reports_steps_that_did_not_converge(system):
 
 
 def test_the_time_loop_runs_on_the_integer_grid_and_reports_iterations():
-    """`run_coupled`, the loop the co-simulation engine runs over its FMUs, over the fakes."""
+    """`engine.simulate`, the loop both engines run over their simulators, over the fakes."""
     sc = build_scenario(d_out=0.6)
     log = []
     vehicle, joint = FakeVehicle(log), FakeJoint(log)
@@ -240,8 +137,9 @@ def test_the_time_loop_runs_on_the_integer_grid_and_reports_iterations():
     vehicle.missing = [n for s in VEHICLE_OUT.signals if s.key != "F_beam" for n in s.names]
     joint.missing = list(JOINT_OUT["y_mon"].names)
     opts = CosimOptions(algorithm="iterative", step=1e-3, rtol=1e-14, atol=1e-14, max_iter=3)
-    h = run_coupled(sc, opts, vehicle, joint)
     n = int(np.ceil(sc.stop_time / 1e-3 - 1e-9))
+    h, out = simulate(sc, vehicle, joint, opts.make_algorithm(), 1e-3, n, np.full(4, F0))
+    h.info["iterations"] = out.iterations
     np.testing.assert_array_equal(h.t, np.arange(n + 1) * 1e-3)  # t = n h, no running sum
     steps = [e for e in log if e[0] == "vehicle" and e[1] == "do_step"]
     assert steps[0][2:] == (0.0, 1e-3) and steps[-1][2] == pytest.approx((n - 1) * 1e-3, abs=0)
