@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from master.cosim import CoSimulation, CosimOptions, fmu_paths
+from master.cosim import CoSimulation, CosimOptions
+from mbej_build import build_fmus
 from master.limits import COSTS
 from master.monolithic import Monolithic
 from master.scenario import build_scenario
@@ -34,7 +35,7 @@ def main():
         h = Monolithic(fatigue=fatigue).run(sc)
         print(f"monolithic, fatigue {fatigue}: {h.wall_time / h.steps * 1e6:.1f} us per internal step "
               f"(in use {COSTS[key] * 1e6:.1f})")
-    fmus = fmu_paths(args.fmu_dir)
+    fmus = build_fmus(args.fmu_dir)
     for fatigue, key in ((False, "cosim_exchange"), (True, "cosim_exchange_fatigue")):
         rows = []
         for step in (5e-5, 2e-4, 1e-3):

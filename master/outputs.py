@@ -61,8 +61,9 @@ def check_output_file(path, option="--out", kind=None):
 
 
 def write_run_files(out_dir, c, summary):
-    """`master.report.write_run_outputs`, one file at a time, so that a file that cannot be written
-    costs only itself: returns (paths written, [(what, reason)] not written)."""
+    """A crossing's files into ``out_dir``, one at a time, so that a file that cannot be written
+    costs only itself: crossing.csv, reference.csv, the plots (summary.json is the job's last file,
+    `write_json_file`).  Returns (paths written, [(what, reason)] not written)."""
     from . import report
 
     out = Path(out_dir)
@@ -81,17 +82,28 @@ def write_run_files(out_dir, c, summary):
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return [], [(str(out), exc.strerror or str(exc))]
-    attempt("crossing.csv", report.write_history_csv, out / "crossing.csv", c.run)
-    if c.reference is not None:
-        attempt("reference.csv", report.write_history_csv, out / "reference.csv", c.reference)
-    attempt("summary.json", report.write_json, out / "summary.json", summary)
-    if len(c.run.t) > 1:
+    attempt("crossing.csv", report.write_history_csv, out / "crossing.csv", c.history)
+    if c.reference_history is not None:
+        attempt("reference.csv", report.write_history_csv, out / "reference.csv", c.reference_history)
+    if len(c.history.t) > 1:
         sc = c.scenario
         title = f"{sc.speed_kmh:g} km/h, B = {sc.joint.B * 1e3:g} mm"
-        attempt("plots", report.plot_crossing, out, c.run, sc.W, title)
+        attempt("plots", report.plot_crossing, out, c.history, sc.W, title)
         if "fatigue" in summary:
-            attempt("fatigue plots", report.plot_fatigue, out, c.run, summary["fatigue"], title)
+            attempt("fatigue plots", report.plot_fatigue, out, c.history, summary["fatigue"], title)
     return written, failed
+
+
+def write_json_file(out_dir, name, obj, written=(), failed=()):
+    """``obj`` as JSON into ``out_dir/name``; returns (written, failed) with it added to one."""
+    from .report import write_json
+
+    path = Path(out_dir) / name
+    try:
+        write_json(path, obj)
+    except OSError as exc:
+        return list(written), [*failed, (name, exc.strerror or str(exc))]
+    return [*written, path], list(failed)
 
 
 def is_ssp_archive(path):

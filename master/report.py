@@ -1,11 +1,7 @@
-"""Reporting a crossing: the run summary (``run --json``), the table, the CSV histories, plots.
-
-`run_summary` is the one builder of the summary, for ``mbej-cosim run`` (from the histories)
-and for a study point (from the peaks its workers return).
-"""
+"""Reporting a crossing for people: the table of a run summary, the CSV histories, the plots
+(the summary itself is `master.summary`'s)."""
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -13,83 +9,8 @@ import numpy as np
 
 from vehicle_fmu.params import N_CB, WHEELS
 
-from .impact import CODE_VALUES, EVENTS, Peaks, impact_factors, peaks
+from .impact import CODE_VALUES, EVENTS
 from .recorder import History
-from .run import Crossing
-
-
-def run_summary(sc, mode, run_peaks=None, ref_peaks=None, steps=0, wall_time=0.0, info=None, error=None,
-                static=None, fatigue=None):
-    """The JSON summary of one run.
-
-    Parameters
-    ----------
-    sc : Scenario
-    mode : str
-        The engine's label: "monolithic" or "co-simulation (<algorithm>)".
-    run_peaks, ref_peaks : impact.Peaks or None
-        Peaks of the run and of its reference (no impact factors without both, or with an error).
-    steps : int
-        Steps taken (internal steps monolithic, communication steps co-simulated).
-    wall_time : float
-        Wall time of the run's time loop [s].
-    info : dict, optional
-        The engine's details (co-simulation: algorithm, communication_step, extrapolation,
-        iterations, init_time_s, ...).
-    error : str, optional
-        Why the run failed.
-    static : dict, optional
-        The static reference {"front", "rear"} [m, down +]: y_s of IM with ``sc.reference ==
-        "static"``; with "run" it is reported beside, as ``IM_static`` and
-        ``static_reference_deflection``.
-    fatigue : dict, optional
-        `master.fatigue.evaluate` of the run's weld stresses (the key ``fatigue``).
-    """
-    if sc.reference == "static" and static is not None and run_peaks is not None:
-        ref_peaks = Peaks(np.full(4, np.nan), {ev: np.asarray(static[ev], float) for ev in EVENTS},
-                          run_peaks.F_static)
-    ok = error is None and run_peaks is not None and ref_peaks is not None
-    summary = dict(impact_factors(run_peaks, ref_peaks)) if ok else {}
-    summary["reference"] = sc.reference
-    if ok and sc.reference == "run" and static is not None:
-        st = Peaks(np.full(4, np.nan), {ev: np.asarray(static[ev], float) for ev in EVENTS}, run_peaks.F_static)
-        other = impact_factors(run_peaks, st)
-        summary["IM_static"] = other["IM"]
-        summary["static_reference_deflection"] = other["static_beam_deflection"]
-    summary.update({"stop_time": sc.stop_time, "steps": steps, "wall_time_s": wall_time, "mode": mode})
-    summary.update(info or {})
-    if fatigue is not None:
-        summary["fatigue"] = fatigue
-    summary["scenario"] = dataclasses.asdict(sc)
-    if error is not None:
-        summary["error"] = error
-    return summary
-
-
-def fatigue_of(h: History, sc):
-    """`master.fatigue.evaluate` of a history's weld stresses (None if not recorded or empty)."""
-    from .fatigue import evaluate
-
-    if h.sigma is None or len(h.sigma) < 2 or not np.isfinite(h.sigma).all():
-        return None
-    return evaluate(h.sigma, sc.fatigue)
-
-
-def crossing_summary(c: Crossing):
-    """`run_summary` of a crossing and its reference (histories)."""
-    W = c.scenario.W
-    ok = c.error is None and c.interrupted is None  # a part cut by Ctrl-C gives no impact factors
-    summary = run_summary(c.scenario, c.engine.label, peaks(c.run, W) if ok else None,
-                          peaks(c.reference, W) if ok and c.reference is not None else None, c.run.steps,
-                          c.run.wall_time, c.run.info, c.error, c.static,
-                          fatigue_of(c.run, c.scenario) if c.interrupted != "crossing" else None)
-    if c.static is None and c.static_error is not None:
-        summary["static_reference_error"] = c.static_error
-    if c.interrupted is not None:  # what Ctrl-C stopped, and the last instant computed of it
-        cut = c.reference if c.reference is not None and c.reference.interrupted else c.run
-        summary.update(interrupted=True, interrupted_part=c.interrupted,
-                       interrupted_at_s=float(cut.t[-1]) if cut.interrupted and len(cut.t) else None)
-    return summary
 
 
 def _f(x, fmt, scale=1.0):
@@ -282,19 +203,3 @@ def plot_fatigue(out_dir, h: History, fat, title=""):
     paths.append(out_dir / "fatigue_governing_stress.png")
     fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
     return paths
-
-
-def write_run_outputs(out_dir, c: Crossing, summary):
-    """Everything for one crossing into out_dir: crossing.csv, reference.csv, summary.json, plots."""
-    sc = c.scenario
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_history_csv(out_dir / "crossing.csv", c.run)
-    if c.reference is not None:
-        write_history_csv(out_dir / "reference.csv", c.reference)
-    write_json(out_dir / "summary.json", summary)
-    if len(c.run.t) > 1:
-        title = f"{sc.speed_kmh:g} km/h, B = {sc.joint.B * 1e3:g} mm"
-        plot_crossing(out_dir, c.run, sc.W, title=title)
-        if "fatigue" in summary:
-            plot_fatigue(out_dir, c.run, summary["fatigue"], title)

@@ -14,9 +14,9 @@ import pytest
 
 from master import fit, study
 from master.cli import main
-from master.report import crossing_summary
+from master.summary import crossing_summary
 from master.monolithic import Monolithic
-from master.run import run_with_reference
+from master.job import run_crossing
 from master.scenario import ScenarioInput
 from master.study.plan import point_input
 
@@ -26,7 +26,7 @@ NAMES = ["mu_FL", "mu_RL", "IM_front_CB1", "IM_rear_CB1", "IM_front_CB2"]
 
 def _truth(base, params):
     sc = point_input(base, params).build()
-    return crossing_summary(run_with_reference(sc, Monolithic()))
+    return crossing_summary(run_crossing(sc, Monolithic()))
 
 
 def _targets(summary, names, tol):

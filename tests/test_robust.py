@@ -360,12 +360,12 @@ def test_ctrl_c_to_a_pool_study_prints_one_line_and_leaves_no_worker(short, tmp_
 
 def test_an_interrupted_fit_stores_nothing_half_done_and_resumes(tmp_path):
     from master.monolithic import Monolithic
-    from master.report import crossing_summary
-    from master.run import run_with_reference
+    from master.summary import crossing_summary
+    from master.job import run_crossing
     from master.scenario import build_scenario
 
     cheap = {"d_out": 0.6, "dz": 2e-3, "reference": "static"}
-    truth = crossing_summary(run_with_reference(build_scenario(bridging=0.3, **cheap), Monolithic()))
+    truth = crossing_summary(run_crossing(build_scenario(bridging=0.3, **cheap), Monolithic()))
     targets = tmp_path / "t.toml"
     targets.write_text("[scenario.run]\nd_out = 0.6\ndz = 2e-3\nreference = \"static\"\n[targets]\n"
                        f"mu_FL = {{value = {truth['mu']['FL']!r}, tol = 0.002}}\n"

@@ -12,7 +12,7 @@ from .common import (JOINT, RESULT_OUTPUTS, SSV_PATH, VEHICLE, SspError, _format
                      _units_element, _xml_bytes, coupling_connections, scenario_parameters)
 
 
-def export_ssp(sc: Scenario, out, step=2e-4, fmu_dir="fmus", fmu_paths=None, name="mbej_crossing"):
+def export_ssp(sc: Scenario, out, fmu_paths, step=2e-4, name="mbej_crossing"):
     """Write the system for scenario ``sc`` as an SSP 1.0 archive.
 
     Parameters
@@ -23,10 +23,8 @@ def export_ssp(sc: Scenario, out, step=2e-4, fmu_dir="fmus", fmu_paths=None, nam
     step : float
         Communication step [s] of the OSP FixedStepAlgorithm annotation; an integer multiple of
         ``sc.dt``.
-    fmu_dir : str or Path
-        Where the FMUs are built (only if stale) when ``fmu_paths`` is not given.
-    fmu_paths : dict, optional
-        ``{"vehicle": Path, "mbej": Path}`` to ship instead.
+    fmu_paths : dict
+        ``{"vehicle": Path, "mbej": Path}``: the FMU files to ship.
 
     Returns
     -------
@@ -35,9 +33,6 @@ def export_ssp(sc: Scenario, out, step=2e-4, fmu_dir="fmus", fmu_paths=None, nam
     from fmpy import read_model_description
 
     dt = sc.internal_step_within(step)
-    if fmu_paths is None:
-        from mbej_build import build_fmus
-        fmu_paths = build_fmus(fmu_dir)
     sources = {VEHICLE: Path(fmu_paths["vehicle"]), JOINT: Path(fmu_paths["mbej"])}
     mds = {c: read_model_description(str(p), validate=False) for c, p in sources.items()}
     expected = {VEHICLE: expected_variables(VEHICLE), JOINT: expected_variables(JOINT)}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import interrupt, progress
+from .. import interrupt
 from .check import check_ssp, scenario_from_ssp
 from .common import JOINT, RESULT_OUTPUTS, VEHICLE, SspError, SspRunError, _parse_value
 from .read import SspSystem, read_ssp
@@ -76,22 +76,42 @@ def _grid(system, step, stop, force=False):
     return step_ns, n
 
 
-def run_libcosim(path, step=None, stop=None, check=True, force=False):
+def run_libcosim(path, step=None, stop=None, check=True, force=False, progress=None):
     """Run an SSP archive in libcosim (fixed-step Jacobi, inputs held); record every step.
 
     ``step`` [s] (rounded to whole ns) and ``stop`` [s] default to the SSD's DefaultExperiment;
     the run takes ceil(stop / step) steps, `CHUNK` per call, with Ctrl-C checked between calls
-    (SIGINT only sets a flag meanwhile, `master.interrupt`: the FMUs run in this interpreter).
+    (SIGINT only sets a stop request meanwhile, `master.interrupt`: the FMUs run in this
+    interpreter).  ``progress``: a sink (`master.progress`) or None.
     """
     import libcosimpy.CosimExecution  # noqa: F401  (fails here, before any work, if libcosim is missing)
 
     system = check_ssp(path) if check else read_ssp(path)
     step_ns, n = _grid(system, step, stop, force)
-    with interrupt.deferred_sigint():
-        return _run_libcosim(path, system, step_ns, n)
+    with interrupt.deferred_sigint() as stop_request:
+        return _run_libcosim(path, system, step_ns, n, _Sink(progress), stop_request)
 
 
-def _run_libcosim(path, system, step_ns, n):
+class _Sink:
+    """A progress sink or nothing (`master.progress`)."""
+
+    def __init__(self, sink):
+        self.sink = sink
+
+    def phase(self, name, total=None):
+        if self.sink is not None:
+            self.sink.phase(name, total)
+
+    def update(self, t):
+        if self.sink is not None:
+            self.sink.update(t)
+
+    def close(self):
+        if self.sink is not None:
+            self.sink.close()
+
+
+def _run_libcosim(path, system, step_ns, n, progress, stop_request):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimEnums import CosimVariableType
@@ -128,9 +148,9 @@ def _run_libcosim(path, system, step_ns, n):
                               f"{get_last_error_message()}")
         done += k
         progress.update(done * step_ns * 1e-9)
-        if interrupt.requested():
+        if stop_request.requested:
             break
-    progress.done()
+    progress.close()
     wall = time.perf_counter() - t0
     ex.stop()
     t_read = time.perf_counter()
@@ -175,7 +195,7 @@ class _Stopped(Exception):
     """Ctrl-C between two of fmpy's steps."""
 
 
-def run_fmpy(path, step=None, stop=None, check=True, force=False):
+def run_fmpy(path, step=None, stop=None, check=True, force=False, progress=None):
     """Run an SSP archive with ``fmpy.ssp.simulation.simulate_ssp`` (Jacobi, inputs held).
 
     fmpy starts every connector at 0.0 instead of the FMUs' start values: over the first step the
@@ -203,6 +223,8 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False):
     original = fmpy_ssp.do_step
     components = {}
     count = [0]
+    progress = _Sink(progress)
+    stop_request = interrupt.StopRequest()
 
     def do_step(component, time_, step_size):
         components[id(component)] = component
@@ -210,14 +232,14 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False):
         if len(components) == len(system.components) and component is list(components.values())[-1]:
             count[0] += 1
             progress.update(time_ + step_size)
-            if interrupt.requested():
+            if stop_request.requested:
                 raise _Stopped
 
     t0 = time.perf_counter()
     progress.phase("fmpy", n * h)
     fmpy_ssp.do_step = do_step
     try:
-        with interrupt.deferred_sigint():
+        with interrupt.deferred_sigint(stop_request):
             res = simulate_ssp(str(path), start_time=0.0, stop_time=(n - 0.5) * h, step_size=h,
                                parameter_set=fmpy_parameter_set(system))
     except _Stopped:
@@ -227,7 +249,7 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False):
                 component.fmu.freeInstance()
             except Exception:  # noqa: BLE001 - freeing what fmpy left
                 pass
-        progress.done()
+        progress.close()
         empty = np.empty(0)
         return SspResult("fmpy", empty, {key: empty for _, _, key in _recorded(system)}, time.perf_counter() - t0,
                          True, {"steps_s": time.perf_counter() - t0}, count[0])
@@ -235,7 +257,7 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False):
         raise SspRunError(f"fmpy's SSP runner failed on {path}: {exc}") from None
     finally:
         fmpy_ssp.do_step = original
-    progress.done()
+    progress.close()
     wall = time.perf_counter() - t0
     values = {key: np.asarray(res[f"{slave}.{var}"], float) for slave, var, key in _recorded(system)}
     return SspResult("fmpy", np.asarray(res["time"], float) + h, values, wall, False, {"steps_s": wall})

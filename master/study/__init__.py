@@ -4,6 +4,7 @@ plot (`plots`).  The command line (`master.cli`) only parses options into these 
 docs/studies.md."""
 from .execute import (CrossingInterrupted, DaskExecutor, EngineSpec, PoolExecutor, SerialExecutor, StudyResult,
                       check_scheduler, compute_crossing, crossing_key, engine_spec, run_points, run_study)
+from .job import StudyJob, study_job
 from .store import Store
 from .plan import PARAMETERS, STUDIES, StudySpec, study_specs
 from .plots import plot_studies
@@ -11,4 +12,4 @@ from .table import format_study_table, write_study_csv
 
 __all__ = ["CrossingInterrupted", "check_scheduler", "DaskExecutor", "EngineSpec", "PoolExecutor", "SerialExecutor", "StudyResult", "compute_crossing",
            "crossing_key", "engine_spec", "run_points", "run_study", "Store", "PARAMETERS", "STUDIES", "StudySpec", "study_specs",
-           "plot_studies", "format_study_table", "write_study_csv"]
+           "plot_studies", "format_study_table", "write_study_csv", "StudyJob", "study_job"]

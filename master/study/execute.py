@@ -10,7 +10,7 @@ crossing is one task; points that differ only in speed share their reference, a 
 Tasks are submitted longest first (references are ~6x a 60 km/h point) so the workers stay
 busy; a point is complete, and is stored, when its crossing and its reference are both done.  A
 worker returns only the peaks of its crossing (`compute_crossing`), not the history; the impact
-factors are evaluated here from the peaks (`master.report.run_summary`).
+factors are evaluated here from the peaks (`master.summary.run_summary`).
 """
 from __future__ import annotations
 
@@ -29,8 +29,10 @@ from pathlib import Path
 from ..cosim import CoSimulation, CosimOptions
 from ..impact import Peaks, peaks
 from ..monolithic import Monolithic
-from ..report import fatigue_of, run_summary
-from ..run import run, static_deflections
+from ..summary import fatigue_of, run_summary
+from .. import interrupt
+from ..job import static_deflections
+from ..observers import StopOnRequest
 from ..scenario import ParameterError, ScenarioInput
 from .plan import point_input
 from .store import Store
@@ -143,7 +145,8 @@ def compute_crossing(sc, engine: EngineSpec, fmus=None):
     error F_peak (4,) [N], y_peak {front, rear} (5,) [m] (`impact.Peaks.to_json`).
     """
     eng = engine.make(fmus)
-    h = run(sc, eng)
+    with interrupt.deferred_sigint() as stop:  # Ctrl-C in this process (--workers 0); a pool worker ignores it
+        h = eng.run(sc, observers=[StopOnRequest(stop)])
     if h.interrupted:  # a KeyboardInterrupt: no executor records it as the crossing's failure
         raise CrossingInterrupted(f"crossing interrupted at t = {h.t[-1] if len(h.t) else 0.0:g} s")
     rec = {"mode": eng.label, "stop_time": sc.stop_time, "steps": h.steps, "wall_time_s": h.wall_time,

@@ -1,0 +1,58 @@
+"""Command line: ``mbej-cosim run | build | study | fit | export-ssp | check-ssp | run-ssp``.
+
+The only package that knows argparse, a module per command: each parses its options into the
+library's plain objects (`ScenarioInput`, `CosimOptions`, an engine, study specs), checks every
+input before anything is computed or any FMU is loaded, calls the command's job
+(`master.job.run_job`, `master.study.study_job`, `master.fit_job.fit_job`, ...) and prints what it
+returns.  A bad value ends the command with a message naming the parameter and its range, and
+exit status 2; a failure during the work exit status 1; Ctrl-C 130.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from . import build, fit, run, ssp, study
+from .options import STARTED, scenario_input
+
+__all__ = ["main", "make_parser", "scenario_input"]
+
+
+def make_parser():
+    parser = argparse.ArgumentParser(prog="mbej-cosim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for command in (run, build, study, fit, ssp):
+        command.add_parser(sub)
+    return parser
+
+
+def main(argv=None):
+    STARTED[0] = time.perf_counter()
+    try:
+        from threadpoolctl import threadpool_limits
+
+        from mbej_common.parameters import ParameterError
+
+        from ..simulator import InterfaceError
+
+        args = make_parser().parse_args(argv)
+        try:
+            # the products are small (tens to hundreds of rows): BLAS threads never pay and fight over
+            # the cores with a process pool or with FMUs hosted in this process
+            with threadpool_limits(limits=1):
+                return args.handler(args)
+        except (ParameterError, InterfaceError) as exc:  # bad input or an FMU of another interface
+            print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+            return 2
+        except MemoryError as exc:
+            print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}); the size limits of "
+                  f"master/limits.py refuse such runs unless --force is given", file=sys.stderr)
+            return 1
+        except OSError as exc:  # the environment (a disk full, a folder gone), not the input
+            print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+            return 1
+    except KeyboardInterrupt:  # outside any FMU call (there SIGINT only sets a flag): nothing half-done is kept
+        print("\nmbej-cosim: interrupted", file=sys.stderr)
+        from ..interrupt import EXIT_INTERRUPTED
+        return EXIT_INTERRUPTED

@@ -1,0 +1,41 @@
+"""``mbej-cosim build``: the FMUs, only when their sources changed (``--force``: always)."""
+from __future__ import annotations
+
+import time
+
+from .options import STARTED, log, seconds
+
+
+def add_parser(sub):
+    build = sub.add_parser("build", help="build fmus/vehicle.fmu and fmus/mbej.fmu (only when stale)")
+    build.add_argument("--fmu-dir", default="fmus", metavar="DIR")
+    build.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build.set_defaults(handler=cmd_build)
+
+
+def cmd_build(args):
+    from mbej_build import build_fmus, stale_fmus
+
+    from ..outputs import check_output_dir
+
+    check_output_dir(args.fmu_dir, "--fmu-dir")
+    todo = ["vehicle", "mbej"] if args.force else stale_fmus(args.fmu_dir)
+    times = {}
+    last = [time.perf_counter(), None]
+
+    def step(line):  # each step of the build, and how long the one before took
+        now = time.perf_counter()
+        if last[1] is not None:
+            times[last[1]] = now - last[0]
+        last[0], last[1] = now, line
+        log(line)
+
+    paths = build_fmus(args.fmu_dir, force=args.force, log=step)
+    if last[1] is not None:
+        times[last[1]] = time.perf_counter() - last[0]
+    for name, path in paths.items():
+        print(f"{name}: {path}" + ("" if name in todo else " (up to date)"))
+    total = time.perf_counter() - STARTED[0]
+    print(f"wall time {seconds(total)}" + (": " + ", ".join(f"{k.split(' (')[0]} {seconds(v)}" for k, v in times.items())
+                                           if times else " (nothing to build)"))
+    return 0

@@ -1,0 +1,115 @@
+"""``mbej-cosim run``: parse, check everything, `job.run_job`, print."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
+                      scenario_input, seconds)
+
+
+def add_parser(sub):
+    run = sub.add_parser("run", help="one crossing at the basic conditions (or as the options say)")
+    add_scenario_options(run)
+    run.add_argument("--monolithic", action="store_true", help="monolithic reference run (no FMI)")
+    run.add_argument("--out", metavar="DIR", help="write time histories (CSV), summary.json and plots here")
+    run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    run.add_argument("--fatigue", action=argparse.BooleanOptionalAction, default=True,
+                     help="record the weld stresses and report the fatigue of the crossing (default on)")
+    run.add_argument("--dry-run", dest="dry_run", action="store_true",
+                     help="check everything (scenario, options, FMU files, output folder, size) and print the "
+                          "plan (steps, internal step, expected time) without simulating")
+    run.add_argument("--force", action="store_true",
+                     help="run even if larger than the size limits (1 GiB of histories, 2e7 internal steps)")
+    add_cosim_options(run)
+    run.set_defaults(handler=cmd_run)
+
+
+def scenario_line(sc):
+    return (f"{sc.speed_kmh:g} km/h, gap {sc.joint.B * 1e3:g} mm, k1 {sc.joint.k1 / 1e6:g} kN/mm, "
+            f"left-rear wheel path x = {sc.wheel_x:g} m, belt {'on' if sc.belt else 'off'}, patch {sc.patch}")
+
+
+def timings_line(parts):
+    """The job's timings (`job.timings`) as one line for people."""
+    names = {"crossing": "crossing", "static_reference": "static reference", "reference": "reference run",
+             "outputs": "outputs", "other": "other"}
+    lines = []
+    for key, p in parts.items():
+        if key == "other":
+            lines.append(f"other {seconds(p['total_s'])} (start-up of Python and the libraries, checks, FMU build)")
+        elif "steps" in p:
+            detail = (f"FMU start-up {seconds(p['fmu_startup_s'])}, " if p.get("fmu_startup_s") else "")
+            lines.append(f"{names[key]} {seconds(p['total_s'])} ({detail}{p['steps']} steps {seconds(p['time_loop_s'])})")
+        else:
+            lines.append(f"{names[key]} {seconds(p['total_s'])}")
+    return f"wall time {seconds(sum(p['total_s'] for p in parts.values()))}: " + ", ".join(lines)
+
+
+def cmd_run(args):
+    from .. import progress
+    from ..job import run_job
+    from ..limits import ANNOUNCE_S, duration, plan_run
+    from ..outputs import check_output_dir
+    from ..report import format_run_table
+
+    # every check first: scenario, options, output folder, size, FMU files; nothing is loaded yet
+    sc = scenario_input(args).build()
+    opts = cosim_options(args)  # made with --monolithic too: a bad value is refused, not ignored
+    opts = None if args.monolithic else opts.check(sc)
+    if args.out:
+        check_output_dir(args.out)
+    plan = plan_run(sc, args.monolithic, opts, args.fatigue).check(args.force)
+    stale = [] if args.monolithic else check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
+    if args.dry_run:
+        return _dry_run(args, sc, opts, plan, stale)
+    if args.monolithic:
+        from ..monolithic import Monolithic
+        engine = Monolithic(fatigue=args.fatigue)
+    else:
+        from ..cosim import CoSimulation
+        engine = CoSimulation(opts, fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu), args.fatigue)
+    if plan.seconds > ANNOUNCE_S:
+        log(f"expected wall time about {duration(plan.seconds)} ({', '.join(f'{p.name} {duration(p.seconds)}' for p in plan.parts)}; "
+            f"estimate of master/limits.py); Ctrl-C stops it between two steps and keeps what is done")
+    res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0])
+    c, summary = res.crossing, res.summary
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{engine.label}: {scenario_line(sc)}")
+        print(f"{c.history.steps} steps over {sc.stop_time:.4f} s simulated; {timings_line(summary['timings'])}")
+        if c.error is None and res.interruption is None:
+            print()
+            print(format_run_table(summary))
+        if args.out and res.written:
+            print(f"\nresults written to {args.out}" + (" (partial: interrupted)" if res.interruption else ""))
+    for what, why in res.failed:
+        print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
+    if res.interrupted_after:
+        print("mbej-cosim: interrupted (Ctrl-C) after the run had finished: its results above are complete"
+              + (f" and written to {args.out}" if args.out and not res.failed else ""), file=sys.stderr)
+    elif res.interruption is not None:
+        cut = res.interruption
+        total = (sc.at_reference_speed() if cut.part == "reference run" else sc).stop_time
+        print(f"mbej-cosim: interrupted (Ctrl-C) in {cut.describe(total)}; "
+              + (f"partial results written to {args.out}" if args.out and res.written else "nothing written (no --out)"),
+              file=sys.stderr)
+    elif c.error is not None:
+        print(f"error: {c.error}", file=sys.stderr)
+    return res.exit_status
+
+
+def _dry_run(args, sc, opts, plan, stale):
+    print(f"{'monolithic' if args.monolithic else opts.algorithm}: {scenario_line(sc)}")
+    print("\n".join(plan.describe()))
+    if not args.monolithic:
+        for role, path in (("vehicle", args.vehicle_fmu), ("mbej", args.joint_fmu)):
+            print(f"  {role} FMU: " + (f"{path} (checked: an FMU for this platform with our interface)" if path
+                                      else f"{args.fmu_dir}/{role}.fmu" + (" (would be built)" if role in stale
+                                                                           else " (up to date)")))
+    if args.out:
+        print(f"  outputs: {args.out} (writable)")
+    print("dry run: everything checked, nothing simulated")
+    return 0

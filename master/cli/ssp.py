@@ -1,0 +1,113 @@
+"""``mbej-cosim export-ssp | check-ssp | run-ssp``: the FMUs as an SSP 1.0 system."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from .options import STARTED, add_scenario_options, check_fmus, fmu_paths, log, scenario_input, seconds
+
+
+def add_parser(sub):
+    from ..ssp import RUNNERS
+
+    e = sub.add_parser("export-ssp", help="write the two FMUs and the scenario as an SSP 1.0 archive")
+    add_scenario_options(e)
+    e.add_argument("--out", required=True, metavar="FILE", help="the .ssp archive to write")
+    e.add_argument("--step", type=float, default=2e-4, metavar="S",
+                   help="communication step written for libcosim (OSP annotation) [s] (default 2e-4)")
+    e.add_argument("--fmu-dir", dest="fmu_dir", default="fmus", metavar="DIR", help="where the FMUs are built")
+    e.set_defaults(handler=cmd_export_ssp)
+
+    c = sub.add_parser("check-ssp", help="validate an SSP archive of the vehicle and MBEJ FMUs")
+    c.add_argument("file", metavar="FILE")
+    c.set_defaults(handler=cmd_check_ssp)
+
+    r = sub.add_parser("run-ssp", help="check an SSP archive, run it in libcosim or fmpy, print the peaks")
+    r.add_argument("file", metavar="FILE")
+    r.add_argument("--tool", choices=list(RUNNERS), default="libcosim", help="which tool runs it (default libcosim)")
+    r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: the SSD's)")
+    r.add_argument("--stop", type=float, metavar="S", help="stop time [s] (default: the SSD's)")
+    r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    r.add_argument("--force", action="store_true", help="run even if larger than the size limit (1 GiB recorded)")
+    r.set_defaults(handler=cmd_run_ssp)
+
+
+def cmd_export_ssp(args):
+    from ..outputs import check_output_file, is_ssp_archive
+    from ..scenario import check_exchanges
+    from ..ssp import SSV_PATH, coupling_connections, export_ssp
+
+    from mbej_common.parameters import positive
+
+    sc = scenario_input(args).build()
+    positive("step", args.step, "s")
+    sc.internal_step_within(args.step)
+    for kmh in sc.speeds:  # the archive's step, as another tool will run it
+        check_exchanges(sc, args.step, "step", kmh)
+    check_output_file(args.out, kind=is_ssp_archive)
+    stale = check_fmus(args.fmu_dir)
+    if stale:
+        log(f"building {', '.join(stale)} in {args.fmu_dir}")
+    out = export_ssp(sc, args.out, step=args.step, fmu_paths=fmu_paths(args.fmu_dir))
+    print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter set "
+          f"{SSV_PATH}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
+    return 0
+
+
+def cmd_check_ssp(args):
+    from ..ssp import check_ssp, scenario_from_ssp
+
+    system = check_ssp(args.file)
+    sc = scenario_from_ssp(system)
+    comps = ", ".join(f"{c.name} = {c.md.modelName} ({c.source})" for c in system.components.values())
+    print(f"{args.file}: OK: {comps}; {len(system.connections)} connections, all couplings connected, units agree")
+    print(f"scenario: {sc.speed_kmh:g} km/h, gap {sc.joint.B * 1e3:g} mm, k1 {sc.joint.k1 / 1e6:g} kN/mm, "
+          f"left-rear wheel path x = {sc.wheel_x:g} m; stop {system.stop_time} s, step {system.step} s")
+    for comp in system.components.values():
+        if comp.missing:
+            print(f"component {comp.name!r} lacks (not recorded): {', '.join(comp.missing)}")
+    if system.missing_parameters:
+        print(f"parameters no component has (defaults assumed): {', '.join(system.missing_parameters)}")
+    return 0
+
+
+def cmd_run_ssp(args):
+    from .. import interrupt, progress
+    from ..ssp import RUNNERS, SspRunError
+
+    try:
+        res = RUNNERS[args.tool](args.file, step=args.step, stop=args.stop, force=args.force,
+                                 progress=progress.for_terminal())
+    except SspRunError as exc:
+        print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+        return 1
+    total = time.perf_counter() - STARTED[0]
+    parts = dict(res.timings or {})
+    parts["other_s"] = total - sum(parts.values())
+    summary = {"tool": res.tool, "steps": len(res.t) if res.steps_done is None else res.steps_done,
+               "stop_time": float(res.t[-1]) if len(res.t) else None,
+               "wall_time_s": res.wall_time, "wall_time_total_s": total, "timings": parts}
+    if len(res.t):
+        pk = res.peak_values()
+        summary.update({"F_tire_max_N": dict(zip(("FL", "FR", "RL", "RR"), map(float, pk["F_tire_max"]))),
+                        "deflection_max_m": {f"CB{i}": float(d) for i, d in enumerate(pk["deflection_max"], 1)}})
+    if res.interrupted:
+        summary["interrupted"] = True
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        names = {"load_s": "FMU loading", "steps_s": "steps", "read_s": "reading the results",
+                 "other_s": "other (start-up, checking the archive)"}
+        to = f" to t = {summary['stop_time']:.6g} s" if summary["stop_time"] is not None else ""
+        print(f"{res.tool}: {summary['steps']} steps{to}; wall time {seconds(total)}: "
+              + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items()))
+        if "F_tire_max_N" in summary:
+            print("peak tire force [kN]:      " + "  ".join(f"{k} {v / 1e3:8.3f}" for k, v in summary["F_tire_max_N"].items()))
+            print("peak CB deflection [mm]:   " + "  ".join(f"{k} {v * 1e3:7.4f}" for k, v in summary["deflection_max_m"].items()))
+    if res.interrupted:
+        print(f"mbej-cosim: interrupted (Ctrl-C) after {summary['steps']} steps"
+              + (" (the peaks so far above)" if len(res.t) else "; fmpy's runner keeps its rows: nothing recorded"),
+              file=sys.stderr)
+        return interrupt.EXIT_INTERRUPTED
+    return 0

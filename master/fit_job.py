@@ -1,0 +1,82 @@
+"""The job of ``mbej-cosim fit``: the fits, the co-simulated check of the optimum, the files.
+
+``fit_job(...) -> FitJob``: `fit.run_fit` (evaluations stored as they finish), then, with a check
+engine, the optimum run co-simulated beside its monolithic values, then fit.json, optimum.toml
+and fit.png, each on its own; the result says what was written, what failed and where Ctrl-C
+came (the fit: evaluations stored, resumable; the check: the fit complete).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import fit
+
+
+@dataclass
+class FitJob:
+    """What `fit_job` did."""
+
+    results: list = field(default_factory=list)     # fit.FitResult, best first
+    info: dict = field(default_factory=dict)        # crossings computed/reused, wall time ...
+    report: dict | None = None                      # fit.json
+    check: dict | None = None                       # the co-simulated check of the optimum
+    written: list = field(default_factory=list)
+    failed: list = field(default_factory=list)      # [(what, reason)]
+    interrupted: str | None = None                  # "fit" or "check"
+
+    @property
+    def exit_status(self):
+        if self.interrupted:
+            return 130
+        return 1 if self.failed else 0
+
+
+def cosim_check(sc, targets, best, engine):
+    """The optimum ``sc`` run with the co-simulation ``engine``: its target values beside the
+    monolithic ones of ``best``."""
+    from .job import run_crossing
+    from .summary import crossing_summary
+
+    summary = crossing_summary(run_crossing(sc, engine))
+    mono = {t["name"]: t["model"] for t in best.targets}
+    if summary.get("interrupted"):
+        summary["error"] = f"interrupted (Ctrl-C) in the {summary['interrupted_part']}"
+    return {"engine": engine.label, "error": summary.get("error"), "interrupted": bool(summary.get("interrupted")),
+            "targets": {t.name: {"cosim": fit.target_value(summary, t.name) if "error" not in summary else None,
+                                 "monolithic": mono.get(t.name)} for t in targets}}
+
+
+def fit_job(targets, frees, base, engine, fmus, executor, store, *, command, out=None, check_engine=None,
+            **fit_options) -> FitJob:
+    """Fit ``frees`` to ``targets`` (`fit.run_fit` with ``fit_options``: progress, max_nfev, log,
+    scan), check the optimum with ``check_engine`` (a co-simulation engine, or None) and, with
+    ``out``, write fit.json, optimum.toml (its header names ``command``) and fit.png there."""
+    try:
+        results, info = fit.run_fit(targets, frees, base, engine, fmus, executor, store, **fit_options)
+    except KeyboardInterrupt:
+        return FitJob(interrupted="fit")
+    best = results[0]
+    optimum = fit.optimum_scenario(base, best)
+    check = cosim_check(optimum, targets, best, check_engine) if check_engine is not None else None
+    report = {"targets_file": command.get("targets_file"), "results": [r.to_json() for r in results], **info,
+              "optimum_scenario": dataclasses.asdict(optimum), "cosim_check": check}
+    job = FitJob(results, info, report, check, interrupted="check" if check and check.get("interrupted") else None)
+    if out:
+        out = Path(out)
+        header = f"optimum of {command.get('line', 'mbej-cosim fit')}\ncost {best.cost:.4g}"
+        for what, text in (("fit.json", lambda: json.dumps(report, indent=1) + "\n"),
+                           ("optimum.toml", lambda: fit.scenario_toml(optimum, header))):
+            try:
+                (out / what).write_text(text())
+                job.written.append(out / what)
+            except OSError as exc:
+                job.failed.append((what, exc.strerror or str(exc)))
+        try:
+            fit.plot_fit(results, out / "fit.png")
+            job.written.append(out / "fit.png")
+        except OSError as exc:
+            job.failed.append(("fit.png", exc.strerror or str(exc)))
+    return job

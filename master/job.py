@@ -1,0 +1,245 @@
+"""The main job: a crossing, its references, its summary and its files, for any engine.
+
+``run_job(scenario, engine, out) -> RunResult`` is what ``mbej-cosim run`` does between parsing
+and printing: `run_crossing` (the crossing, the static reference, the reference run), the summary
+with its timings (`master.summary.crossing_summary`), every file written once (`master.outputs`),
+and what was written, what failed and whether Ctrl-C came, all on the result.
+
+An engine is an object with ``run(scenario, observers=()) -> History``, ``label``,
+``fingerprint`` (what identifies its results) and ``cost(scenario)``:
+`master.monolithic.Monolithic` and `master.cosim.CoSimulation`.  The references that give y_s for
+IM (docs/model.md §6), written once for both engines:
+
+* ``reference = "run"`` (the study's definition): the same scenario at ``ref_speed_kmh`` run by
+  the same engine;
+* always, being cheap (a tenth of a second): the static reference, the coupled static
+  equilibrium of the parked vehicle with an axle over each CB axis (`master.static_reference`),
+  from the physics of the scenario; with ``reference = "static"`` it is the one IM uses and no
+  reference run is made.
+
+Ctrl-C (inside `master.interrupt.deferred_sigint`) ends the running part between two steps and
+keeps the next from starting; the `Crossing` says which part (`Crossing.interruption`, the one
+place that works it out).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+from . import interrupt
+from .observers import ProgressReport, StopOnRequest
+from .recorder import History
+from .scenario import Scenario
+
+PARTS = ("crossing", "static reference", "reference run")
+
+
+@dataclass(frozen=True)
+class Interruption:
+    """Where Ctrl-C stopped a crossing: the ``part`` it cut or kept from starting (`PARTS`), the
+    last instant recorded of the part it cut (``at_s``, None if it was not begun) and the steps
+    that part took."""
+
+    part: str
+    at_s: float | None
+    steps: int = 0
+
+    def describe(self, stop_time=None):
+        """'the crossing at t = 0.21 s of 0.57 s', '... before its first step (FMU start-up)', ..."""
+        if self.at_s is None:
+            where = " before it began"
+        elif self.steps == 0:
+            where = " before its first step (FMU start-up)"
+        else:
+            where = f" at t = {self.at_s:.4g} s" + (f" of {stop_time:.4g} s" if stop_time else "")
+        return f"the {self.part}{where}"
+
+
+@dataclass
+class Crossing:
+    """A crossing computed: its `History`, its reference run's (None if not run), the static
+    reference, the engine, and each part's wall time."""
+
+    scenario: Scenario
+    engine: object
+    history: History
+    reference_history: History | None
+    static: dict | None = None          # static reference {"front": (5,), "rear": (5,)} [m, down +]
+    static_error: str | None = None     # why there is none
+    timings: dict = field(default_factory=dict)  # wall time [s] of each part: crossing, static_reference, reference
+    not_begun: str | None = None        # the part Ctrl-C kept from starting
+
+    @property
+    def interruption(self):
+        """The `Interruption`, or None if Ctrl-C stopped nothing."""
+        for part, h in (("crossing", self.history), ("reference run", self.reference_history)):
+            if h is not None and h.interrupted:
+                return Interruption(part, float(h.t[-1]) if len(h.t) else None, h.steps)
+        if self.not_begun is not None:
+            return Interruption(self.not_begun, None)
+        return None
+
+    @property
+    def error(self):
+        """Why the crossing has no impact factors (the run's or the reference's failure), or None."""
+        if self.history.error is not None:
+            return self.history.error
+        if self.scenario.reference == "run":
+            if self.reference_history is not None and self.reference_history.error is not None:
+                return f"reference run at {self.scenario.ref_speed_kmh:g} km/h: {self.reference_history.error}"
+        elif self.static is None and self.static_error is not None:
+            return f"static reference: {self.static_error}"
+        return None
+
+
+def static_deflections(sc: Scenario):
+    """The static reference y_s of the scenario: {"front": (5,), "rear": (5,)} [m, down +]."""
+    from threadpoolctl import threadpool_limits
+
+    from .static_reference import static_reference
+
+    with threadpool_limits(limits=1):  # small products: BLAS threads only fight over the cores
+        return static_reference(sc.vehicle, sc.surface, sc.run_params(), sc.joint, sc.monitor).as_dict()
+
+
+def run_crossing(sc: Scenario, engine, reference_cache=None, reference=True, progress=None, stop=None) -> Crossing:
+    """A crossing and its references.
+
+    ``reference_cache`` (a dict) shares reference runs between scenarios that differ only in
+    speed; ``reference=False`` runs the crossing alone.  The reference is not run after a failed
+    or interrupted crossing.  ``progress``: a sink (`master.progress`) told each part and the
+    simulated time; ``stop``: a `interrupt.StopRequest` that ends the running part between two
+    steps and keeps the next from starting (default: Ctrl-C's, inside `interrupt.deferred_sigint`).
+    """
+    with interrupt.deferred_sigint(stop) as stop:
+        observers = [StopOnRequest(stop)] + ([ProgressReport(progress)] if progress is not None else [])
+        return _run_parts(sc, engine, reference_cache, reference, progress, stop, observers)
+
+
+def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers):
+    timings = {}
+    parts = {"history": None, "reference_history": None}
+
+    def phase(name, total=None):
+        if progress is not None:
+            progress.phase(name, total)
+
+    def done(not_begun=None, **more):
+        if progress is not None:
+            progress.close()
+        return Crossing(sc, engine, timings=timings, not_begun=not_begun, **parts, **more)
+
+    t0 = time.perf_counter()
+    phase("crossing", sc.stop_time)
+    parts["history"] = h = engine.run(sc, observers=observers)
+    timings["crossing"] = time.perf_counter() - t0
+    if not reference or h.error is not None or h.interrupted:
+        return done()
+    if stop.requested:
+        return done("static reference")
+    static, static_error = None, None
+    t0 = time.perf_counter()
+    if h.info.get("missing"):  # a foreign FMU: our physics does not describe it
+        static_error = "not computed: an FMU lacks parameters or outputs of ours (see missing)"
+    else:
+        phase("static reference")
+        try:
+            static = static_deflections(sc)
+        except (ArithmeticError, ValueError) as exc:
+            static_error = str(exc)
+    timings["static_reference"] = time.perf_counter() - t0
+    if sc.reference == "run":
+        if stop.requested:
+            return done("reference run", static=static, static_error=static_error)
+        ref_sc = sc.at_reference_speed()
+        # the reference gives y_s only: no weld stresses to record (fatigue is the crossing's)
+        ref_engine = replace(engine, fatigue=False) if getattr(engine, "fatigue", False) else engine
+        key = repr((ref_sc, ref_engine.fingerprint))
+        t0 = time.perf_counter()
+        if reference_cache is not None and key in reference_cache:
+            ref = reference_cache[key]
+        else:
+            phase(f"reference run ({ref_sc.speed_kmh:g} km/h)", ref_sc.stop_time)
+            ref = ref_engine.run(ref_sc, observers=observers)
+            if reference_cache is not None and ref.error is None and not ref.interrupted:
+                reference_cache[key] = ref
+        parts["reference_history"] = ref
+        timings["reference"] = time.perf_counter() - t0
+    return done(static=static, static_error=static_error)
+
+
+# ------------------------------------------------------------------------------------------
+# the job of `mbej-cosim run`
+# ------------------------------------------------------------------------------------------
+@dataclass
+class RunResult:
+    """What `run_job` did: the crossing, its summary (``run --json``), the files written and
+    those that failed ([(what, reason)]), and whether Ctrl-C came after the last step (the results
+    are complete then)."""
+
+    crossing: Crossing
+    summary: dict
+    written: list
+    failed: list
+    interrupted_after: bool = False
+
+    @property
+    def interruption(self):
+        return self.crossing.interruption
+
+    @property
+    def exit_status(self):
+        """0 done, 1 a failure (the run's or a file's), 130 Ctrl-C."""
+        if self.interruption is not None or self.interrupted_after:
+            return interrupt.EXIT_INTERRUPTED
+        return 1 if self.crossing.error is not None or self.failed else 0
+
+
+def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunResult:
+    """The crossing of ``sc`` with ``engine`` and its references, the summary with the wall time
+    of every part, and (with ``out``, a folder checked writable beforehand) its files: the
+    histories as CSV and the plots, then summary.json, once, with the timings of everything
+    before it.
+
+    ``started``: when the command began (``time.perf_counter()``), for the total wall time and
+    the part spent outside the runs (default: now)."""
+    from .outputs import write_json_file, write_run_files
+    from .summary import crossing_summary
+
+    started = time.perf_counter() if started is None else started
+    with interrupt.deferred_sigint() as stop:
+        c = run_crossing(sc, engine, progress=progress, stop=stop)
+        summary = crossing_summary(c)
+        written, failed, t_out = [], [], None
+        if out is not None:
+            t0 = time.perf_counter()
+            written, failed = write_run_files(out, c, summary)
+            t_out = time.perf_counter() - t0
+        total = time.perf_counter() - started
+        summary["wall_time_total_s"] = total
+        summary["timings"] = timings(c, t_out, total)
+        if out is not None:
+            written, failed = write_json_file(out, "summary.json", summary, written, failed)
+        return RunResult(c, summary, written, failed, interrupted_after=stop.requested and c.interruption is None)
+
+
+def timings(c: Crossing, t_outputs, t_total):
+    """The wall time of a run's parts {name: {"total_s", ...}} [s]: each part (with the FMU start-up,
+    the time loop and its steps where it had one), the outputs, and the rest of ``t_total``
+    (start-up of Python and the libraries, checks, FMU build)."""
+    parts = {}
+    for key, h in (("crossing", c.history), ("static_reference", None), ("reference", c.reference_history)):
+        if key not in c.timings:
+            continue
+        if h is None:  # no time loop (or a reference reused from a cache)
+            parts[key] = {"total_s": c.timings[key]}
+        else:
+            parts[key] = {"total_s": c.timings[key], "time_loop_s": h.wall_time, "steps": h.steps}
+            if "init_time_s" in h.info:      # co-simulated: loading and initialising the FMUs
+                parts[key]["fmu_startup_s"] = h.info["init_time_s"]
+            if "setup_time_s" in h.info:     # monolithic: building the physics
+                parts[key]["setup_s"] = h.info["setup_time_s"]
+    if t_outputs is not None:
+        parts["outputs"] = {"total_s": t_outputs}
+    parts["other"] = {"total_s": t_total - sum(p["total_s"] for p in parts.values())}
+    return parts
