@@ -139,11 +139,8 @@ def duration(seconds):
 
 
 def _kernel_available():
-    try:
-        from vehicle_fmu import kernel
-        return bool(kernel.status()["available"]) and kernel.requested() != "python"
-    except Exception:  # noqa: BLE001 - an estimate only
-        return False
+    from .monolithic import compiled_vehicle
+    return compiled_vehicle()
 
 
 def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, reference=True):

@@ -31,9 +31,10 @@ from pathlib import Path
 from mbej_common.parameters import ParameterError, in_range, one_of, parameter, positive, require, same_as
 from mbej_fmu.params import MBEJParams
 
-from .fatigue import FatigueOptions
-from vehicle_fmu.model import wheel_paths
+from vehicle_fmu import validity
 from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, VehicleParams
+
+from .fatigue_options import FatigueOptions
 
 DZ_DEFAULT = 5e-5 * 60.0 / 3.6  # resolution along the road of the 60 km/h crossing at 5e-5 s (0.83 mm) [m]
 DZ_MAX = 0.01  # coarsest resolution accepted [m]
@@ -221,7 +222,7 @@ class Scenario:
 
     @property
     def x_wheels(self):
-        return wheel_paths(self.vehicle, self.wheel_x)
+        return validity.wheel_paths(self.vehicle, self.wheel_x)
 
 
 def exchanges_on_joint(sc: Scenario, step, speed_kmh=None):
@@ -298,27 +299,21 @@ def _check_joint(p: MBEJParams):
 
 @functools.lru_cache(maxsize=64)
 def _tires(vp: VehicleParams, belt, patch_variable):
-    from vehicle_fmu.model import static_tire_loads
-    from vehicle_fmu.tire import FlexibleRollerTire
-
-    F = static_tire_loads(vp)
+    F = validity.static_loads(vp)
     for w, axle in ((0, "front"), (2, "rear")):
         require(F[w] <= TIRE_LOAD_MAX, "static tire load", float(F[w]),
                 f"<= {TIRE_LOAD_MAX:g} N per tire (the {axle} tires' load from m_C, m_w1, m_w2, l1, l2; a tire "
                 f"carrying more than 100 t is no truck tire)", "N")
-    K_T = (vp.K_T1, vp.K_T1, vp.K_T2, vp.K_T2)
-    C_T = (vp.C_T1, vp.C_T1, vp.C_T2, vp.C_T2)
-    tires = []
-    for w in (0, 2):  # the two sides of an axle are alike
-        try:
-            tires.append(FlexibleRollerTire(F[w], K_T[w], C_T[w], vp.r0, vp.a_s, belt, patch_variable))
-        except (ArithmeticError, ValueError) as exc:
-            axle = "front" if w == 0 else "rear"
-            raise ScenarioError(
-                f"[vehicle]: the {axle} tires cannot be calibrated for their static load F_Ts = {F[w]:.4g} N "
-                f"(from m_C, m_w{1 if w == 0 else 2}, l1, l2) with K_T{1 if w == 0 else 2} = {K_T[w]:.4g} N/m, "
-                f"r0 = {vp.r0:g} m, a_s = {vp.a_s:g} m: {exc}") from None
-    return tires[0], tires[0], tires[1], tires[1]
+    try:
+        return validity.calibrated_tires(vp, belt, patch_variable)
+    except (ArithmeticError, ValueError) as exc:
+        w = getattr(exc, "axle_index", 0)
+        K_T = vp.K_T1 if w == 0 else vp.K_T2
+        axle = "front" if w == 0 else "rear"
+        raise ScenarioError(
+            f"[vehicle]: the {axle} tires cannot be calibrated for their static load F_Ts = {F[w]:.4g} N "
+            f"(from m_C, m_w{1 if w == 0 else 2}, l1, l2) with K_T{1 if w == 0 else 2} = {K_T:.4g} N/m, "
+            f"r0 = {vp.r0:g} m, a_s = {vp.a_s:g} m: {exc}") from None
 
 
 def _check_tires(vp, belt, patch_variable):
@@ -327,18 +322,7 @@ def _check_tires(vp, belt, patch_variable):
 
 @functools.lru_cache(maxsize=256)
 def _zhai_radius(vp: VehicleParams, belt, patch_variable, step):
-    import numpy as np
-
-    from mbej_common.zhai import spectral_radius
-    from vehicle_fmu.model import vehicle_matrices
-
-    M, C, K, _ = vehicle_matrices(vp)
-    tires = _tires(vp, belt, patch_variable)
-    for w, tire in enumerate(tires):
-        K[3 + w, 3 + w] += ZHAI_MARGIN * max(tire.K_tr, tire.K_T)
-        C[3 + w, 3 + w] += tire.C_T
-    with np.errstate(all="ignore"):
-        return spectral_radius(M, C, K, step)
+    return validity.zhai_radius(vp, _tires(vp, belt, patch_variable), step, ZHAI_MARGIN)
 
 
 def _check_zhai(vp, belt, patch_variable, step, name, value, kmh):

@@ -1,0 +1,55 @@
+"""Checks that need the vehicle's physics, for a master to refuse a scenario before any FMU loads.
+
+The parameter dataclasses (`params`) check each value on its own; what only the physics can tell
+is here: whether the tires can be calibrated for their static loads (`calibrated_tires`), the
+spectral radius of the Zhai update at a step (`zhai_radius`), and the lateral wheel paths of a
+vehicle (`wheel_paths`).  The master imports this module and `params`, never the physics modules
+themselves (docs/decisions.md, "What the master knows of the FMUs").
+"""
+from __future__ import annotations
+
+from .model import static_tire_loads, vehicle_matrices
+from .model import wheel_paths as _wheel_paths
+from .tire import FlexibleRollerTire
+
+
+def wheel_paths(vp, x_LR):
+    """Lateral paths x of FL, FR, RL, RR [m] of a vehicle whose left-rear wheel runs at ``x_LR``."""
+    return _wheel_paths(vp, x_LR)
+
+
+def static_loads(vp):
+    """Static tire loads F_Ts of FL, FR, RL, RR [N]."""
+    return static_tire_loads(vp)
+
+
+def calibrated_tires(vp, belt, patch_variable):
+    """The four calibrated tires (`tire.FlexibleRollerTire`, FL, FR, RL, RR; the two sides of an
+    axle alike); raises what the calibration raises (ValueError, ArithmeticError) for a front
+    (index 0) or rear (2) tire, with ``.axle_index`` set on the exception."""
+    F = static_tire_loads(vp)
+    K_T = (vp.K_T1, vp.K_T1, vp.K_T2, vp.K_T2)
+    C_T = (vp.C_T1, vp.C_T1, vp.C_T2, vp.C_T2)
+    tires = []
+    for w in (0, 2):
+        try:
+            tires.append(FlexibleRollerTire(F[w], K_T[w], C_T[w], vp.r0, vp.a_s, belt, patch_variable))
+        except (ArithmeticError, ValueError) as exc:
+            exc.axle_index = w
+            raise
+    return tires[0], tires[0], tires[1], tires[1]
+
+
+def zhai_radius(vp, tires, step, margin):
+    """Spectral radius of the vehicle's Zhai update at ``step`` [s] with the tires' lumped stiffness
+    (the larger of K_tr and K_T) times ``margin`` and their damping on the wheel DOFs."""
+    import numpy as np
+
+    from mbej_common.zhai import spectral_radius
+
+    M, C, K, _ = vehicle_matrices(vp)
+    for w, tire in enumerate(tires):
+        K[3 + w, 3 + w] += margin * max(tire.K_tr, tire.K_T)
+        C[3 + w, 3 + w] += tire.C_T
+    with np.errstate(all="ignore"):
+        return spectral_radius(M, C, K, step)
