@@ -32,14 +32,14 @@ def main():
     print(f"monolithic setup (joint model assembly and eigen-solution): {time.perf_counter() - t0:.2f} s "
           f"(in use {COSTS['monolithic_setup']} s)")
     for fatigue, key in ((False, "monolithic_step"), (True, "monolithic_step_fatigue")):
-        h = Monolithic(fatigue=fatigue).run(sc)
+        h = Monolithic(weld_stresses=fatigue).run(sc)
         print(f"monolithic, fatigue {fatigue}: {h.wall_time / h.steps * 1e6:.1f} us per internal step "
               f"(in use {COSTS[key] * 1e6:.1f})")
     fmus = build_fmus(args.fmu_dir)
     for fatigue, key in ((False, "cosim_exchange"), (True, "cosim_exchange_fatigue")):
         rows = []
         for step in (5e-5, 2e-4, 1e-3):
-            h = CoSimulation(CosimOptions(step=step), fmus, fatigue=fatigue).run(sc)
+            h = CoSimulation(CosimOptions(step=step), fmus, weld_stresses=fatigue).run(sc)
             n_int = round(sc.stop_time / h.info["internal_step"])
             rows.append((h.steps, n_int, h.wall_time))
             print(f"co-simulation, step {step:g} s, fatigue {fatigue}: {h.steps} exchanges, {n_int} internal steps, "

@@ -2,11 +2,12 @@
 
 Layers, data flowing one way:
 
-    cli  ->  scenario  ->  engine (monolithic | cosim: algorithms, coupling, simulator)
-         ->  recorder.History  ->  impact (peaks, impact factors)  ->  report
+    cli  ->  job (run_job, study_job, fit_job)  ->  scenario  ->  engine (cosim | monolithic)
+         ->  execution (the time loop, its observers; algorithms, contract, simulator | inprocess)
+         ->  recorder.History  ->  impact, summary  ->  report, outputs
 
-``run.run(scenario, engine) -> History`` runs one crossing with either engine and
-``run.run_with_reference`` adds its reference run; ``study`` and ``ssp`` are packages of plain
-functions over the same objects; only ``cli`` knows argparse.  ``build`` and ``fmi_build`` make
-the FMUs.
+``job.run_job(scenario, engine, out) -> RunResult`` is the main job: the crossing and its
+references through either engine, the summary, the files.  ``study`` and ``ssp`` are packages of
+plain functions over the same objects; only ``cli`` knows argparse and only it builds FMUs
+(``mbej_build``): the engines take FMU files and know them by their model descriptions.
 """

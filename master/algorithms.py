@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .coupling import JOINT_IN, JOINT_OUT, JOINT_PATHS, VEHICLE_IN, VEHICLE_OUT, VEHICLE_PATHS
+from .contract import JOINT_IN, JOINT_OUT, JOINT_PATHS, VEHICLE_IN, VEHICLE_OUT, VEHICLE_PATHS
 
 # Adams-Bashforth weights: the mean over [t_n, t_n + h] of the polynomial through the last
 # 1, 2 or 3 force values (the joint integrates a held force exactly, so the mean is what counts)
@@ -35,7 +35,7 @@ class Coupling:
     F_static : array (4,)
         Static tire loads [N] (the force scale of the iterative algorithm's norm).
     vehicle_out_keys, joint_out_keys : iterable of str, optional
-        The output signals to exchange (default all of `coupling.VEHICLE_OUT` / `JOINT_OUT`; a
+        The output signals to exchange (default all of `contract.VEHICLE_OUT` / `JOINT_OUT`; a
         foreign FMU may lack the recorded ones).
     """
 

@@ -1,7 +1,7 @@
 """The co-simulation engine: the two FMUs coupled by an algorithm of `master.algorithms`.
 
 `CoSimulation(options, fmus).run(scenario)` loads both FMU files through `FMUSimulator` (which
-checks their model descriptions against `master.coupling` before anything is instantiated), sets
+checks their model descriptions against `master.contract` before anything is instantiated), sets
 the scenario as FMU parameters, reads the vehicle's static tire loads from it, and runs the
 crossing through the one time loop (`master.engine.simulate`): communication points on the
 integer grid t_n = n h (h the base communication step; an event-aware run takes far steps of m h
@@ -25,7 +25,7 @@ from threadpoolctl import threadpool_limits
 from mbej_common.parameters import ParameterError, in_range, integer, one_of, positive, require
 
 from .algorithms import ALGORITHMS
-from .coupling import expected_variables, joint_parameters, vehicle_parameters
+from .contract import expected_variables, joint_parameters, vehicle_parameters
 from .engine import FarSteps, read_static_loads, simulate
 from .recorder import History, Recorder
 from .scenario import Scenario, check_exchanges, steps_per
@@ -96,7 +96,7 @@ class CoSimulation:
 
     options: CosimOptions = CosimOptions()
     fmus: dict = None
-    fatigue: bool = False  # read the joint's weld stresses (sigma_<j>_<i>) at every communication point
+    weld_stresses: bool = False  # read the joint's weld stresses (sigma_<j>_<i>) at every communication point
 
     @property
     def label(self):
@@ -107,7 +107,7 @@ class CoSimulation:
         """What identifies this engine's results: the options and the SHA-256 of both FMU files."""
         digests = {n: hashlib.sha256(Path(self.fmus[n]).read_bytes()).hexdigest() for n in ("vehicle", "mbej")}
         return {"engine": "cosim", "options": dataclasses.asdict(self.options), "fmus": digests,
-                **({"fatigue": True} if self.fatigue else {})}
+                **({"fatigue": True} if self.weld_stresses else {})}
 
     def cost(self, sc: Scenario):
         """Relative cost of a crossing (communication steps), for scheduling the longest first."""
@@ -143,7 +143,7 @@ class CoSimulation:
                 far = None if opts.step_far is None else FarSteps(sc, opts.step, round(opts.step_far / opts.step),
                                                                   n_total)
                 history, outcome = simulate(sc, vehicle, joint, opts.make_algorithm(), opts.step, n_total, F_static,
-                                            self.fatigue, observers, far)
+                                            self.weld_stresses, observers, far)
                 iterations = outcome.iterations
         finally:
             messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}

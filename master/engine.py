@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .algorithms import Coupling
-from .coupling import JOINT_OUT, JOINT_SIGMA, VEHICLE_OUT, VEHICLE_STATIC, Layout
+from .contract import JOINT_OUT, JOINT_SIGMA, VEHICLE_OUT, VEHICLE_STATIC, Layout
 from .execution import Execution, Outcome
 from .observers import Recording
 from .recorder import History
@@ -68,7 +68,7 @@ class FarSteps:
         return self.far
 
 
-def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, fatigue=False, observers=(),
+def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, weld_stresses=False, observers=(),
              schedule=None) -> tuple[History, Outcome]:
     """One crossing of ``sc`` with two initialised simulators.
 
@@ -82,7 +82,7 @@ def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, f
         Base communication step h [s]; the points are t_n = n h, n = 0 .. n_total.
     F_static : array (4,)
         The static tire loads [N] (`read_static_loads`).
-    fatigue : bool
+    weld_stresses : bool
         Record the weld stresses at every point too (if the joint has them).
     observers : sequence of execution.Observer
         Watch the loop besides the recording (progress, stop request).
@@ -96,7 +96,7 @@ def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, f
         ``steps`` and ``wall_time`` of the loop; the outcome has the iterations.
     """
     missing_v, missing_j = set(getattr(vehicle, "missing", ())), set(getattr(joint, "missing", ()))
-    n_xb = sc.joint.n_xb if fatigue and not set(JOINT_SIGMA["sigma"].names) & missing_j else None
+    n_xb = sc.joint.n_xb if weld_stresses and not set(JOINT_SIGMA["sigma"].names) & missing_j else None
     rec = Recording(n_total + 1, F_static, kinematics(sc), n_xb)
     c = Coupling(vehicle, joint, F_static, _present(VEHICLE_OUT, missing_v), _present(JOINT_OUT, missing_j))
     out = Execution(c, algorithm, step, n_total, [rec, *observers], schedule).run()

@@ -3,7 +3,7 @@
 Plain functions on numpy arrays (docs/model.md §8).  The input is a history of the nominal
 stress at every CB/XB weld, shape (n_steps, n_xb, 5) [Pa], e.g. ``ModalStepper.weld_stresses()``
 recorded over one crossing, or the joint FMU's ``sigma_<j>_<i>`` outputs; for moments use
-``mbej_fmu.model.weld_stress(p, M, F_H)`` first.  :func:`evaluate` gives per weld the largest
+``mbej_fmu.model.weld_stress(p, M, F_H)`` first.  :func:`assess` gives per weld the largest
 stress range, the cycle counts, the damage of the crossing, the number of such crossings to a
 damage of 1 and the AASHTO infinite-life verdict, as a JSON-able dict (lists, floats, None for
 "infinite").
@@ -97,7 +97,7 @@ def _finite_or_none(v):
     return None if not math.isfinite(v) else float(v)
 
 
-def evaluate(stress, options=FatigueOptions()):
+def assess(stress, options=FatigueOptions()):
     """Fatigue of every weld over one crossing.
 
     Parameters

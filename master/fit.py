@@ -253,7 +253,7 @@ class Fitter:
             p[f.name] = float(f.x(ui))
         return p
 
-    def evaluate(self, us):
+    def residuals_at(self, us):
         """Residual vectors of the points u (evaluated together, cached)."""
         from .study import run_points
 
@@ -283,7 +283,7 @@ class Fitter:
             e = u.copy()
             e[j] += h
             steps.append((e, h))
-        values = self.evaluate([u] + [e for e, _ in steps])
+        values = self.residuals_at([u] + [e for e, _ in steps])
         r0 = values[0]
         return np.column_stack([(r - r0) / h for r, (_, h) in zip(values[1:], steps)])
 
@@ -306,7 +306,7 @@ class Fitter:
         if levels >= 2:
             axis = np.linspace(0.0, 1.0, int(levels))
             grid += [np.array(p) for p in itertools.product(axis, repeat=len(self.free))]
-        values = self.evaluate(grid)
+        values = self.residuals_at(grid)
         costs = [float(r @ r) for r in values]
         k = int(np.argmin(costs))
         self.log(f"  fit {self._fixed_text()}: scanned {len(grid)} points, best cost {costs[k]:.4g} at "
@@ -318,12 +318,12 @@ class Fitter:
 
         if not self.free:  # nothing continuous: one evaluation
             u = np.zeros(0)
-            r = self.evaluate([u])[0]
+            r = self.residuals_at([u])[0]
             return self._result(u, r, np.zeros((len(r), 0)), "no continuous parameter: evaluated once")
         u0 = self.scan(scan) if scan else self.start()
 
         def fun(u):
-            r = self.evaluate([u])[0]
+            r = self.residuals_at([u])[0]
             self.log(f"  fit {self._fixed_text()}: " + ", ".join(
                 f"{f.name} = {f.x(ui):.6g}" for f, ui in zip(self.free, u)) + f"  ->  cost {float(r @ r):.4g}")
             return r
@@ -335,7 +335,7 @@ class Fitter:
                             max_nfev=max_nfev)
         u = np.clip(sol.x - 1.0, 0.0, 1.0)
         J = self.jacobian(u)
-        return self._result(u, self.evaluate([u])[0], J, sol.message)
+        return self._result(u, self.residuals_at([u])[0], J, sol.message)
 
     def _fixed_text(self):
         return ", ".join(f"{k} = {v}" for k, v in self.fixed.items()) or "-"

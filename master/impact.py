@@ -84,6 +84,6 @@ def impact_factors(run: Peaks, ref: Peaks):
     }
 
 
-def evaluate(h: History, ref: History, W):
+def history_impact_factors(h: History, ref: History, W):
     """`impact_factors` of two histories (a run and its reference)."""
     return impact_factors(peaks(h, W), peaks(ref, W))

@@ -2,7 +2,7 @@
 two simulators.
 
 `VehicleSimulator` wraps a `vehicle_fmu.model.Vehicle`, `JointSimulator` a
-`mbej_fmu.model.ModalStepper`; they exchange the same signals as the FMUs (`master.coupling`:
+`mbej_fmu.model.ModalStepper`; they exchange the same signals as the FMUs (`master.contract`:
 ``y_beam``/``v_beam`` in and ``F_beam``, ``F_tire`` ... out of the vehicle; ``F`` and ``x`` in and
 ``y``, ``ydot``, ``y_mon``, ``sigma`` out of the joint), so the monolithic run goes through the
 same time loop and coupling algorithm as the co-simulation (`master.execution`): the plain Jacobi
@@ -14,7 +14,7 @@ A numerical failure of the physics (ArithmeticError, ValueError) raises
 """
 from __future__ import annotations
 
-from .coupling import Signals
+from .contract import SignalBuffer
 from .simulator import SimulatorError
 
 _STEP_TOL = 1e-9  # relative tolerance of "h is n dt" (as the FMU slaves' split) [-]
@@ -44,7 +44,7 @@ class _Physics:
         self.messages = []
 
     def bind(self, layout):
-        sig = Signals(layout)
+        sig = SignalBuffer(layout)
         sig._fill = [(sig[key], self.OUTPUTS[key]) for key in layout.keys if key in self.OUTPUTS]
         return sig
 

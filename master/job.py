@@ -153,7 +153,7 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
             return done("reference run", static=static, static_error=static_error)
         ref_sc = sc.at_reference_speed()
         # the reference gives y_s only: no weld stresses to record (fatigue is the crossing's)
-        ref_engine = replace(engine, fatigue=False) if getattr(engine, "fatigue", False) else engine
+        ref_engine = replace(engine, weld_stresses=False) if getattr(engine, "weld_stresses", False) else engine
         key = repr((ref_sc, ref_engine.fingerprint))
         t0 = time.perf_counter()
         if reference_cache is not None and key in reference_cache:

@@ -80,16 +80,16 @@ def make_vehicle(sc: Scenario):
 
 @dataclass(frozen=True)
 class Monolithic:
-    """The monolithic engine.  ``run(sc, observers=())`` -> `History`; with ``fatigue`` it records
-    the weld stresses too (docs/model.md §8; about 20 µs more per step)."""
+    """The monolithic engine.  ``run(sc, observers=())`` -> `History`; with ``weld_stresses`` it
+    records the weld stresses too (docs/model.md §8; about 20 µs more per step)."""
 
-    fatigue: bool = False
+    weld_stresses: bool = False  # record the weld stresses (the crossing's fatigue) too
     label = "monolithic"
 
     @property
     def fingerprint(self):
         """What identifies this engine's results (a study's crossing keys)."""
-        return {"engine": "monolithic", **({"fatigue": True} if self.fatigue else {})}
+        return {"engine": "monolithic", **({"fatigue": True} if self.weld_stresses else {})}
 
     def cost(self, sc: Scenario):
         """Relative cost of a crossing (steps), for scheduling the longest first."""
@@ -109,6 +109,6 @@ class Monolithic:
             dt = sc.internal_step
             n_steps = sc.n_steps if n_steps is None else int(n_steps)
             h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
-                            self.fatigue, observers)
+                            self.weld_stresses, observers)
         h.info.update(internal_step=dt, setup_time_s=setup)
         return h

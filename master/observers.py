@@ -12,7 +12,7 @@ global the loop reads.
 """
 from __future__ import annotations
 
-from .coupling import JOINT_SIGMA
+from .contract import JOINT_SIGMA
 from .recorder import Recorder
 
 

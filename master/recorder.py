@@ -61,9 +61,9 @@ class History:
 
 class Recorder:
     """Preallocated rows of the `CHANNELS`; ``record(t, *sources)`` takes each channel from the
-    first source (a mapping: `coupling.Signals` or dict of arrays) that has it.
+    first source (a mapping: `contract.SignalBuffer` or dict of arrays) that has it.
 
-    A `coupling.Signals` source is kept whole, its flat buffer copied once per row (the channels
+    A `contract.SignalBuffer` source is kept whole, its flat buffer copied once per row (the channels
     are cut out of those rows when the history is made): one copy per source and communication
     point instead of one per channel."""
 
@@ -75,7 +75,7 @@ class Recorder:
         self.sigma = None if sigma_shape is None else np.full((n_rows, *sigma_shape), np.nan)
         self.F_static = np.asarray(F_static, float)
         self._plan = None    # per channel of a mapping source: (rows, source index, key)
-        self._flat = None    # per Signals source: (rows (n_rows, size), source index, layout)
+        self._flat = None    # per SignalBuffer source: (rows (n_rows, size), source index, layout)
 
     def _make_plan(self, sources):
         self._plan, self._flat, taken = [], [], set()
@@ -84,7 +84,7 @@ class Recorder:
             if not keys:
                 continue
             taken.update(keys)
-            if hasattr(src, "layout") and hasattr(src, "values"):  # coupling.Signals: whole rows
+            if hasattr(src, "layout") and hasattr(src, "values"):  # coupling.SignalBuffer: whole rows
                 self._flat.append((np.full((self.n_rows, src.values.size), np.nan), j, src.layout, keys))
             else:
                 self._plan += [(self.data[k], j, k) for k in keys]

@@ -4,7 +4,7 @@
 ``set_state``, ``free_state``, ``failed``); `FMUSimulator` implements it over fmpy's
 ``FMU2Slave``.  The master knows an FMU only through its model description: variables are
 looked up by name, checked against the causality and unit the master expects, and exchanged
-through prebuilt ctypes arrays (one get or set call per `coupling.Signals` per communication
+through prebuilt ctypes arrays (one get or set call per `contract.SignalBuffer` per communication
 point).
 
 Failure rules (FMI 2.0's status rules; pythonfmu's behaviour in tests/test_fmus.py): any call
@@ -23,7 +23,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
                        fmi2ValueReference)
 
-from .coupling import Layout, Signals
+from .contract import Layout, SignalBuffer
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
@@ -151,7 +151,7 @@ def check_interface(md, expected, fmu_label):
 class Simulator(Protocol):
     """What a coupling algorithm needs of a simulator (an FMU instance, or a fake in the tests).
 
-    ``bind(layout)`` returns the `coupling.Signals` whose flat buffer ``get`` fills and ``set``
+    ``bind(layout)`` returns the `contract.SignalBuffer` whose flat buffer ``get`` fills and ``set``
     writes, in one call each; ``do_step(t, h)`` advances from t to t + h; ``get_state`` /
     ``set_state`` / ``free_state`` save and restore the whole state; ``failed`` is true once a
     call failed (after that only freeing is allowed).  Every call that fails raises `FMUError`.
@@ -160,9 +160,9 @@ class Simulator(Protocol):
     name: str
     failed: bool
 
-    def bind(self, layout: Layout) -> Signals: ...
-    def get(self, signals: Signals): ...
-    def set(self, signals: Signals): ...
+    def bind(self, layout: Layout) -> SignalBuffer: ...
+    def get(self, signals: SignalBuffer): ...
+    def set(self, signals: SignalBuffer): ...
     def do_step(self, t: float, h: float): ...
     def get_state(self): ...
     def set_state(self, state): ...
@@ -190,7 +190,7 @@ class FMUSimulator:
     name : str
         Instance name (also used in messages).
     expected : dict
-        name -> (causality, unit, required) the master exchanges (`coupling.expected_variables`);
+        name -> (causality, unit, required) the master exchanges (`contract.expected_variables`);
         checked before anything is loaded.  ``missing`` lists the optional ones the FMU lacks.
     """
 
@@ -282,14 +282,14 @@ class FMUSimulator:
             else:
                 raise InterfaceError(f"{self.name}: parameter {name!r} has unsupported type {v.type}")
 
-    def bind(self, layout: Layout) -> Signals:
-        """`Signals` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
+    def bind(self, layout: Layout) -> SignalBuffer:
+        """`SignalBuffer` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
         buf = _RealBuffer([self.vars[n] for n in layout.names])
-        sig = Signals(layout, buf.values)
+        sig = SignalBuffer(layout, buf.values)
         sig._fmi = buf
         return sig
 
-    def get(self, sig: Signals):
+    def get(self, sig: SignalBuffer):
         """Read the signals into their buffer; returns the flat values."""
         b = sig._fmi
         if self.failed:
@@ -299,7 +299,7 @@ class FMUSimulator:
             self._status("fmi2GetReal", res)
         return sig.values
 
-    def set(self, sig: Signals):
+    def set(self, sig: SignalBuffer):
         """Write the signals from their buffer."""
         b = sig._fmi
         if self.failed:

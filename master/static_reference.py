@@ -275,7 +275,7 @@ class StaticReference:
     states: tuple
 
     def as_dict(self):
-        """{"front": [...], "rear": [...]} like ``static_beam_deflection`` of master.impact.evaluate."""
+        """{"front": [...], "rear": [...]} like ``static_beam_deflection`` of master.impact.history_impact_factors."""
         return {"front": [float(v) for v in self.front], "rear": [float(v) for v in self.rear]}
 
 

@@ -39,7 +39,7 @@ def run_summary(sc, mode, run_peaks=None, ref_peaks=None, steps=0, wall_time=0.0
         "static"``; with "run" it is reported beside, as ``IM_static`` and
         ``static_reference_deflection``.
     fatigue : dict, optional
-        `master.fatigue.evaluate` of the run's weld stresses (the key ``fatigue``).
+        `master.fatigue.assess` of the run's weld stresses (the key ``fatigue``).
     """
     if sc.reference == "static" and static is not None and run_peaks is not None:
         ref_peaks = Peaks(np.full(4, np.nan), {ev: np.asarray(static[ev], float) for ev in EVENTS},
@@ -63,12 +63,12 @@ def run_summary(sc, mode, run_peaks=None, ref_peaks=None, steps=0, wall_time=0.0
 
 
 def fatigue_of(h: History, sc):
-    """`master.fatigue.evaluate` of a history's weld stresses (None if not recorded or empty)."""
-    from .fatigue import evaluate
+    """`master.fatigue.assess` of a history's weld stresses (None if not recorded or empty)."""
+    from .fatigue import assess
 
     if h.sigma is None or len(h.sigma) < 2 or not np.isfinite(h.sigma).all():
         return None
-    return evaluate(h.sigma, sc.fatigue)
+    return assess(h.sigma, sc.fatigue)
 
 
 def crossing_summary(c):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from master.coupling import Signals
+from master.contract import SignalBuffer
 
 F0, K, C = 1000.0, 2e5, 5e3  # fake force scale [N], contact stiffness [N/m], joint damping [N s/m]
 
@@ -27,7 +27,7 @@ class Fake:
         self.states = {}
 
     def bind(self, layout):
-        return Signals(layout)
+        return SignalBuffer(layout)
 
     def get(self, sig):
         self.outputs()

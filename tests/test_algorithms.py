@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from master.algorithms import EXTRAPOLATION_WEIGHTS, Coupling, GaussSeidel, Iterative, Jacobi
-from master.coupling import JOINT_OUT, VEHICLE_OUT
+from master.contract import JOINT_OUT, VEHICLE_OUT
 from master.cosim import CosimOptions
 from master.engine import simulate
 from master.scenario import build_scenario

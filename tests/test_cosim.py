@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from master.cli import main
-from master.coupling import expected_variables
+from master.contract import expected_variables
 from master.cosim import CoSimulation, CosimOptions
-from master.impact import evaluate
+from master.impact import history_impact_factors
 from master.monolithic import Monolithic
 from master.scenario import build_scenario
 from master.simulator import FMUSimulator, InterfaceError
@@ -42,7 +42,7 @@ def short():
 @pytest.fixture(scope="module")
 def mono(short):
     h, r = run_monolithic(short), run_monolithic(short.at_reference_speed())
-    return h, r, evaluate(h, r, short.W)
+    return h, r, history_impact_factors(h, r, short.W)
 
 
 def factors(s):
@@ -66,7 +66,7 @@ def cosim(short, fmus, mono):
         idx = idx[keep]
         err_F = np.sqrt(np.mean((h.F_tire[keep] - hm.F_tire[idx]) ** 2)) / hm.F_static.mean()
         err_y = np.sqrt(np.mean((h.y_mon[keep] - hm.y_mon[idx]) ** 2)) / np.abs(hm.y_mon).max()
-        err_f = np.abs(factors(evaluate(h, b, short.W)) - factors(sm)).max()
+        err_f = np.abs(factors(history_impact_factors(h, b, short.W)) - factors(sm)).max()
         return {"F": err_F, "y": err_y, "factors": err_f, "iterations": a.info["iterations"]["mean"], "run": a}
 
     return run
@@ -97,8 +97,8 @@ def test_default_step_is_within_0005_of_monolithic_mu_and_IM(short, fmus, mono):
     opts = CosimOptions()
     a = CoSimulation(opts, fmus).run(sc)
     b = CoSimulation(opts, fmus).run(sc.at_reference_speed())
-    s_co = evaluate(a, b, sc.W)
-    s_mo = evaluate(run_monolithic(sc), run_monolithic(sc.at_reference_speed()), sc.W)
+    s_co = history_impact_factors(a, b, sc.W)
+    s_mo = history_impact_factors(run_monolithic(sc), run_monolithic(sc.at_reference_speed()), sc.W)
     diff = np.abs(factors(s_co) - factors(s_mo))
     print(f"\ndefault step: max |d mu| = {diff[:4].max():.2e}, max |d IM| = {diff[4:].max():.2e}")
     assert diff.max() < 0.005  # the tolerance

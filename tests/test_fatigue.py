@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from master.fatigue import (AASHTO_THRESHOLD_KSI, KSI, FatigueOptions, cycles_to_failure, evaluate,
+from master.fatigue import (AASHTO_THRESHOLD_KSI, KSI, FatigueOptions, cycles_to_failure, assess,
                             miner_damage, rainflow_cycles)
 from mbej_common.parameters import ParameterError
 from mbej_fmu.model import MBEJModel, ModalStepper, weld_stress
@@ -244,7 +244,7 @@ def test_parked_vehicle_gives_no_damage(default_stepper):
     for k in range(200):
         s.step(F)
         S[k] = s.weld_stresses()
-    res = evaluate(S)
+    res = assess(S)
     assert np.abs(S).max() > 30 * MPA  # it is loaded (measured 49 MPa)
     # the exact transition keeps the static state to round-off (~1e-12 of the stress)
     assert max(max(row) for row in res["max_stress_range"]) < 1e-6 * np.abs(S).max()
@@ -255,14 +255,14 @@ def test_parked_vehicle_gives_no_damage(default_stepper):
     for k in range(200):
         s.step(F)
         S[k] = s.weld_stresses()
-    assert max(max(row) for row in evaluate(S)["damage"]) > 0
+    assert max(max(row) for row in assess(S)["damage"]) > 0
 
 
 def test_damage_rises_with_speed_where_the_stress_range_does(default_stepper):
     res = {}
     for kmh in (30, 90):
         _, S = _patch_crossing(default_stepper, kmh / 3.6)
-        res[kmh] = evaluate(S)
+        res[kmh] = assess(S)
         json.dumps(res[kmh], allow_nan=False)  # JSON-able as it stands
     rng = {k: np.array(r["max_stress_range"]) for k, r in res.items()}
     dmg = {k: np.array(r["damage"]) for k, r in res.items()}

@@ -84,8 +84,8 @@ def test_the_fmus_weld_stresses_equal_the_monolithic_ones_at_step_dt(fmus_built)
     monolithic one (the forces agree to ~1e-13); the joint FMU's sigma outputs, read at every
     point, then equal the monolithic engine's weld stresses to 1e-12 of their largest value."""
     sc = build_scenario(d_out=0.6, dt=1e-4, speed_kmh=60.0)
-    mono = Monolithic(fatigue=True).run(sc)
-    co = CoSimulation(CosimOptions(step=1e-4, extrapolation=1), fmus_built, fatigue=True).run(sc)
+    mono = Monolithic(weld_stresses=True).run(sc)
+    co = CoSimulation(CosimOptions(step=1e-4, extrapolation=1), fmus_built, weld_stresses=True).run(sc)
     assert co.error is None, co.error
     n = min(len(mono.t), len(co.t))
     scale = np.abs(mono.sigma[:n]).max()

@@ -157,7 +157,7 @@ def test_an_fmu_runs_its_own_code_although_the_master_imported_the_package(fmus_
     victim = _without_model(fmus_built["vehicle"], broken)
     script = """
         import gc, sys
-        from master.coupling import expected_variables, joint_parameters
+        from master.contract import expected_variables, joint_parameters
         from master.cosim import CoSimulation
         from master.scenario import build_scenario
         from master.simulator import FMUSimulator
@@ -278,7 +278,7 @@ def test_a_foreign_module_under_our_pythonfmu_name_is_refused_naming_the_clash(f
         import gc, sys
         sys.path.insert(0, {str(fake.parent)!r})
         import {name}
-        from master.coupling import expected_variables, joint_parameters, vehicle_parameters
+        from master.contract import expected_variables, joint_parameters, vehicle_parameters
         from master.scenario import build_scenario
         from master.simulator import FMUError, FMUSimulator
         sc = build_scenario()

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from master.impact import evaluate, peaks
+from master.impact import history_impact_factors, peaks
 from master.monolithic import Monolithic, joint_model
 from master.scenario import build_scenario
 from mbej_fmu.model import ModalStepper
@@ -25,7 +25,7 @@ def basic():
 
 def test_basic_crossing_gives_finite_impact_factors_with_peaks_on_or_behind_the_joint(basic):
     sc, h, ref = basic
-    s = evaluate(h, ref, sc.W)
+    s = history_impact_factors(h, ref, sc.W)
     mu = np.array(list(s["mu"].values()))
     IM = np.array(s["IM"]["front"] + s["IM"]["rear"])
     assert np.all(np.isfinite(mu)) and np.all(np.isfinite(IM))
@@ -45,8 +45,8 @@ def test_basic_crossing_gives_finite_impact_factors_with_peaks_on_or_behind_the_
 def test_halving_the_internal_step_changes_mu_and_IM_by_less_than_half_a_percent(basic):
     sc, h, ref = basic
     fine = replace(sc, dz=sc.dz / 2)
-    s1 = evaluate(h, ref, sc.W)
-    s2 = evaluate(run_monolithic(fine), run_monolithic(fine.at_reference_speed()), sc.W)
+    s1 = history_impact_factors(h, ref, sc.W)
+    s2 = history_impact_factors(run_monolithic(fine), run_monolithic(fine.at_reference_speed()), sc.W)
     mu1, mu2 = np.array(list(s1["mu"].values())), np.array(list(s2["mu"].values()))
     im1 = np.array(s1["IM"]["front"] + s1["IM"]["rear"])
     im2 = np.array(s2["IM"]["front"] + s2["IM"]["rear"])
@@ -105,7 +105,7 @@ def test_the_default_road_resolution_is_converged_at_10_and_120_kmh():
         fast = eng.run(replace(sc, speed_kmh=120.0))
         p_ref = peaks(ref, sc.W)
         out[div] = (np.concatenate([p_ref.F_tire / p_ref.F_static - 1, p_ref.y["front"] / 1e-3, p_ref.y["rear"] / 1e-3]),
-                    _factors(evaluate(fast, ref, sc.W)))
+                    _factors(history_impact_factors(fast, ref, sc.W)))
     for k, what in enumerate(("10 km/h: mu, y_s [mm]", "120 km/h: mu, IM")):
         d1 = np.abs(out[1][k] - out[4][k]).max()
         d2 = np.abs(out[2][k] - out[4][k]).max()

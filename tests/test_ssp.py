@@ -15,7 +15,7 @@ import pytest
 
 from master import ssp
 from master.cli import main, make_parser, scenario_input
-from master.coupling import VEHICLE_IN, Layout, expected_variables, signal, vehicle_parameters, VEHICLE_TABLE
+from master.contract import VEHICLE_IN, Layout, expected_variables, signal, vehicle_parameters, VEHICLE_TABLE
 from master.cosim import CoSimulation, CosimOptions
 from master.scenario import build_scenario
 from master.simulator import FMUSimulator

@@ -66,7 +66,7 @@ def cmd_run(args):
         return _dry_run(args, sc, opts, plan, stale)
     if args.monolithic:
         from ..monolithic import Monolithic
-        engine = Monolithic(fatigue=args.fatigue)
+        engine = Monolithic(weld_stresses=args.fatigue)
     else:
         from ..cosim import CoSimulation
         engine = CoSimulation(opts, fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu), args.fatigue)

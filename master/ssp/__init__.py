@@ -14,7 +14,7 @@ of the quantities they must agree on (``B``, ``BZ``, ``HZ``, ``dt``), so each ap
 set and cannot differ between them; every other name exists in one FMU only, and SSP says a
 component ignores the names it does not have (libcosim logs each one at warning level).
 
-Couplings (``master.coupling``): vehicle ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>`` <- mbej outputs of the
+Couplings (``master.contract``): vehicle ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>`` <- mbej outputs of the
 same name; mbej ``F_<W>_<i>``, ``x_<W>`` <- vehicle outputs of the same name.  The vehicle's contact
 forces feed through from its beam inputs; the joint's outputs do not depend on its forces (only on
 ``x_<W>``), so a plain Jacobi master with held inputs (libcosim's fixed-step algorithm, fmpy's SSP

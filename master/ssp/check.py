@@ -6,7 +6,7 @@ import dataclasses
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.params import VehicleParams
 
-from ..coupling import expected_variables
+from ..contract import expected_variables
 from ..scenario import ParameterError, Scenario
 from ..simulator import InterfaceError, check_interface
 from .common import JOINT, MODEL_NAMES, SHARED, VEHICLE, SspError, _unit_of, coupling_connections

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from xml.etree import ElementTree as ET
 
-from ..coupling import JOINT_OUT, SHARED_PARAMETERS, VEHICLE_OUT, coupling_pairs, joint_parameters, vehicle_parameters
+from ..contract import JOINT_OUT, SHARED_PARAMETERS, VEHICLE_OUT, coupling_pairs, joint_parameters, vehicle_parameters
 from ..scenario import Scenario, ScenarioError
 
 NS = {

@@ -5,7 +5,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..coupling import expected_variables
+from ..contract import expected_variables
 from ..scenario import Scenario
 from ..simulator import InterfaceError, check_interface
 from .common import (JOINT, RESULT_OUTPUTS, SSV_PATH, VEHICLE, SspError, _format_value, _q, _unit_of,

@@ -73,9 +73,9 @@ class EngineSpec:
     def make(self, fmus=None):
         """The engine, in a worker (``fmus``: an `FmuFiles` or `FmuBlobs`)."""
         if self.monolithic:
-            return Monolithic(self.fatigue)
+            return Monolithic(weld_stresses=self.fatigue)
         vehicle, mbej = fmus.paths()
-        return CoSimulation(self.options, {"vehicle": vehicle, "mbej": mbej}, self.fatigue)
+        return CoSimulation(self.options, {"vehicle": vehicle, "mbej": mbej}, weld_stresses=self.fatigue)
 
 
 def crossing_key(sc, engine: EngineSpec):

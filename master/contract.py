@@ -3,7 +3,7 @@
 Everything here is derived from the FMUs' interface tables (``vehicle_fmu.interface``,
 ``mbej_fmu.interface``): a *signal* is one family of rows with the same source, e.g. the
 vehicle's ``F_beam`` = the 20 outputs ``F_<W>_<i>`` of shape (4, 5).  A `Layout` lists signals;
-a `Signals` object holds their values in one flat buffer (the one an FMI get/set call fills)
+a `SignalBuffer` object holds their values in one flat buffer (the one an FMI get/set call fills)
 and gives named, shaped views of it: ``vehicle_out["F_tire"]`` is the (4,) view of the
 outputs ``F_FL .. F_RR``.  No position in a buffer is written by hand anywhere.
 
@@ -15,7 +15,7 @@ descriptions):
     vehicle ``x_wheels`` (x_<W>)                                ->  joint ``x`` (once, after initialisation)
 
 The vehicle's contact outputs feed through from its beam inputs; the joint's outputs do not
-depend on its forces.  Signals the master only records (tire forces, wheel motion, axle
+depend on its forces.  SignalBuffer the master only records (tire forces, wheel motion, axle
 positions, monitor deflections) and the vehicle's static tire loads ``F_static`` (calculated
 parameters ``F_static_<W>``, read once after initialisation) are *optional*: a foreign FMU without
 them still couples, and the run reports them as missing (a vehicle without ``F_static_<W>`` is
@@ -51,7 +51,7 @@ class Signal:
         return len(self.names)
 
 
-def signal(table, causality, key):
+def table_signal(table, causality, key):
     """The `Signal` of source ``key`` among the rows of ``table`` with this causality."""
     rows = [r for r in table.rows if r.causality == causality and r.source[0] == key]
     if not rows:
@@ -89,7 +89,7 @@ class Layout:
         return Layout(tuple(s for s in self.signals if s.key in keys))
 
 
-class Signals:
+class SignalBuffer:
     """Values of a `Layout` in one flat buffer, with a shaped view per signal.
 
     Parameters
@@ -123,7 +123,7 @@ class Signals:
 
 
 def _layout(table, causality, keys):
-    return Layout(tuple(signal(table, causality, k) for k in keys))
+    return Layout(tuple(table_signal(table, causality, k) for k in keys))
 
 
 # what is exchanged: the couplings (required) and what the master records (optional)
