@@ -37,12 +37,11 @@ after each fmi2 function it forwards (:func:`_status_channel`).  An FMU without 
 (built without a C compiler, or on win64) can only log the error; the value stays unchanged
 either way.
 
-FMU states
-----------
-``_get_fmu_state`` copies everything (the physics' own state included); serialised, a state
-is named numeric arrays behind a header with the model name, the build digest and a SHA-256
-checksum (``mbej_common.fmi_state``): nothing in it is executed when it is read, and a state
-of another model or build, or changed bytes, is refused with the reason.
+Modules
+-------
+The slave's lifecycle (instantiation, initialisation, steps) is here; getting and setting values
+is `slave_exchange.ExchangeMixin`, FMU states (copies, and serialised as numbers behind a checked
+header, never a pickle) are `slave_state.FmuStateMixin`.
 """
 from __future__ import annotations
 
@@ -57,17 +56,18 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-from . import clock, fmi_state
+from . import clock
 from .blas_threads import single_blas_thread
 from .blas_threads import unavailable as blas_unavailable
 from .fmi_table import Interface
+from .slave_exchange import ExchangeMixin
+from .slave_state import BUILD, FmuStateMixin, RefusedState  # noqa: F401  (BUILD, RefusedState: re-exported)
 
 try:  # written into an FMU's copy of this package by mbej_build; absent in the source tree
     from . import _fmu_build
 except ImportError:
     _fmu_build = None
 
-BUILD = _fmu_build.DIGEST if _fmu_build is not None else "source"  # build digest, in FMU states
 _STEP_TOL = 1e-9  # relative tolerance on h = n dt and on the communication time [-]
 
 # FMI 2.0 co-simulation states of an instance (as far as the slave needs them)
@@ -107,14 +107,6 @@ def _status_channel(model, resources=None):
     return fn
 
 
-class RefusedState:
-    """What ``fmi2DeSerializeFMUstate`` gives for bytes it cannot restore: the reason and the bytes
-    (``fmi2SetFMUstate`` with it is refused with the reason; serialised again it is the bytes)."""
-
-    def __init__(self, reason, blob):
-        self.reason = reason
-        self.blob = bytes(blob)
-
 def check_own_pythonfmu(model="this FMU"):
     """In a built FMU, raise ``RuntimeError`` unless the code runs on the pythonfmu it ships.
 
@@ -153,7 +145,7 @@ _TYPE = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CONVERT = {Real: float, Integer: int, Boolean: bool}
 
 
-class TableSlave(Fmi2Slave):
+class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
     """A pythonfmu slave whose variables come from an :class:`Interface` (``INTERFACE``).
 
     Subclasses set ``INTERFACE`` and implement the physics hooks
@@ -333,6 +325,9 @@ class TableSlave(Fmi2Slave):
     def terminate(self):
         self._mode = _TERMINATED
 
+    def _in_initialization(self):
+        return self._mode is _INIT
+
     def _initialise(self):
         """Physics for the current parameters (built only if not built for them already), reset
         to t0, outputs published; False (error logged, instance failed) if that fails."""
@@ -460,241 +455,3 @@ class TableSlave(Fmi2Slave):
             return False
         self.y[:] = y
         return True
-
-    def get_real(self, vrs):
-        if self._mode is _INIT and not self._init_vr.isdisjoint(vrs):
-            self._init_outputs()
-        if self.FEEDTHROUGH and self.stale and self.physics is not None and not self.failed:
-            # direct feedthrough: evaluate the new inputs at the current time.  A failure is
-            # logged as an error and the last finite outputs stay visible; the next doStep
-            # then returns fmi2Discard (raising here would make pythonfmu free the instance).
-            self.stale = False
-            with single_blas_thread():
-                if not self._guarded(lambda: self._refresh(self.INTERFACE.unpack_inputs(self.u)),
-                                     f"evaluating the new inputs at t = {self.own_time()!r} s"):
-                    self.failed = True
-        if self._lazy_src and self.physics is not None:
-            # only the lazy sources asked for, once per communication point
-            need = {self._lazy_src[vr] for vr in vrs if vr in self._lazy_src} - self._lazy_done
-            if need:
-                done = self._lazy_done | need
-                what = ", ".join(sorted(need))
-                try:
-                    with np.errstate(all="ignore"), single_blas_thread():
-                        lazy = self._lazy_sources(need)
-                except (ArithmeticError, ValueError, np.linalg.LinAlgError) as e:
-                    self.log(f"{self.instance_name}: evaluating {what} failed: {e!r}", Fmi2Status.error)
-                else:
-                    self._publish(lazy, f"evaluating {what}")
-                self._lazy_done = done
-        plan = self._real_plans.get(tuple(vrs), None) if self._real_plans is not None else None
-        if plan is None:
-            plan = self._real_plan(vrs)
-        if plan is not False and plan[0] is self.y:
-            return plan[0][plan[1]].tolist()
-        return self._get(vrs, Real, "Real", float("nan"))
-
-    def _real_plan(self, vrs):
-        """(array, indices) when every value reference of ``vrs`` is an output (``self.y``) or
-        every one an input (``self.u``); False otherwise (the per-variable path).  One numpy
-        gather instead of a getter per variable: the exchange calls of each communication point
-        take a few microseconds instead of tens."""
-        key = tuple(vrs)
-        plan = False
-        if all(vr in self._vr_out for vr in key):
-            plan = (self.y, np.array([self._vr_out[vr] for vr in key], dtype=np.intp))
-        elif all(vr in self._vr_in for vr in key):
-            plan = (self.u, np.array([self._vr_in[vr] for vr in key], dtype=np.intp))
-        if len(self._real_plans) < 64:
-            self._real_plans[key] = plan
-        return plan
-
-    # pythonfmu's own get/set raise on a value reference that is unknown or of another type
-    # (an exception: fmi2Fatal and a damaged host); these refuse the call instead
-    def _get(self, vrs, typ, kind, bad):
-        out = []
-        vars_ = self.vars
-        conv = _CONVERT.get(typ, str)
-        for vr in vrs:
-            var = vars_.get(vr)
-            if type(var) is typ:
-                out.append(conv(var.getter()))
-            else:
-                self._refuse(f"{self.instance_name}: fmi2Get{kind}: value reference {vr} is not a {kind} "
-                             f"variable of this FMU; refused")
-                out.append(bad)
-        return out
-
-    def _set(self, vrs, values, typ, kind):
-        vars_ = self.vars
-        for vr, value in zip(vrs, values):
-            var = vars_.get(vr)
-            if type(var) is typ:
-                var.setter(value)
-            else:
-                self._refuse(f"{self.instance_name}: fmi2Set{kind}: value reference {vr} is not a {kind} "
-                             f"variable of this FMU; refused")
-
-    def get_integer(self, vrs):
-        return self._get(vrs, Integer, "Integer", 0)
-
-    def get_boolean(self, vrs):
-        return self._get(vrs, Boolean, "Boolean", False)
-
-    def get_string(self, vrs):
-        return self._get(vrs, None, "String", "")
-
-    def set_real(self, vrs, values):
-        plan = self._real_plans.get(tuple(vrs), None)
-        if plan is None:
-            plan = self._real_plan(vrs)
-        if plan is not False and plan[0] is self.u:  # inputs only: the setters' work at once
-            self.u[plan[1]] = values
-            self.stale = True
-            return
-        self._set(vrs, values, Real, "Real")
-
-    def set_integer(self, vrs, values):
-        self._set(vrs, values, Integer, "Integer")
-
-    def set_boolean(self, vrs, values):
-        self._set(vrs, values, Boolean, "Boolean")
-
-    def set_string(self, vrs, values):
-        self._set(vrs, values, None, "String")
-
-    # --- FMU state ------------------------------------------------------------------------
-    def _get_fmu_state(self):
-        return {
-            "u": self.u.copy(), "y": self.y.copy(), "c": self.c.copy(), "par": dict(self.par),
-            "t0": self.t0, "n_done": self.n_done, "t_part": self.t_part,
-            "stale": self.stale, "failed": self.failed,
-            "built_par": None if self._built_par is None else dict(self._built_par),
-            "physics": None if self.physics is None else self._physics_state(),
-        }
-
-    def _set_fmu_state(self, state):
-        if isinstance(state, RefusedState):
-            self.failed = True
-            self.fail_reason = f"fmi2SetFMUstate was given a state that was refused ({state.reason})"
-            self._refuse(f"{self.instance_name}: fmi2SetFMUstate refused: {state.reason}; steps are "
-                         f"refused until a valid state is set")
-            return
-        with single_blas_thread():
-            if state["physics"] is not None and (self.physics is None
-                                                 or self._built_par != state["built_par"]):
-                self.par = dict(state["built_par"])
-                ok = self._construct()   # the state comes from an instance with other parameters
-                if not ok:
-                    self.fail_reason = self.init_error
-                    self._report(Fmi2Status.error)
-                    return
-            problem = self._state_mismatch(state)
-            if problem:
-                self.failed = True
-                self.fail_reason = f"fmi2SetFMUstate was given a state that does not fit ({problem})"
-                self._refuse(f"{self.instance_name}: fmi2SetFMUstate refused: {problem}")
-                return
-            self.par = dict(state["par"])
-            self.u[:] = state["u"]
-            self.y[:] = state["y"]
-            self.c[:] = state["c"]
-            self.t0, self.n_done = float(state["t0"]), int(state["n_done"])
-            self.t_part = tuple(float(v) for v in state["t_part"])
-            self.stale, self.failed = bool(state["stale"]), bool(state["failed"])
-            self.fail_reason = None
-            self._lazy_done = set()
-            if state["physics"] is not None:
-                self._set_physics_state(state["physics"])
-
-    def _state_mismatch(self, state):
-        """Why ``state`` does not fit this instance (None if it does): keys and array shapes."""
-        if np.shape(state["u"]) != self.u.shape or np.shape(state["y"]) != self.y.shape \
-                or np.shape(state["c"]) != self.c.shape:
-            return (f"inputs/outputs/calculated parameters of shapes {np.shape(state['u'])}/{np.shape(state['y'])}/"
-                    f"{np.shape(state['c'])}, this FMU has {self.u.shape}/{self.y.shape}/{self.c.shape}")
-        if set(state["par"]) != set(self.par):
-            return "its parameters are not this FMU's"
-        phys = state["physics"]
-        if phys is None or self.physics is None:
-            return None
-        own = self._physics_state()
-        if set(phys) != set(own):
-            return f"physics state keys {sorted(set(phys) ^ set(own))} differ"
-        for k, v in phys.items():
-            if own[k] is not None and v is not None and np.shape(v) != np.shape(own[k]):
-                return f"physics state {k!r} has shape {np.shape(v)}, this instance {np.shape(own[k])}"
-        return None
-
-    # serialised: named numeric arrays (mbej_common.fmi_state); pythonfmu calls these two on the
-    # class, without an instance
-    @classmethod
-    def _flatten(cls, state):
-        names = [r.name for r in cls.INTERFACE.params]
-        flat = {k: state[k] for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
-        flat["par"] = np.array([state["par"][n] for n in names], float)
-        bp = state["built_par"]
-        flat["built_par"] = None if bp is None else np.array([bp[n] for n in names], float)
-        phys = state["physics"]
-        flat["physics"] = None if phys is None else True
-        for k, v in (phys or {}).items():
-            flat[f"physics.{k}"] = v
-        return flat
-
-    @classmethod
-    def _unflatten(cls, flat):
-        rows = cls.INTERFACE.params
-        need = ("u", "y", "c", "par", "built_par", "t0", "n_done", "t_part", "stale", "failed", "physics")
-        missing = [k for k in need if k not in flat]
-        if missing:
-            raise fmi_state.StateError(f"entries {missing} are missing")
-        extra = [k for k in flat if k not in need and not k.startswith("physics.")]
-        if extra:
-            raise fmi_state.StateError(f"unknown entries {extra}")
-
-        def params(a):
-            a = np.asarray(a, float)
-            if a.shape != (len(rows),):
-                raise fmi_state.StateError(f"{a.size} parameter values, this FMU has {len(rows)}")
-            return {r.name: {"Real": float, "Integer": int, "Boolean": bool}[r.type](v)
-                    for r, v in zip(rows, a.tolist())}
-
-        state = {k: fmi_state.scalar(flat[k]) for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
-        if np.shape(state["t_part"]) != (2,):
-            raise fmi_state.StateError("entry t_part must hold 2 values")
-        state["par"] = params(flat["par"])
-        state["built_par"] = None if flat["built_par"] is None else params(flat["built_par"])
-        physics = {k[len("physics."):]: fmi_state.scalar(v) for k, v in flat.items() if k.startswith("physics.")}
-        if flat["physics"] is None:
-            if physics:
-                raise fmi_state.StateError("physics entries in a state without physics")
-            state["physics"] = None
-        else:
-            if state["built_par"] is None:
-                raise fmi_state.StateError("a state with physics but without the parameters it was built with")
-            state["physics"] = physics
-        return state
-
-    @classmethod
-    def _fmu_state_to_bytes(cls, state):
-        if isinstance(state, RefusedState):
-            return state.blob
-        return fmi_state.encode(cls.INTERFACE.model_name, BUILD, cls._flatten(state))
-
-    @classmethod
-    def _fmu_state_from_bytes(cls, blob):
-        """The state in ``blob``, or a :class:`RefusedState` with the reason: the call returns
-        fmi2Error (with the loader) and the reason is logged.  pythonfmu calls this on the class,
-        so the message goes to every live instance of this FMU in the process (normally one: the
-        caller, whose log pythonfmu passes on at once; others at their next call)."""
-        model = cls.INTERFACE.model_name
-        try:
-            return cls._unflatten(fmi_state.decode(blob, model, BUILD))
-        except (fmi_state.StateError, ValueError, TypeError) as e:
-            reason = str(e)
-        msg = f"{model}: fmi2DeSerializeFMUstate refused the state: {reason}"
-        for inst in list(cls.__dict__.get("_live", ())):
-            inst.log(msg, Fmi2Status.error)
-            if inst._channel is not None:  # the caller's loader is one of the live instances'
-                inst._channel(Fmi2Status.error.value)
-        return RefusedState(reason, blob)
