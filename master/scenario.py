@@ -22,7 +22,6 @@ Data flow: `ScenarioInput` (the file's tables and the options, as given) -> `Sce
 from __future__ import annotations
 
 import copy
-import functools
 import math
 import sys
 from dataclasses import dataclass, field, fields, replace
@@ -30,52 +29,25 @@ from pathlib import Path
 
 from mbej_common.parameters import ParameterError, in_range, one_of, parameter, positive, require, same_as
 from mbej_fmu.params import MBEJParams
-
 from vehicle_fmu import validity
 from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, VehicleParams
 
 from .fatigue_options import FatigueOptions
+from .scenario_checks import (MIN_EXCHANGES, ScenarioError, check_exchanges, check_joint,  # noqa: F401 (re-exported)
+                              check_tires, check_zhai, exchanges_on_joint, steps_per)
 
 DZ_DEFAULT = 5e-5 * 60.0 / 3.6  # resolution along the road of the 60 km/h crossing at 5e-5 s (0.83 mm) [m]
 DZ_MAX = 0.01  # coarsest resolution accepted [m]
-# Plausibility limits: values a number check lets through but the physics or the machine cannot take.
+# Plausibility limits of the scenario's own values (the others: master.scenario_checks)
 SPEED_RANGE_KMH = (1.0, 200.0)  # a truck from walking pace to far above any road limit (studies: 10..120)
 D_MAX = 1000.0  # longest approach / run-out [m] (the size limit of master.limits bounds the run itself)
-MIN_EXCHANGES = 50  # exchanges of the coupling while a tire patch is on the joint (see exchanges_on_joint)
-BEARING_RATIO_MAX = 1e10  # bearing stiffness / beam element stiffness, either way round (see _check_joint)
-GEOMETRY_MAX = 1.0  # largest gap B, CB top width BZ and CB height HZ [m] (an MBEJ's are 20-200 mm)
-TIRE_LOAD_MAX = 1e6  # largest static tire load [N] (100 t; the heaviest mining-truck tires carry about 60 t)
 VEHICLE_GEOMETRY_MAX = {"l1": 20.0, "l2": 20.0, "b1": 5.0, "b2": 5.0, "r0": 2.0}  # [m]: far beyond any truck
-ZHAI_MARGIN = 2.0  # the vehicle must be stable at the internal step with twice its tires' lumped stiffness
-MAX_JOINT_DOF = 4000  # degrees of freedom of the joint model (dense eigen-solution; default 1070)
-_RATIO_TOL = 1e-9  # relative tolerance of "a step is an integer multiple of another" [-]
-
-
-def steps_per(step, base, name, base_name):
-    """The integer n with step = n * base (within 1e-9 relative), or ParameterError naming ``name``."""
-    ratio = step / base if (isinstance(step, (int, float)) and math.isfinite(step) and step > 0) else float("nan")
-    n = round(ratio) if math.isfinite(ratio) else 0
-    require(n >= 1 and abs(ratio - n) < _RATIO_TOL * ratio, name, step,
-            f"a positive integer multiple of {base_name} = {base!r} s", "")
-    return n
 
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10 (the tomli dependency, see pyproject.toml)
     import tomli as tomllib
-
-
-class ScenarioError(ParameterError):
-    """Bad scenario input that is not a value out of range: an unknown key or table, a file that
-    cannot be read, options that exclude each other (the message says which)."""
-
-    def __init__(self, message):
-        ValueError.__init__(self, message)
-        self.name, self.value, self.rule, self.kind = None, None, message, None
-
-    def __reduce__(self):
-        return type(self), (self.rule,)
 
 
 @dataclass(frozen=True)
@@ -141,12 +113,12 @@ class Scenario:
         require(self.d_out >= r0, "d_out", self.d_out,
                 f"such that the run crosses the joint (the rear tire must leave it), d_out >= r0 = {r0} m")
         self.run_params()  # bridging
-        _check_joint(self.joint)
-        _check_tires(self.vehicle, self.belt, self.patch == "variable")
+        check_joint(self.joint)
+        check_tires(self.vehicle, self.belt, self.patch == "variable")
         name, value = ("dt", self.dt) if self.dt is not None else ("dz", self.dz)
         for kmh in self.speeds:
             step = self.internal_step_at(kmh)
-            _check_zhai(self.vehicle, self.belt, self.patch == "variable", step, name, value, kmh)
+            check_zhai(self.vehicle, self.belt, self.patch == "variable", step, name, value, kmh)
             check_exchanges(self, step, name, kmh, value)
 
     # ------------------------------------------------------------------ derived
@@ -223,134 +195,6 @@ class Scenario:
     @property
     def x_wheels(self):
         return validity.wheel_paths(self.vehicle, self.wheel_x)
-
-
-def exchanges_on_joint(sc: Scenario, step, speed_kmh=None):
-    """Exchanges of a coupling with step ``step`` [s] while a tire patch is on the joint at
-    ``speed_kmh`` (default the scenario's): (W + 2 a_s) / (v step)."""
-    v = (sc.speed_kmh if speed_kmh is None else speed_kmh) / 3.6
-    return (sc.W + 2 * sc.vehicle.a_s) / (v * step)
-
-
-def check_exchanges(sc: Scenario, step, name, speed_kmh=None, value=None, minimum=MIN_EXCHANGES):
-    """ParameterError naming ``name`` unless a coupling that exchanges every ``step`` [s] does so
-    at least ``minimum`` times while a tire patch is on the joint.
-
-    Measured (co-simulation, basic crossing, 60 and 120 km/h, against the 2e-4 s step): at 59
-    exchanges mu is within 2e-4 and the peak deflections within 1 % (IM within 0.01); at 29 the
-    deflections are 4-5 % off, at 15 up to 25 %, and at one exchange mu comes out 0.04 instead of
-    0.29.  The internal step of the monolithic run is held to the same rule."""
-    kmh = sc.speed_kmh if speed_kmh is None else speed_kmh
-    n = exchanges_on_joint(sc, step, kmh)
-    if not (math.isfinite(n) and n >= minimum * (1 - 1e-9)):
-        v = kmh / 3.6
-        t_on = (sc.W + 2 * sc.vehicle.a_s) / v
-        limit = t_on / minimum
-        what = (f"<= {limit:.4g} s" if name.lstrip("-") in ("step", "dt") else
-                f"such that the step {step:.4g} s is <= {limit:.4g} s")
-        raise ParameterError(name, step if value is None else value,
-                             f"{what}: at {kmh:g} km/h a tire patch (2 a_s = {2 * sc.vehicle.a_s:g} m) is on the "
-                             f"joint (W = {sc.W:.4g} m) for (W + 2 a_s) / v = {t_on:.4g} s, and the coupling needs "
-                             f">= {minimum} exchanges in that time (this step gives {n:.3g})")
-
-
-def joint_dof(p: MBEJParams):
-    """Degrees of freedom of the assembled joint model (the mesh of mbej_fmu.model.MBEJModel)."""
-    x_j = [p.x_xb1 + j * p.s_xb for j in range(p.n_xb)]
-    bp = sorted(set([0.0, *x_j, p.L_Z]))
-    n_cb = 1 + sum(max(1, math.ceil(round((b - a) / p.s_xb * p.n_el_cb, 9))) for a, b in zip(bp[:-1], bp[1:]))
-    n_xb = 1 + (N_CB + 1) * p.n_el_xb
-    return N_CB * 2 * n_cb + p.n_xb * 2 * n_xb
-
-
-def _check_joint(p: MBEJParams):
-    """The joint model can be assembled and solved: a bounded size (MAX_JOINT_DOF) and bearings
-    whose stiffness keeps digits of the beams' own stiffness and the other way round.
-
-    The assembled stiffness adds k1 (k2) to the diagonal of a beam's element stiffness, at most
-    12 E I / l^3 for elements of length l: a ratio beyond 1e10 either way leaves fewer than 6 of
-    the 16 digits of the smaller one (k1 = 1e30 N/m left none: the Cholesky factorisation failed
-    in the FMU).  The defaults have k1 / (12 E I_Z / l^3) = 0.016, k2 / (12 E I_H / l^3) = 0.005."""
-    for name in ("B", "BZ", "HZ"):
-        in_range(name, getattr(p, name), 0.0, GEOMETRY_MAX, "m", lo_open=True)
-    n = joint_dof(p)
-    require(n <= MAX_JOINT_DOF, "joint mesh", f"{n:.3g} DOF", f"at most {MAX_JOINT_DOF} degrees of freedom (the dense "
-            f"eigen-solution grows as DOF^3; from L_Z = {p.L_Z!r} m, s_xb = {p.s_xb!r} m, n_xb = {p.n_xb}, "
-            f"n_el_cb = {p.n_el_cb}, n_el_xb = {p.n_el_xb}; default 1070)")
-    # the elements a bearing's node belongs to: (label, length, E I, rho A)
-    cb = ("CB element (12 E I_Z / l^3, l = s_xb / n_el_cb", p.s_xb / p.n_el_cb, p.E * p.I_Z, p.rhoA_Z)
-    xb_in = ("XB element (12 E I_H / l^3, l = (B + BZ) / n_el_xb", (p.B + p.BZ) / p.n_el_xb, p.E * p.I_H, p.rhoA_H)
-    xb_end = ("XB end element (12 E I_H / l^3, l = (c_box + B + BZ / 2) / n_el_xb",
-              (p.c_box + p.B + p.BZ / 2) / p.n_el_xb, p.E * p.I_H, p.rhoA_H)
-    R = BEARING_RATIO_MAX
-    for k_name, c_name, elements in (("k1", "c1", (cb, xb_in, xb_end)), ("k2", "c2", (xb_end,))):
-        k, c = getattr(p, k_name), getattr(p, c_name)
-        for label, l, EI, rhoA in elements:
-            kb = 12 * EI / l ** 3
-            cc = 2 * math.sqrt(kb * rhoA * l)  # critical damping of the element's mass on its stiffness
-            require(kb / R <= k <= kb * R, k_name, k,
-                    f"within a factor {R:g} of the stiffness of a {label} = {l:.3g} m) = {kb:.3g} N/m, so that the "
-                    f"assembled matrices keep digits of both: [{kb / R:.3g}, {kb * R:.3g}] N/m", "N/m")
-            require(c <= cc * R, c_name, c,
-                    f"<= {R:g} x the critical damping 2 sqrt(k m) = {cc:.3g} N s/m of a {label} = {l:.3g} m, m = rho A "
-                    f"l): beyond, the joint's modal stepper loses its digits (c1 = 1e20 N s/m gave non-finite forces, "
-                    f"1e15 ran)", "N.s/m")
-
-
-@functools.lru_cache(maxsize=64)
-def _tires(vp: VehicleParams, belt, patch_variable):
-    F = validity.static_loads(vp)
-    for w, axle in ((0, "front"), (2, "rear")):
-        require(F[w] <= TIRE_LOAD_MAX, "static tire load", float(F[w]),
-                f"<= {TIRE_LOAD_MAX:g} N per tire (the {axle} tires' load from m_C, m_w1, m_w2, l1, l2; a tire "
-                f"carrying more than 100 t is no truck tire)", "N")
-    try:
-        return validity.calibrated_tires(vp, belt, patch_variable)
-    except (ArithmeticError, ValueError) as exc:
-        w = getattr(exc, "axle_index", 0)
-        K_T = vp.K_T1 if w == 0 else vp.K_T2
-        axle = "front" if w == 0 else "rear"
-        raise ScenarioError(
-            f"[vehicle]: the {axle} tires cannot be calibrated for their static load F_Ts = {F[w]:.4g} N "
-            f"(from m_C, m_w{1 if w == 0 else 2}, l1, l2) with K_T{1 if w == 0 else 2} = {K_T:.4g} N/m, "
-            f"r0 = {vp.r0:g} m, a_s = {vp.a_s:g} m: {exc}") from None
-
-
-def _check_tires(vp, belt, patch_variable):
-    _tires(vp, belt, patch_variable)
-
-
-@functools.lru_cache(maxsize=256)
-def _zhai_radius(vp: VehicleParams, belt, patch_variable, step):
-    return validity.zhai_radius(vp, _tires(vp, belt, patch_variable), step, ZHAI_MARGIN)
-
-
-def _check_zhai(vp, belt, patch_variable, step, name, value, kmh):
-    """The vehicle's Zhai integrator is stable at the internal step (docs/model.md §5): the
-    spectral radius of its update, with the tires' lumped stiffness doubled (the tangent stiffness
-    grows with the patch under dynamic load) and their damping, at most 1.  With the defaults it
-    is 1 - 1e-6 at every speed (omega_max dt = 0.034 at 10 km/h, the limit is 2); tiny masses,
-    huge stiffnesses or dampings break it (m_w1 = 1e-6 kg, k_s1 = 1e15 N/m, c_s1 = 1e15 N s/m
-    gave non-finite contact forces after one step)."""
-    rho = _zhai_radius(vp, belt, patch_variable, float(step))
-    if not (rho <= 1.0 + 1e-6):
-        default = VehicleParams()
-        culprits = []  # the parameters whose default value alone makes the step stable
-        for f in fields(VehicleParams):
-            if getattr(vp, f.name) == getattr(default, f.name):
-                continue
-            try:
-                trial = replace(vp, **{f.name: getattr(default, f.name)})
-                if _zhai_radius(trial, belt, patch_variable, float(step)) <= 1.0 + 1e-6:
-                    culprits.append(f"{f.name} = {getattr(vp, f.name)!r}")
-            except (ArithmeticError, ValueError):
-                continue
-        which = (f"[vehicle] {', '.join(culprits)} (stable with the default)" if culprits else
-                 "the [vehicle] masses (m_C, I_theta, I_phi, m_w1, m_w2), stiffnesses (k_s1, k_s2, K_T1, K_T2) and "
-                 "dampings (c_s1, c_s2, C_T1, C_T2)")
-        raise ScenarioError(f"the vehicle's Zhai integrator is unstable at the internal step {step:.4g} s ({name} = "
-                            f"{value!r}, {kmh:g} km/h): the spectral radius of its update is {rho:.4g} > 1, its "
-                            f"stiffest or most damped mode is too fast for the step; check {which}, or lower {name}")
 
 
 TABLES = ("vehicle", "joint", "run", "fatigue")

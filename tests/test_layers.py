@@ -20,7 +20,7 @@ DECLARATIONS = {"vehicle_fmu.params", "vehicle_fmu.interface", "vehicle_fmu.vali
                 "mbej_fmu.interface"}
 PHYSICS_ALLOWED = {"monolithic.py", "static_reference.py"}          # the physics in this process
 BUILD_ALLOWED = ("cli/",)                                            # where FMUs are built on demand
-BASIS_ALLOWED = {"study/execute.py"}  # the pool's shared basis folder: the name of its variable only
+BASIS_ALLOWED = {"study/executors.py"}  # the pool's shared basis folder: the name of its variable only
 
 
 def imports_of(path):

@@ -2,8 +2,9 @@
 this process or a Dask cluster (`execute`), store and resume (`store`), tabulate (`table`) and
 plot (`plots`).  The command line (`master.cli`) only parses options into these calls; see
 docs/studies.md."""
-from .execute import (CrossingInterrupted, DaskExecutor, EngineSpec, PoolExecutor, SerialExecutor, StudyResult,
-                      check_scheduler, compute_crossing, crossing_key, engine_spec, run_points, run_study)
+from .execute import (CrossingInterrupted, EngineSpec, StudyResult, compute_crossing, crossing_key, engine_spec,
+                      run_points, run_study)
+from .executors import DaskExecutor, PoolExecutor, SerialExecutor, check_scheduler
 from .job import StudyJob, study_job
 from .store import Store
 from .plan import PARAMETERS, STUDIES, StudySpec, study_specs

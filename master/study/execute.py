@@ -18,11 +18,9 @@ import dataclasses
 import hashlib
 import json
 import os
-import shutil
 import sys
 import tempfile
 import time
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +32,7 @@ from .. import interrupt
 from ..job import static_deflections
 from ..observers import StopOnRequest
 from ..scenario import ParameterError, ScenarioInput
+from .executors import SerialExecutor
 from .plan import point_input
 from .store import Store
 
@@ -177,204 +176,6 @@ def point_summary(sc, run_rec, ref_rec=None):
                           run_rec.get("fatigue"))
     summary["reference_wall_time_s"] = ref_rec["wall_time_s"] if ref_rec is not None else 0.0
     return summary
-
-
-# ---------------------------------------------------------------------------------------------
-# executors: process pool, this process, Dask
-
-class SerialExecutor:
-    """Runs the tasks in this process, one at a time as `as_completed` reaches them, so each is
-    stored before the next begins (``--workers 0``: debugging, profiling).  Ctrl-C is not a task's
-    failure: its KeyboardInterrupt (`CrossingInterrupted` from inside an engine's loop) ends the
-    study, which then stores nothing of that task."""
-
-    def submit(self, fn, *a, priority=0, key=None):
-        f = Future()
-        f.task = (fn, a)
-        return f
-
-    def as_completed(self, futures):
-        for f in list(futures):
-            if not f.done():
-                fn, a = f.task
-                try:
-                    f.set_result(fn(*a))
-                except Exception as exc:  # noqa: BLE001 - recorded like a worker's failure (KeyboardInterrupt is not one)
-                    f.set_exception(exc)
-            yield f
-
-    def cancel(self, futures):
-        pass
-
-    def close(self):
-        pass
-
-
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-def _die_with_parent(parent_pid):
-    """End this process when ``parent_pid`` ends, however it ends (SIGKILL too): the kernel's
-    parent-death signal on Linux (prctl through ctypes), and everywhere a daemon thread that
-    polls the parent pid every 0.5 s (a process whose parent died is re-parented)."""
-    import ctypes
-    import signal
-    import threading
-
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent_pid:  # the parent died before the signal was armed
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
-
-
-def _worker_init(parent_pid=None, basis_cache=None):
-    """A pool worker: single-threaded BLAS for the whole process (the products are small; threads of
-    several workers would fight over the cores); Ctrl-C ignored (a terminal's Ctrl-C reaches the
-    whole process group: the parent stops the workers, no worker prints a traceback); it ends
-    when its parent ends (no orphaned workers after a SIGKILL of the study); and the workers share
-    the joint's modal bases through ``basis_cache`` (mbej_fmu.model.modal_basis: ~0.9 s each, built
-    by each worker for every joint it met, a crossing and its reference often on two workers)."""
-    import signal
-
-    from threadpoolctl import threadpool_limits
-
-    from mbej_fmu.model import BASIS_CACHE_ENV
-    if basis_cache is not None:
-        os.environ.setdefault(BASIS_CACHE_ENV, basis_cache)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if parent_pid is not None:
-        _die_with_parent(parent_pid)
-    threadpool_limits(limits=1)
-
-
-class PoolExecutor:
-    """A process pool over the local cores; workers are spawned (no forked threads or FMUs).
-    After an interruption (`cancel`) `close` terminates the workers instead of waiting for their
-    running crossings."""
-
-    def __init__(self, workers):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-        self._basis_cache = tempfile.mkdtemp(prefix="mbej_basis_")  # the workers' shared modal bases
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_worker_init, initargs=(os.getpid(), self._basis_cache))
-        self._abort = False
-
-    def submit(self, fn, *a, priority=0, key=None):
-        return self.pool.submit(fn, *a)
-
-    def as_completed(self, futures):
-        from concurrent.futures import as_completed
-        return as_completed(futures)
-
-    def cancel(self, futures):
-        self._abort = True
-        for f in futures:
-            f.cancel()
-
-    def close(self):
-        try:
-            self._close()
-        finally:
-            shutil.rmtree(self._basis_cache, ignore_errors=True)
-
-    def _close(self):
-        if not self._abort:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            return
-        processes = list((getattr(self.pool, "_processes", None) or {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:  # running crossings are not waited for: nothing of them is stored
-            if p.is_alive():
-                p.terminate()
-        for p in processes:
-            p.join(timeout=5)
-
-
-CONNECT_TIMEOUT_S = 5.0  # how long to wait for a Dask scheduler to answer [s] (distributed's default: 30)
-
-
-def check_scheduler(address, timeout=CONNECT_TIMEOUT_S):
-    """ScenarioError (exit 2) unless something at ``address`` (``tcp://host:port`` or
-    ``host:port``) accepts a TCP connection and speaks first within ``timeout`` seconds, as a Dask
-    scheduler does (its handshake, at once): a refused, unroutable or silent address fails in at
-    most that long, before any work (distributed's own connect waited 30 s, and for a port that
-    accepts but never answers, until the peer went away)."""
-    import socket
-    from urllib.parse import urlsplit
-
-    from ..scenario import ScenarioError
-
-    text = address if "://" in address else f"tcp://{address}"
-    parts = urlsplit(text)
-    try:
-        host, port = parts.hostname, parts.port
-    except ValueError:
-        host, port = None, None
-    if parts.scheme not in ("tcp", "tls") or not host or port is None:
-        raise ScenarioError(f"--scheduler {address!r}: give the scheduler's address as tcp://host:port")
-    t0 = time.monotonic()
-    try:
-        conn = socket.create_connection((host, port), timeout=timeout)
-    except OSError as exc:
-        reason = "no answer" if isinstance(exc, socket.timeout) else (exc.strerror or str(exc))
-        raise ScenarioError(f"--scheduler {address!r}: cannot connect to {host}:{port} within {timeout:g} s: "
-                            f"{reason}") from None
-    try:
-        conn.settimeout(max(0.1, timeout - (time.monotonic() - t0)))
-        first = conn.recv(1)
-    except OSError:
-        first = b""
-    finally:
-        conn.close()
-    if not first:
-        raise ScenarioError(f"--scheduler {address!r}: {host}:{port} accepts connections but no Dask scheduler "
-                            f"answered within {timeout:g} s")
-
-
-class DaskExecutor:
-    """A Dask distributed cluster; workers need the package installed."""
-
-    def __init__(self, address):
-        from distributed import Client
-
-        from ..scenario import ScenarioError
-
-        check_scheduler(address)
-        try:  # something answers the TCP connection; is it a Dask scheduler?
-            self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, MemoryError, ValueError, TypeError) as exc:  # garbage can ask for EiB
-            raise ScenarioError(f"--scheduler {address!r}: no Dask scheduler answered within {CONNECT_TIMEOUT_S:g} s "
-                                f"({type(exc).__name__}: {str(exc)[:200]})") from None
-
-    def scatter(self, obj):
-        return self.client.scatter(obj, broadcast=True)
-
-    def submit(self, fn, *a, priority=0, key=None):
-        return self.client.submit(fn, *a, priority=priority, key=key, pure=False)
-
-    def as_completed(self, futures):
-        from distributed import as_completed
-        return as_completed(futures)
-
-    def cancel(self, futures):
-        self.client.cancel(list(futures))
-
-    def close(self):
-        self.client.close()
-
 
 
 # ---------------------------------------------------------------------------------------------
