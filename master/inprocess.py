@@ -43,10 +43,26 @@ class _Physics:
         self.missing_parameters = []
         self.messages = []
 
+    physics = None  # the wrapped physics object (its ``t`` is the time in messages)
+    READING = "its outputs"  # what a failed get was doing (messages)
+
     def bind(self, layout):
         sig = SignalBuffer(layout)
         sig._fill = [(sig[key], self.OUTPUTS[key]) for key in layout.keys if key in self.OUTPUTS]
         return sig
+
+    def _before_get(self):
+        """What must happen before the outputs are read (the vehicle's contact evaluation)."""
+
+    def get(self, sig):
+        obj = self.physics
+        try:
+            self._before_get()
+            for view, value in sig._fill:
+                view[...] = value(obj)
+        except (ArithmeticError, ValueError) as exc:
+            self._fail(self.READING, obj.t, exc)
+        return sig.values
 
     def _fail(self, what, t, exc):
         self.failed = True
@@ -70,19 +86,14 @@ class VehicleSimulator(_Physics):
         "z_rear": lambda v: v.z_rear, "x_wheels": lambda v: v.x_wheels, "F_static": lambda v: v.F_static,
     }
 
+    READING = "evaluating the contact"
+
     def __init__(self, vehicle):
         super().__init__()
-        self.vehicle = vehicle
+        self.vehicle = self.physics = vehicle
 
-    def get(self, sig):
-        v = self.vehicle
-        try:
-            v.evaluate()
-            for view, value in sig._fill:
-                view[...] = value(v)
-        except (ArithmeticError, ValueError) as exc:
-            self._fail("evaluating the contact", v.t, exc)
-        return sig.values
+    def _before_get(self):
+        self.vehicle.evaluate()
 
     def set(self, sig):
         if "y_beam" in sig:
@@ -114,7 +125,7 @@ class JointSimulator(_Physics):
 
     def __init__(self, stepper):
         super().__init__()
-        self.stepper = stepper
+        self.stepper = self.physics = stepper
         self._F = None
 
     def bind(self, layout):
@@ -123,15 +134,6 @@ class JointSimulator(_Physics):
             n_xb = self.stepper.model.p.n_xb
             sig._fill.append((sig["sigma"][:n_xb], lambda s: s.weld_stresses()))
         return sig
-
-    def get(self, sig):
-        s = self.stepper
-        try:
-            for view, value in sig._fill:
-                view[...] = value(s)
-        except (ArithmeticError, ValueError) as exc:
-            self._fail("its outputs", s.t, exc)
-        return sig.values
 
     def set(self, sig):
         if "F" in sig:
