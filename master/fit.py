@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mbej_common.parameters import ParameterError
+from mbej_common.parameters import ParameterError, require
 from vehicle_fmu.params import N_CB, WHEELS
 
 from .scenario import ScenarioError, ScenarioInput, load_scenario_file
@@ -52,6 +52,8 @@ DEFAULT_BOUNDS = {"bridging": (0.0, 1.0), **{f"dh_{i}": (-5.0, 5.0) for i in ran
 FD_STEP = 0.02          # forward-difference step in u (2 % of a parameter's range) [-]
 INSENSITIVE = 0.1       # |d r / d u| below this for every parameter: no parameter moves the target [-]
 FAILED_RESIDUAL = 1e3   # residual of an evaluation that failed (keeps the optimiser away from it) [-]
+TARGET_MAX = 100.0      # largest target impact factor and tolerance (the codes' factors are 0.3 and 0.75) [-]
+TOL_MIN = 1e-6          # smallest tolerance: a crossing's factors hold ~1e-8 (step, root solves); 1e-6 is a margin [-]
 
 
 # ---------------------------------------------------------------------------------------- targets
@@ -81,7 +83,7 @@ def read_targets(path):
     tables (``[scenario.run]``, ``[scenario.vehicle]``, ``[scenario.joint]``) the fit starts from.
     Returns (targets, scenario tables); bad content raises ScenarioError naming it.
     """
-    data = load_scenario_file(path)
+    data = load_scenario_file(path, "targets file")
     for key in data:
         if key not in ("targets", "scenario", "description"):
             raise ScenarioError(f"targets file {str(path)!r}: unknown table [{key}]; allowed: [targets], [scenario], "
@@ -105,8 +107,13 @@ def read_targets(path):
             v = spec[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{name}.{key}", v, "a finite number")
-        if not spec["tol"] > 0:
-            raise ParameterError(f"{name}.tol", spec["tol"], "> 0")
+        # an impact factor is a ratio minus 1: its target lies in (-1, TARGET_MAX], its tolerance between
+        # TOL_MIN (below the digits a crossing's factor holds) and TARGET_MAX (a target that accepts anything)
+        require(-1.0 < spec["value"] <= TARGET_MAX, f"{name}.value", spec["value"], f"in (-1, {TARGET_MAX:g}] "
+                "(an impact factor: a peak over its reference, minus 1)")
+        require(TOL_MIN <= spec["tol"] <= TARGET_MAX, f"{name}.tol", spec["tol"], f"in [{TOL_MIN:g}, {TARGET_MAX:g}] "
+                "(the residual is (model - value) / tol: a tolerance below the digits of a crossing's factors "
+                "makes it noise)")
         targets.append(Target(name, float(spec["value"]), float(spec["tol"])))
     scenario = data.get("scenario", {})
     if not isinstance(scenario, dict):

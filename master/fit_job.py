@@ -12,6 +12,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .summary import json_safe
+
 from . import fit
 
 
@@ -67,7 +69,7 @@ def fit_job(targets, frees, base, engine, fmus, executor, store, *, command, out
     if out:
         out = Path(out)
         header = f"optimum of {command.get('line', 'mbej-cosim fit')}\ncost {best.cost:.4g}"
-        for what, text in (("fit.json", lambda: json.dumps(report, indent=1) + "\n"),
+        for what, text in (("fit.json", lambda: json.dumps(json_safe(report), indent=1) + "\n"),
                            ("optimum.toml", lambda: fit.scenario_toml(optimum, header))):
             try:
                 (out / what).write_text(text())

@@ -8,6 +8,7 @@ of its reference (both engines, and a study's workers, go through the same two f
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,9 +61,10 @@ def peaks(h: History, W) -> Peaks:
 
 
 def _num(x):
-    """A float for JSON, None where the value is unknown (NaN: a quantity the engine lacks)."""
+    """A float for JSON, None where the value is unknown or cannot be computed (NaN: a quantity the
+    engine lacks; infinite: a ratio over a zero reference)."""
     x = float(x)
-    return None if x != x else x
+    return x if math.isfinite(x) else None
 
 
 def impact_factors(run: Peaks, ref: Peaks):
@@ -71,7 +73,7 @@ def impact_factors(run: Peaks, ref: Peaks):
     Returns a dict with the keys of ``mbej-cosim run --json``: mu, IM, static_tire_force,
     peak_tire_force, static_beam_deflection, peak_beam_deflection (positive downward [m]).  A
     value the run could not record (a foreign FMU without that output) is None."""
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # a zero or missing reference: None, said, not warned
         mu = run.F_tire / run.F_static - 1.0
         IM = {ev: (run.y[ev] / ref.y[ev] - 1.0) for ev in EVENTS}
     return {

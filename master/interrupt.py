@@ -50,6 +50,8 @@ def _handler(signum, frame):
     if request is None or request.requested:
         try:
             os.write(2, b"\nmbej-cosim: interrupted again: stopping at once, nothing more is written\n")
+            from . import tempdirs
+            tempdirs.cleanup()  # os._exit runs no atexit handler
         finally:
             os._exit(EXIT_INTERRUPTED)
     request.set()

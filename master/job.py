@@ -204,12 +204,12 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
     ``started``: when the command began (``time.perf_counter()``), for the total wall time and
     the part spent outside the runs (default: now)."""
     from .outputs import write_json_file, write_run_files
-    from .summary import crossing_summary
+    from .summary import crossing_summary, json_safe
 
     started = time.perf_counter() if started is None else started
     with interrupt.deferred_sigint() as stop:
         c = run_crossing(sc, engine, progress=progress, stop=stop)
-        summary = crossing_summary(c)
+        summary = json_safe(crossing_summary(c))
         written, failed, t_out = [], [], None
         if out is not None:
             t0 = time.perf_counter()
@@ -217,7 +217,7 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
             t_out = time.perf_counter() - t0
         total = time.perf_counter() - started
         summary["wall_time_total_s"] = total
-        summary["timings"] = timings(c, t_out, total)
+        summary["timings"] = json_safe(timings(c, t_out, total))
         if out is not None:
             written, failed = write_json_file(out, "summary.json", summary, written, failed)
         return RunResult(c, summary, written, failed, interrupted_after=stop.requested and c.interruption is None)

@@ -26,6 +26,7 @@ from .scenario import Scenario, ScenarioError
 MAX_HISTORY_BYTES = 1 << 30
 MAX_INTERNAL_STEPS = 20_000_000
 ANNOUNCE_S = 20.0  # say the expected time before a run expected to take longer than this [s]
+MAX_STUDY_POINTS = 2000  # points of a study (or grid) run without --force: `study all` has 35, a 2-D grid of 40 x 50
 
 # Wall time per step [s], measured with `python benchmarks/bench_limits.py` on this project's 2-core
 # machine (load average 0.6-0.9, the compiled vehicle kernel, fmpy 0.3.32): monolithic 22 us per
@@ -106,6 +107,14 @@ class Plan:
     def rows_text(self):
         return " + ".join(f"{p.rows:,}" for p in self.parts)
 
+    def to_json(self):
+        """The plan as ``run --dry-run --json`` prints it."""
+        import dataclasses
+        return {"engine": self.engine, "parts": [dataclasses.asdict(p) for p in self.parts], "bytes": self.bytes,
+                "internal_steps": self.internal_steps, "expected_wall_time_s": self.seconds,
+                "compiled_vehicle": self.kernel, "limits": {"bytes": MAX_HISTORY_BYTES,
+                                                            "internal_steps": MAX_INTERNAL_STEPS}}
+
     def describe(self):
         """The plan as lines of text (``run --dry-run``)."""
         lines = [f"plan: {self.engine}"]
@@ -174,3 +183,17 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
         plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, exchange, rows, n_int, rows * row_bytes(s, fatigue_here),
                                seconds))
     return plan
+
+
+def check_study_size(n_points, base: Scenario, monolithic, options, fatigue, workers, force=False):
+    """ScenarioError (exit 2) for a study of more than `MAX_STUDY_POINTS` points unless ``force``,
+    with the count and the expected wall time (each point costs about what the base scenario's
+    crossing and reference cost, spread over ``workers``), before any point is planned (planning a
+    point builds its scenario: 1.6 million of them took minutes before anything ran)."""
+    if force or n_points <= MAX_STUDY_POINTS:
+        return
+    per_point = plan_run(base, monolithic, options, fatigue).seconds
+    raise ScenarioError(f"study too large: {n_points:,} points (more than the {MAX_STUDY_POINTS:,} a study runs "
+                        f"without --force), expected wall time about {duration(n_points * per_point / max(workers, 1))} "
+                        f"on {workers} worker{'s' if workers != 1 else ''} (each point about {duration(per_point)}, as "
+                        f"the base scenario); use fewer values, or --force to run it anyway")

@@ -30,6 +30,8 @@ def _probe(folder: Path, option, given):
 def check_output_dir(path, option="--out"):
     """``path`` is a folder that exists and is writable, or can be created in a writable folder;
     ScenarioError naming ``option`` otherwise.  Returns the Path."""
+    if not str(path):
+        raise ScenarioError(f"{option}: an empty path was given (name a folder; '.' is this one)")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ScenarioError(f"{option} {str(path)!r}: exists and is not a directory")
@@ -45,9 +47,14 @@ def check_output_file(path, option="--out", kind=None):
     created) and is writable.  With ``kind`` (a callable path -> bool, e.g. "is an SSP archive"),
     an existing file is overwritten only if it is of that kind: a typing error must not replace an
     unrelated file (as root, any file is writable).  Returns the Path."""
+    if not str(path):
+        raise ScenarioError(f"{option}: an empty path was given (name the file to write)")
     p = Path(path)
     if p.is_dir():
         raise ScenarioError(f"{option} {str(path)!r}: is a directory; give the file to write")
+    if p.exists() and not p.is_file():
+        raise ScenarioError(f"{option} {str(path)!r}: exists and is not a regular file (a device, a FIFO or a "
+                            f"socket); give the file to write")
     if p.exists() and not os.access(p, os.W_OK):
         raise ScenarioError(f"{option} {str(path)!r}: exists and is not writable")
     if p.exists() and kind is not None and not kind(p):

@@ -63,19 +63,21 @@ class Recorder:
     """Preallocated rows of the `CHANNELS`; ``record(t, *sources)`` takes each channel from the
     first source (a mapping: `contract.SignalBuffer` or dict of arrays) that has it.
 
-    A `contract.SignalBuffer` source is kept whole, its flat buffer copied once per row (the channels
-    are cut out of those rows when the history is made): one copy per source and communication
-    point instead of one per channel."""
+    A `contract.SignalBuffer` source is kept whole, its flat buffer copied once per row (the
+    channels are cut out of those rows when the history is made): one copy per source and
+    communication point instead of one per channel.  Memory: the rows of each source (allocated
+    at the first record) and, while the history is made, the channels cut from them, one at a
+    time; the rows are then released (peak about twice the history, `master.limits`)."""
 
     def __init__(self, n_rows, F_static, sigma_shape=None):
         self.n = 0
         self.n_rows = n_rows
         self.t = np.empty(n_rows)
-        self.data = {k: np.full((n_rows, *shape), np.nan) for k, shape in CHANNELS.items()}
+        self.data = {}       # channel -> rows, for the channels of mapping sources
         self.sigma = None if sigma_shape is None else np.full((n_rows, *sigma_shape), np.nan)
         self.F_static = np.asarray(F_static, float)
         self._plan = None    # per channel of a mapping source: (rows, source index, key)
-        self._flat = None    # per SignalBuffer source: (rows (n_rows, size), source index, layout)
+        self._flat = None    # per SignalBuffer source: (rows (n_rows, size), source index, layout, keys)
 
     def _make_plan(self, sources):
         self._plan, self._flat, taken = [], [], set()
@@ -84,9 +86,11 @@ class Recorder:
             if not keys:
                 continue
             taken.update(keys)
-            if hasattr(src, "layout") and hasattr(src, "values"):  # coupling.SignalBuffer: whole rows
+            if hasattr(src, "layout") and hasattr(src, "values"):  # contract.SignalBuffer: whole rows
                 self._flat.append((np.full((self.n_rows, src.values.size), np.nan), j, src.layout, keys))
             else:
+                for k in keys:
+                    self.data[k] = np.full((self.n_rows, *CHANNELS[k]), np.nan)
                 self._plan += [(self.data[k], j, k) for k in keys]
 
     def record(self, t, *sources, sigma=None):
@@ -105,18 +109,25 @@ class Recorder:
         self.n = n + 1
 
     def history(self, **meta):
-        """The rows recorded so far as a `History` (``meta``: steps, wall_time, error, info)."""
+        """The rows recorded so far as a `History` (``meta``: steps, wall_time, error, info); the
+        recorder's own rows are released (call it once, at the end of the run)."""
         n = self.n
-        found = set()
-        if self._plan is not None:
-            found = {key for _, _, key in self._plan} | {k for *_, keys in self._flat for k in keys}
-            for rows, _, layout, keys in self._flat:  # cut the channels out of the whole rows
-                start = 0
-                for sig in layout.signals:
-                    if sig.key in keys:
-                        self.data[sig.key][:n] = rows[:n, start:start + sig.size].reshape(n, *sig.shape)
-                    start += sig.size
+        arrays = {}
+        for k, rows in self.data.items():
+            arrays[k] = rows[:n].copy() if n < self.n_rows else rows
+        found = set(arrays)
+        for rows, _, layout, keys in self._flat or ():
+            start = 0
+            for sig in layout.signals:
+                if sig.key in keys:
+                    arrays[sig.key] = np.ascontiguousarray(rows[:n, start:start + sig.size]).reshape(n, *sig.shape)
+                    found.add(sig.key)
+                start += sig.size
+        self._flat, self.data = [], {}
         missing = [k for k in CHANNELS if k not in found] if self._plan is not None else []
-        arrays = {k: v[:n].copy() for k, v in self.data.items()}
-        sigma = None if self.sigma is None else self.sigma[:n].copy()
-        return History(self.t[:n].copy(), F_static=self.F_static, missing=missing, sigma=sigma, **arrays, **meta)
+        for k in CHANNELS:
+            if k not in arrays:
+                arrays[k] = np.full((n, *CHANNELS[k]), np.nan)
+        sigma = None if self.sigma is None else (self.sigma[:n].copy() if n < self.n_rows else self.sigma)
+        t = self.t[:n].copy() if n < self.n_rows else self.t
+        return History(t, F_static=self.F_static, missing=missing, sigma=sigma, **arrays, **meta)

@@ -101,7 +101,9 @@ def write_history_csv(path, h: History):
 
 
 def write_json(path, summary):
-    Path(path).write_text(json.dumps(summary, indent=2) + "\n")
+    from .summary import json_safe
+
+    Path(path).write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
 
 
 def plot_crossing(out_dir, h: History, W, title=""):

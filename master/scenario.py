@@ -34,7 +34,7 @@ from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, 
 
 from .fatigue_options import FatigueOptions
 from .scenario_checks import (MIN_EXCHANGES, ScenarioError, check_exchanges, check_joint,  # noqa: F401 (re-exported)
-                              check_tires, check_zhai, exchanges_on_joint, steps_per)
+                              check_surface, check_tires, check_zhai, exchanges_on_joint, steps_per)
 
 DZ_DEFAULT = 5e-5 * 60.0 / 3.6  # resolution along the road of the 60 km/h crossing at 5e-5 s (0.83 mm) [m]
 DZ_MAX = 0.01  # coarsest resolution accepted [m]
@@ -115,11 +115,25 @@ class Scenario:
         self.run_params()  # bridging
         check_joint(self.joint)
         check_tires(self.vehicle, self.belt, self.patch == "variable")
+        check_surface(self.vehicle, self.joint, self.belt, self.patch == "variable",
+                      {name: getattr(self, name) for name in OFFSETS})
+
         name, value = ("dt", self.dt) if self.dt is not None else ("dz", self.dz)
         for kmh in self.speeds:
             step = self.internal_step_at(kmh)
             check_zhai(self.vehicle, self.belt, self.patch == "variable", step, name, value, kmh)
             check_exchanges(self, step, name, kmh, value)
+
+    def check_reference(self):
+        """The reference run is slower than the crossing (ParameterError otherwise): it gives y_s of
+        IM, the deflection of a slow, near-static crossing; a faster one makes IM meaningless.  Checked
+        where a reference run is made (``run``, a study's point), not for every scenario (a 2 km/h
+        crossing run alone is one).  Returns self."""
+        if self.reference == "run":
+            require(self.ref_speed_kmh <= self.speed_kmh, "ref_speed_kmh", self.ref_speed_kmh,
+                    f"<= the crossing's speed {self.speed_kmh:g} km/h (the reference run gives y_s of IM: a slow, "
+                    f"near-static crossing); set ref_speed_kmh, or --reference static (the parked vehicle)")
+        return self
 
     # ------------------------------------------------------------------ derived
     @property
@@ -251,7 +265,7 @@ class ScenarioInput:
 
     @classmethod
     def from_file(cls, path=None, **options):
-        return cls(load_scenario_file(path) if path else {}, options)
+        return cls(load_scenario_file(path) if path is not None else {}, options)
 
     def build(self) -> Scenario:
         return build_scenario(self.tables, **self.options)
@@ -325,6 +339,10 @@ def build_scenario(data=None, **overrides):
             raise ScenarioError(f"unknown scenario key {key!r}")
     run_values = values["run"]
     if "dh" in run_values:  # [run] dh = [5 values] (m)
+        both = [k for k in run_values if k.startswith("dh_")]
+        if both:
+            raise ScenarioError(f"scenario keys [run] dh and {', '.join(both)} exclude each other: give the five "
+                                f"heights as dh = [...] or as dh_1..dh_5, not both")
         dh = run_values.pop("dh")
         require(isinstance(dh, (list, tuple)) and len(dh) == N_CB, "dh", dh, f"a list of {N_CB} values [m], one per CB")
         for i, value in enumerate(dh, 1):
@@ -363,20 +381,56 @@ def build_scenario(data=None, **overrides):
     return Scenario(vehicle=vehicle, joint=joint, fatigue=fatigue, **kwargs)
 
 
-def load_scenario_file(path):
-    """The tables of a TOML scenario file (not yet checked)."""
+MAX_INPUT_BYTES = 1 << 20  # largest scenario or targets file read [bytes] (ours are < 2 kB)
+
+
+def read_input_file(path, label="scenario file", limit=MAX_INPUT_BYTES):
+    """The bytes of an input file the user named: a regular file (not a folder, a FIFO or a device,
+    which would block or never end), at most ``limit`` bytes; ScenarioError naming it otherwise."""
+    import os
+    import stat
+
+    if not str(path):
+        raise ScenarioError(f"{label}: an empty path was given (name a file)")
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        st = path.stat()
     except FileNotFoundError:
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"scenario file {str(path)!r} is a directory, not a TOML file") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not UTF-8 text (TOML is UTF-8): byte "
-                            f"{exc.object[exc.start:exc.start + 1]!r} at offset {exc.start}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+        raise ScenarioError(f"{label} {str(path)!r} does not exist") from None
     except OSError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        raise ScenarioError(f"{label} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ScenarioError(f"{label} {str(path)!r} is a directory, not a TOML file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(f"{label} {str(path)!r} is not a regular file (a FIFO, a device or a socket): "
+                            f"give a TOML file")
+    if st.st_size > limit:
+        raise ScenarioError(f"{label} {str(path)!r} is {st.st_size:,} bytes, more than the {limit:,} a TOML input "
+                            f"file may have")
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise ScenarioError(f"{label} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise ScenarioError(f"{label} {str(path)!r} is larger than the {limit:,} bytes a TOML input file may have")
+    return data
+
+
+def load_scenario_file(path, label="scenario file"):
+    """The tables of a TOML scenario (or targets) file (not yet checked); ``label`` names the file in
+    messages."""
+    data = read_input_file(path, label)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{label} {str(path)!r} is not UTF-8 text (TOML is UTF-8): byte "
+                            f"{exc.object[exc.start:exc.start + 1]!r} at offset {exc.start}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{label} {str(path)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{label} {str(path)!r}: its tables or arrays are nested too deeply to read "
+                            f"(a scenario's are one level deep)") from None

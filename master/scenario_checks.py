@@ -110,11 +110,11 @@ def check_joint(p: MBEJParams):
             cc = 2 * math.sqrt(kb * rhoA * l)  # critical damping of the element's mass on its stiffness
             require(kb / R <= k <= kb * R, k_name, k,
                     f"within a factor {R:g} of the stiffness of a {label} = {l:.3g} m) = {kb:.3g} N/m, so that the "
-                    f"assembled matrices keep digits of both: [{kb / R:.3g}, {kb * R:.3g}] N/m", "N/m")
+                    f"assembled matrices keep digits of both: [{kb / R:.3g}, {kb * R:.3g}] N/m")
             require(c <= cc * R, c_name, c,
                     f"<= {R:g} x the critical damping 2 sqrt(k m) = {cc:.3g} N s/m of a {label} = {l:.3g} m, m = rho A "
                     f"l): beyond, the joint's modal stepper loses its digits (c1 = 1e20 N s/m gave non-finite forces, "
-                    f"1e15 ran)", "N.s/m")
+                    f"1e15 ran)")
 
 
 @functools.lru_cache(maxsize=64)
@@ -137,7 +137,37 @@ def _tires(vp: VehicleParams, belt, patch_variable):
 
 
 def check_tires(vp, belt, patch_variable):
-    _tires(vp, belt, patch_variable)
+    """The tires can be calibrated for their static loads, and are compressed by less than half
+    their radius under them (a tire at K_T1 = 1e-3 N/m calibrates, then sinks 3e7 m: the first
+    step's contact failed with a math domain error)."""
+    tires = _tires(vp, belt, patch_variable)
+    for w, (axle, k) in ((0, ("front", "1")), (2, ("rear", "2"))):
+        y = tires[w].y_Ts
+        require(y < 0.5 * vp.r0, f"K_T{k}", getattr(vp, f"K_T{k}"),
+                f"such that the {axle} tires' static compression F_Ts / K_T{k} (here {y:.4g} m) is below half "
+                f"the free radius r0 / 2 = {0.5 * vp.r0:g} m")
+    return tires
+
+
+def check_surface(vp, joint, belt, patch_variable, offsets):
+    """The joint's surface is one the tire model describes (docs/model.md §3):
+
+    * a gap the tire bridges geometrically: its sag into the gap, r0 - sqrt(r0^2 - (B/2)^2), less
+      than the gap's depth HZ (beyond, the free tire would reach the gap's bottom, which the model
+      does not have: --gap 999 gave mu 6-8 and 0.44 m deflections);
+    * height offsets (dh_1..dh_5, exit_step) smaller than the tires' static compression y_Ts: a
+      higher step lifts a tire off the lower surface entirely, and the model's contact (vertical
+      forces only) cannot climb it (--exit-step 119 mm gave mu 3.4; --dh -119 x 5 IM exactly -1)."""
+    r0, B, HZ = vp.r0, joint.B, joint.HZ
+    B_max = 2.0 * math.sqrt(HZ * (2.0 * r0 - HZ)) if HZ < r0 else 2.0 * r0
+    require(B < B_max, "B", B, f"< {B_max:.4g} m: the gap a tire of radius r0 = {r0:g} m bridges without its sag "
+            f"into the gap reaching the gap's depth HZ = {HZ:g} m")
+    tires = _tires(vp, belt, patch_variable)
+    y_min = min(t.y_Ts for t in tires)
+    for name, value in offsets.items():
+        require(abs(value) < y_min, name, value, f"of magnitude < {y_min:.4g} m, the tires' smallest static "
+                f"compression y_Ts: a higher step lifts a tire off the lower surface, a contact the model (vertical "
+                f"forces only) cannot describe")
 
 
 @functools.lru_cache(maxsize=256)

@@ -14,7 +14,6 @@ that returns error or fatal raises `FMUError` with the FMU's own logged messages
 from __future__ import annotations
 
 import shutil
-import tempfile
 from typing import Protocol
 
 import numpy as np
@@ -23,6 +22,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
                        fmi2ValueReference)
 
+from . import tempdirs
 from .contract import Layout, SignalBuffer
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -41,12 +41,23 @@ class FMUError(SimulatorError):
     """An FMI call failed; ``messages`` holds what the FMU logged."""
 
     def __init__(self, name, call, status, messages):
-        text = "; ".join(m for m in messages[-5:]) or "(the FMU logged nothing)"
-        super().__init__(f"FMU {name!r}: {call} returned {status}: {text}")
+        text = "; ".join(_plain(m) for m in messages[-5:]) or "(the FMU logged nothing)"
+        super().__init__(f"FMU {name!r}: {call} {'failed' if status == 'failed' else f'returned {status}'}: {text}")
         self.fmu_name, self.call, self.status, self.messages = name, call, status, list(messages)
 
     def __reduce__(self):  # picklable across a process pool (cls(*args) would lack arguments)
         return type(self), (self.fmu_name, self.call, self.status, self.messages)
+
+
+# pythonfmu's words for a slave it cannot load -> what they mean to a user
+_PLAIN = {"Fatal py exception encountered: [ctor] findClass": "the FMU's Python slave module (resources/) could "
+                                                               "not be loaded: pythonfmu's import of it raised"}
+
+
+def _plain(message):
+    for jargon, plain in _PLAIN.items():
+        message = message.replace(jargon, plain)
+    return message
 
 
 def _unit(v):
@@ -93,6 +104,11 @@ def read_fmu(path, label):
         raise InterfaceError(f"{what} cannot be read: {exc.strerror or exc}") from None
     if "modelDescription.xml" not in names:
         raise InterfaceError(f"{what} is not an FMU: the archive has no modelDescription.xml")
+    unsafe = sorted(n for n in names if n.startswith(("/", "\\")) or ".." in n.replace("\\", "/").split("/")
+                    or (len(n) > 1 and n[1] == ":"))
+    if unsafe:
+        raise InterfaceError(f"{what}: the archive has members outside its folder ({', '.join(unsafe[:3])}): "
+                             f"refused (unpacking it would write elsewhere)")
     try:
         md = read_model_description(path, validate=False)
     except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike
@@ -102,6 +118,10 @@ def read_fmu(path, label):
     binary = f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
     if binary not in names:
         raise InterfaceError(f"{what} has no binary for this platform ({binary} is missing)")
+    if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
+        # pythonfmu's library dereferences what it reads from resources/ unchecked: a SIGSEGV, no message
+        raise InterfaceError(f"{what} is a PythonFMU FMU without its resources/ (resources/slavemodule.txt is "
+                             f"missing): its binary would crash the host; rebuild it")
     return md
 
 
@@ -202,7 +222,7 @@ class FMUSimulator:
         self.messages = []
         self.failed = False
         self.fmu = None
-        self._tmp = tempfile.mkdtemp(prefix=f"mbej-{name}-")
+        self._tmp = tempdirs.mkdtemp(prefix=f"mbej-{name}-")
         self._path = str(path)
 
     # ------------------------------------------------------------------ lifecycle
@@ -226,10 +246,15 @@ class FMUSimulator:
 
     def instantiate(self, parameters, start_time=0.0):
         """Load, instantiate (logging on), set parameters by name, initialise."""
-        unzip = extract(self._path, unzipdir=self._tmp)
         cs = self.md.coSimulation
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=cs.modelIdentifier,
-                             instanceName=self.name)
+        try:
+            unzip = extract(self._path, unzipdir=self._tmp)
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=cs.modelIdentifier,
+                                 instanceName=self.name)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises OSError (dlopen: a garbage binary), zip errors, ...
+            self.failed = True
+            raise FMUError(self.name, "loading the FMU's binary", "failed",
+                           self.messages + [f"{type(exc).__name__}: {exc}"]) from None
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(self._logger)
         cb.allocateMemory = defaultCallbacks.allocateMemory

@@ -86,3 +86,20 @@ def crossing_summary(c):
     if cut is not None:  # what Ctrl-C stopped, and the last instant computed of it
         summary.update(interrupted=True, interrupted_part=cut.part, interrupted_at_s=cut.at_s)
     return summary
+
+
+def json_safe(obj):
+    """``obj`` with every non-finite float (NaN, inf; numpy's too) as None and numpy scalars as Python
+    numbers: what ``--json`` and summary.json hold is always valid JSON (no NaN, no -Infinity)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        return x if np.isfinite(x) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj

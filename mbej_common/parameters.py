@@ -34,12 +34,23 @@ class ParameterError(ValueError):
 
     def __init__(self, name, value, rule, kind="parameter"):
         self.name, self.value, self.rule, self.kind = name, value, rule, kind
-        super().__init__(f"{kind} {name} = {value!r} is out of range: it must be {rule}")
+        super().__init__(f"{kind} {name} = {_shown(value)} is out of range: it must be {rule}")
 
     def __reduce__(self):
         # rebuilt from its fields when it crosses a process boundary (a pool worker's failure);
         # the default, cls(*args) with the message alone, fails and breaks the whole pool
         return type(self), (self.name, self.value, self.rule, self.kind)
+
+
+def _shown(value):
+    """A value as a message shows it: a float (numpy's too) to 12 digits without the noise of a unit
+    conversion (0.119, not 0.11900000000000001), anything else as its repr."""
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, numbers.Integral)):
+        text = repr(float(value))
+        return text if len(text) <= 12 else format(float(value), ".12g")
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return str(int(value))
+    return repr(value)
 
 
 def parameter(default, unit, description, **kw):

@@ -539,7 +539,8 @@ for _opt, (_n, _ok, _word) in RUN_OPTIONS.items():
         _extra = ["--algorithm", "iterative"] if _opt in ("--rtol", "--atol", "--max-iter") else []
         MATRIX.append(([_opt, *[_v] * _n, *_extra], _ok.get(_v, 2), _word))
 MATRIX += [
-    (["--speed", "1"], 0, ""), (["--speed", "200"], 0, ""), (["--speed", "201"], 2, "speed"),
+    (["--speed", "1", "--reference", "static"], 0, ""), (["--speed", "1"], 2, "ref_speed_kmh"),  # issue 17
+    (["--speed", "200"], 0, ""), (["--speed", "201"], 2, "speed"),
     (["--step", "1e-3"], 0, ""), (["--step", "1.2e-3"], 2, "step"), (["--speed", "120", "--step", "6e-4"], 2, "step"),
     (["--max-iter", "100", "--algorithm", "iterative"], 0, ""), (["--max-iter", "101", "--algorithm", "iterative"], 2, "max_iter"),
     (["--rtol", "1", "--algorithm", "iterative"], 0, ""), (["--step-far", "1"], 2, "step_far"),

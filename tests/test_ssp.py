@@ -15,7 +15,7 @@ import pytest
 
 from master import ssp
 from master.cli import main, make_parser, scenario_input
-from master.contract import VEHICLE_IN, Layout, expected_variables, signal, vehicle_parameters, VEHICLE_TABLE
+from master.contract import VEHICLE_IN, Layout, expected_variables, table_signal, vehicle_parameters, VEHICLE_TABLE
 from master.cosim import CoSimulation, CosimOptions
 from master.scenario import build_scenario
 from master.simulator import FMUSimulator
@@ -154,7 +154,7 @@ def test_vehicle_fmu_alone_in_libcosim_is_our_rigid_joint_run(fmus, tmp_path):
     try:
         sim.instantiate(params)
         beams = sim.bind(VEHICLE_IN)
-        out = sim.bind(Layout(tuple(signal(VEHICLE_TABLE, "output", k) for k in ("F_tire", "z_front"))))
+        out = sim.bind(Layout(tuple(table_signal(VEHICLE_TABLE, "output", k) for k in ("F_tire", "z_front"))))
         assert out.layout.names == names
         sim.set(beams)  # zeros
         for k in range(n):

@@ -27,6 +27,24 @@ def make_parser():
     return parser
 
 
+# a parameter the command line sets in other units: SI name -> (argparse dest, option, unit, factor to SI)
+SHORTHANDS = {"B": ("gap", "--gap", "mm", 1e-3), "k1": ("k1", "--k1", "kN/mm", 1e6),
+              "exit_step": ("exit_step", "--exit-step", "mm", 1e-3),
+              **{f"dh_{i}": ("dh", "--dh", "mm", 1e-3) for i in range(1, 6)}}
+
+
+def as_given(exc, args):
+    """' (given as --gap 999 mm)' when the parameter a message names (in SI) came from an option in
+    other units, so the user finds the value they typed; '' otherwise."""
+    entry = SHORTHANDS.get(getattr(exc, "name", None))
+    if entry is None or getattr(args, entry[0], None) is None:
+        return ""
+    dest, option, unit, _ = entry
+    given = getattr(args, dest)
+    text = " ".join(f"{v:g}" for v in given) if isinstance(given, (list, tuple)) else f"{given:g}"
+    return f" (given as {option} {text} {unit})"
+
+
 def main(argv=None):
     STARTED[0] = time.perf_counter()
     try:
@@ -36,6 +54,9 @@ def main(argv=None):
 
         from ..simulator import InterfaceError
 
+        from .. import tempdirs
+
+        tempdirs.sweep()  # the temporary folders of commands that died without removing them (SIGKILL)
         args = make_parser().parse_args(argv)
         try:
             # the products are small (tens to hundreds of rows): BLAS threads never pay and fight over
@@ -43,7 +64,7 @@ def main(argv=None):
             with threadpool_limits(limits=1):
                 return args.handler(args)
         except (ParameterError, InterfaceError) as exc:  # bad input or an FMU of another interface
-            print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+            print(f"mbej-cosim: error: {exc}{as_given(exc, args)}", file=sys.stderr)
             return 2
         except MemoryError as exc:
             print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}); the size limits of "

@@ -5,6 +5,8 @@ import argparse
 import json
 import sys
 
+from ..summary import json_safe
+
 from .options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, fmu_paths,
                       pool_engine, scenario_values)
 
@@ -61,7 +63,7 @@ def cmd_fit(args):
     integer("max_nfev", args.max_nfev, 1)
     integer("scan", args.scan, 0)
     cosim_options(args).check(base_sc)  # the co-simulated check of the optimum uses them too
-    engine, executor, fmus, resume = pool_engine(args, base_sc, args.engine == "monolithic")
+    engine, executor, fmus, resume = pool_engine(args, base_sc, args.engine == "monolithic", what="fit")
     check_engine = None
     if args.check and args.engine == "monolithic":
         from ..cosim import CoSimulation
@@ -84,7 +86,7 @@ def cmd_fit(args):
         print("interrupted: the evaluations are stored; rerun with --resume to continue", file=sys.stderr)
         return job.exit_status
     if args.json:
-        print(json.dumps(job.report))
+        print(json.dumps(json_safe(job.report)))
     else:
         info, check = job.info, job.check
         print(fit.format_fit(job.results, targets))

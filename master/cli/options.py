@@ -91,6 +91,9 @@ def add_pool_options(p, stored, failed, large):
     p.add_argument("--resume", action="store_true", help=f"reuse the {stored} stored in --out")
     p.add_argument("--retry-failed", dest="retry_failed", action="store_true",
                    help=f"with --resume (implied): compute again the {failed} stored as failed")
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"discard what --out holds already and start over (without it, or --resume, a folder that "
+                        f"holds {stored} is refused)")
     p.add_argument("--force", action="store_true", help=f"run {large} larger than the size limits of a run")
 
 
@@ -109,6 +112,35 @@ def scenario_input(args):
     from ..scenario import ScenarioInput
 
     return ScenarioInput.from_file(getattr(args, "scenario", None), **scenario_values(args))
+
+
+def refuse_inert(args, monolithic, fatigue=True):
+    """Options given that the command would not use are refused (ScenarioError naming them), never
+    ignored: the co-simulation's with ``monolithic`` (no FMU, no coupling algorithm), the iterative
+    algorithm's with another algorithm, the fatigue options without the fatigue evaluation."""
+    from ..scenario import ScenarioError
+
+    def given(*dests):
+        return [f"--{d.replace('_', '-')}" for d in dests if getattr(args, d, None) is not None]
+
+    if monolithic:
+        inert = given("algorithm", "step", "extrapolation", "rtol", "atol", "max_iter", "step_far", "vehicle_fmu",
+                      "joint_fmu")
+        if inert:
+            raise ScenarioError(f"{', '.join(inert)}: the monolithic run uses no FMU and no coupling algorithm; "
+                                f"drop {'it' if len(inert) == 1 else 'them'} or the monolithic option")
+    elif getattr(args, "algorithm", None) not in (None, "iterative"):
+        inert = given("rtol", "atol", "max_iter")
+        if inert:
+            raise ScenarioError(f"{', '.join(inert)}: only the iterative algorithm iterates (--algorithm "
+                                f"{args.algorithm} does not); drop {'it' if len(inert) == 1 else 'them'}")
+    elif getattr(args, "algorithm", None) is None and given("rtol", "atol", "max_iter"):
+        raise ScenarioError(f"{', '.join(given('rtol', 'atol', 'max_iter'))}: only --algorithm iterative iterates "
+                            f"(the default is jacobi)")
+    if not fatigue:
+        inert = given("detail_category", "aashto_category")
+        if inert:
+            raise ScenarioError(f"{', '.join(inert)}: the fatigue evaluation is off (--no-fatigue)")
 
 
 def cosim_options(args):
@@ -166,7 +198,7 @@ def make_executor(args, fmus):
     return study.PoolExecutor(args.workers or os.cpu_count() or 1), fmus
 
 
-def pool_engine(args, base_sc, monolithic, fatigue=False):
+def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
     """What study and fit both check and set up before any crossing runs: --resume needs --out,
     --out writable, --workers, --scheduler reachable, the co-simulation options against the base
     scenario (made with --monolithic too: a bad value is refused, not ignored), the FMUs.
@@ -180,8 +212,11 @@ def pool_engine(args, base_sc, monolithic, fatigue=False):
     resume = args.resume or args.retry_failed
     if resume and not args.out:
         raise ScenarioError("--resume needs --out DIR (where what was computed is stored)")
-    if args.out:
-        check_output_dir(args.out)
+    if resume and args.overwrite:
+        raise ScenarioError("--resume and --overwrite exclude each other: continue what --out holds, or discard it")
+    if args.out is not None:
+        check_output_dir(args.out)  # an empty --out is refused, not taken for none
+        study.check_store(args.out, resume, args.overwrite, what)
     if args.workers is not None:
         integer("workers", args.workers, 0)
     if args.scheduler:

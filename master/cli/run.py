@@ -6,7 +6,7 @@ import json
 import sys
 
 from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
-                      scenario_input, seconds)
+                      refuse_inert, scenario_input, seconds)
 
 
 def add_parser(sub):
@@ -54,14 +54,18 @@ def cmd_run(args):
     from ..outputs import check_output_dir
     from ..report import format_run_table
 
-    # every check first: scenario, options, output folder, size, FMU files; nothing is loaded yet
-    sc = scenario_input(args).build()
+    # every check first: options, scenario, output folder, size, FMU files; nothing is loaded yet
+    refuse_inert(args, args.monolithic, args.fatigue)
+    sc = scenario_input(args).build().check_reference()
     opts = cosim_options(args)  # made with --monolithic too: a bad value is refused, not ignored
     opts = None if args.monolithic else opts.check(sc)
-    if args.out:
-        check_output_dir(args.out)
+    if args.out is not None:
+        check_output_dir(args.out)  # an empty --out is refused, not taken for none
     plan = plan_run(sc, args.monolithic, opts, args.fatigue).check(args.force)
     stale = [] if args.monolithic else check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
+    if sc.reference == "run" and sc.ref_speed_kmh == sc.speed_kmh:
+        log(f"warning: the crossing runs at its reference speed ({sc.speed_kmh:g} km/h): its IM is 0 by definition "
+            f"(y_s is its own peak); --reference static compares it with the parked vehicle")
     if args.dry_run:
         return _dry_run(args, sc, opts, plan, stale)
     if args.monolithic:
@@ -76,7 +80,7 @@ def cmd_run(args):
     res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0])
     c, summary = res.crossing, res.summary
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary, allow_nan=False))
     else:
         print(f"{engine.label}: {scenario_line(sc)}")
         print(f"{c.history.steps} steps over {sc.stop_time:.4f} s simulated; {timings_line(summary['timings'])}")
@@ -102,14 +106,51 @@ def cmd_run(args):
 
 
 def _dry_run(args, sc, opts, plan, stale):
-    print(f"{'monolithic' if args.monolithic else opts.algorithm}: {scenario_line(sc)}")
-    print("\n".join(plan.describe()))
+    """The plan, the FMUs (loaded and initialised with the scenario's parameters where they exist:
+    their binary, slave and parameter checks; not where they would be built) and the output folder;
+    exit 0 when all is well, 2 (ScenarioError) when an FMU fails to initialise."""
+    fmus = {}
     if not args.monolithic:
         for role, path in (("vehicle", args.vehicle_fmu), ("mbej", args.joint_fmu)):
-            print(f"  {role} FMU: " + (f"{path} (checked: an FMU for this platform with our interface)" if path
-                                      else f"{args.fmu_dir}/{role}.fmu" + (" (would be built)" if role in stale
-                                                                           else " (up to date)")))
-    if args.out:
+            built = f"{args.fmu_dir}/{role}.fmu"
+            if path is None and role in stale:
+                fmus[role] = {"path": built, "status": "would be built", "loaded": False}
+                continue
+            fmus[role] = {"path": path or built, "status": "given" if path else "up to date",
+                          "loaded": _try_fmu(role, path or built, sc, opts)}
+    if args.json:
+        print(json.dumps({"dry_run": True, "engine": "monolithic" if args.monolithic else opts.algorithm,
+                          "scenario": scenario_line(sc), "plan": plan.to_json(), "fmus": fmus,
+                          "out": args.out}))
+        return 0
+    print(f"{'monolithic' if args.monolithic else opts.algorithm}: {scenario_line(sc)}")
+    print("\n".join(plan.describe()))
+    for role, f in fmus.items():
+        what = {"would be built": "would be built: not loaded",
+                "up to date": "up to date; loaded and initialised with the scenario's parameters",
+                "given": "an FMU for this platform with our interface; loaded and initialised with the scenario's "
+                         "parameters"}[f["status"]]
+        print(f"  {role} FMU: {f['path']} ({what})")
+    if args.out is not None:
         print(f"  outputs: {args.out} (writable)")
     print("dry run: everything checked, nothing simulated")
     return 0
+
+
+def _try_fmu(role, path, sc, opts):
+    """Instantiate and initialise one FMU with the scenario's parameters, then free it; ScenarioError
+    with the FMU's own message if that fails."""
+    from ..contract import expected_variables, joint_parameters, vehicle_parameters
+    from ..scenario import ScenarioError
+    from ..simulator import FMUSimulator, SimulatorError
+
+    dt = sc.internal_step_within(opts.step)
+    sim = FMUSimulator(path, role, expected_variables(role))
+    try:
+        sim.instantiate(vehicle_parameters(sc, dt=dt) if role == "vehicle" else joint_parameters(sc, dt=dt))
+    except SimulatorError as exc:
+        raise ScenarioError(f"the {role} FMU {str(path)!r} fails to initialise with the scenario's parameters: "
+                            f"{exc}") from None
+    finally:
+        sim.free()
+    return True

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import sys
+
+from ..summary import json_safe
 import time
 
 from .options import STARTED, add_scenario_options, check_fmus, fmu_paths, log, scenario_input, seconds
@@ -74,7 +76,7 @@ def cmd_check_ssp(args):
 
 def cmd_run_ssp(args):
     from .. import interrupt, progress
-    from ..ssp import RUNNERS, SspRunError
+    from ..ssp import RUNNERS, SspRunError, joint_window
 
     try:
         res = RUNNERS[args.tool](args.file, step=args.step, stop=args.stop, force=args.force,
@@ -88,14 +90,26 @@ def cmd_run_ssp(args):
     summary = {"tool": res.tool, "steps": len(res.t) if res.steps_done is None else res.steps_done,
                "stop_time": float(res.t[-1]) if len(res.t) else None,
                "wall_time_s": res.wall_time, "wall_time_total_s": total, "timings": parts}
-    if len(res.t):
+    t_reach, t_leave = joint_window(args.file)
+    t_end = float(res.t[-1]) if len(res.t) else 0.0
+    summary["crossing_complete"] = t_end >= t_leave * (1 - 1e-9)
+    note = None
+    if len(res.t) and t_end > t_reach:
         pk = res.peak_values()
         summary.update({"F_tire_max_N": dict(zip(("FL", "FR", "RL", "RR"), map(float, pk["F_tire_max"]))),
                         "deflection_max_m": {f"CB{i}": float(d) for i, d in enumerate(pk["deflection_max"], 1)}})
+        if not summary["crossing_complete"]:
+            note = (f"the run ends at t = {t_end:.4g} s, before the rear tire leaves the joint (at {t_leave:.4g} s): "
+                    f"the peaks are those of the part run, not the crossing's")
+    elif len(res.t):
+        note = (f"the run ends at t = {t_end:.4g} s, before any tire reaches the joint (at {t_reach:.4g} s): no peaks "
+                f"(run to at least {t_leave:.4g} s for the crossing's)")
+    if note:
+        summary["note"] = note
     if res.interrupted:
         summary["interrupted"] = True
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(json_safe(summary)))
     else:
         names = {"load_s": "FMU loading", "steps_s": "steps", "read_s": "reading the results",
                  "other_s": "other (start-up, checking the archive)"}
@@ -105,6 +119,8 @@ def cmd_run_ssp(args):
         if "F_tire_max_N" in summary:
             print("peak tire force [kN]:      " + "  ".join(f"{k} {v / 1e3:8.3f}" for k, v in summary["F_tire_max_N"].items()))
             print("peak CB deflection [mm]:   " + "  ".join(f"{k} {v * 1e3:7.4f}" for k, v in summary["deflection_max_m"].items()))
+        if note:
+            print(f"note: {note}")
     if res.interrupted:
         print(f"mbej-cosim: interrupted (Ctrl-C) after {summary['steps']} steps"
               + (" (the peaks so far above)" if len(res.t) else "; fmpy's runner keeps its rows: nothing recorded"),

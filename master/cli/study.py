@@ -5,7 +5,8 @@ import argparse
 import json
 import sys
 
-from .options import add_cosim_options, add_pool_options, add_scenario_options, pool_engine, scenario_input
+from .options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, pool_engine,
+                      refuse_inert, scenario_input)
 
 
 class _ParamAction(argparse.Action):
@@ -64,10 +65,19 @@ def add_parser(sub):
 
 def cmd_study(args):
     from .. import study
+    from ..summary import json_safe
 
+    refuse_inert(args, args.monolithic, args.fatigue)
     specs = study.study_specs(args.study, args.values, args.grid or ())
     base = scenario_input(args)
     base_sc = base.build()  # bad base options: exit 2 before anything runs
+    import os
+
+    from ..limits import check_study_size
+
+    workers = 1 if args.workers == 0 else (args.workers or os.cpu_count() or 1)
+    opts = None if args.monolithic else cosim_options(args)
+    check_study_size(sum(spec.size for spec in specs), base_sc, args.monolithic, opts, args.fatigue, workers, args.force)
     engine, executor, fmus, resume = pool_engine(args, base_sc, args.monolithic, fatigue=args.fatigue)
     try:
         job = study.study_job(specs, base, engine, fmus, executor, out=args.out, resume=resume,
@@ -76,8 +86,8 @@ def cmd_study(args):
         executor.close()
     res = job.result
     if args.json:
-        print(json.dumps({"points": res.points, "runs": {"computed": res.computed, "reused": res.reused},
-                          "wall_time_s": res.wall_time, "interrupted": res.interrupted}))
+        print(json.dumps(json_safe({"points": res.points, "runs": {"computed": res.computed, "reused": res.reused},
+                          "wall_time_s": res.wall_time, "interrupted": res.interrupted})))
     else:
         print(study.format_study_table(res.points))
         print(f"\n{len(res.points)} points ({job.failed_points} failed); {res.computed} crossings computed, "

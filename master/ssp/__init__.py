@@ -30,8 +30,8 @@ from .common import JOINT, MODEL_NAMES, SHARED, SSV_PATH, VEHICLE, SspError, Ssp
     scenario_parameters
 from .export import export_ssp
 from .read import SspComponent, SspSystem, read_ssp
-from .run import RUNNERS, SspResult, fmpy_parameter_set, run_fmpy, run_libcosim
+from .run import RUNNERS, SspResult, fmpy_parameter_set, joint_window, run_fmpy, run_libcosim
 
 __all__ = ["check_ssp", "scenario_from_ssp", "JOINT", "MODEL_NAMES", "SHARED", "SSV_PATH", "VEHICLE", "SspError",
            "SspRunError", "coupling_connections", "scenario_parameters", "export_ssp", "SspComponent", "SspSystem",
-           "read_ssp", "RUNNERS", "SspResult", "fmpy_parameter_set", "run_fmpy", "run_libcosim"]
+           "read_ssp", "RUNNERS", "SspResult", "fmpy_parameter_set", "joint_window", "run_fmpy", "run_libcosim"]

@@ -111,10 +111,17 @@ def export_ssp(sc: Scenario, out, fmu_paths, step=2e-4, name="mbej_crossing"):
     if out.parent != Path(""):
         out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", _xml_bytes(ssd))
-        zf.writestr(SSV_PATH, _xml_bytes(ps))
-        for c, path in sources.items():
-            zf.write(path, f"resources/{path.name}")
-    tmp.replace(out)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", _xml_bytes(ssd))
+            zf.writestr(SSV_PATH, _xml_bytes(ps))
+            for c, path in sources.items():
+                zf.write(path, f"resources/{path.name}")
+        tmp.replace(out)
+    except OSError as exc:  # a full disk, a folder gone: nothing half-written left, the file named
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror or str(exc), str(out)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return out

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import posixpath
 import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from .. import tempdirs
 from .common import NS, SspError, _parse_value, _q
 
 
@@ -89,6 +89,15 @@ def _parameter_set(root, where):
     return out
 
 
+def _time(el, attr, default=None):
+    """A time attribute of the SSD [s] as a float; SspError naming it if it is not a number."""
+    text = el.get(attr, default)
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise SspError(f"SystemStructure.ssd: {attr}={text!r} is not a number (a time in seconds)") from None
+
+
 def read_ssp(path):
     """Parse an SSP archive and the model descriptions of the FMUs it references.
 
@@ -100,10 +109,12 @@ def read_ssp(path):
 
     path = Path(path)
     if not path.is_file():
-        raise SspError(f"SSP file {str(path)!r} does not exist")
+        what = ("is a directory, not an .ssp archive" if path.is_dir() else
+                "is not a regular file (a FIFO, a device or a socket)" if path.exists() else "does not exist")
+        raise SspError(f"SSP file {str(path)!r} {what}")
     if not zipfile.is_zipfile(path):
         raise SspError(f"{path} is not an SSP archive (not a ZIP file)")
-    tmp = Path(tempfile.mkdtemp(prefix="mbej-ssp-"))
+    tmp = Path(tempdirs.mkdtemp(prefix="mbej-ssp-"))
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
@@ -153,12 +164,12 @@ def read_ssp(path):
             system = SspSystem(path, root.get("name", ""), components, connections)
             exp = root.find("ssd:DefaultExperiment", NS)
             if exp is not None:
-                system.start_time = float(exp.get("startTime", 0.0))
+                system.start_time = _time(exp, "startTime", "0.0")
                 if exp.get("stopTime") is not None:
-                    system.stop_time = float(exp.get("stopTime"))
+                    system.stop_time = _time(exp, "stopTime")
                 alg = exp.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
                 if alg is not None and alg.get("baseStepSize") is not None:
-                    system.step = float(alg.get("baseStepSize"))
+                    system.step = _time(alg, "baseStepSize")
             return system
     except zipfile.BadZipFile as exc:
         raise SspError(f"{path} is not a valid SSP archive: {exc}") from None

@@ -35,6 +35,14 @@ class SspResult:
         return {"F_tire_max": F.max(axis=1), "deflection_max": (-y).max(axis=1)}
 
 
+def joint_window(path):
+    """When the archive's crossing has a tire on the joint: (t_reach, t_leave) [s], the front tire's
+    patch reaching the joint and the rear tire's leaving it (from the scenario the archive holds)."""
+    sc = scenario_from_ssp(check_ssp(path))
+    r0 = sc.vehicle.r0
+    return (sc.d_in - r0) / sc.v, (sc.d_in + sc.W + r0 + sc.wheelbase) / sc.v
+
+
 def _recorded(system):
     v, j = system.by_role(VEHICLE), system.by_role(JOINT)
     return [(v.name, n, f"{VEHICLE}.{n}") for n in RESULT_OUTPUTS[VEHICLE]] + \

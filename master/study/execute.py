@@ -65,6 +65,7 @@ class EngineSpec:
         crossing and reference run together, `master.limits`) unless ``force``."""
         from ..limits import plan_run
 
+        sc.check_reference()
         if not self.monolithic:
             self.options.check(sc)
         plan_run(sc, self.monolithic, self.options, self.fatigue).check(self.force)
@@ -305,6 +306,7 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
     interrupted = False
     bar = None
     futures = {}
+    computed = 0  # crossings computed and stored now (not the cancelled, not the failed)
     try:
         emit_ready()
         order = sorted(todo, key=lambda k: -engine.cost(todo[k]))
@@ -329,6 +331,7 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
                 rec["scenario"] = {"speed_kmh": todo[k].speed_kmh, "gap_mm": todo[k].joint.B * 1e3,
                                    "k1_kN_per_mm": todo[k].joint.k1 / 1e6, "wheel_x": todo[k].wheel_x}
                 store.add_run(rec)
+                computed += 1
             emit_ready()
             if bar is not None:
                 bar.update(1)
@@ -342,6 +345,5 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
         if own:
             executor.close()
     done = [p.result for p in points if p.result is not None]
-    return StudyResult(done if interrupted else [p.result for p in points], len(todo) - sum(
-        1 for f, k in futures.items() if not f.done() or k in failures), reused,
-        time.perf_counter() - t0, interrupted)
+    return StudyResult(done if interrupted else [p.result for p in points], computed, reused,
+                       time.perf_counter() - t0, interrupted)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import tempfile
 import time
 from concurrent.futures import Future
 
@@ -97,7 +96,11 @@ class PoolExecutor:
     def __init__(self, workers):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        self._basis_cache = tempfile.mkdtemp(prefix="mbej_basis_")  # the workers' shared modal bases
+        from .. import tempdirs
+        # the workers' shared modal bases, under this command's temporary root: the workers inherit the
+        # root ($MBEJ_TMP_ROOT) and make their FMU folders inside it too, so a worker killed with the study
+        # leaves nothing the parent does not remove
+        self._basis_cache = tempdirs.mkdtemp(prefix="mbej_basis_")
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                         initializer=_worker_init, initargs=(os.getpid(), self._basis_cache))
         self._abort = False

@@ -10,6 +10,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..summary import json_safe
 from .execute import StudyResult, run_study
 from .plots import plot_studies
 from .table import write_study_csv
@@ -46,7 +47,7 @@ def study_job(specs, base, engine, fmus, executor, out=None, resume=False, progr
         out = Path(out)
         for what, write in (("study.csv", lambda: write_study_csv(out / "study.csv", res.points)),
                             ("study.json", lambda: (out / "study.json").write_text(
-                                json.dumps({"points": res.points}, indent=1) + "\n"))):
+                                json.dumps(json_safe({"points": res.points}), indent=1) + "\n"))):
             try:
                 write()
                 written.append(out / what)

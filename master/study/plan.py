@@ -104,6 +104,14 @@ class StudySpec:
     name: str
     axes: tuple  # ((parameter name, (value, ...)), ...), first axis outermost
 
+    @property
+    def size(self):
+        """Points of the grid (the product of the axes' lengths), without making them."""
+        n = 1
+        for _, values in self.axes:
+            n *= len(values)
+        return n
+
     def grid(self):
         names = [a[0] for a in self.axes]
         for combo in itertools.product(*(a[1] for a in self.axes)):

@@ -9,36 +9,103 @@ import os
 from pathlib import Path
 
 
-def _read_jsonl(path):
-    """Records of a JSON-lines file; a line that is not a JSON object with a "key" (cut by an
-    interruption, damaged, not UTF-8) is skipped, so its crossing or point is computed again."""
-    out = []
+def _number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _numbers(x, n):
+    """A list of n numbers (null allowed: a value a foreign FMU could not give)."""
+    return isinstance(x, list) and len(x) == n and all(v is None or _number(v) for v in x)
+
+
+def _events(x, n):
+    return isinstance(x, dict) and all(_numbers(x.get(ev), n) for ev in ("front", "rear"))
+
+
+def valid_run(rec):
+    """A stored crossing as `execute.compute_crossing` writes it (the fields its point reads)."""
+    ok = (isinstance(rec.get("mode"), str) and _number(rec.get("steps")) and _number(rec.get("wall_time_s"))
+          and _number(rec.get("stop_time")) and isinstance(rec.get("extra"), dict)
+          and (rec.get("error") is None or isinstance(rec["error"], str)) and _numbers(rec.get("F_static"), 4))
+    if ok and rec.get("error") is None:
+        ok = _numbers(rec.get("F_peak"), 4) and _events(rec.get("y_peak"), 5)
+        if "y_static" in rec:
+            ok = ok and _events(rec["y_static"], 5)
+        if "fatigue" in rec:
+            ok = ok and isinstance(rec["fatigue"], dict)
+    return ok
+
+
+def valid_point(rec):
+    """A stored point as `execute.run_points` writes it (the fields the table reads)."""
+    ok = (isinstance(rec.get("study"), str) and isinstance(rec.get("params"), dict)
+          and isinstance(rec.get("status"), str))
+    if ok and rec["status"] == "ok":
+        ok = (isinstance(rec.get("mu"), dict) and _events(rec.get("IM"), 5)
+              and isinstance(rec.get("peak_tire_force"), dict) and _events(rec.get("peak_beam_deflection"), 5)
+              and _number(rec.get("wall_time_s")))
+    return ok
+
+
+def _read_jsonl(path, valid):
+    """Records of a JSON-lines file; a line that is not a JSON object with a "key" and the fields
+    ``valid`` asks for (cut by an interruption, damaged, edited, not UTF-8) is skipped, so its
+    crossing or point is computed again.  Returns (records, lines skipped)."""
+    out, skipped = [], 0
     if not path.is_file():
-        return out
+        return out, skipped
     for line in path.read_bytes().splitlines():
+        if not line.strip():
+            continue
         try:
             rec = json.loads(line.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+            skipped += 1
             continue
-        if isinstance(rec, dict) and isinstance(rec.get("key"), str):
+        if isinstance(rec, dict) and isinstance(rec.get("key"), str) and valid(rec):
             out.append(rec)
-    return out
+        else:
+            skipped += 1
+    return out, skipped
+
+
+def stored_counts(out):
+    """(points, crossings) stored under ``out`` (lines that read back), (0, 0) if none."""
+    out = Path(out)
+    return (len(_read_jsonl(out / "points.jsonl", valid_point)[0]), len(_read_jsonl(out / "runs.jsonl", valid_run)[0]))
+
+
+def check_store(out, resume, overwrite, what="study"):
+    """A finished or partial store in ``out`` is continued (``resume``) or discarded (``overwrite``),
+    never silently: ScenarioError naming the folder and what it holds otherwise."""
+    from ..scenario import ScenarioError
+
+    if out is None or resume or overwrite:
+        return
+    points, runs = stored_counts(out)
+    if points or runs:
+        raise ScenarioError(f"--out {str(out)!r} holds a {what} already ({points} points and {runs} crossings "
+                            f"stored): give --resume to continue it, or --overwrite to discard it and start over")
 
 
 class Store:
     """runs.jsonl and points.jsonl under OUT (or nothing without --out)."""
 
     def __init__(self, out, resume):
-        self.out = Path(out) if out else None
+        self.out = Path(out) if out is not None else None
+        self.skipped = 0
         self.runs, self.points = {}, {}
         self._fh = {}
         if self.out is None:
             return
         self.out.mkdir(parents=True, exist_ok=True)
-        for name in ("runs", "points"):
+        self.skipped = 0  # stored lines that did not read back (computed again)
+        for name, valid in (("runs", valid_run), ("points", valid_point)):
             path = self.out / f"{name}.jsonl"
             if resume:
-                for rec in _read_jsonl(path):
+                records, skipped = _read_jsonl(path, valid)
+                self.skipped += skipped
+                for rec in records:
                     getattr(self, name)[rec["key"]] = rec
                 if path.is_file() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
                     with path.open("ab") as fh:  # end a line cut by an interruption
