@@ -348,7 +348,7 @@ def test_a_shared_modal_basis_file_is_read_back_bit_for_bit(default_model, tmp_p
     """$MBEJ_BASIS_CACHE (a study's pool sets it): the first process writes the basis there, the
     next reads it instead of solving the eigenproblem again; what it reads is the computed basis
     to the bit, and a damaged file is computed again, not trusted."""
-    from mbej_fmu import model as mm
+    from mbej_fmu import basis as mm
 
     monkeypatch.setenv(mm.BASIS_CACHE_ENV, str(tmp_path))
     monkeypatch.setattr(mm, "_BASES", {})
