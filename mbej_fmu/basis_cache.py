@@ -1,69 +1,208 @@
-"""Modal bases shared between processes through files (opt-in: ``$MBEJ_BASIS_CACHE`` names a folder).
+"""Modal bases kept on disk: each is computed once per machine, not once per process.
 
-Named by a digest of the parameters, numpy's and scipy's versions and the text of the modules
-that compute a basis (another build of the model never reads a basis it did not compute).
+A basis (`basis.modal_basis`, ~0.9 s of eigen-solution at the defaults) is written to a file the
+first time it is computed and read back, bit for bit, by every later process that needs the same
+one: an FMU instantiated again in a new host, a study's workers, the next run of the command line.
+
+Folder (:func:`folder`): ``$MBEJ_BASIS_CACHE`` if set (``off`` turns the cache off), else
+``$XDG_CACHE_HOME/mbej-cosim``, else ``~/.cache/mbej-cosim``.
+
+Key (:func:`key_text`).  Everything the stored numbers depend on: every joint parameter (their
+``repr``, exact), ``f_cut`` and ``method``, a digest of the modules that compute a basis (`CODE`;
+in an FMU their text with the build's module names taken out, so that an FMU and the source tree
+share a basis), the numpy and scipy versions, and the BLAS libraries' kind, version and CPU kernel
+(OpenBLAS picks its kernel by the CPU, each with its own summation order: a basis from one CPU
+type differs from another's in the last bits, and a cache folder may be shared between machines).
+The basis is always computed on one BLAS thread (`basis.modal_basis`: with two threads the bits
+differ), so the caller's thread setting is not part of it.  The file is named by a digest of the
+key and holds the key itself, which is compared on reading.
+
+File ``basis_<digest>.npz``: the computed arrays and ``meta`` (JSON: the key, the method, cond(V),
+the SHA-256 of the arrays' names, types, shapes and bytes).  Read with ``allow_pickle=False``.
+
+* Reading (:func:`load`): a file that is absent, truncated, damaged, of another key or of another
+  format gives None: the basis is computed again and the file replaced.  A hit touches the file.
+* Writing (:func:`save`): a temporary file in the same folder, flushed to disk, then renamed onto
+  the name (atomic): a reader sees a whole file or none.  Two processes computing the same basis
+  at once compute the same bits; the last rename wins and leaves one valid file.
+* Size: after a write the folder keeps the `MAX_FILES` most recently used bases (a hit counts as
+  a use) and drops the rest, and temporary files older than `STALE_TMP_S` (a writer killed in the
+  middle).  A default basis is about 9.6 MB, so the folder stays below ~160 MB at the defaults.
+* Failures: a folder that cannot be made, read or written (a read-only home inside an FMU's host,
+  a full disk, no home at all) is never an error: the basis is computed as without a cache.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import platform
+import re
+import time
+import uuid
 
 import numpy as np
 import scipy
 
-ENV = "MBEJ_BASIS_CACHE"  # a folder where processes share their modal bases (opt-in)
-
-
-def path_of(key):
-    """The shared file of a basis in the folder named by $MBEJ_BASIS_CACHE, or None."""
-    folder = os.environ.get(ENV)
-    if not folder or _CODE_DIGEST is None:
-        return None
-    digest = hashlib.sha256(repr((key, np.__version__, scipy.__version__, _CODE_DIGEST)).encode()).hexdigest()[:32]
-    return os.path.join(folder, f"basis_{digest}.npz")
-
-
+ENV = "MBEJ_BASIS_CACHE"  # a folder for the bases, or "off"; unset or empty: the user cache folder
+OFF = ("off", "0", "no", "false", "none")  # values of $MBEJ_BASIS_CACHE that turn the cache off
+FORMAT = 2        # layout of the files (meta and arrays); part of the key [-]
+MAX_FILES = 16    # bases kept in the folder, the most recently used [-]
+STALE_TMP_S = 3600.0  # age after which a temporary file is a dead writer's [s]
 CODE = ("hermite.py", "assembly.py", "welds.py", "basis.py")  # the modules that compute a basis
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def folder():
+    """The cache folder (a path, not necessarily existing), or None when the cache is off."""
+    value = os.environ.get(ENV, "").strip()
+    if value.lower() in OFF:
+        return None
+    if value:
+        return os.path.abspath(os.path.expanduser(value))
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    try:
+        root = xdg if os.path.isabs(xdg) else os.path.join(os.path.expanduser("~"), ".cache")
+    except (RuntimeError, KeyError):   # no home directory
+        return None
+    return os.path.join(root, "mbej-cosim")
 
 
 def _code_digest():
-    # read at import: an FMU's unpacked resources (where these modules were imported from) may be
-    # gone by the time a later instance of the same build asks for a basis
+    """SHA-256 over the text of the `CODE` modules beside this file, with an FMU build's module
+    names (``mbej_common_<digest>``, `mbej_build.isolation`) put back to the source's.  Read at import: an FMU's unpacked
+    resources may be gone when a later instance of the same build asks for a basis."""
+    try:
+        from mbej_common import _fmu_build   # written into an FMU's copy only
+        renamed = sorted(_fmu_build.NAMES.items(), key=lambda kv: -len(kv[1]))
+    except (ImportError, AttributeError):
+        renamed = []
     h = hashlib.sha256()
     try:
         for name in CODE:
-            with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), name), "rb") as fh:
-                h.update(fh.read())
-    except (OSError, NameError):
+            with open(os.path.join(_HERE, name), "rb") as fh:
+                text = fh.read()
+            for old, new in renamed:
+                text = text.replace(new.encode(), old.encode())
+            h.update(name.encode() + b"\0" + text + b"\0")
+    except OSError:
         return None
     return h.hexdigest()
 
 
 _CODE_DIGEST = _code_digest()
+_BLAS = None  # the BLAS fingerprint, found on first use
 
 
-def load(path):
-    """The basis stored at ``path``, or None (absent, being written by another process, damaged)."""
+def _blas():
+    global _BLAS
+    if _BLAS is None:
+        try:
+            from threadpoolctl import threadpool_info
+            _BLAS = sorted((d.get("internal_api"), d.get("version"), d.get("architecture"))
+                           for d in threadpool_info() if d.get("user_api") == "blas")
+        except Exception:  # noqa: BLE001 (threadpoolctl absent or failing: the machine instead)
+            _BLAS = [("unknown BLAS", platform.machine(), platform.processor(),
+                      os.environ.get("OPENBLAS_CORETYPE", ""))]
+    return _BLAS
+
+
+def key_text(key):
+    """The text that identifies a basis: ``key`` = (MBEJParams, f_cut, method) and what else the
+    numbers depend on (module docstring)."""
+    p, f_cut, method = key
+    return json.dumps({"format": FORMAT, "params": repr(p), "f_cut": repr(float(f_cut)), "method": method,
+                       "code": _CODE_DIGEST, "numpy": np.__version__, "scipy": scipy.__version__,
+                       "blas": [list(map(str, b)) for b in _blas()]}, sort_keys=True)
+
+
+def path_of(key):
+    """The file of a basis, or None when the cache is off (or the code cannot be read)."""
+    where = folder()
+    if where is None or _CODE_DIGEST is None:
+        return None
+    return os.path.join(where, f"basis_{hashlib.sha256(key_text(key).encode()).hexdigest()[:32]}.npz")
+
+
+def _checksum(arrays):
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def load(path, key):
+    """The computed part of a basis stored at ``path`` for ``key`` (arrays and the meta values),
+    or None: absent, being written, truncated, damaged, another key or format."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            b = {k: z[k] for k in z.files if k != "meta"}
-            b.update(json.loads(str(z["meta"])))
-        return b
-    except (OSError, ValueError, KeyError):
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+            meta = json.loads(str(z["meta"]))
+        if meta.pop("key") != key_text(key) or meta.pop("sha256") != _checksum(arrays):
+            return None
+    except Exception:  # noqa: BLE001 (OSError, BadZipFile, ValueError, KeyError, EOFError...: not a basis)
         return None
-
-
-def save(path, b):
-    """Write the basis ``b`` to ``path`` atomically (a reader sees the whole file or none)."""
-    tmp = f"{path}.{os.getpid()}.tmp"
     try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, meta=np.array(json.dumps({k: v for k, v in b.items() if not isinstance(v, np.ndarray)})),
-                     **{k: v for k, v in b.items() if isinstance(v, np.ndarray)})
-        os.replace(tmp, path)
+        os.utime(path)   # used: the last to be dropped
     except OSError:
+        pass
+    return {**arrays, **meta}
+
+
+def save(path, key, b):
+    """Write the computed part ``b`` of a basis (arrays and JSON values) to ``path``, atomically,
+    then bound the folder (module docstring).  Never raises: a cache that cannot be written is no
+    cache."""
+    arrays = {k: v for k, v in b.items() if isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in b.items() if not isinstance(v, np.ndarray)}
+    meta.update(key=key_text(key), sha256=_checksum(arrays))
+    where, name = os.path.split(path)
+    tmp = os.path.join(where, f".{name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        os.makedirs(where, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except Exception:  # noqa: BLE001 (not writable, disk full, not a folder...)
         try:
             os.remove(tmp)
+        except OSError:
+            pass
+        return
+    prune(where)
+
+
+_BASIS_FILE = re.compile(r"basis_[0-9a-f]{32}\.npz")
+_TMP_FILE = re.compile(r"\.basis_[0-9a-f]{32}\.npz\.\d+\.[0-9a-f]{8}\.tmp")
+
+
+def prune(where, keep=None):
+    """Keep the ``keep`` (default `MAX_FILES`) most recently used bases in ``where``; drop the
+    others and temporary files older than `STALE_TMP_S`.  Other processes may do the same at
+    once: a file already gone is no error."""
+    keep = MAX_FILES if keep is None else keep
+    now = time.time()
+    found = []
+    try:
+        names = os.listdir(where)
+    except OSError:
+        return
+    for name in names:
+        path = os.path.join(where, name)
+        try:
+            if _BASIS_FILE.fullmatch(name):
+                found.append((os.stat(path).st_mtime, name))
+            elif _TMP_FILE.fullmatch(name) and now - os.stat(path).st_mtime > STALE_TMP_S:
+                os.remove(path)
+        except OSError:
+            pass
+    for _, name in sorted(found, reverse=True)[keep:]:
+        try:
+            os.remove(os.path.join(where, name))
         except OSError:
             pass

@@ -1,6 +1,7 @@
 """Shared test set-up."""
 import atexit
 import gc
+import os
 import shutil
 import tempfile
 
@@ -14,6 +15,13 @@ from threadpoolctl import threadpool_limits
 # the cores (measured 10-40x slower while another process loads the machine).  The FMUs run their
 # BLAS on one thread whatever the host set, so references computed here must too to match them.
 threadpool_limits(limits=1)
+
+# the joint's modal bases are kept on disk by default (mbej_fmu/basis_cache.py, the user's cache
+# folder): the tests, and the FMUs and processes they start, keep theirs in a folder of this session
+# instead, so that they neither fill the user's cache nor read what another checkout left there
+if "MBEJ_BASIS_CACHE" not in os.environ:
+    os.environ["MBEJ_BASIS_CACHE"] = tempfile.mkdtemp(prefix="mbej_basis_")
+    atexit.register(shutil.rmtree, os.environ["MBEJ_BASIS_CACHE"], True)
 
 
 def _session_kernel():

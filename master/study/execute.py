@@ -18,7 +18,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import shutil
 import sys
 import tempfile
 import time
@@ -236,20 +235,17 @@ def _die_with_parent(parent_pid):
     threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
 
 
-def _worker_init(parent_pid=None, basis_cache=None):
+def _worker_init(parent_pid=None):
     """A pool worker: single-threaded BLAS for the whole process (the products are small; threads of
     several workers would fight over the cores); Ctrl-C ignored (a terminal's Ctrl-C reaches the
     whole process group: the parent stops the workers, no worker prints a traceback); it ends
-    when its parent ends (no orphaned workers after a SIGKILL of the study); and the workers share
-    the joint's modal bases through ``basis_cache`` (mbej_fmu.model.modal_basis: ~0.9 s each, built
-    by each worker for every joint it met, a crossing and its reference often on two workers)."""
+    when its parent ends (no orphaned workers after a SIGKILL of the study).  The workers share
+    the joint's modal bases through the basis cache on disk (mbej_fmu.model.modal_basis: ~0.9 s
+    each; on by default, $MBEJ_BASIS_CACHE, inherited from the parent's environment)."""
     import signal
 
     from threadpoolctl import threadpool_limits
 
-    from mbej_fmu.model import BASIS_CACHE_ENV
-    if basis_cache is not None:
-        os.environ.setdefault(BASIS_CACHE_ENV, basis_cache)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_pid is not None:
         _die_with_parent(parent_pid)
@@ -264,9 +260,8 @@ class PoolExecutor:
     def __init__(self, workers):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        self._basis_cache = tempfile.mkdtemp(prefix="mbej_basis_")  # the workers' shared modal bases
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_worker_init, initargs=(os.getpid(), self._basis_cache))
+                                        initializer=_worker_init, initargs=(os.getpid(),))
         self._abort = False
 
     def submit(self, fn, *a, priority=0, key=None):
@@ -282,12 +277,6 @@ class PoolExecutor:
             f.cancel()
 
     def close(self):
-        try:
-            self._close()
-        finally:
-            shutil.rmtree(self._basis_cache, ignore_errors=True)
-
-    def _close(self):
         if not self._abort:
             self.pool.shutdown(wait=True, cancel_futures=True)
             return
