@@ -7,9 +7,10 @@ post-processed from the interface table (`mbej_build.model_description.postproce
 result is checked with ``fmpy.validation.validate_fmu``.  Where a C compiler is found, the
 linux64 binary is the C-host loader (`mbej_build.loader`).
 
-Compiled kernel.  With the same compiler, the vehicle FMU ships its physics' C kernel
+Compiled kernel.  With the same compiler, each FMU ships its physics' C kernel
 (``vehicle_fmu/_kernel.c`` compiled by ``vehicle_fmu.kernel_build`` into
-``resources/vehicle_fmu_<digest>/_kernel.so``, linux64); the FMU uses it where it loads and the
+``resources/vehicle_fmu_<digest>/_kernel.so``, the joint's ``mbej_fmu/_kernel.c`` by
+``mbej_fmu.kernel_build`` likewise, linux64); the FMU uses it where it loads and the
 pure-Python physics elsewhere (win64, no compiler at build time), and logs which.
 
 An FMU is rebuilt only when its inputs changed: the SHA-256 of every shipped source file, of
@@ -50,7 +51,7 @@ class FmuSpec:
 
 SPECS = (
     FmuSpec("vehicle", "vehicle_fmu", "mbej_cosim_vehicle_slave", kernel="vehicle_fmu.kernel_build"),
-    FmuSpec("mbej", "mbej_fmu", "mbej_cosim_joint_slave"),
+    FmuSpec("mbej", "mbej_fmu", "mbej_cosim_joint_slave", kernel="mbej_fmu.kernel_build"),
 )
 
 

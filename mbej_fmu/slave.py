@@ -3,9 +3,10 @@
 Built by ``mbej_build`` into ``fmus/mbej.fmu``, where this file is renamed
 ``mbej_cosim_joint_slave_<digest>.py`` and every absolute import is renamed to its build's names
 (module names are global in the host interpreter).
-Interface: ``mbej_fmu/interface.py``.  Per communication step: ``set_wheel_paths`` if the
-paths changed, then ``step_n(F, n)`` with the wheel forces held over the step (``step_h(F, h)``,
-exact too, for a step that is not a multiple of dt).  The outputs
+Interface: ``mbej_fmu/interface.py``.  The steps run on the compiled kernel the build ships where
+it loads, else in numpy (``mbej_fmu/kernel.py``); initialisation logs which.  Per communication
+step: ``set_wheel_paths`` if the paths changed, then ``step_n(F, n)`` with the wheel forces held
+over the step (``step_h(F, h)``, exact too, for a step that is not a multiple of dt).  The outputs
 depend on the state only, except that ``y_beam``/``v_beam`` are read at the current wheel
 paths (feedthrough from ``x_<W>``, applied lazily before a getReal).
 """
@@ -16,9 +17,11 @@ import numpy as np
 from mbej_common.parameters import in_range, positive, require
 # pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
 from mbej_common.fmi_slave import TableSlave as Fmi2Slave
+from mbej_fmu import kernel
 from mbej_fmu.interface import INTERFACE, N_XB_OUT
 from mbej_fmu.model import MBEJModel, ModalStepper
 from mbej_fmu.params import MBEJParams
+from pythonfmu.enums import Fmi2Status
 
 
 class MbejJoint(Fmi2Slave):
@@ -37,6 +40,9 @@ class MbejJoint(Fmi2Slave):
         x = INTERFACE.unpack_inputs(self.u)["x"]
         self._check_paths(x, p.L_Z)
         self.physics = ModalStepper(MBEJModel(p), dt, x, x_mon)
+        # which implementation runs the steps: the compiled kernel shipped in resources/ where it
+        # loads (linux64), else numpy; $MBEJ_JOINT_KERNEL = python | c forces one
+        self.log(f"{self.instance_name}: {kernel.describe(self.physics.impl)}", Fmi2Status.ok)
         self._F_H = np.zeros((N_XB_OUT, 5))
         self._F_box = np.zeros((N_XB_OUT, 2))
         self._M = np.zeros((N_XB_OUT, 5))

@@ -14,6 +14,7 @@ from mbej_common import clock
 from mbej_common.parameters import positive, require
 
 from . import basis as _basis
+from . import kernel as _kernel
 from .assembly import MBEJModel
 from .params import N_CB
 from .welds import weld_stress
@@ -57,6 +58,10 @@ class ModalStepper:
         Modal cut-off [Hz]; default ``model.p.f_cut``.  ``np.inf`` keeps every mode.
     method : {"auto", "diag", "dense"}
     static_correction : bool
+    impl : {None, "auto", "c", "python"}
+        What runs the steps and outputs: a `compiled.CompiledModalStepper` (the compiled kernel,
+        ``_kernel.c``) where `kernel.select` says so (``impl``, else the module switch, else
+        ``$MBEJ_JOINT_KERNEL``, else "auto": compiled if it loads), else this numpy reference.
     """
 
     N_WHEELS = 4  # wheels FL, FR, RL, RR [-]
@@ -69,9 +74,21 @@ class ModalStepper:
     # tests/test_golden.py stay bit-identical with the flush).
     TINY = 1e-200
     FLUSH_EVERY = 64
+    impl = "python"  # what runs the steps and outputs: "python" (numpy) here, "c" in compiled.py
+    # output blocks (first row, rows) of _Cout: y, ydot (wheel-major [w, i]), y_monitor
+    _BLOCKS = ((0, N_WHEELS * N_CB), (N_WHEELS * N_CB, N_WHEELS * N_CB), (2 * N_WHEELS * N_CB, N_CB))
+
+    def __new__(cls, *args, impl=None, **kwargs):
+        """``ModalStepper(..., impl=None)``: a `compiled.CompiledModalStepper` where
+        `kernel.select(impl)` is "c", else this numpy reference (a copy or unpickling, without
+        arguments, keeps its class)."""
+        if cls is ModalStepper and (args or kwargs) and _kernel.select(impl) == "c":
+            from .compiled import CompiledModalStepper
+            cls = CompiledModalStepper
+        return super().__new__(cls)
 
     def __init__(self, model: MBEJModel, dt, x_wheels, x_monitor, f_cut=None,
-                 method="auto", static_correction=False):
+                 method="auto", static_correction=False, *, impl=None):
         positive("dt", dt, "s")
         self.model = model
         self.dt = float(dt)
@@ -105,7 +122,7 @@ class ModalStepper:
         self._n = 0
         self._t_part = clock.ZERO  # sum of the steps not of length dt (step_h) [s]
         self._f_last = np.zeros(self.N_WHEELS * N_CB)
-        self._out = self._wout = None
+        self._invalidate()
         self._cache_n = {}
         # weld quantities (docs/model.md §8): rows of the moment and of the bearing elongation
         # of every (XB j, CB i), XB-major, on the full DOFs and on the modal coordinates
@@ -159,7 +176,7 @@ class ModalStepper:
         self._set_weld_rows(Lw, Kinv_Lt)
         self._cache_n = {}
         self._cache_h = {}
-        self._out = self._wout = None
+        self._invalidate()
 
     def _set_weld_rows(self, Lw, Kinv_Lt):
         """Output rows of the weld moments and bearing forces (docs/model.md §8).
@@ -195,7 +212,7 @@ class ModalStepper:
         self._f_last[:] = 0
         self._n = 0
         self._t_part = clock.ZERO
-        self._out = self._wout = None
+        self._invalidate()
 
     def set_static(self, F):
         """Put the joint at rest in static equilibrium under DOWNWARD wheel forces F (4, N_CB) [N]
@@ -212,7 +229,7 @@ class ModalStepper:
         else:
             self._z[:] = np.concatenate([q, np.zeros_like(q)])
         self._f_last[:] = f
-        self._out = self._wout = None
+        self._invalidate()
 
     def step(self, F):
         """Advance by dt under DOWNWARD wheel forces F (4, N_CB) [N] held over the step."""
@@ -229,7 +246,7 @@ class ModalStepper:
         self._n += 1
         if not self._n % self.FLUSH_EVERY:
             self._flush_tiny()
-        self._out = self._wout = None
+        self._invalidate()
 
     def _flush_tiny(self):
         """Set modal coordinates below `TINY` to zero (before they become subnormal)."""
@@ -299,18 +316,27 @@ class ModalStepper:
             self._tmp = np.empty_like(self._z)
         self._flush_tiny()
         self._f_last[:] = f
-        self._out = self._wout = None
+        self._invalidate()
 
     def _G_modal_force_map(self):
         """Modal force per unit wheel force (m, 20) (dense method)."""
         return -(self._rows_wi(self.x_wheels) @ self._phi).T
 
     # ------------------------------------------------------------------ outputs
+    def _invalidate(self):
+        """The state changed: outputs are computed again when asked for."""
+        self._out = self._wout = None
+
     def _outputs(self):
         if self._out is None:
             out = self._Cout @ self._z
             self._out = out.real if self.method == "diag" else out
         return self._out
+
+    def _block(self, k):
+        """Output block k of `_BLOCKS` (y, ydot, y_monitor): here all three from one product."""
+        first, count = self._BLOCKS[k]
+        return self._outputs()[first:first + count]
 
     @property
     def t(self):
@@ -325,7 +351,7 @@ class ModalStepper:
     @property
     def y(self):
         """Displacement (4, N_CB) of CB i under wheel w [m, up +] at the current time."""
-        y = self._outputs()[:4 * N_CB].reshape(self.N_WHEELS, N_CB)
+        y = self._block(0).reshape(self.N_WHEELS, N_CB)
         if self.static_correction:
             y = y + (self._D[:4 * N_CB] @ self._f_last).reshape(self.N_WHEELS, N_CB)
         return y
@@ -333,12 +359,12 @@ class ModalStepper:
     @property
     def ydot(self):
         """Velocity (4, N_CB) of CB i under wheel w [m/s, up +]."""
-        return self._outputs()[4 * N_CB:8 * N_CB].reshape(self.N_WHEELS, N_CB)
+        return self._block(1).reshape(self.N_WHEELS, N_CB)
 
     @property
     def y_monitor(self):
         """Displacement (N_CB,) of each CB at the monitor position [m, up +]."""
-        y = self._outputs()[8 * N_CB:]
+        y = self._block(2)
         if self.static_correction:
             y = y + self._D[4 * N_CB:] @ self._f_last
         return y
@@ -349,6 +375,11 @@ class ModalStepper:
             self._wout = (out.real if self.method == "diag" else out) + self._Dweld @ self._f_last
         return self._wout
 
+    def _weld_block(self, k):
+        """Weld block k: 0 the moments, 1 the bearing forces (XB-major); here both from one product."""
+        nw = self._Cweld.shape[0] // 2
+        return self._weld()[k * nw:(k + 1) * nw]
+
     def weld_moments(self):
         """Bending moments (n_xb, N_CB) [N m, sagging +] of CB i over XB j at the current time.
 
@@ -356,19 +387,18 @@ class ModalStepper:
         and the fixed-end moments of wheels inside the elements next to a bearing, both for the
         force held over the last step (docs/model.md §8): exact in a static state.
         """
-        nw = self._Cweld.shape[0] // 2
-        return self._weld()[:nw].reshape(-1, N_CB)
+        return self._weld_block(0).reshape(-1, N_CB)
 
     def weld_bearing_forces(self):
         """Sliding-bearing forces F_H (n_xb, N_CB) [N, > 0 in compression] as the weld stresses use
         them: :meth:`bearing_forces` plus the static share of the truncated modes."""
-        nw = self._Cweld.shape[0] // 2
-        return self._weld()[nw:].reshape(-1, N_CB)
+        return self._weld_block(1).reshape(-1, N_CB)
 
     def weld_stresses(self):
         """Nominal stresses (n_xb, N_CB) [Pa, tension +] at the CB/XB welds (CB bottom fibre):
-        :func:`weld_stress` of :meth:`weld_moments` and :meth:`weld_bearing_forces`."""
-        return weld_stress(self.model.p, self.weld_moments(), self.weld_bearing_forces())
+        :func:`weld_stress` of :meth:`weld_moments` and (only if ``A_weld > 0``) :meth:`weld_bearing_forces`."""
+        p = self.model.p
+        return weld_stress(p, self.weld_moments(), self.weld_bearing_forces() if p.A_weld > 0 else None)
 
     def modal_state(self):
         """Real modal coordinates q (m,) and velocities qdot (m,) of the current state."""
@@ -399,9 +429,8 @@ class ModalStepper:
         z = np.asarray(state["z"])
         if z.shape != self._z.shape:
             raise ValueError(f"state vector has shape {z.shape}, expected {self._z.shape}")
-        self._z = z.astype(self._dtype, copy=True)
-        self._tmp = np.empty_like(self._z)
+        self._z[:] = z   # in place: the compiled kernel holds the address of the state
         self._n = int(state["n"])
         self._t_part = tuple(float(v) for v in state.get("t_part", clock.ZERO))
         self._f_last[:] = state["f_last"]
-        self._out = self._wout = None
+        self._invalidate()

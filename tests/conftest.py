@@ -24,11 +24,11 @@ if "MBEJ_BASIS_CACHE" not in os.environ:
     atexit.register(shutil.rmtree, os.environ["MBEJ_BASIS_CACHE"], True)
 
 
-def _session_kernel():
-    """The compiled vehicle kernel for this session, as an installed package has it: a source tree
-    (a fresh clone, whose own vehicle_fmu/ the tests import) has none until it is built, so build
-    it into a temporary folder when there is a compiler.  Returns a line for the report header."""
-    from vehicle_fmu import kernel, kernel_build
+def _session_kernel(kernel, kernel_build):
+    """A compiled kernel (the vehicle's, the joint's) for this session, as an installed package has
+    it: a source tree (a fresh clone, whose own packages the tests import) has none until it is
+    built, so build it into a temporary folder when there is a compiler.  Returns a line for the
+    report header."""
     if kernel.status()["available"] or kernel.requested() == "python":
         return kernel.describe(kernel.select())
     if kernel_build.find_compiler() is None:
@@ -39,7 +39,14 @@ def _session_kernel():
     return kernel.describe(kernel.select()) + " (built for this session)"
 
 
-KERNEL = _session_kernel()
+def _session_kernels():
+    from mbej_fmu import kernel as joint_kernel
+    from mbej_fmu import kernel_build as joint_kernel_build
+    from vehicle_fmu import kernel, kernel_build
+    return [_session_kernel(kernel, kernel_build), _session_kernel(joint_kernel, joint_kernel_build)]
+
+
+KERNEL = _session_kernels()
 
 
 def pytest_report_header(config):

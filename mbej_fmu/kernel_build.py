@@ -1,0 +1,29 @@
+"""How the joint's compiled kernel (``_kernel.c``) is built (`mbej_common.ckernel.KernelBuild`: one
+set of flags for every build path, recorded in the library and checked on loading).
+
+Used by ``setup.py`` (``pip install .`` builds it as an optional extension), by ``mbej_build``
+(compiled into the joint FMU's resources), by the tests (a source tree has none) and by hand::
+
+    python -m mbej_fmu.kernel_build          # writes mbej_fmu/_kernel.so beside the source
+
+No numpy: ``setup.py`` runs this in a bare build environment.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from mbej_common.ckernel import KernelBuild, find_compiler  # noqa: F401 (find_compiler: as vehicle_fmu's)
+
+LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
+BUILD = KernelBuild(Path(__file__).resolve().with_name("_kernel.c"), LIBRARY, "joint kernel")
+SOURCE = BUILD.source
+
+
+def compile_kernel(dest, cc=None):
+    """Compile ``_kernel.c`` into the shared library ``dest`` (``cc``: the compiler); returns ``dest``."""
+    return BUILD.compile(dest, cc)
+
+
+if __name__ == "__main__":
+    print(compile_kernel(Path(sys.argv[1]) if len(sys.argv) > 1 else SOURCE.with_name(LIBRARY)))
