@@ -3,13 +3,12 @@
  *
  * stepper.py (numpy) is the reference and the fallback; mbej_fmu/compiled.py runs a ModalStepper on
  * this file.  What differs from numpy is the order of the arithmetic, and only that:
- *   - the force term G f is summed column after column, each product and sum rounded on its own
- *     (-ffp-contract=off, mbej_common/ckernel.py: the compiler fuses nothing);
- *   - the output rows (and the dense form's transition) are dot products in 8 interleaved lanes of
- *     explicit fused multiply-adds, combined pairwise ("dot products" below); numpy hands them to
- *     BLAS (OpenBLAS: blocked, with fused multiply-adds, its order chosen by the CPU), while this
- *     file's order is written here, so its results are the same on every CPU with FMA and with
- *     either implementation of the products;
+ *   - every sum of products is written out in a fixed order of explicit fused multiply-adds (one
+ *     rounding each, "sums of products" below): the force term G f column after column, the
+ *     output rows (and the dense form's transition) as dot products in 8 interleaved lanes combined
+ *     pairwise.  numpy hands them to BLAS (OpenBLAS: blocked, with fused multiply-adds, its order
+ *     chosen by the CPU); this file's order is its own, so its results are the same on every CPU
+ *     with FMA, by either implementation of the products (AVX2 or scalar fma());
  *   - the complex product z * adv is (zr ar - zi ai, zr ai + zi ar), rounded after each operation
  *     (numpy 2 fuses one multiply into each part where the CPU has FMA);
  *   - columns of f that are exactly 0 are skipped: a wheel that carries no force on a beam costs
@@ -90,8 +89,8 @@ EXPORT const char *mbej_joint_layout(void)
 
 #define PTR(plan, i) ((double *)(intptr_t)(plan)[i])
 
-/* ---- dot products ----------------------------------------------------------------------------
- * sum_j a[j] b[j] in one fixed order: lane l (0..7) accumulates the products j = l mod 8 in
+/* ---- sums of products -------------------------------------------------------------------------
+ * Dot products sum_j a[j] b[j] in one fixed order: lane l (0..7) accumulates the products j = l mod 8 in
  * increasing j, each a fused multiply-add s_l <- fma(a[j], b[j], s_l) (one rounding: the fma of
  * IEEE 754-2008, as C99's fma() and every x86-64 FMA instruction compute it), the tail
  * j >= n - n % 8 joins lane j mod 8 the same way, then ((s0 + s1) + (s2 + s3)) + ((s4 + s5) +
@@ -99,7 +98,8 @@ EXPORT const char *mbej_joint_layout(void)
  * per row, lanes 0-3 and 4-7) where the CPU has AVX2 and FMA, else one row at a time in scalars
  * with fma() (correct anywhere; fast only with hardware FMA: without it kernel.py does not select
  * this library).  The fused form halves the arithmetic of these products, which are what the
- * outputs cost (45 rows of 610 at the defaults). */
+ * outputs cost (45 rows of 610 at the defaults).  The force term (force_term) likewise: per state
+ * element, fma over the non-zero force columns in increasing order, from 0. */
 static double combine(double *l, const double *a, const double *b, long j, long n)
 {
     for (long t = 0; j < n; j++, t++)
@@ -117,6 +117,19 @@ static void rows_scalar(const double *R, const double *z, long n, long count, do
             for (int t = 0; t < LANES; t++)
                 l[t] = fma(a[j + t], z[j + t], l[t]);
         out[r] = combine(l, a, z, j, n);
+    }
+}
+
+/* acc[k] = sum over the q < cnt of gt[nz[q]][k] f[nz[q]], in increasing q, for k0 <= k < n: fused
+ * multiply-adds from 0 */
+static void force_scalar_impl(const double *gt, const double *f, const long *nz, long cnt, long n, long k0,
+                              double *acc)
+{
+    for (long k = k0; k < n; k++) {
+        double a = 0.0;
+        for (long q = 0; q < cnt; q++)
+            a = fma(gt[nz[q] * n + k], f[nz[q]], a);
+        acc[k] = a;
     }
 }
 
@@ -157,6 +170,33 @@ __attribute__((target("avx2,fma"))) static void rows_avx2(const double *R, const
     }
 }
 
+/* force_scalar_impl, 16 and then 4 doubles at a time (each element's sum in the same order) */
+__attribute__((target("avx2,fma"))) static void force_avx2(const double *gt, const double *f, const long *nz, long cnt,
+                                                           long n, double *acc)
+{
+    long k = 0;
+    for (; k + 16 <= n; k += 16) {
+        __m256d a0 = _mm256_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+        for (long q = 0; q < cnt; q++) {
+            const double *g = gt + nz[q] * n + k;
+            __m256d fc = _mm256_set1_pd(f[nz[q]]);
+            a0 = _mm256_fmadd_pd(_mm256_loadu_pd(g), fc, a0);
+            a1 = _mm256_fmadd_pd(_mm256_loadu_pd(g + 4), fc, a1);
+            a2 = _mm256_fmadd_pd(_mm256_loadu_pd(g + 8), fc, a2);
+            a3 = _mm256_fmadd_pd(_mm256_loadu_pd(g + 12), fc, a3);
+        }
+        _mm256_storeu_pd(acc + k, a0), _mm256_storeu_pd(acc + k + 4, a1);
+        _mm256_storeu_pd(acc + k + 8, a2), _mm256_storeu_pd(acc + k + 12, a3);
+    }
+    for (; k + 4 <= n; k += 4) {
+        __m256d a = _mm256_setzero_pd();
+        for (long q = 0; q < cnt; q++)
+            a = _mm256_fmadd_pd(_mm256_loadu_pd(gt + nz[q] * n + k), _mm256_set1_pd(f[nz[q]]), a);
+        _mm256_storeu_pd(acc + k, a);
+    }
+    force_scalar_impl(gt, f, nz, cnt, n, k, acc);   /* the last n % 4 */
+}
+
 static int cpu_avx2_fma(void)
 {
     static int known = -1;
@@ -188,6 +228,24 @@ static void rows(const double *R, const double *z, long n, long count, double *o
     rows_scalar(R, z, n, count, out);
 }
 
+/* acc = sum over the c with f[c] != 0, in increasing c, of gt[c] f[c] (n doubles each), as fused
+ * multiply-adds from 0: a column of exact zeros in f adds nothing and is skipped (a NaN is not 0:
+ * it propagates) */
+static void force_term(const double *gt, const double *f, long nf, long n, double *acc)
+{
+    long nz[nf], cnt = 0;
+    for (long c = 0; c < nf; c++)
+        if (f[c] != 0.0)
+            nz[cnt++] = c;
+#if HAVE_AVX2_PATH
+    if (!force_scalar && cpu_avx2_fma()) {
+        force_avx2(gt, f, nz, cnt, n, acc);
+        return;
+    }
+#endif
+    force_scalar_impl(gt, f, nz, cnt, n, 0, acc);
+}
+
 /* mode 0: 1 if the AVX2 + FMA path runs, else 0; mode 2: use the scalar path from now on, mode 3:
  * back to the CPU's (tests: both give the same bits) */
 EXPORT long mbej_joint_cpu(long mode)
@@ -197,22 +255,6 @@ EXPORT long mbej_joint_cpu(long mode)
     else if (mode == 3)
         force_scalar = 0;
     return cpu_avx2_fma();
-}
-
-/* acc = sum over the c with f[c] != 0, in increasing c, of gt[c] f[c] (n doubles); a row of exact
- * zeros in f adds nothing and is skipped (a NaN is not 0: it propagates) */
-static void force_term(const double *gt, const double *f, long nf, long n, double *acc)
-{
-    for (long k = 0; k < n; k++)
-        acc[k] = 0.0;
-    for (long c = 0; c < nf; c++) {
-        double fc = f[c];
-        if (fc == 0.0)
-            continue;
-        const double *g = gt + c * n;
-        for (long k = 0; k < n; k++)
-            acc[k] += g[k] * fc;
-    }
 }
 
 /* One step: z <- adv z + Gt^T f, f_last <- f, then (tiny > 0) every state double below tiny in

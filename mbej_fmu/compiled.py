@@ -120,12 +120,14 @@ class CompiledModalStepper(ModalStepper):
 
     # ------------------------------------------------------------------ outputs
     def _block(self, k):
-        out = self._cache.get("out")
-        if out is None:   # y, ydot and y_monitor from one call (see the module docstring)
+        v = self._cache.get(k)
+        if v is None:   # y, ydot and y_monitor from one call (see the module docstring)
             self._krows(self._p, 0, self._out_c.size, 0)
-            out = self._cache["out"] = self._out_c.copy()
-        first, count = self._BLOCKS[k]
-        return out[first:first + count]
+            out = self._out_c.copy()
+            for b, (first, count, shape) in enumerate(self._BLOCKS):
+                self._cache[b] = out[first:first + count].reshape(shape)
+            v = self._cache[k]
+        return v
 
     def _weld_block(self, k):
         v = self._cache.get(("weld", k))

@@ -75,8 +75,9 @@ class ModalStepper:
     TINY = 1e-200
     FLUSH_EVERY = 64
     impl = "python"  # what runs the steps and outputs: "python" (numpy) here, "c" in compiled.py
-    # output blocks (first row, rows) of _Cout: y, ydot (wheel-major [w, i]), y_monitor
-    _BLOCKS = ((0, N_WHEELS * N_CB), (N_WHEELS * N_CB, N_WHEELS * N_CB), (2 * N_WHEELS * N_CB, N_CB))
+    # output blocks (first row, rows, shape) of _Cout: y, ydot (wheel-major [w, i]), y_monitor
+    _BLOCKS = ((0, N_WHEELS * N_CB, (N_WHEELS, N_CB)), (N_WHEELS * N_CB, N_WHEELS * N_CB, (N_WHEELS, N_CB)),
+               (2 * N_WHEELS * N_CB, N_CB, (N_CB,)))
 
     def __new__(cls, *args, impl=None, **kwargs):
         """``ModalStepper(..., impl=None)``: a `compiled.CompiledModalStepper` where
@@ -334,9 +335,9 @@ class ModalStepper:
         return self._out
 
     def _block(self, k):
-        """Output block k of `_BLOCKS` (y, ydot, y_monitor): here all three from one product."""
-        first, count = self._BLOCKS[k]
-        return self._outputs()[first:first + count]
+        """Output block k of `_BLOCKS` (y, ydot, y_monitor) in its shape: here all three from one product."""
+        first, count, shape = self._BLOCKS[k]
+        return self._outputs()[first:first + count].reshape(shape)
 
     @property
     def t(self):
@@ -351,7 +352,7 @@ class ModalStepper:
     @property
     def y(self):
         """Displacement (4, N_CB) of CB i under wheel w [m, up +] at the current time."""
-        y = self._block(0).reshape(self.N_WHEELS, N_CB)
+        y = self._block(0)
         if self.static_correction:
             y = y + (self._D[:4 * N_CB] @ self._f_last).reshape(self.N_WHEELS, N_CB)
         return y
@@ -359,7 +360,7 @@ class ModalStepper:
     @property
     def ydot(self):
         """Velocity (4, N_CB) of CB i under wheel w [m/s, up +]."""
-        return self._block(1).reshape(self.N_WHEELS, N_CB)
+        return self._block(1)
 
     @property
     def y_monitor(self):

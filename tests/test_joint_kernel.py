@@ -129,18 +129,27 @@ def test_the_dense_form_equals_numpy():
 
 
 @needs_kernel
-def test_both_implementations_of_the_products_give_the_same_bits(default_model, crossing):
-    """The AVX2 + FMA products and the scalar fma() ones sum in one order: the same bits."""
+@pytest.mark.parametrize("mesh, f_cut, method", [((8, 2), 4000.0, "diag"), ((8, 2), 2000.0, "diag"),
+                                                 ((2, 1), 1500.0, "dense")])
+def test_both_implementations_of_the_products_give_the_same_bits(crossing, mesh, f_cut, method):
+    """The AVX2 + FMA products and the scalar fma() ones sum in one order: the same bits.  Three
+    state sizes (610, 430 and the dense form's) so that every remainder loop runs; crossing forces
+    (a few non-zero), then forces on every wheel and beam."""
     sc, forces = crossing
+    model = MBEJModel(MBEJParams(n_el_cb=mesh[0], n_el_xb=mesh[1]))
+    rng = np.random.default_rng(7)
+    history = np.concatenate([forces[1000:2500], rng.uniform(0, 5e4, (200, 4, N_CB))])
     lib = kernel.library()
     runs = []
     for mode in (2, 3):   # 2: scalar from now on, 3: back to the CPU's
         lib.mbej_joint_cpu(mode)
         try:
-            runs.append(_run(ModalStepper(default_model, sc.internal_step, sc.x_wheels, sc.monitor, impl="c"),
-                             forces[:3000]))
+            s = ModalStepper(model, sc.internal_step, sc.x_wheels, sc.monitor, f_cut=f_cut, method=method, impl="c")
+            runs.append(_run(s, history))
         finally:
             lib.mbej_joint_cpu(3)
+    print(f"\nstate of {s._z.view(float).size} doubles ({s.method})")
+    assert s.method == method
     for k in OUTPUTS:
         assert runs[0][k].tobytes() == runs[1][k].tobytes(), k
 
