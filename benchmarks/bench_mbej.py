@@ -93,7 +93,8 @@ def timing(dt=5e-5, n_comm=20, repeats=15, n_calls=2000):
     print(f"  {'call':38s}" + "".join(f"{i:>10s}" for i in impls) + ("   numpy / c" if len(impls) > 1 else ""))
     for k in names:
         row = [c[(i, k)] for i in impls]
-        print(f"  {k:38s}" + "".join(f"{v:10.2f}" for v in row) + (f"   {row[0] / row[1]:9.2f}" if len(row) > 1 else ""))
+        ratio = f"   {row[0] / row[1]:9.2f}" if len(row) > 1 else ""
+        print(f"  {k:38s}" + "".join(f"{v:10.2f}" for v in row) + ratio)
     return c, ref
 
 
@@ -144,7 +145,7 @@ def startup(repeats=5):
     with tempfile.TemporaryDirectory(prefix="mbej_bench_") as tmp:
         fmu = build_fmus(Path(tmp) / "fmus", only=["mbej"])["mbej"]
         md = read_model_description(str(fmu))
-        fmu_script = _STARTUP_FMU.format(guid=md.guid, unzipped=extract(str(fmu), f"{tmp}/x"),
+        fmu_script = _STARTUP_FMU.format(guid=md.guid, unzipped=str(extract(str(fmu), f"{tmp}/x")),
                                          ident=md.coSimulation.modelIdentifier)
         res = {k: [] for k in ("stepper cold", "stepper warm", "FMU cold", "FMU warm")}
         for r in range(repeats):
@@ -201,8 +202,8 @@ def monolithic(repeats=7):
     med = {k: statistics.median(v) for k, v in res.items()}
     print(f"\nmonolithic basic crossing, {sc.n_steps} internal steps, per step [us] (median of {repeats}): "
           + ", ".join(f"{'numpy' if k == 'python' else k} joint {v:.2f}" for k, v in med.items()))
-    print("  the joint's share (minus the free joint): "
-          + ", ".join(f"{'numpy' if k == 'python' else k} {med[k] - med['free']:.2f} us" for k in labels if k != "free"))
+    shares = [f"{'numpy' if k == 'python' else k} {med[k] - med['free']:.2f} us" for k in labels if k != "free"]
+    print("  the joint's share (minus the free joint): " + ", ".join(shares))
     return med
 
 

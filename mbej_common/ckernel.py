@@ -118,7 +118,8 @@ class Kernel:
             k, v = item.split("=")
             layout[k] = int(v)
         if layout.get("version") != self.layout_version:
-            raise RuntimeError(f"{path.name} has layout version {layout.get('version')}, expected {self.layout_version}")
+            raise RuntimeError(f"{path.name} has layout version {layout.get('version')}, "
+                               f"expected {self.layout_version}")
         self._bind(lib)
         why = self._check(lib) if self._check is not None else ""
         if why:
@@ -127,7 +128,8 @@ class Kernel:
 
     def _candidates(self):
         stem = Path(self.build.library).stem
-        return sorted(self.build.source.parent.glob(f"{stem}*.so"), key=lambda p: (p.name != self.build.library, p.name))
+        found = self.build.source.parent.glob(f"{stem}*.so")
+        return sorted(found, key=lambda p: (p.name != self.build.library, p.name))
 
     def _search(self):
         if self._state is None:

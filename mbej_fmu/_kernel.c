@@ -24,7 +24,10 @@
  * advance adv likewise; N = 2 m'.  Dense form: the state is 2m doubles, adv the (N x N) transition,
  * row-major.  Force gains Gt (NF x N), row c the state increment per unit force f[c] (complex: the
  * re/im pairs).  Output rows R (n x N): Re(C z) = sum_j R[j] z[j] with R = (Re C, -Im C) interleaved
- * (diag) or C (dense).  Static share D (n x NF), row-major.
+ * (diag) or C (dense).  Static share D (n x NF), row-major.  The rows of adv (dense), Gt and R are
+ * LD doubles apart, LD = N rounded up to a multiple of 8, in arrays that start on 64 bytes, as the
+ * state does (compiled.py): every vector load then lies within one cache line (unaligned rows made
+ * the output products 1.5 times slower).
  */
 #include <math.h>
 #include <stdint.h>
@@ -33,26 +36,27 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
-#define LAYOUT_VERSION 1
+#define LAYOUT_VERSION 2
 #define LANES 8   /* partial sums of a dot product (fixed: it defines the summation order) */
 
 enum {
     P_VERSION = 0,
     P_DENSE,      /* 0: diagonal complex form, 1: dense real form */
     P_N,          /* doubles in the state */
+    P_LD,         /* stride of the rows of every matrix [doubles]: N rounded up to a multiple of 8 */
     P_NF,         /* force entries (wheels x beams) */
     P_Z,          /* state (N) */
     P_TMP,        /* scratch (N): the dense form's product */
     P_ACC,        /* scratch (N): the force term */
     P_F,          /* force of the step (NF), written by the caller */
     P_FLAST,      /* force held over the last step (NF), written here */
-    P_ADV,        /* advance of one step of dt: diag (N), dense (N x N) */
-    P_GT,         /* force gain of one step of dt (NF x N) */
+    P_ADV,        /* advance of one step of dt: diag (N), dense (N x N, row stride LD) */
+    P_GT,         /* force gain of one step of dt (NF x N, row stride LD) */
     P_NOUT,       /* output rows */
-    P_ROUT,       /* their coefficients (NOUT x N) */
+    P_ROUT,       /* their coefficients (NOUT x N, row stride LD) */
     P_OUT,        /* their values (NOUT) */
     P_NW,         /* weld rows */
-    P_RW,         /* their coefficients (NW x N) */
+    P_RW,         /* their coefficients (NW x N, row stride LD) */
     P_DW,         /* their static share per force (NW x NF) */
     P_WOUT,       /* their values (NW) */
     P_SIZE
@@ -80,9 +84,9 @@ EXPORT const char *mbej_joint_layout(void)
 {
     static char text[512];
     snprintf(text, sizeof text,
-             "version=%d size=%d lanes=%d DENSE=%d N=%d NF=%d Z=%d TMP=%d ACC=%d F=%d FLAST=%d ADV=%d GT=%d "
+             "version=%d size=%d lanes=%d DENSE=%d N=%d LD=%d NF=%d Z=%d TMP=%d ACC=%d F=%d FLAST=%d ADV=%d GT=%d "
              "NOUT=%d ROUT=%d OUT=%d NW=%d RW=%d DW=%d WOUT=%d",
-             LAYOUT_VERSION, P_SIZE, LANES, P_DENSE, P_N, P_NF, P_Z, P_TMP, P_ACC, P_F, P_FLAST, P_ADV, P_GT,
+             LAYOUT_VERSION, P_SIZE, LANES, P_DENSE, P_N, P_LD, P_NF, P_Z, P_TMP, P_ACC, P_F, P_FLAST, P_ADV, P_GT,
              P_NOUT, P_ROUT, P_OUT, P_NW, P_RW, P_DW, P_WOUT);
     return text;
 }
@@ -107,10 +111,10 @@ static double combine(double *l, const double *a, const double *b, long j, long 
     return ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
 }
 
-static void rows_scalar(const double *R, const double *z, long n, long count, double *out)
+static void rows_scalar(const double *R, const double *z, long n, long ld, long count, double *out)
 {
     for (long r = 0; r < count; r++) {
-        const double *a = R + r * n;
+        const double *a = R + r * ld;
         double l[LANES] = {0};
         long j = 0;
         for (; j + LANES <= n; j += LANES)
@@ -122,13 +126,13 @@ static void rows_scalar(const double *R, const double *z, long n, long count, do
 
 /* acc[k] = sum over the q < cnt of gt[nz[q]][k] f[nz[q]], in increasing q, for k0 <= k < n: fused
  * multiply-adds from 0 */
-static void force_scalar_impl(const double *gt, const double *f, const long *nz, long cnt, long n, long k0,
-                              double *acc)
+static void force_scalar_impl(const double *gt, const double *f, const long *nz, long cnt, long n, long ld,
+                              long k0, double *acc)
 {
     for (long k = k0; k < n; k++) {
         double a = 0.0;
         for (long q = 0; q < cnt; q++)
-            a = fma(gt[nz[q] * n + k], f[nz[q]], a);
+            a = fma(gt[nz[q] * ld + k], f[nz[q]], a);
         acc[k] = a;
     }
 }
@@ -138,14 +142,14 @@ static void force_scalar_impl(const double *gt, const double *f, const long *nz,
 #define HAVE_AVX2_PATH 1
 
 /* the rows of the last group of 4 repeat the last row (computed, not stored) */
-__attribute__((target("avx2,fma"))) static void rows_avx2(const double *R, const double *z, long n, long count,
-                                                          double *out)
+__attribute__((target("avx2,fma"))) static void rows_avx2(const double *R, const double *z, long n, long ld,
+                                                          long count, double *out)
 {
     for (long r0 = 0; r0 < count; r0 += 4) {
-        const double *a0 = R + r0 * n;
-        const double *a1 = R + (r0 + 1 < count ? r0 + 1 : count - 1) * n;
-        const double *a2 = R + (r0 + 2 < count ? r0 + 2 : count - 1) * n;
-        const double *a3 = R + (r0 + 3 < count ? r0 + 3 : count - 1) * n;
+        const double *a0 = R + r0 * ld;
+        const double *a1 = R + (r0 + 1 < count ? r0 + 1 : count - 1) * ld;
+        const double *a2 = R + (r0 + 2 < count ? r0 + 2 : count - 1) * ld;
+        const double *a3 = R + (r0 + 3 < count ? r0 + 3 : count - 1) * ld;
         __m256d s0 = _mm256_setzero_pd(), t0 = s0, s1 = s0, t1 = s0, s2 = s0, t2 = s0, s3 = s0, t3 = s0;
         long j = 0;
         for (; j + LANES <= n; j += LANES) {
@@ -172,13 +176,13 @@ __attribute__((target("avx2,fma"))) static void rows_avx2(const double *R, const
 
 /* force_scalar_impl, 16 and then 4 doubles at a time (each element's sum in the same order) */
 __attribute__((target("avx2,fma"))) static void force_avx2(const double *gt, const double *f, const long *nz, long cnt,
-                                                           long n, double *acc)
+                                                           long n, long ld, double *acc)
 {
     long k = 0;
     for (; k + 16 <= n; k += 16) {
         __m256d a0 = _mm256_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
         for (long q = 0; q < cnt; q++) {
-            const double *g = gt + nz[q] * n + k;
+            const double *g = gt + nz[q] * ld + k;
             __m256d fc = _mm256_set1_pd(f[nz[q]]);
             a0 = _mm256_fmadd_pd(_mm256_loadu_pd(g), fc, a0);
             a1 = _mm256_fmadd_pd(_mm256_loadu_pd(g + 4), fc, a1);
@@ -191,10 +195,10 @@ __attribute__((target("avx2,fma"))) static void force_avx2(const double *gt, con
     for (; k + 4 <= n; k += 4) {
         __m256d a = _mm256_setzero_pd();
         for (long q = 0; q < cnt; q++)
-            a = _mm256_fmadd_pd(_mm256_loadu_pd(gt + nz[q] * n + k), _mm256_set1_pd(f[nz[q]]), a);
+            a = _mm256_fmadd_pd(_mm256_loadu_pd(gt + nz[q] * ld + k), _mm256_set1_pd(f[nz[q]]), a);
         _mm256_storeu_pd(acc + k, a);
     }
-    force_scalar_impl(gt, f, nz, cnt, n, k, acc);   /* the last n % 4 */
+    force_scalar_impl(gt, f, nz, cnt, n, ld, k, acc);   /* the last n % 4 */
 }
 
 static int cpu_avx2_fma(void)
@@ -216,22 +220,22 @@ static int cpu_avx2_fma(void)
 
 static int force_scalar = 0;  /* mbej_joint_cpu(2) */
 
-/* out[r] = R[r] . z for the rows [0, count) of R (n doubles each) */
-static void rows(const double *R, const double *z, long n, long count, double *out)
+/* out[r] = R[r] . z (n doubles) for the rows [0, count) of R (stride ld) */
+static void rows(const double *R, const double *z, long n, long ld, long count, double *out)
 {
 #if HAVE_AVX2_PATH
     if (!force_scalar && cpu_avx2_fma()) {
-        rows_avx2(R, z, n, count, out);
+        rows_avx2(R, z, n, ld, count, out);
         return;
     }
 #endif
-    rows_scalar(R, z, n, count, out);
+    rows_scalar(R, z, n, ld, count, out);
 }
 
 /* acc = sum over the c with f[c] != 0, in increasing c, of gt[c] f[c] (n doubles each), as fused
  * multiply-adds from 0: a column of exact zeros in f adds nothing and is skipped (a NaN is not 0:
  * it propagates) */
-static void force_term(const double *gt, const double *f, long nf, long n, double *acc)
+static void force_term(const double *gt, const double *f, long nf, long n, long ld, double *acc)
 {
     long nz[nf], cnt = 0;
     for (long c = 0; c < nf; c++)
@@ -239,11 +243,11 @@ static void force_term(const double *gt, const double *f, long nf, long n, doubl
             nz[cnt++] = c;
 #if HAVE_AVX2_PATH
     if (!force_scalar && cpu_avx2_fma()) {
-        force_avx2(gt, f, nz, cnt, n, acc);
+        force_avx2(gt, f, nz, cnt, n, ld, acc);
         return;
     }
 #endif
-    force_scalar_impl(gt, f, nz, cnt, n, 0, acc);
+    force_scalar_impl(gt, f, nz, cnt, n, ld, 0, acc);
 }
 
 /* mode 0: 1 if the AVX2 + FMA path runs, else 0; mode 2: use the scalar path from now on, mode 3:
@@ -264,12 +268,12 @@ EXPORT long mbej_joint_advance(const int64_t *plan, const double *adv, const dou
 {
     if (plan[P_VERSION] != LAYOUT_VERSION)
         return 1;
-    long n = plan[P_N], nf = plan[P_NF];
+    long n = plan[P_N], ld = plan[P_LD], nf = plan[P_NF];
     double *z = PTR(plan, P_Z), *acc = PTR(plan, P_ACC), *f = PTR(plan, P_F), *flast = PTR(plan, P_FLAST);
-    force_term(gt, f, nf, n, acc);
+    force_term(gt, f, nf, n, ld, acc);
     if (plan[P_DENSE]) {
         double *tmp = PTR(plan, P_TMP);
-        rows(adv, z, n, n, tmp);                 /* tmp = adv z, then z = tmp + G f (numpy's order) */
+        rows(adv, z, n, ld, n, tmp);                 /* tmp = adv z, then z = tmp + G f (numpy's order) */
         for (long k = 0; k < n; k++)
             z[k] = tmp[k] + acc[k];
     } else {
@@ -302,12 +306,12 @@ EXPORT long mbej_joint_rows(const int64_t *plan, long first, long count, long we
 {
     if (plan[P_VERSION] != LAYOUT_VERSION)
         return 1;
-    long n = plan[P_N], nf = plan[P_NF], total = weld ? plan[P_NW] : plan[P_NOUT];
+    long n = plan[P_N], ld = plan[P_LD], nf = plan[P_NF], total = weld ? plan[P_NW] : plan[P_NOUT];
     if (first < 0 || count < 0 || first + count > total)
         return 2;
-    const double *R = PTR(plan, weld ? P_RW : P_ROUT) + first * n, *z = PTR(plan, P_Z);
+    const double *R = PTR(plan, weld ? P_RW : P_ROUT) + first * ld, *z = PTR(plan, P_Z);
     double *out = PTR(plan, weld ? P_WOUT : P_OUT) + first;
-    rows(R, z, n, count, out);
+    rows(R, z, n, ld, count, out);
     if (weld) {
         const double *D = PTR(plan, P_DW) + first * nf, *flast = PTR(plan, P_FLAST);
         for (long r = 0; r < count; r++) {

@@ -28,20 +28,41 @@ from .stepper import ModalStepper
 _NF = ModalStepper.N_WHEELS * N_CB  # force entries [-]
 
 
-def _real_rows(C, diag):
-    """Rows R with ``R @ z.view(float) == Re(C @ z)``: (Re C, -Im C) interleaved (diag), else C."""
+_ALIGN = 64   # bytes: the start of every array the kernel reads by rows (_kernel.c, "Storage")
+_LANES = 8    # doubles: the row stride is a multiple of this
+
+
+def _aligned(shape):
+    """A zeroed float64 array of ``shape`` whose data starts on `_ALIGN` bytes."""
+    size = int(np.prod(shape))
+    buf = np.zeros(size + _ALIGN // 8)
+    start = (-buf.ctypes.data % _ALIGN) // 8
+    return buf[start:start + size].reshape(shape)
+
+
+def _stride(n):
+    """The row stride [doubles] for rows of n doubles."""
+    return -(-n // _LANES) * _LANES
+
+
+def _rows_of(a, ld):
+    """A 2-D real or complex array as kernel rows: float64 (complex: re, im pairs), each row `ld`
+    doubles apart (zero padded), aligned."""
+    a = np.asarray(a)
+    d = np.ascontiguousarray(a).view(np.float64) if np.iscomplexobj(a) else np.asarray(a, np.float64)
+    out = _aligned((d.shape[0], ld))
+    out[:, :d.shape[1]] = d
+    return out
+
+
+def _real_rows(C, diag, ld):
+    """Kernel rows R with ``R @ z.view(float) == Re(C @ z)``: (Re C, -Im C) interleaved (diag), else C."""
     if not diag:
-        return np.ascontiguousarray(C, dtype=float)
-    R = np.empty((C.shape[0], 2 * C.shape[1]))
-    R[:, 0::2] = C.real
-    R[:, 1::2] = -C.imag
+        return _rows_of(C, ld)
+    R = _aligned((C.shape[0], ld))
+    R[:, 0:2 * C.shape[1]:2] = C.real
+    R[:, 1:2 * C.shape[1]:2] = -C.imag
     return R
-
-
-def _as_doubles(a):
-    """A C-contiguous float64 view of a real or complex array (complex: re, im pairs)."""
-    a = np.ascontiguousarray(a)
-    return a.view(np.float64) if np.iscomplexobj(a) else a.astype(np.float64, copy=False)
 
 
 class CompiledModalStepper(ModalStepper):
@@ -55,27 +76,35 @@ class CompiledModalStepper(ModalStepper):
         if lib is None:
             raise RuntimeError(f"compiled joint kernel unavailable: {kernel.status()['reason']}")
         diag = self.method == "diag"
+        if self._z.ctypes.data % _ALIGN:   # once: the state on 64 bytes, never replaced after
+            z = _aligned((2 * self._z.size,) if diag else self._z.shape)
+            z[:] = self._z.view(np.float64)
+            self._z = z.view(complex) if diag else z
         z = self._z.view(np.float64)
         n = z.size
+        self._ld = ld = _stride(n)
         self._k = {
             "z": z, "tmp": np.zeros(n), "acc": np.zeros(n), "f": np.zeros(_NF), "flast": self._f_last,
-            "adv": _as_doubles(self._adv if diag else self._Phi), "gt": _as_doubles(self._G.T),
-            "rout": _real_rows(self._Cout, diag), "out": np.zeros(self._Cout.shape[0]),
-            "rw": _real_rows(self._Cweld, diag), "dw": np.ascontiguousarray(self._Dweld, dtype=float),
+            "adv": self._adv.view(np.float64) if diag else _rows_of(self._Phi, ld), "gt": _rows_of(self._G.T, ld),
+            "rout": _real_rows(self._Cout, diag, ld), "out": np.zeros(self._Cout.shape[0]),
+            "rw": _real_rows(self._Cweld, diag, ld), "dw": np.ascontiguousarray(self._Dweld, dtype=float),
             "wout": np.zeros(self._Cweld.shape[0]),
         }
         plan = np.zeros(L["size"], np.int64)
         plan[0] = L["version"]
-        plan[L["DENSE"]], plan[L["N"]], plan[L["NF"]] = int(not diag), n, _NF
+        plan[L["DENSE"]], plan[L["N"]], plan[L["LD"]], plan[L["NF"]] = int(not diag), n, ld, _NF
         plan[L["NOUT"]], plan[L["NW"]] = self._Cout.shape[0], self._Cweld.shape[0]
         for name, a in self._k.items():
-            assert a.flags.c_contiguous and a.dtype == np.float64, name
+            if not (a.flags.c_contiguous and a.dtype == np.float64):
+                raise RuntimeError(f"joint kernel: {name} is not a contiguous float64 array")
             plan[L[name.upper()]] = a.ctypes.data
         self._plan = plan
         self._p = plan.ctypes.data
         self._fin = self._k["f"]
         self._fin45 = self._fin.reshape(self.N_WHEELS, N_CB)
         self._out_c, self._wout_c = self._k["out"], self._k["wout"]
+        self._n_out = self._out_c.size
+        assert self._BLOCKS == ((0, _NF, self._fin45.shape), (_NF, _NF, self._fin45.shape), (2 * _NF, N_CB, (N_CB,)))
         self._kstep, self._kadvance, self._krows = lib.mbej_joint_step, lib.mbej_joint_advance, lib.mbej_joint_rows
 
     # ------------------------------------------------------------------ matrices
@@ -86,7 +115,8 @@ class CompiledModalStepper(ModalStepper):
     def _transition(self, h):
         """(advance, force gain) of ModalStepper in the kernel's layout, with their addresses."""
         adv, G = super()._transition(h)
-        a, gt = _as_doubles(adv), _as_doubles(G.T)
+        a = np.ascontiguousarray(adv).view(np.float64) if self.method == "diag" else _rows_of(adv, self._ld)
+        gt = _rows_of(G.T, self._ld)
         return a, gt, a.ctypes.data, gt.ctypes.data
 
     # ------------------------------------------------------------------ time stepping
@@ -120,13 +150,14 @@ class CompiledModalStepper(ModalStepper):
 
     # ------------------------------------------------------------------ outputs
     def _block(self, k):
-        v = self._cache.get(k)
+        c = self._cache
+        v = c.get(k)
         if v is None:   # y, ydot and y_monitor from one call (see the module docstring)
-            self._krows(self._p, 0, self._out_c.size, 0)
+            self._krows(self._p, 0, self._n_out, 0)
             out = self._out_c.copy()
-            for b, (first, count, shape) in enumerate(self._BLOCKS):
-                self._cache[b] = out[first:first + count].reshape(shape)
-            v = self._cache[k]
+            c[0], c[1], c[2] = out[:_NF].reshape(self._fin45.shape), out[_NF:2 * _NF].reshape(self._fin45.shape), \
+                out[2 * _NF:]
+            v = c[k]
         return v
 
     def _weld_block(self, k):
@@ -138,8 +169,8 @@ class CompiledModalStepper(ModalStepper):
         return v
 
     # ------------------------------------------------------------------ copies
-    _KERNEL_ATTRS = ("_k", "_plan", "_p", "_fin", "_fin45", "_out_c", "_wout_c", "_kstep", "_kadvance", "_krows",
-                     "_cache_n", "_cache_h")
+    _KERNEL_ATTRS = ("_k", "_plan", "_p", "_ld", "_fin", "_fin45", "_out_c", "_wout_c", "_n_out", "_kstep", "_kadvance",
+                     "_krows", "_cache_n", "_cache_h")
 
     def __getstate__(self):
         """Pickle and deepcopy: the Python attributes (the kernel's plan and layouts are remade)."""

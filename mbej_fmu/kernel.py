@@ -17,7 +17,7 @@ from mbej_common.ckernel import Kernel
 from .kernel_build import BUILD
 
 ENV = "MBEJ_JOINT_KERNEL"  # auto | c | python
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 
 
 def _bind(lib):

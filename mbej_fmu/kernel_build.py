@@ -13,10 +13,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mbej_common.ckernel import KernelBuild, find_compiler  # noqa: F401 (find_compiler: as vehicle_fmu's)
+from mbej_common import ckernel
 
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
-BUILD = KernelBuild(Path(__file__).resolve().with_name("_kernel.c"), LIBRARY, "joint kernel")
+find_compiler = ckernel.find_compiler  # as vehicle_fmu.kernel_build has it
+BUILD = ckernel.KernelBuild(Path(__file__).resolve().with_name("_kernel.c"), LIBRARY, "joint kernel")
 SOURCE = BUILD.source
 
 

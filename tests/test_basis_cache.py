@@ -81,7 +81,8 @@ def test_the_key_names_everything_the_bits_depend_on():
     assert text["code"] == basis_cache._CODE_DIGEST and len(text["code"]) == 64
     assert text["numpy"] == np.__version__ and text["blas"]
     names = {basis_cache.path_of(k), basis_cache.path_of((COARSE, F_CUT, "dense")),
-             basis_cache.path_of((COARSE, 2001.0, "auto")), basis_cache.path_of((COARSE.replace(k1=6.1e7), F_CUT, "auto")),
+             basis_cache.path_of((COARSE, 2001.0, "auto")),
+             basis_cache.path_of((COARSE.replace(k1=6.1e7), F_CUT, "auto")),
              basis_cache.path_of((COARSE.replace(E=np.nextafter(COARSE.E, 1e12)), F_CUT, "auto"))}
     assert len(names) == 5   # each changed input, down to the last bit of a parameter, is another file
 
