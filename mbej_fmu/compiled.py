@@ -6,11 +6,12 @@ state; the step (``z <- adv z + G f``, the force columns that are exactly 0 skip
 tiny coordinates), the n-step and any-length transitions of ``step_n``/``step_h``, and the output
 rows run in C, in a fixed summation order (``_kernel.c``: within round-off of numpy's BLAS).
 
-Outputs are computed on request, in two groups: ``y``, ``ydot`` and ``y_monitor`` together (45
-rows, one call: every reader of one reads the others, the master at every step and the FMU at
-every communication point, and a call costs more than the 25 rows it could spare), and each weld
-block alone, the moments and the bearing forces (``weld_stresses`` reads the latter only if
-``A_weld > 0``).  What a read returns is not overwritten by later steps, as in numpy.
+Outputs are computed on request: ``y``, ``ydot`` and ``y_monitor`` together (45 rows in one call:
+every reader of one reads the others, the master at every step and the FMU at every communication
+point; measured, the three cost 4.8 us in one call and 5.6 us in one call each, while a reader of
+``y`` alone pays 4.5 us instead of ~2.4), and each weld block alone, the moments and the bearing
+forces (``weld_stresses`` reads the latter only if ``A_weld > 0``).  What a read returns is not
+overwritten by later steps, as in numpy.
 
 The kernel reads and writes the stepper's own arrays through the addresses in a plan (an int64
 array, ``_kernel.c`` P_*): the state ``_z`` and ``_f_last`` are updated in place, never replaced
