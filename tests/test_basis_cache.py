@@ -161,15 +161,19 @@ def test_two_processes_building_at_once_get_the_same_bits_and_leave_one_file(cac
             solved.append(time.time())
             return solve(*a)
         basis._solve = counted
+        open(sys.argv[1], "w").close()          # ready
         while not os.path.exists({str(go)!r}):
             time.sleep(0.001)
         b = basis.modal_basis(model, {F_CUT!r})
         print(json.dumps({{"bits": basis_cache._checksum({{k: v for k, v in b.items() if hasattr(v, "dtype")}}),
                            "solved": len(solved)}}))
     """)
-    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=dict(os.environ)) for _ in range(2)]
-    time.sleep(1.5)  # both imported and waiting
+    ready = [tmp_path / f"ready{k}" for k in range(2)]
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(r)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=dict(os.environ)) for r in ready]
+    deadline = time.monotonic() + 120
+    while not all(r.exists() for r in ready) and time.monotonic() < deadline:   # both imported and waiting
+        time.sleep(0.01)
     go.touch()
     results = []
     for p in procs:

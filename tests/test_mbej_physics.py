@@ -345,9 +345,10 @@ def test_defaults_valid_and_geometry():
 
 
 def test_a_shared_modal_basis_file_is_read_back_bit_for_bit(default_model, tmp_path, monkeypatch):
-    """$MBEJ_BASIS_CACHE (a study's pool sets it): the first process writes the basis there, the
-    next reads it instead of solving the eigenproblem again; what it reads is the computed basis
-    to the bit, and a damaged file is computed again, not trusted."""
+    """$MBEJ_BASIS_CACHE (a folder; the bases are kept on disk by default, mbej_fmu/basis_cache.py):
+    the first process writes the basis there, the next reads it instead of solving the eigenproblem
+    again; what it reads is the computed basis to the bit, and a damaged file is computed again,
+    not trusted (more in tests/test_basis_cache.py)."""
     from mbej_fmu import basis as mm
 
     monkeypatch.setenv(mm.BASIS_CACHE_ENV, str(tmp_path))
