@@ -1,6 +1,7 @@
 """Shared test set-up."""
 import atexit
 import gc
+import os
 import shutil
 import tempfile
 
@@ -15,12 +16,19 @@ from threadpoolctl import threadpool_limits
 # BLAS on one thread whatever the host set, so references computed here must too to match them.
 threadpool_limits(limits=1)
 
+# the joint's modal bases are kept on disk by default (mbej_fmu/basis_cache.py, the user's cache
+# folder): the tests, and the FMUs and processes they start, keep theirs in a folder of this session
+# instead, so that they neither fill the user's cache nor read what another checkout left there
+if "MBEJ_BASIS_CACHE" not in os.environ:
+    os.environ["MBEJ_BASIS_CACHE"] = tempfile.mkdtemp(prefix="mbej_basis_")
+    atexit.register(shutil.rmtree, os.environ["MBEJ_BASIS_CACHE"], True)
 
-def _session_kernel():
-    """The compiled vehicle kernel for this session, as an installed package has it: a source tree
-    (a fresh clone, whose own vehicle_fmu/ the tests import) has none until it is built, so build
-    it into a temporary folder when there is a compiler.  Returns a line for the report header."""
-    from vehicle_fmu import kernel, kernel_build
+
+def _session_kernel(kernel, kernel_build):
+    """A compiled kernel (the vehicle's, the joint's) for this session, as an installed package has
+    it: a source tree (a fresh clone, whose own packages the tests import) has none until it is
+    built, so build it into a temporary folder when there is a compiler.  Returns a line for the
+    report header."""
     if kernel.status()["available"] or kernel.requested() == "python":
         return kernel.describe(kernel.select())
     if kernel_build.find_compiler() is None:
@@ -31,7 +39,14 @@ def _session_kernel():
     return kernel.describe(kernel.select()) + " (built for this session)"
 
 
-KERNEL = _session_kernel()
+def _session_kernels():
+    from mbej_fmu import kernel as joint_kernel
+    from mbej_fmu import kernel_build as joint_kernel_build
+    from vehicle_fmu import kernel, kernel_build
+    return [_session_kernel(kernel, kernel_build), _session_kernel(joint_kernel, joint_kernel_build)]
+
+
+KERNEL = _session_kernels()
 
 
 def pytest_report_header(config):

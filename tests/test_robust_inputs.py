@@ -324,8 +324,10 @@ def test_temporary_folders_are_removed_after_a_failed_load_and_after_a_killed_st
     proc = subprocess.Popen([sys.executable, "-m", "master.cli", *map(str, argv)], env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not list(tmp.glob("mbej-cosim-*/mbej_basis_*")):
-        time.sleep(0.1)
+    runs = tmp_path / "s" / "runs.jsonl"
+    while time.monotonic() < deadline and not (list(tmp.glob("mbej-cosim-*")) and runs.is_file()
+                                               and runs.read_text().count("\n") >= 1):
+        time.sleep(0.1)  # the pool's root made, its workers at work
     assert list(tmp.glob("mbej-cosim-*")), "the study made no temporary root"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)

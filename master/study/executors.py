@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 import time
 from concurrent.futures import Future
@@ -68,20 +67,18 @@ def _die_with_parent(parent_pid):
     threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
 
 
-def _worker_init(parent_pid=None, basis_cache=None):
+def _worker_init(parent_pid=None):
     """A pool worker: single-threaded BLAS for the whole process (the products are small; threads of
     several workers would fight over the cores); Ctrl-C ignored (a terminal's Ctrl-C reaches the
     whole process group: the parent stops the workers, no worker prints a traceback); it ends
-    when its parent ends (no orphaned workers after a SIGKILL of the study); and the workers share
-    the joint's modal bases through ``basis_cache`` (mbej_fmu.model.modal_basis: ~0.9 s each, built
-    by each worker for every joint it met, a crossing and its reference often on two workers)."""
+    when its parent ends (no orphaned workers after a SIGKILL of the study).  The workers share
+    the joint's modal bases through the basis cache on disk (mbej_fmu.model.modal_basis: ~0.9 s
+    each; on by default, $MBEJ_BASIS_CACHE, inherited from the parent's environment), and make
+    their temporary folders under the parent's (`master.tempdirs`, $MBEJ_TMP_ROOT inherited)."""
     import signal
 
     from threadpoolctl import threadpool_limits
 
-    from mbej_fmu.model import BASIS_CACHE_ENV
-    if basis_cache is not None:
-        os.environ.setdefault(BASIS_CACHE_ENV, basis_cache)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_pid is not None:
         _die_with_parent(parent_pid)
@@ -96,13 +93,11 @@ class PoolExecutor:
     def __init__(self, workers):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
+
         from .. import tempdirs
-        # the workers' shared modal bases, under this command's temporary root: the workers inherit the
-        # root ($MBEJ_TMP_ROOT) and make their FMU folders inside it too, so a worker killed with the study
-        # leaves nothing the parent does not remove
-        self._basis_cache = tempdirs.mkdtemp(prefix="mbej_basis_")
+        tempdirs.root()  # made before the workers start, so that they inherit it
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_worker_init, initargs=(os.getpid(), self._basis_cache))
+                                        initializer=_worker_init, initargs=(os.getpid(),))
         self._abort = False
 
     def submit(self, fn, *a, priority=0, key=None):
@@ -118,12 +113,6 @@ class PoolExecutor:
             f.cancel()
 
     def close(self):
-        try:
-            self._close()
-        finally:
-            shutil.rmtree(self._basis_cache, ignore_errors=True)
-
-    def _close(self):
         if not self._abort:
             self.pool.shutdown(wait=True, cancel_futures=True)
             return
