@@ -26,7 +26,7 @@ from mbej_common.parameters import ParameterError, in_range, integer, one_of, po
 
 from .algorithms import ALGORITHMS
 from .contract import expected_variables, joint_parameters, vehicle_parameters
-from .engine import FarSteps, read_static_loads, simulate
+from .engine import far_multiple, read_static_loads, simulate
 from .recorder import History, Recorder
 from .scenario import Scenario, check_exchanges, steps_per
 from .simulator import FMUSimulator, InterfaceError, SimulatorError, check_interface, read_fmu
@@ -44,7 +44,8 @@ class CosimOptions:
     rtol: float = 1e-6          # iterative: relative tolerance [-]
     atol: float = 1e-6          # iterative: absolute tolerance on normalised values [-]
     max_iter: int = 10          # iterative: most iterations per step [-]
-    step_far: float | None = None  # event-aware: step while no tire patch is near the joint [s]
+    step_far: float | None = None  # step while no tire patch is near the joint [s]: None the default
+                                   # (engine.STEP_FAR_DEFAULT, in whole steps), 0 none
 
     def __post_init__(self):
         one_of("algorithm", self.algorithm, tuple(ALGORITHMS))
@@ -56,8 +57,8 @@ class CosimOptions:
         in_range("atol", self.atol, 0.0, 1.0, lo_open=True)
         integer("max_iter", self.max_iter, 1)
         require(self.max_iter <= MAX_ITER, "max_iter", self.max_iter, f"an integer in [1, {MAX_ITER}]")
-        if self.step_far is not None:
-            steps_per(self.step_far, self.step, "step_far", "step")
+        if self.step_far is not None and self.step_far != 0:
+            steps_per(self.step_far, self.step, "step_far", "step (or 0: no far steps)")
 
     def check(self, sc: Scenario):
         """The communication step fits the scenario: a multiple of a given dt, and short enough that
@@ -66,7 +67,7 @@ class CosimOptions:
         sc.internal_step_within(self.step)
         for kmh in sc.speeds:
             check_exchanges(sc, self.step, "step", kmh)
-        if self.step_far is not None:
+        if self.step_far:
             require(self.step_far < sc.stop_time, "step_far", self.step_far,
                     f"shorter than the run (stop time {sc.stop_time:.4g} s), else it is never taken", "s")
         return self
@@ -97,6 +98,7 @@ class CoSimulation:
     options: CosimOptions = CosimOptions()
     fmus: dict = None
     weld_stresses: bool = False  # read the joint's weld stresses (sigma_<j>_<i>) at every communication point
+    tire_peaks: bool = True  # the run's peak tire forces count (False: a reference run, y_s only; far steps)
 
     @property
     def label(self):
@@ -107,7 +109,7 @@ class CoSimulation:
         """What identifies this engine's results: the options and the SHA-256 of both FMU files."""
         digests = {n: hashlib.sha256(Path(self.fmus[n]).read_bytes()).hexdigest() for n in ("vehicle", "mbej")}
         return {"engine": "cosim", "options": dataclasses.asdict(self.options), "fmus": digests,
-                **({"fatigue": True} if self.weld_stresses else {})}
+                **({"fatigue": True} if self.weld_stresses else {}), **({} if self.tire_peaks else {"tire_peaks": False})}
 
     def cost(self, sc: Scenario):
         """Relative cost of a crossing (communication steps), for scheduling the longest first."""
@@ -140,10 +142,9 @@ class CoSimulation:
             else:
                 init_time = time.perf_counter() - t_init
                 n_total = int(math.ceil(sc.stop_time / opts.step - 1e-9))
-                far = None if opts.step_far is None else FarSteps(sc, opts.step, round(opts.step_far / opts.step),
-                                                                  n_total)
                 history, outcome = simulate(sc, vehicle, joint, opts.make_algorithm(), opts.step, n_total, F_static,
-                                            self.weld_stresses, observers, far)
+                                            self.weld_stresses, observers, far_multiple(opts.step_far, opts.step),
+                                            self.tire_peaks)
                 iterations = outcome.iterations
         finally:
             messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}
@@ -161,6 +162,7 @@ class CoSimulation:
 def options_info(o: CosimOptions):
     """The options as the run summary reports them."""
     info = {"algorithm": o.algorithm, "communication_step": o.step, "extrapolation": o.extrapolation}
-    if o.step_far is not None:
-        info["communication_step_far"] = o.step_far
+    m = far_multiple(o.step_far, o.step)
+    if m > 1:
+        info["communication_step_far"] = m * o.step
     return info

@@ -152,8 +152,9 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
         if stop.requested:
             return done("reference run", static=static, static_error=static_error)
         ref_sc = sc.at_reference_speed()
-        # the reference gives y_s only: no weld stresses to record (fatigue is the crossing's)
-        ref_engine = replace(engine, weld_stresses=False) if getattr(engine, "weld_stresses", False) else engine
+        # the reference gives y_s only: no weld stresses to record (fatigue is the crossing's), no tire-force
+        # peaks to resolve (mu is the crossing's): far steps wherever the joint is quiet
+        ref_engine = replace(engine, weld_stresses=False, tire_peaks=False) if hasattr(engine, "tire_peaks") else engine
         key = repr((ref_sc, ref_engine.fingerprint))
         t0 = time.perf_counter()
         if reference_cache is not None and key in reference_cache:

@@ -29,7 +29,7 @@ from mbej_fmu.model import MBEJModel, ModalStepper
 from vehicle_fmu.model import Vehicle
 
 from .algorithms import Jacobi
-from .engine import simulate
+from .engine import far_multiple, simulate
 from .inprocess import JointSimulator, VehicleSimulator
 from .recorder import History
 from .scenario import Scenario
@@ -84,12 +84,16 @@ class Monolithic:
     records the weld stresses too (docs/model.md §8; about 20 µs more per step)."""
 
     weld_stresses: bool = False  # record the weld stresses (the crossing's fatigue) too
+    step_far: float | None = None  # step while no tire is near the joint [s]: None the default, 0 none
+    tire_peaks: bool = True  # the run's peak tire forces count (False: a reference run, y_s only; far steps)
     label = "monolithic"
 
     @property
     def fingerprint(self):
         """What identifies this engine's results (a study's crossing keys)."""
-        return {"engine": "monolithic", **({"fatigue": True} if self.weld_stresses else {})}
+        return {"engine": "monolithic", **({"fatigue": True} if self.weld_stresses else {}),
+                **({"step_far": self.step_far} if self.step_far is not None else {}),
+                **({} if self.tire_peaks else {"tire_peaks": False})}
 
     def cost(self, sc: Scenario):
         """Relative cost of a crossing (steps), for scheduling the longest first."""
@@ -108,7 +112,10 @@ class Monolithic:
             setup = time.perf_counter() - t0
             dt = sc.internal_step
             n_steps = sc.n_steps if n_steps is None else int(n_steps)
+            m = far_multiple(self.step_far, dt)
             h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
-                            self.weld_stresses, observers)
+                            self.weld_stresses, observers, m, self.tire_peaks)
         h.info.update(internal_step=dt, setup_time_s=setup)
+        if m > 1:
+            h.info["step_far"] = m * dt
         return h

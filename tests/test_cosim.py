@@ -31,7 +31,7 @@ def fmus(fmus_built):
 
 
 def run_monolithic(sc):
-    return Monolithic().run(sc)
+    return Monolithic(step_far=0).run(sc)  # the reference: every internal step exchanged and recorded
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def cosim(short, fmus, mono):
 
     @functools.lru_cache(maxsize=None)
     def run(algorithm, step, extrapolation):
-        opts = CosimOptions(algorithm=algorithm, step=step, extrapolation=extrapolation)
+        opts = CosimOptions(algorithm=algorithm, step=step, extrapolation=extrapolation, step_far=0)
         a = CoSimulation(opts, fmus).run(short)
         b = CoSimulation(opts, fmus).run(short.at_reference_speed())
         assert a.error is None and b.error is None, (a.error, b.error)

@@ -31,11 +31,15 @@ from master.cli import main
 
 GOLDEN = Path(__file__).parent / "data" / "golden_0dec72c"
 TIMES = {"wall_time_s", "init_time_s"}
+# 0dec72c took no far steps unless asked (issue 21 made them the default: --step-far 0 is that run);
+# gs_short asked for them, under a rule that has since learnt to wait for the tires and the joint to be
+# quiet too: its step counts are not compared (its values are, as every other case's)
 CASES = {
-    "mono_short.json": ["--monolithic"],
-    "cosim_short.json": [],
+    "mono_short.json": ["--monolithic", "--step-far", "0"],
+    "cosim_short.json": ["--step-far", "0"],
     "gs_short.json": ["--algorithm", "gauss-seidel", "--step-far", "1e-3", "--extrapolation", "0"],
 }
+NOT_COMPARED = {"gs_short.json": {"steps", "total"}}
 
 
 RTOL = 2e-9   # physical values, relative (see above)
@@ -43,7 +47,7 @@ ATOL = 2e-9   # impact factors mu, IM, absolute (see above)
 FACTORS = {"mu", "IM", "IM_static"}
 
 
-def _same(old, new, where="", rtol=0.0, atol=0.0):
+def _same(old, new, where="", rtol=0.0, atol=0.0, skip=frozenset()):
     """Every key of ``old`` in ``new`` with an equal value (floats within ``rtol`` relative, and
     those under an impact-factor key within ``atol`` absolute; timings skipped); returns the
     differences."""
@@ -52,19 +56,19 @@ def _same(old, new, where="", rtol=0.0, atol=0.0):
         if not isinstance(new, dict):
             return [f"{where}: {new!r} is not an object"]
         for k, v in old.items():
-            if k in TIMES:
+            if k in TIMES or k in skip:
                 continue
             if k not in new:
                 diffs.append(f"{where}.{k}: missing")
             elif k in FACTORS and atol > 0:
-                diffs += _same(v, new[k], f"{where}.{k}", 0.0, atol)
+                diffs += _same(v, new[k], f"{where}.{k}", 0.0, atol, skip)
             else:
-                diffs += _same(v, new[k], f"{where}.{k}", rtol, atol)
+                diffs += _same(v, new[k], f"{where}.{k}", rtol, atol, skip)
     elif isinstance(old, list):
         if not isinstance(new, list) or len(new) != len(old):
             return [f"{where}: {new!r} != {old!r}"]
         for k, (a, b) in enumerate(zip(old, new)):
-            diffs += _same(a, b, f"{where}[{k}]", rtol, atol)
+            diffs += _same(a, b, f"{where}[{k}]", rtol, atol, skip)
     elif isinstance(old, float) and isinstance(new, float) and (rtol > 0 or atol > 0):
         if not math.isclose(old, new, rel_tol=rtol, abs_tol=atol):
             diffs.append(f"{where}: {new!r} != {old!r}")
@@ -94,5 +98,5 @@ def test_run_summary_is_that_of_main_before_the_refactor(name, fmus_built, capsy
         args += ["--vehicle-fmu", str(fmus_built["vehicle"]), "--joint-fmu", str(fmus_built["mbej"])]
     assert main(args) == 0
     new = json.loads(capsys.readouterr().out)
-    diffs = _same(old, new, rtol=RTOL, atol=ATOL)
+    diffs = _same(old, new, rtol=RTOL, atol=ATOL, skip=frozenset(NOT_COMPARED.get(name, ())))
     assert not diffs, "\n".join(diffs[:20])

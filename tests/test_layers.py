@@ -20,7 +20,6 @@ DECLARATIONS = {"vehicle_fmu.params", "vehicle_fmu.interface", "vehicle_fmu.vali
                 "mbej_fmu.interface"}
 PHYSICS_ALLOWED = {"monolithic.py", "static_reference.py"}          # the physics in this process
 BUILD_ALLOWED = ("cli/",)                                            # where FMUs are built on demand
-BASIS_ALLOWED = {"study/executors.py"}  # the pool's shared basis folder: the name of its variable only
 
 
 def imports_of(path):
@@ -42,9 +41,7 @@ def _violations(rel, names):
         if top in ("vehicle_fmu", "mbej_fmu"):
             if name in DECLARATIONS or any(name.startswith(d + ".") for d in DECLARATIONS) or name == top:
                 continue
-            if rel in PHYSICS_ALLOWED or (rel in BASIS_ALLOWED and name == "mbej_fmu.model.BASIS_CACHE_ENV"):
-                continue
-            if rel in BASIS_ALLOWED and name == "mbej_fmu.model":
+            if rel in PHYSICS_ALLOWED:
                 continue
             bad.append(name)
         elif top == "mbej_build" and not rel.startswith(BUILD_ALLOWED):

@@ -35,8 +35,10 @@ def test_basic_crossing_gives_finite_impact_factors_with_peaks_on_or_behind_the_
     z_at_peak = z_wheel[np.argmax(h.F_tire, axis=0), range(4)]
     assert np.all(z_at_peak > -sc.vehicle.a_s), z_at_peak
     assert np.all(z_at_peak < sc.W + 2.0), z_at_peak
-    # time grid exact: t = n dt
-    np.testing.assert_array_equal(h.t, np.arange(len(h.t)) * sc.internal_step)
+    # time grid exact: t = n dt (every internal step near the joint; the far steps skip whole steps)
+    n = np.round(h.t / sc.internal_step)
+    np.testing.assert_array_equal(h.t, n * sc.internal_step)
+    assert n[0] == 0 and np.all(np.diff(n) >= 1) and h.t[-1] >= sc.stop_time - sc.internal_step
     # the joint deflects downward under both axles
     y = peaks(h, sc.W).y
     assert np.all(y["front"] > 0) and np.all(y["rear"] > y["front"])

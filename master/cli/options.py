@@ -74,7 +74,8 @@ def add_cosim_options(p):
     p.add_argument("--atol", type=float, help="iterative: absolute tolerance, normalised values (default 1e-6)")
     p.add_argument("--max-iter", type=int, dest="max_iter", help="iterative: iterations per step (default 10)")
     p.add_argument("--step-far", type=float, dest="step_far", metavar="S",
-                   help="event-aware: communication step while no tire patch is near the joint [s]")
+                   help="step while no tire patch is near the joint [s] (default 4e-3 in whole steps; 0: none; "
+                        "monolithic runs too)")
     p.add_argument("--fmu-dir", dest="fmu_dir", default="fmus", metavar="DIR",
                    help="where the FMUs are built (default fmus)")
     p.add_argument("--vehicle-fmu", dest="vehicle_fmu", metavar="FMU", help="use another vehicle FMU")
@@ -124,8 +125,7 @@ def refuse_inert(args, monolithic, fatigue=True):
         return [f"--{d.replace('_', '-')}" for d in dests if getattr(args, d, None) is not None]
 
     if monolithic:
-        inert = given("algorithm", "step", "extrapolation", "rtol", "atol", "max_iter", "step_far", "vehicle_fmu",
-                      "joint_fmu")
+        inert = given("algorithm", "step", "extrapolation", "rtol", "atol", "max_iter", "vehicle_fmu", "joint_fmu")
         if inert:
             raise ScenarioError(f"{', '.join(inert)}: the monolithic run uses no FMU and no coupling algorithm; "
                                 f"drop {'it' if len(inert) == 1 else 'them'} or the monolithic option")
@@ -223,7 +223,7 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
         study.check_scheduler(args.scheduler)
     opts = cosim_options(args)
     if monolithic:
-        engine, fmus = study.engine_spec(True, fatigue=fatigue, force=args.force)
+        engine, fmus = study.engine_spec(True, fatigue=fatigue, force=args.force, step_far=args.step_far)
     else:
         opts.check(base_sc)
         check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)

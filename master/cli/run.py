@@ -47,6 +47,14 @@ def timings_line(parts):
     return f"wall time {seconds(sum(p['total_s'] for p in parts.values()))}: " + ", ".join(lines)
 
 
+def monolithic_step_far(value):
+    """--step-far of a monolithic run: 0 (none), None (the default), or a positive finite step [s]."""
+    from mbej_common.parameters import require
+    if value is not None and value != 0:
+        require(isinstance(value, float) and value > 0 and value < 1e3, "step_far", value, "> 0 (or 0: none)", "s")
+    return value
+
+
 def cmd_run(args):
     from .. import progress
     from ..job import run_job
@@ -70,7 +78,7 @@ def cmd_run(args):
         return _dry_run(args, sc, opts, plan, stale)
     if args.monolithic:
         from ..monolithic import Monolithic
-        engine = Monolithic(weld_stresses=args.fatigue)
+        engine = Monolithic(weld_stresses=args.fatigue, step_far=monolithic_step_far(args.step_far))
     else:
         from ..cosim import CoSimulation
         engine = CoSimulation(opts, fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu), args.fatigue)

@@ -35,7 +35,7 @@ class _ValuesAction(argparse.Action):
 
 
 def add_parser(sub):
-    from ..study import STUDIES
+    from ..study.plan import STUDIES
 
     p = sub.add_parser(
         "study", help="parametric studies of docs/model.md §6 (process pool or Dask cluster)",

@@ -1,16 +1,29 @@
 """Parametric studies (docs/model.md §6) as plain functions: plan (`plan`), execute on a pool,
-this process or a Dask cluster (`execute`), store and resume (`store`), tabulate (`table`) and
-plot (`plots`).  The command line (`master.cli`) only parses options into these calls; see
-docs/studies.md."""
-from .execute import (CrossingInterrupted, EngineSpec, StudyResult, compute_crossing, crossing_key, engine_spec,
-                      run_points, run_study)
-from .executors import DaskExecutor, PoolExecutor, SerialExecutor, check_scheduler
-from .job import StudyJob, study_job
-from .store import Store, check_store
-from .plan import PARAMETERS, STUDIES, StudySpec, study_specs
-from .plots import plot_studies
-from .table import format_study_table, write_study_csv
+this process or a Dask cluster (`execute`, `executors`), store and resume (`store`), the job of the
+command (`job`), tabulate (`table`) and plot (`plots`).  The command line (`master.cli`) only parses
+options into these calls; see docs/studies.md.
 
-__all__ = ["CrossingInterrupted", "check_scheduler", "DaskExecutor", "EngineSpec", "PoolExecutor", "SerialExecutor", "StudyResult", "compute_crossing",
-           "crossing_key", "engine_spec", "run_points", "run_study", "Store", "PARAMETERS", "STUDIES", "StudySpec", "study_specs",
-           "plot_studies", "format_study_table", "write_study_csv", "StudyJob", "study_job", "check_store"]
+The names below are loaded on first use (PEP 562): the command line's parser reads the study
+names (`plan`) without importing the engines, the pool or matplotlib."""
+import importlib
+
+_EXPORTS = {
+    "execute": ("CrossingInterrupted", "EngineSpec", "StudyResult", "compute_crossing", "crossing_key", "engine_spec",
+                "run_points", "run_study"),
+    "executors": ("DaskExecutor", "PoolExecutor", "SerialExecutor", "check_scheduler"),
+    "job": ("StudyJob", "study_job"),
+    "store": ("Store", "check_store"),
+    "plan": ("PARAMETERS", "STUDIES", "StudySpec", "study_specs"),
+    "plots": ("plot_studies",),
+    "table": ("format_study_table", "write_study_csv"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value

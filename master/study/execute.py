@@ -47,13 +47,15 @@ class EngineSpec:
     fmu_digests: tuple = ()      # (("vehicle", sha256), ("mbej", sha256)) of the FMUs used
     fatigue: bool = False        # record the weld stresses and evaluate the fatigue of each crossing
     force: bool = False          # pass the size limits of master.limits (not part of the fingerprint)
+    step_far: float | None = None  # monolithic: step while no tire is near the joint (None default, 0 none)
+    tire_peaks: bool = True      # the crossing's peak tire forces count (False: a reference run, y_s only)
 
     @property
     def fingerprint(self):
         if self.monolithic:
-            return Monolithic(self.fatigue).fingerprint
+            return Monolithic(self.fatigue, self.step_far, self.tire_peaks).fingerprint
         return {"engine": "cosim", "options": dataclasses.asdict(self.options), "fmus": dict(self.fmu_digests),
-                **({"fatigue": True} if self.fatigue else {})}
+                **({"fatigue": True} if self.fatigue else {}), **({} if self.tire_peaks else {"tire_peaks": False})}
 
     def cost(self, sc):
         """Relative cost of a crossing (number of steps) for scheduling the longest first."""
@@ -73,9 +75,10 @@ class EngineSpec:
     def make(self, fmus=None):
         """The engine, in a worker (``fmus``: an `FmuFiles` or `FmuBlobs`)."""
         if self.monolithic:
-            return Monolithic(weld_stresses=self.fatigue)
+            return Monolithic(weld_stresses=self.fatigue, step_far=self.step_far, tire_peaks=self.tire_peaks)
         vehicle, mbej = fmus.paths()
-        return CoSimulation(self.options, {"vehicle": vehicle, "mbej": mbej}, weld_stresses=self.fatigue)
+        return CoSimulation(self.options, {"vehicle": vehicle, "mbej": mbej}, weld_stresses=self.fatigue,
+                            tire_peaks=self.tire_peaks)
 
 
 def crossing_key(sc, engine: EngineSpec):
@@ -120,11 +123,11 @@ class FmuBlobs:
         return tuple(out)
 
 
-def engine_spec(monolithic, options=None, fmu_paths=None, scheduler=False, fatigue=False, force=False):
+def engine_spec(monolithic, options=None, fmu_paths=None, scheduler=False, fatigue=False, force=False, step_far=None):
     """The `EngineSpec` of a study and how its FMUs travel (None, `FmuFiles` or, for a Dask
     cluster, `FmuBlobs`)."""
     if monolithic:
-        return EngineSpec(True, fatigue=fatigue, force=force), None
+        return EngineSpec(True, fatigue=fatigue, force=force, step_far=step_far), None
     blobs = {n: Path(fmu_paths[n]).read_bytes() for n in ("vehicle", "mbej")}
     digests = tuple((n, hashlib.sha256(b).hexdigest()) for n, b in blobs.items())
     spec = EngineSpec(False, options, digests, fatigue, force)
@@ -223,15 +226,16 @@ def plan_points(named_params, base: ScenarioInput, engine: EngineSpec):
         if p.sc is not None:
             p.run_key = crossing_key(p.sc, engine)
         points.append(p)
-    # A reference gives y_s only, so it records no weld stresses (fatigue is the crossing's), unless
-    # it is another point's crossing anyway (the speed study's 10 km/h point), which serves as it is.
-    plain = dataclasses.replace(engine, fatigue=False)
+    # A reference gives y_s only, so it records no weld stresses (fatigue is the crossing's) and resolves
+    # no tire-force peaks (far steps wherever the joint is quiet), unless it is another point's crossing
+    # anyway (the speed study's 10 km/h point), which serves as it is.
+    plain = dataclasses.replace(engine, fatigue=False, tire_peaks=False)
     crossings = {p.run_key for p in points if p.run_key is not None}
     for p in points:
         if p.sc is not None and p.sc.reference == "run":
             ref_sc = p.sc.at_reference_speed()
             p.ref_key, p.ref_engine = crossing_key(ref_sc, engine), engine
-            if engine.fatigue and p.ref_key not in crossings:
+            if p.ref_key not in crossings:
                 p.ref_key, p.ref_engine = crossing_key(ref_sc, plain), plain
         p.key = point_key(p.study, p.params, p.run_key, p.ref_key)
     return points

@@ -17,8 +17,8 @@ from mbej_build import build_fmus  # noqa: E402
 from master.cli import main  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-CASES = {"mono_short.json": ["--monolithic"], "cosim_short.json": [],
-         "iter_short.json": ["--algorithm", "iterative", "--step", "4e-4"],
+CASES = {"mono_short.json": ["--monolithic", "--step-far", "0"], "cosim_short.json": ["--step-far", "0"],
+         "iter_short.json": ["--algorithm", "iterative", "--step", "4e-4", "--step-far", "0"],
          "gs_short.json": ["--algorithm", "gauss-seidel", "--step-far", "1e-3", "--extrapolation", "0"]}
 FACTORS = (".mu", ".IM")
 
