@@ -1,4 +1,4 @@
-"""Build step beyond pyproject.toml: the compiled vehicle kernel (vehicle_fmu/_kernel.c).
+"""Build step beyond pyproject.toml: the compiled vehicle kernel (the C model, vehicle_fmu/c/).
 
 It is a plain C library (no Python API) that vehicle_fmu/kernel.py loads with ctypes; it is
 declared as an *optional* extension so that ``pip install .`` compiles it where there is a
@@ -10,7 +10,6 @@ compiler: setuptools adds the flags the Python itself was built with (``-O3 -g -
 and one set of flags for every build path (this one, the FMU build, the tests' session build) is
 what keeps the results independent of how the kernel was installed (issue 17).
 """
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -19,9 +18,8 @@ from setuptools.command.build_ext import build_ext
 from setuptools.errors import CompileError
 
 HERE = Path(__file__).resolve().parent
-_spec = importlib.util.spec_from_file_location("_kernel_build", HERE / "vehicle_fmu" / "kernel_build.py")
-kb = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(kb)
+sys.path.insert(0, str(HERE))  # this source tree's vehicle_fmu (kernel_build and what it generates from: no numpy)
+from vehicle_fmu import kernel_build as kb  # noqa: E402
 
 
 class BuildKernel(build_ext):
@@ -39,6 +37,7 @@ class BuildKernel(build_ext):
 
 ext_modules = []
 if sys.platform.startswith("linux"):
-    ext_modules.append(Extension("vehicle_fmu._kernel", sources=["vehicle_fmu/_kernel.c"], optional=True))
+    sources = [str(p.relative_to(HERE)) for p in (*kb.PHYSICS_SOURCES, kb.KERNEL_SOURCE)]
+    ext_modules.append(Extension("vehicle_fmu._kernel", sources=sources, optional=True))
 
 setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildKernel})

@@ -8,7 +8,7 @@ result is checked with ``fmpy.validation.validate_fmu``.  Where a C compiler is 
 linux64 binary is the C-host loader (`mbej_build.loader`).
 
 Compiled kernel.  With the same compiler, the vehicle FMU ships its physics' C kernel
-(``vehicle_fmu/_kernel.c`` compiled by ``vehicle_fmu.kernel_build`` into
+(``vehicle_fmu/c/`` compiled by ``vehicle_fmu.kernel_build`` into
 ``resources/vehicle_fmu_<digest>/_kernel.so``, linux64); the FMU uses it where it loads and the
 pure-Python physics elsewhere (win64, no compiler at build time), and logs which.
 

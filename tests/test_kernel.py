@@ -1,4 +1,4 @@
-"""The compiled vehicle kernel (vehicle_fmu/_kernel.c) against the Python reference (issue 12).
+"""The compiled vehicle kernel (the C model, vehicle_fmu/c/) against the Python reference (issue 12).
 
 The kernel repeats tire.py's and model.py's arithmetic in the same order, and is built without
 fused multiply-adds, so the contact (segment forces, lever-rule shares, their derivatives, the
@@ -161,7 +161,7 @@ def test_vehicle_evaluate_equals_python(belt, pv, sup, bw):
             veh.n_steps = n
             veh.X = X.copy()
             veh.V = V.copy()
-            veh._fb = [t.f_b_static for t in veh.tires]
+            veh.state.fb[:] = [t.f_b_static for t in veh.tires]
             veh.set_beam(y, v)
             veh.evaluate()
         acc_scale = float(np.max(np.abs(py.A)))

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from grid_reference import grid_contact_gaps
+
 from master.monolithic import Monolithic
 from master.scenario import build_scenario
 from master.static_reference import flexibility, joint_modes, parked_state, static_reference
@@ -21,7 +23,7 @@ from mbej_fmu.model import ModalStepper
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.model import Vehicle, static_tire_loads, wheel_paths
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
-from vehicle_fmu.tire import FlexibleRollerTire, grid_contact_gaps
+from vehicle_fmu.tire import FlexibleRollerTire
 
 REF = Path(__file__).parent / "data" / "mech_reference"
 VP, SP, JP = VehicleParams(), SurfaceParams(), MBEJParams()
@@ -69,7 +71,7 @@ def test_defaults_reproduce_todays_contact_to_the_bit(impl):
     mechanisms were added) over 300 wheel positions, heights, velocities and beam states per
     switch set.  The default path does the same arithmetic as before, so the numbers are equal,
     not close; and the comparison sees a bridging of 0.001 (it can fail).  The compiled kernel
-    (vehicle_fmu/_kernel.c) does the same contact arithmetic, to the bit too; only its accelerations
+    (vehicle_fmu/c/) does the same contact arithmetic, to the bit too; only its accelerations
     sum the 7 x 7 products in another order than numpy's BLAS: round-off, 1e-13 of the largest."""
     from vehicle_fmu import kernel
     if impl == "c" and not kernel.status()["available"]:

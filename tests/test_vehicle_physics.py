@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from grid_reference import grid_contact
+
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams
-from vehicle_fmu.tire import FlexibleRollerTire, grid_contact
+from vehicle_fmu.tire import FlexibleRollerTire
 
 FLAT = [(-math.inf, math.inf, 0.0, 0.0, -1)]
 SWITCHES = [(True, True), (False, True), (True, False), (False, False)]

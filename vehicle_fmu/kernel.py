@@ -1,18 +1,18 @@
-"""The compiled vehicle kernel: loading, selection, and the raw calls (issue 12).
+"""The compiled vehicle kernel: loading, selection, and the raw calls (issues 12, 19).
 
-``_kernel.c`` repeats the tire contact of ``tire.py`` and the Zhai step of ``model.py`` in C (the
-Python code stays the reference and the fallback); ``compiled.CompiledVehicle`` runs a
-`Vehicle` on it.  The library is plain C without the Python API, loaded with ``ctypes``, so one
-build serves any CPython of the host (an FMU may run in another Python than the one that built
-it).  It is found beside this file as ``_kernel*.so``: built by ``pip install .`` (``setup.py``,
+The C model (``vehicle_fmu/c/``: the setup, the tire contact, the Zhai steps) is the same physics
+as the Python modules, which stay the reference and the fallback; ``compiled.CompiledBackend`` runs
+a `Vehicle` on it, and the native FMU is built from the same sources.  The library is plain C
+without the Python API, loaded with ``ctypes``, so one build serves any CPython of the host (an
+FMU may run in another Python than the one that built it).  It is found beside this file as ``_kernel*.so``: built by ``pip install .`` (``setup.py``,
 an optional extension: a failed compile leaves the Python path), compiled into the vehicle FMU's
 resources by ``mbej_build``, or by hand with ``python -m vehicle_fmu.kernel_build``.
 
-A library is used only if its recorded source hash equals that of the ``_kernel.c`` beside it
-(a stale build of an older source is refused, with the reason), it was compiled with the flags of
-``kernel_build`` (another optimisation or contraction setting could change the last bits of the
-results: every build path uses ``kernel_build.compile_kernel``) and its memory layout has this
-module's version.
+A library is used only if its recorded source hash equals that of the C sources beside it
+(``kernel_build.source_hash``: a stale build of older sources is refused, with the reason), it was
+compiled with the flags of ``kernel_build`` (another optimisation or contraction setting could change
+the last bits of the results: every build path uses ``kernel_build.compile_kernel``) and its array
+layout is `vehicle_fmu.layout`'s.
 
 Selection (`select`), the first that is set: the ``impl`` argument of ``Vehicle``, the module
 switch `set_default`, the environment variable ``MBEJ_VEHICLE_KERNEL``; each ``"auto"``
@@ -26,30 +26,39 @@ import os
 import platform
 from pathlib import Path
 
-from .kernel_build import flags_text, source_hash
+from . import layout as _layout
+from .kernel_build import C_DIR, KERNEL_SOURCE, flags_text, source_hash
 
 ENV = "MBEJ_VEHICLE_KERNEL"  # auto | c | python
-LAYOUT_VERSION = 1
 IMPLS = ("auto", "c", "python")
 HERE = Path(__file__).resolve().parent
-SOURCE = HERE / "_kernel.c"
 
 _default = None   # set_default()
 _state = None     # (lib, layout, path, reason) once searched
 
 
 def _bind(lib):
-    d, p, n = ctypes.c_double, ctypes.c_void_p, ctypes.c_long
+    d, p, n, s = ctypes.c_double, ctypes.c_void_p, ctypes.c_long, ctypes.c_char_p
     sigs = {
-        "mbej_layout": ([], ctypes.c_char_p),
-        "mbej_source_hash": ([], ctypes.c_char_p),
-        "mbej_build_flags": ([], ctypes.c_char_p),
+        "mbej_layout": ([], s),
+        "mbej_source_hash": ([], s),
+        "mbej_build_flags": ([], s),
         "mbej_tread_force": ([p, d, d, n, p, n, p, p, p, p, p, p], n),
         "mbej_contact": ([p, d, d, n, p, n, p, d, p, p, p], n),
+        "mbej_tire_calibrate": ([p, d, d, d, d, d, n, n, d, n, p, p, n], n),
+        "mbej_brentq": ([p, d, d, d, d, n, p], d),
+        "mbej_repr": ([d, p, n], None),
+        "mbej_vehicle_setup": ([p, p, p, n], n),
+        "mbej_vehicle_reset": ([p, p, n], n),
+        "mbej_vehicle_beams_set": ([p], None),
         "mbej_vehicle_contact": ([p, d], n),
-        "mbej_vehicle_evaluate": ([p], n),
-        "mbej_vehicle_advance": ([p, n], n),
+        "mbej_vehicle_evaluate": ([p, p, n], n),
+        "mbej_vehicle_advance": ([p, n, p, n], n),
+        "mbej_vehicle_advance_span": ([p, n, d, p, n], n),
+        "mbej_vehicle_time": ([p], d),
+        "mbej_vehicle_error_text": ([p, n, p, n], None),
         "mbej_vehicle_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
+        "mbej_vehicle_surface": ([p, d, p, p, d, p, p, p, p, p], None),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
@@ -61,19 +70,21 @@ def _open(path):
     lib = ctypes.CDLL(str(path))
     _bind(lib)
     built_from = lib.mbej_source_hash().decode()
-    if SOURCE.exists() and built_from != source_hash():
+    if KERNEL_SOURCE.exists() and built_from != source_hash():
         raise RuntimeError(f"{path.name} was built from another source (hash {built_from or 'none'}, "
-                           f"_kernel.c here: {source_hash()}): rebuild it")
+                           f"{C_DIR.name}/ here: {source_hash()}): rebuild it")
     flags = lib.mbej_build_flags().decode()
     if flags != flags_text():
         raise RuntimeError(f"{path.name} was compiled with other flags ({flags or 'none recorded'!r}, "
                            f"kernel_build.py: {flags_text()!r}): rebuild it with kernel_build.compile_kernel")
+    text = lib.mbej_layout().decode()
+    if text != _layout.layout_text():
+        raise RuntimeError(f"{path.name} has another array layout than vehicle_fmu/layout.py "
+                           f"({text[:40]}...): rebuild it")
     layout = {}
-    for item in lib.mbej_layout().decode().split():
+    for item in text.split():
         k, v = item.split("=")
         layout[k] = int(v)
-    if layout.get("version") != LAYOUT_VERSION:
-        raise RuntimeError(f"{path.name} has layout version {layout.get('version')}, expected {LAYOUT_VERSION}")
     return lib, layout
 
 
@@ -99,7 +110,7 @@ def _search():
                 _state = (lib, layout, path, "")
                 return _state
             if not reasons:
-                reasons.append(f"no compiled kernel beside {HERE.name}/_kernel.c (build it with "
+                reasons.append(f"no compiled kernel beside {HERE.name}/{C_DIR.name}/ (build it with "
                                f"pip install . or kernel_build.py)")
         _state = (None, None, None, "; ".join(reasons))
     return _state
@@ -120,7 +131,7 @@ def library():
 
 
 def layout():
-    """Offsets of the kernel's state array (names of ``_kernel.c`` without the V_/T_ prefix)."""
+    """Offsets of the kernel's state array as the library reports them (`vehicle_fmu.layout` names)."""
     return _search()[1]
 
 
@@ -176,8 +187,7 @@ def describe(impl):
 # ------------------------------------------------------------------------------------------
 def _tire_array(tire):
     import numpy as np
-    return np.array([tire.r0, tire.K_tr, tire.C_T, tire.k_b, tire.bridging, tire.a_static, tire.y_Ts,
-                     float(tire.belt), float(tire.patch_variable), float(tire.patch_supported)])
+    return np.array([float(getattr(tire, attr)) for _, attr in _layout.TIRE_FIELDS])
 
 
 def _lists(segs, gaps):
@@ -223,3 +233,49 @@ def contact(tire, y_w, ydot_w, segs, f_b_guess, gaps=None):
     if rc:
         raise ValueError(f"mbej_contact returned {rc}")
     return res[0], res[1], res[2], out, gout
+
+
+def calibrate(F_static, K_T, C_T, r0, a_s, belt=True, patch_variable=True, bridging=0.0, patch_supported=False):
+    """The C calibration of one tire (``tire_calibrate``): a dict of `vehicle_fmu.layout.TIRE_FIELDS`
+    attribute names, or ValueError with the C message (``(rc, bad parameter index, text)`` in ``args[1:]``)."""
+    import numpy as np
+    t = np.zeros(_layout.TIRE_N)
+    bad = ctypes.c_long(-1)
+    msg = ctypes.create_string_buffer(1024)
+    rc = library().mbej_tire_calibrate(_ptr(t), F_static, K_T, C_T, r0, a_s, int(belt), int(patch_variable),
+                                       bridging, int(patch_supported), ctypes.byref(bad), msg, 1024)
+    if rc:
+        raise ValueError(msg.value.decode(), rc, bad.value)
+    return {attr: t.item(k) for k, (_, attr) in enumerate(_layout.TIRE_FIELDS)}
+
+
+def setup_message(params):
+    """Run the C setup on a parameter vector (`vehicle_fmu.params.parameter_vector` order): None if it
+    accepts them, else its message (the parameter checks and the calibration)."""
+    import numpy as np
+    a = np.zeros(_layout.SIZE)
+    a[_layout.OFFSET["VERSION"]] = _layout.LAYOUT_VERSION
+    a[_layout.OFFSET["PARAMS"]:_layout.OFFSET["PARAMS"] + _layout.N_PARAMS] = params
+    bad = ctypes.c_long(-1)
+    msg = ctypes.create_string_buffer(1024)
+    rc = library().mbej_vehicle_setup(_ptr(a), ctypes.byref(bad), msg, 1024)
+    return None if rc == 0 else msg.value.decode()
+
+
+_BRENTQ_FN = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double, ctypes.c_void_p)
+
+
+def brentq(f, a, b, xtol, rtol, maxiter):
+    """The C port of scipy's brentq on a Python function f(x): (root, status) (status 0 converged,
+    -1 sign error, -2 no convergence, -3 NaN)."""
+    status = ctypes.c_long(0)
+    fn = _BRENTQ_FN(lambda x, _: f(x))
+    x = library().mbej_brentq(ctypes.cast(fn, ctypes.c_void_p), a, b, xtol, rtol, maxiter, ctypes.byref(status))
+    return x, status.value
+
+
+def c_repr(x):
+    """A double as the C model writes it in messages (meant to be Python's repr)."""
+    buf = ctypes.create_string_buffer(64)
+    library().mbej_repr(x, buf, 64)
+    return buf.value.decode()

@@ -16,8 +16,6 @@ f_b_<W>) reflect them.
 """
 from __future__ import annotations
 
-import numpy as np
-
 # pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
 from mbej_common.fmi_slave import TableSlave as Fmi2Slave
 from pythonfmu.enums import Fmi2Status
@@ -69,8 +67,4 @@ class MbejVehicle(Fmi2Slave):
         return self.physics.get_state()
 
     def _set_physics_state(self, d):
-        d = dict(d)
-        for k in ("fb", "beam_y", "beam_v"):   # lists of floats in the physics (a read-back state has arrays)
-            if isinstance(d[k], np.ndarray):
-                d[k] = d[k].tolist()
         self.physics.set_state(d)

@@ -53,7 +53,7 @@ def contact_sweep(make_vehicle):
             veh.n_steps = int(n[k])
             veh.X = X[k].copy()
             veh.V = V[k].copy()
-            veh._fb = [t.f_b_static for t in veh.tires]  # the same warm start for every sample
+            veh.state.fb[:] = [t.f_b_static for t in veh.tires]  # the same warm start for every sample
             veh.set_beam(y[k], v[k])
             veh.evaluate()
             rows["F_tire"].append(veh.F_tire.copy())

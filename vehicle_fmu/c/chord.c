@@ -1,0 +1,104 @@
+/* Circle geometry of the tread: vehicle_fmu/chord.py in C, operation for operation (see chord.h). */
+#include <math.h>
+
+#include "chord.h"
+
+/* _line_interval: where the line A + g xi lies above the cap h(xi); returns 0 for None */
+int chord_line_interval(double r0, double A, double g, double iv[4])
+{
+    double m = r0 - A;
+    double D = g * g * r0 * r0 + A * (2.0 * r0 - A);
+    if (D <= 0.0) {
+        if (A >= r0) {
+            iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
+            return 1;
+        }
+        return 0;
+    }
+    double sD = sqrt(D);
+    double mg = m * g;
+    double den = 1.0 + g * g;
+    double prod = -A * (2.0 * r0 - A);
+    double q, x_hi, x_lo;
+    if (mg >= 0.0) {
+        q = mg + sD;
+        x_hi = q / den;
+        x_lo = prod / q;
+    } else {
+        q = mg - sD;
+        x_lo = q / den;
+        x_hi = prod / q;
+    }
+    int lo_cap = m - g * x_lo >= 0.0;
+    int hi_cap = m - g * x_hi >= 0.0;
+    double lo, hi;
+    if (lo_cap && hi_cap) {
+        lo = x_lo;
+        hi = x_hi;
+    } else if (hi_cap || lo_cap) {
+        double x = hi_cap ? x_hi : x_lo;
+        double u = r0 * r0 - x * x;
+        double slope = g - x / sqrt(0.0 > u ? 0.0 : u);
+        if (slope < 0.0) {
+            lo = -r0;
+            hi = x;
+        } else {
+            lo = x;
+            hi = r0;
+        }
+    } else {
+        iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
+        return 1;
+    }
+    if (-r0 > lo)
+        lo = -r0;
+    if (r0 < hi)
+        hi = r0;
+    if (hi <= lo)
+        return 0;
+    double dlo = 0.0, dhi = 0.0;
+    if (-r0 < lo) {
+        double sq = sqrt(r0 * r0 - lo * lo);
+        dlo = -1.0 / (g - lo / sq);
+    }
+    if (hi < r0) {
+        double sq = sqrt(r0 * r0 - hi * hi);
+        dhi = -1.0 / (g - hi / sq);
+    }
+    iv[0] = lo; iv[1] = hi; iv[2] = dlo; iv[3] = dhi;
+    return 1;
+}
+
+double chord_S(double r2, double r0, double x)
+{
+    return 0.5 * (x * sqrt(r2 - x * x) + r2 * asin(x / r0));
+}
+
+double chord_T(double r2, double x)
+{
+    double u = r2 - x * x;
+    return -u * sqrt(u) / 3.0;
+}
+
+double chord_half(double r0, double e)
+{
+    if (e <= 0.0)
+        return 0.0;
+    if (e >= r0)
+        return r0;
+    return sqrt(e * (2.0 * r0 - e));
+}
+
+void chord_flat_tread(double r0, double f, double *F, double *dF)
+{
+    double a = chord_half(r0, f);
+    if (a <= 0.0) {
+        *F = 0.0;
+        *dF = 0.0;
+        return;
+    }
+    /* integral of Delta over |xi| < a:  G = a (f - r0) + r0^2 asin(a / r0) */
+    double G = a * (f - r0) + r0 * r0 * asin(a / r0);
+    *F = G / (2.0 * a);
+    *dF = 1.0 - *F * (r0 - f) / (a * a);
+}

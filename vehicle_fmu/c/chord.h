@@ -1,0 +1,18 @@
+/* Circle geometry of the tread (vehicle_fmu/chord.py): where a line lies above the circle cap, the
+ * elementary integrals over it, the flat-ground tread force.  No FMI here. */
+#ifndef MBEJ_CHORD_H
+#define MBEJ_CHORD_H
+
+/* _line_interval: where the line A + g xi lies above h(xi) = r0 - sqrt(r0^2 - xi^2), |xi| <= r0:
+ * iv = (lo, hi, dlo/dA, dhi/dA) and 1, or 0 (None) */
+int chord_line_interval(double r0, double A, double g, double iv[4]);
+/* _S: integral of sqrt(r0^2 - xi^2) from 0 to x (r2 = r0^2) */
+double chord_S(double r2, double r0, double x);
+/* _T: integral of xi sqrt(r0^2 - xi^2) from 0 to x, minus its value at 0 */
+double chord_T(double r2, double x);
+/* half_chord */
+double chord_half(double r0, double e);
+/* _flat_tread: flat-ground tread force per unit K_tr, F(f) / K_tr, and dF/df / K_tr (variable patch) */
+void chord_flat_tread(double r0, double f, double *F, double *dF);
+
+#endif

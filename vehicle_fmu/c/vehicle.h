@@ -1,0 +1,53 @@
+/* The 7-DOF vehicle on four flexible-roller tires (docs/model.md §2-§5): setup from the parameters,
+ * contact, Zhai steps of any length.  vehicle_fmu/assembly.py, python_backend.py and model.py in C.
+ *
+ * A vehicle is one array of V_SIZE doubles (layout: vehicle_fmu/layout.py, generated into
+ * vehicle_generated.h); the caller owns it, so any number of vehicles share nothing.  Write the
+ * parameters into V + V_PARAMS, call vehicle_setup, vehicle_reset; write beam inputs into V_BY,
+ * V_BV and call vehicle_beams_set; vehicle_evaluate, vehicle_advance_span.  No FMI, no Python.
+ *
+ * Return codes: 0, or one of: */
+#ifndef MBEJ_VEHICLE_H
+#define MBEJ_VEHICLE_H
+
+#include <stddef.h>
+
+#include "vehicle_generated.h"
+
+#define VEHICLE_ENONFINITE 1 /* non-finite contact force (tire in V_ERR_TIRE, time in V_ERR_T) */
+#define VEHICLE_ENOROOT 2    /* belt Newton did not converge (bracket V_ERR_LO..V_ERR_HI) */
+#define VEHICLE_EPARAM 3     /* a parameter out of range (message names it and the range) */
+#define VEHICLE_ECALIB 4     /* the tires cannot be calibrated (message says why) */
+#define VEHICLE_EARG 5       /* an argument out of range (a step length) */
+
+/* Check the parameters (ranges, then the cross-field conditions) and derive every constant; on
+ * VEHICLE_EPARAM *bad (may be NULL) is the parameter's index P_<name>.  msg receives the reason. */
+int vehicle_setup(double *V, int *bad, char *msg, size_t n);
+/* Static equilibrium on flat rigid ground at t = 0, beam inputs zero, contact evaluated */
+int vehicle_reset(double *V, char *msg, size_t n);
+/* The beam inputs V_BY, V_BV were written at the current time */
+void vehicle_beams_set(double *V);
+/* The contact at the current time, if out of date */
+int vehicle_evaluate(double *V, char *msg, size_t n);
+/* n internal steps of dt */
+int vehicle_advance(double *V, long n, char *msg, size_t len);
+/* n steps of dt, then one of last (0 <= last <= dt), Zhai with the step ratio (Vehicle.advance_span) */
+int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len);
+/* time since reset: n_steps dt + the compensated sum of the other steps [s] */
+double vehicle_time(const double *V);
+/* internal step [s] */
+double vehicle_step(const double *V);
+/* the contact of the four tires and the accelerations at time t */
+int vehicle_contact(double *V, double t);
+/* the message of a contact error code (after vehicle_contact, _evaluate, _advance) */
+void vehicle_error_text(const double *V, int rc, char *msg, size_t n);
+/* one tire: res = (F, f_b, a), row (5) its force on each centre beam (Vehicle._tire) */
+int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by, const double *bv,
+                 double tau, double f_b_guess, double res[3], double *row);
+/* the segments and gaps under a tire at zk (Vehicle.surface) */
+void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
+                     double *segs, int *tags, int *ngap, double *gaps, int *gtags);
+/* a double as Python's repr() writes it (for messages identical to the Python checks') */
+void vehicle_repr(double x, char *out, size_t n);
+
+#endif

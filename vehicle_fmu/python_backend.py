@@ -1,0 +1,223 @@
+"""The pure-Python implementation of the vehicle's contact and time steps: the reference.
+
+`PythonBackend` does for a `vehicle_fmu.model.Vehicle` what `vehicle_fmu.compiled.CompiledBackend`
+does in C: the setup (`vehicle_fmu.assembly`: static loads, matrices, tires, segments, written into
+the vehicle's array), the contact of the four tires at a time t (`contact`), and the Zhai steps
+(`advance`, `advance_span`).  It reads and writes the state in the vehicle's array
+(`vehicle_fmu.state.VehicleState`), so both implementations hold the same state.
+
+The tire contact (docs/model.md §3) is `vehicle_fmu.tire`; the surface under a tire is the list
+of segments (decks at their offsets, centre-beam tops at dh_i + the beam displacement under the
+wheel) and, for bridging or the supported patch, the gaps between them (`surface`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mbej_common import clock
+from mbej_common.zhai import zhai_update, zhai_update_ratio
+
+from . import layout
+from .assembly import (check_frozen_patch, make_tires, static_tire_loads, surface_segments, vehicle_matrices,
+                       wheel_paths)
+from .params import N_CB, WHEELS
+
+
+class PythonBackend:
+    """Contact and steps of a vehicle in pure Python, on its `VehicleState` ``state``."""
+
+    impl = "python"
+
+    def __init__(self, state, vp, sp, rp):
+        self.state, self.vp, self.rp = state, vp, rp
+        self.F_static = static_tire_loads(vp)
+        self.M, self.C, self.K, self.T = vehicle_matrices(vp)
+        self.Minv = 1.0 / np.diag(self.M)
+        self.tires = make_tires(vp, rp, self.F_static)
+        check_frozen_patch(vp, sp, rp)
+        self.x_wheels = wheel_paths(vp, rp.x_LR)
+        self.wheelbase = vp.l1 + vp.l2  # [m]
+        self._segments = surface_segments(sp)
+        # the gaps between consecutive segments are needed for bridging and the supported patch
+        self._use_gaps = rp.bridging > 0.0 or rp.patch_supported
+        self._write_constants()
+
+    def _write_constants(self):
+        """The constants into the array, as ``vehicle_setup`` leaves them (so the state reads alike)."""
+        s, a, O = self.state, self.state.array, layout.OFFSET
+        a[O["DT"]], a[O["ZSTART"]], a[O["SPEED"]] = self.rp.dt, self.rp.z_start, self.rp.v
+        a[O["WHEELBASE"]], a[O["R0"]] = self.wheelbase, self.vp.r0
+        a[O["NSEG"]], a[O["USE_GAPS"]] = len(self._segments), float(self._use_gaps)
+        for w, t in enumerate(self.tires):
+            s.tires[w] = [float(getattr(t, attr)) for _, attr in layout.TIRE_FIELDS]
+        s.segs[:len(self._segments)] = self._segments
+        s.F_static[:] = self.F_static
+        s.x_wheels[:] = self.x_wheels
+        s.M_diag[:] = np.diag(self.M)
+        s.Minv[:] = self.Minv
+        s.C[...] = self.C
+        s.K[...] = self.K
+        s.T[...] = self.T
+
+    # ------------------------------------------------------------------ contact
+    def reset(self):
+        """Static equilibrium on flat rigid ground at t = 0, beam inputs zero, evaluated."""
+        s = self.state
+        s.array[layout.STATE_START:] = 0.0
+        s.first = True
+        s.fb[:] = [t.f_b_static for t in self.tires]
+        s.stale = True
+        self.evaluate()
+
+    def evaluate(self):
+        s = self.state
+        if s.stale:
+            self.contact(s.time(self.rp.dt))
+            s.stale = False
+
+    def contact(self, t):
+        """Contact forces at time t from the current X, V and the (extrapolated) beam inputs."""
+        s = self.state
+        zf = self.rp.z_start + self.rp.v * t
+        zr = zf - self.wheelbase
+        tau = t - s.t_set
+        F_beam = np.zeros((4, N_CB))
+        F_tire = np.empty(4)
+        a_patch = np.empty(4)
+        X, V, fb = s.X, s.V, s.fb
+        beam_y, beam_v = s.beam_y.tolist(), s.beam_v.tolist()
+        for w in range(4):
+            zk = zf if w < 2 else zr
+            F, fbw, a = self.tire(w, zk, X.item(3 + w), V.item(3 + w), beam_y[w], beam_v[w], tau, fb.item(w),
+                                  F_beam[w])
+            if not math.isfinite(F):
+                raise FloatingPointError(f"tire {WHEELS[w]}: non-finite contact force at t = {t!r} s")
+            fb[w] = fbw
+            F_tire[w] = F
+            a_patch[w] = a
+        s.F_beam[...] = F_beam
+        s.F_tire[:] = F_tire
+        s.a_patch[:] = a_patch
+        s.axles[:] = (zf, zr)
+        R = np.zeros(layout.N_DOF)
+        R[3:7] = F_tire - self.F_static
+        s.A[:] = self.Minv * (R - self.C @ V - self.K @ X)
+
+    def tire(self, w, zk, y_w, ydot_w, by, bv, tau, f_b_guess, F_beam_row):
+        """Contact of tire w at position zk [m]: beam elevations by + bv tau (+ dh) [m], velocities bv
+        [m/s]; writes its force on each centre beam into F_beam_row (5,) and returns (F, f_b, a)."""
+        segs, tags, gaps, gtags = self.surface(zk, by, bv, tau)
+        gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
+        out = [0.0] * len(segs)
+        F, fb, a = self.tires[w].contact(y_w, ydot_w, segs, f_b_guess, out, gaps, gout)
+        for k, i in enumerate(tags):
+            if i >= 0:
+                F_beam_row[i] = out[k]
+        if gout:
+            # lever rule: the share of a bridged gap on a centre beam is part of its contact force
+            for (ia, ib), (Pa, Pb) in zip(gtags, gout):
+                if ia >= 0:
+                    F_beam_row[ia] += Pa
+                if ib >= 0:
+                    F_beam_row[ib] += Pb
+        return F, fb, a
+
+    def surface(self, zk, by, bv, tau=0.0):
+        """See `vehicle_fmu.model.Vehicle.surface`."""
+        r0 = self.vp.r0
+        segs = []
+        tags = []
+        for lo, hi, i, dh in self._segments:
+            lo_k = lo - zk
+            hi_k = hi - zk
+            if hi_k <= -r0 or lo_k >= r0:
+                continue
+            lo_k = -r0 if lo_k < -r0 else lo_k
+            hi_k = r0 if hi_k > r0 else hi_k
+            if i < 0:
+                segs.append((lo_k, hi_k, dh, 0.0, i))
+            else:
+                y = by[i] + bv[i] * tau
+                if dh:
+                    y += dh
+                segs.append((lo_k, hi_k, y, bv[i], i))
+            tags.append(i)
+        gaps = gtags = None
+        if self._use_gaps:
+            gaps, gtags = self._gaps(zk, by, bv, tau)
+        return segs, tags, gaps, gtags
+
+    def _gaps(self, zk, by, bv, tau):
+        """The gaps reaching into the patch of a tire at zk, in patch coordinates, for the tire's
+        virtual surfaces: list of (lo, hi, za, zb, wa, va, wb, vb) (see `vehicle_fmu.tread.tread_force`)
+        and the beam indices (or -1 for a deck) of the supports before and after each gap."""
+        r0 = self.vp.r0
+        gaps = []
+        tags = []
+        seg = self._segments
+        for n in range(len(seg) - 1):
+            za = seg[n][1] - zk
+            zb = seg[n + 1][0] - zk
+            if zb <= -r0 or za >= r0:
+                continue
+            ends = []
+            for lo, hi, i, dh in (seg[n], seg[n + 1]):
+                if i < 0:
+                    ends += [dh, 0.0]
+                else:
+                    y = by[i] + bv[i] * tau
+                    if dh:
+                        y += dh
+                    ends += [y, bv[i]]
+            gaps.append((max(za, -r0), min(zb, r0), za, zb, *ends))
+            tags.append((seg[n][2], seg[n + 1][2]))
+        return gaps, tags
+
+    # ------------------------------------------------------------------ steps
+    def advance(self, n):
+        """n internal Zhai steps of dt (`mbej_common.zhai.zhai_update`)."""
+        s = self.state
+        dt = self.rp.dt
+        for _ in range(int(n)):
+            self.evaluate()
+            A = s.A
+            X, V = zhai_update(s.X, s.V, A, s.A_prev, dt, s.first)
+            s.X[:] = X
+            s.V[:] = V
+            s.first = False
+            s.A_prev[:] = A
+            s.n_steps += 1
+            s.stale = True
+
+    def advance_span(self, n, last):
+        """n steps of dt, then one of ``last`` (see `vehicle_fmu.model.Vehicle.advance_span`)."""
+        if n and self.state.h_prev is not None:
+            self._step_of(self.rp.dt)
+            n -= 1
+        if n:
+            self.advance(n)
+        if last > 0.0:
+            self._step_of(last)
+
+    def _step_of(self, h):
+        """One Zhai step of length h (0 < h <= dt) with the ratio to the previous step."""
+        s = self.state
+        dt = self.rp.dt
+        self.evaluate()
+        A = s.A
+        h_prev = s.h_prev
+        r = h / (dt if h_prev is None else h_prev)
+        X, V = zhai_update_ratio(s.X, s.V, A, s.A_prev, h, r, s.first)
+        s.X[:] = X
+        s.V[:] = V
+        s.first = False
+        s.A_prev[:] = A
+        if h == dt:
+            s.n_steps += 1
+            s.h_prev = None
+        else:
+            s.t_part = clock.add(s.t_part, h)
+            s.h_prev = h
+        s.stale = True
