@@ -2,9 +2,11 @@
 
 From an ``mbej_common.fmi_table.Interface``: the README section "## FMI interface"
 (:func:`readme_section`, kept in each package README by ``python -m mbej_build --readme``
-and checked by a test) and the post-processing of pythonfmu's ``modelDescription.xml``
+and checked by a test), the post-processing of pythonfmu's ``modelDescription.xml``
 (:func:`postprocess_fmu`): units, ``ModelStructure`` dependencies, ``generationTool``, state
-capabilities.
+capabilities; and the whole ``modelDescription.xml`` of a native FMU, FMI 2.0 or 3.0
+(:func:`native_model_description`), with the pythonfmu FMU's variables, value references (row
+indices), units, start values, causalities, descriptions and dependencies.
 """
 from __future__ import annotations
 
@@ -85,6 +87,123 @@ def extract_section(text, heading="## FMI interface"):
 
 
 
+def unit_definitions(iface):
+    """``<UnitDefinitions>`` with the SI base-unit exponents of every unit the table uses."""
+    used = sorted({r.unit for r in iface.rows if r.unit}, key=list(UNITS).index)
+    units = ET.Element("UnitDefinitions")
+    for u in used:
+        el = ET.SubElement(units, "Unit", name=u)
+        ET.SubElement(el, "BaseUnit", {k: str(v) for k, v in UNITS[u].items()})
+    return units
+
+
+def model_structure(iface, ref, fmi_version):
+    """``<ModelStructure>``: every output with its direct dependencies on inputs (``dependencies=""``:
+    none), every output and calculated parameter as an initial unknown (no ``dependencies``: may depend
+    on all knowns).  ``ref``: name -> the number the version refers to a variable by (FMI 2.0: its
+    1-based index in ModelVariables; FMI 3.0: its value reference)."""
+    ms = ET.Element("ModelStructure")
+    out_parent = ET.SubElement(ms, "Outputs") if fmi_version == 2 else ms
+    for r in iface.outputs:
+        key = "index" if fmi_version == 2 else "valueReference"
+        attrs = {key: str(ref[r.name]), "dependencies": " ".join(str(ref[d]) for d in r.depends_on)}
+        if r.depends_on:
+            attrs["dependenciesKind"] = " ".join("dependent" for _ in r.depends_on)
+        ET.SubElement(out_parent, "Unknown" if fmi_version == 2 else "Output", attrs)
+    init_parent = ET.SubElement(ms, "InitialUnknowns") if fmi_version == 2 else ms
+    for r in sorted(iface.outputs + iface.calculated, key=lambda r: ref[r.name]):  # FMI 2.0 §2.2.8: by index
+        if fmi_version == 2:
+            ET.SubElement(init_parent, "Unknown", {"index": str(ref[r.name])})
+        else:
+            ET.SubElement(init_parent, "InitialUnknown", {"valueReference": str(ref[r.name])})
+    return ms
+
+
+LOG_CATEGORIES = (("logStatusWarning", "fmiWarning"), ("logStatusDiscard", "fmiDiscard"),
+                  ("logStatusError", "fmiError"), ("logStatusFatal", "fmiFatal"), ("logAll", "every"))
+
+
+def _start_text(r):
+    if r.type == "Boolean":
+        return "true" if r.start else "false"
+    if r.type == "Integer":
+        return str(int(r.start))
+    return repr(float(r.start))
+
+
+def native_model_description(iface, fmi_version, model_name, model_identifier, token, generation_tool):
+    """``modelDescription.xml`` (bytes) of a native co-simulation FMU of the interface table ``iface``.
+
+    Value reference = row index (as pythonfmu numbers them), so the native FMU and the pythonfmu one
+    can replace each other without changing a connection; descriptions carry the unit as pythonfmu
+    writes them.  Start values are written exactly (``repr``; pythonfmu rounds to 16 digits).  FMI 3.0
+    adds the independent variable ``time`` (required there) with the next free value reference."""
+    t0, t1, h = iface.default_experiment
+    v2 = fmi_version == 2
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0" if v2 else "3.0", "modelName": model_name,
+        ("guid" if v2 else "instantiationToken"): token, "description": iface.description,
+        "generationTool": generation_tool, "variableNamingConvention": "structured"})
+    if v2:
+        root.set("numberOfEventIndicators", "0")
+        cs = {"modelIdentifier": model_identifier, "needsExecutionTool": "false",
+              "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+              "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
+              "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+              "providesDirectionalDerivative": "false"}
+    else:
+        cs = {"modelIdentifier": model_identifier, "needsExecutionTool": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+              "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
+              "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
+              "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
+              "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
+              "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
+              "providesEvaluateDiscreteStates": "false"}
+    ET.SubElement(root, "CoSimulation", cs)
+    root.append(unit_definitions(iface))
+    cats = ET.SubElement(root, "LogCategories")
+    for name, what in LOG_CATEGORIES:
+        ET.SubElement(cats, "Category", name=name,
+                      description=f"Log messages with {what} status." if what != "every" else "Log all messages.")
+    ET.SubElement(root, "DefaultExperiment", startTime=repr(float(t0)), stopTime=repr(float(t1)),
+                  stepSize=repr(float(h)))
+    mv = ET.SubElement(root, "ModelVariables")
+    ref = {}
+    for vr, r in enumerate(iface.rows):
+        desc = f"{r.description} [{r.unit}]" if r.unit else r.description
+        attrs = {"name": r.name, "valueReference": str(vr), "description": desc, "causality": r.causality,
+                 "variability": r.variability}
+        if r.causality == "parameter":
+            attrs["initial"] = "exact"
+        elif r.causality in ("output", "calculatedParameter"):
+            attrs["initial"] = "calculated"
+        typ = {"Real": "Float64", "Integer": "Int32"}.get(r.type, r.type) if not v2 else r.type
+        if v2:
+            sv = ET.SubElement(mv, "ScalarVariable", attrs)
+            el = ET.SubElement(sv, r.type)
+            if r.start is not None:
+                el.set("start", _start_text(r))
+            if r.unit:
+                el.set("unit", r.unit)
+            ref[r.name] = vr + 1  # FMI 2.0 ModelStructure refers to the 1-based index
+        else:
+            if r.start is not None:
+                attrs["start"] = _start_text(r)
+            if r.unit:
+                attrs["unit"] = r.unit
+            ET.SubElement(mv, typ, attrs)
+            ref[r.name] = vr
+    if not v2:
+        ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(len(iface.rows)),
+                                      "causality": "independent", "variability": "continuous",
+                                      "description": "simulation time [s]"})
+    root.append(model_structure(iface, ref, fmi_version))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
 def postprocess_model_description(xml_bytes, iface, generation_tool):
     """Return modelDescription.xml with units, ModelStructure and tool information added.
 
@@ -102,15 +221,10 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
     cs.set("canGetAndSetFMUstate", "true")
     cs.set("canSerializeFMUstate", "true")
 
-    used = sorted({r.unit for r in iface.rows if r.unit}, key=list(UNITS).index)
     old = root.find("UnitDefinitions")
     if old is not None:
         root.remove(old)
-    units = ET.Element("UnitDefinitions")
-    for u in used:
-        el = ET.SubElement(units, "Unit", name=u)
-        ET.SubElement(el, "BaseUnit", {k: str(v) for k, v in UNITS[u].items()})
-    root.insert(list(root).index(cs) + 1, units)
+    root.insert(list(root).index(cs) + 1, unit_definitions(iface))
 
     index = {}
     for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
@@ -130,18 +244,7 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
     old = root.find("ModelStructure")
     pos = list(root).index(old)
     root.remove(old)
-    ms = ET.Element("ModelStructure")
-    outs = ET.SubElement(ms, "Outputs")
-    for r in iface.outputs:
-        attrs = {"index": str(index[r.name]),
-                 "dependencies": " ".join(str(index[d]) for d in r.depends_on)}
-        if r.depends_on:
-            attrs["dependenciesKind"] = " ".join("dependent" for _ in r.depends_on)
-        ET.SubElement(outs, "Unknown", attrs)
-    init = ET.SubElement(ms, "InitialUnknowns")  # outputs and calculated parameters, by index (FMI 2.0 §2.2.8)
-    for r in sorted(iface.outputs + iface.calculated, key=lambda r: index[r.name]):
-        ET.SubElement(init, "Unknown", {"index": str(index[r.name])})
-    root.insert(pos, ms)
+    root.insert(pos, model_structure(iface, index, 2))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

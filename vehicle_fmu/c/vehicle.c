@@ -153,6 +153,14 @@ static int check_parameters(const double *V, int *bad, char *msg, size_t n)
 }
 
 /* ---------------------------------------------------------------------------- setup (assembly.py) */
+void vehicle_init(double *V)
+{
+    for (int k = 0; k < V_SIZE; k++)
+        V[k] = 0.0;
+    V[V_VERSION] = LAYOUT_VERSION;
+}
+
+
 int vehicle_setup(double *V, int *bad, char *msg, size_t n)
 {
     const double *P = V + V_PARAMS;

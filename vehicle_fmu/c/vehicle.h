@@ -20,6 +20,8 @@
 #define VEHICLE_ECALIB 4     /* the tires cannot be calibrated (message says why) */
 #define VEHICLE_EARG 5       /* an argument out of range (a step length) */
 
+/* A blank array of this layout (zeros, the layout version) */
+void vehicle_init(double *V);
 /* Check the parameters (ranges, then the cross-field conditions) and derive every constant; on
  * VEHICLE_EPARAM *bad (may be NULL) is the parameter's index P_<name>.  msg receives the reason. */
 int vehicle_setup(double *V, int *bad, char *msg, size_t n);

@@ -1,0 +1,714 @@
+/* The FMI-version-independent core of a native co-simulation FMU (see fmu_core.h).  It does for the
+ * native FMU what mbej_common/fmi_slave.py (TableSlave) does for the pythonfmu ones, call for call,
+ * so that both FMUs of a model give the same numbers; what pythonfmu could not do (an error status
+ * from ExitInitializationMode, refused writes, wrong calls) it does properly.  No physics here, no
+ * mutable data outside an instance: instances share nothing. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define FMU_CORE_VARIABLES /* the table of variables is compiled here */
+#include "fmu_core.h"
+
+#define STEP_TOL 1e-9 /* relative tolerance on h = n dt and on the communication time (fmi_slave.py _STEP_TOL) */
+
+/* ---------------------------------------------------------------------------- messages */
+const char *core_mode_name(Mode m)
+{
+    switch (m) {
+    case MODE_INSTANTIATED: return "the Instantiated state (before initialisation)";
+    case MODE_INIT: return "Initialization Mode";
+    case MODE_STEP: return "Step Mode";
+    case MODE_STEP_FAILED: return "the state after a failed step (fmi2Discard: restore a state, terminate or free)";
+    case MODE_TERMINATED: return "the Terminated state";
+    case MODE_ERROR: return "the Error state (after an error: reset or free the instance)";
+    }
+    return "an unknown state";
+}
+
+static const char *category(Status s)
+{
+    switch (s) {
+    case ST_WARNING: return "logStatusWarning";
+    case ST_DISCARD: return "logStatusDiscard";
+    case ST_ERROR: return "logStatusError";
+    case ST_FATAL: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+void core_log(Instance *inst, Status status, const char *fmt, ...)
+{
+    if (!inst || !inst->log || (status == ST_OK && !inst->logging_on))
+        return;
+    char text[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    inst->log(inst, status, category(status), text);
+}
+
+/* a double as the shortest text that reads back as it (the model's repr) */
+static const char *num(char *buf, size_t n, double x)
+{
+    for (int p = 1; p <= 17; p++) {
+        snprintf(buf, n, "%.*g", p, x);
+        if (strtod(buf, NULL) == x || isnan(x))
+            break;
+    }
+    return buf;
+}
+
+/* ---------------------------------------------------------------------------- life cycle */
+static void start_values(Instance *inst)
+{
+    MODEL_INIT(inst->values);
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'p' || v->causality == 'i')
+            inst->values[v->offset] = v->start;
+    }
+    memset(inst->published, 0, sizeof inst->published);
+    inst->built = inst->dirty = inst->failed = 0;
+    inst->reason[0] = 0;
+    inst->t0 = 0.0;
+    inst->mode = MODE_INSTANTIATED;
+}
+
+Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, const void *callbacks,
+                   void (*host_log)(void), void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on)
+{
+    /* a stand-in, to log before there is an instance */
+    static const Instance blank;
+    Instance tmp = blank;
+    snprintf(tmp.name, sizeof tmp.name, "%s", name && *name ? name : "?");
+    tmp.env = env;
+    tmp.log = log;
+    tmp.callbacks = callbacks;
+    tmp.host_log = host_log;
+    tmp.fmi_version = fmi_version;
+    const char *fn = fmi_version == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
+    if (!name || !*name) {
+        core_log(&tmp, ST_ERROR, "%s: the instance name is NULL or empty", fn);
+        return NULL;
+    }
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        core_log(&tmp, ST_ERROR, "%s: the %s '%s' is not this FMU's ('%s'): the model description and the binary "
+                 "do not belong together", fn, fmi_version == 2 ? "GUID" : "instantiation token",
+                 token ? token : "(NULL)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    if (!alloc || !dealloc) {
+        core_log(&tmp, ST_ERROR, "%s: allocateMemory or freeMemory of the callback functions is NULL", fn);
+        return NULL;
+    }
+    Instance *inst = alloc(1, sizeof(Instance));
+    if (!inst) {
+        core_log(&tmp, ST_ERROR, "%s: out of memory (%lu bytes)", fn, (unsigned long)sizeof(Instance));
+        return NULL;
+    }
+    memcpy(inst, &tmp, sizeof tmp);
+    inst->alloc = alloc;
+    inst->dealloc = dealloc;
+    inst->logging_on = logging_on;
+    start_values(inst);
+    return inst;
+}
+
+void core_free(Instance *inst)
+{
+    if (inst)
+        inst->dealloc(inst);
+}
+
+Status core_allowed(Instance *inst, const char *fn, int mask)
+{
+    if (!inst)
+        return ST_ERROR; /* nothing to log with: the wrapper says so where it can */
+    if (!(inst->mode & mask)) {
+        core_log(inst, ST_ERROR, "%s: not allowed in %s", fn, core_mode_name(inst->mode));
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+Status core_setup_experiment(Instance *inst, const char *fn, double t0)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED))
+        return ST_ERROR;
+    if (!isfinite(t0)) {
+        core_log(inst, ST_ERROR, "%s: start time %g s refused: it must be a finite number", fn, t0);
+        return ST_ERROR;
+    }
+    inst->t0 = t0;
+    return ST_OK;
+}
+
+Status core_enter_init(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED))
+        return ST_ERROR;
+    inst->mode = MODE_INIT;
+    return ST_OK;
+}
+
+Status core_terminate(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_STEP | MODE_STEP_FAILED))
+        return ST_ERROR;
+    inst->mode = MODE_TERMINATED;
+    return ST_OK;
+}
+
+Status core_reset(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    start_values(inst);
+    return ST_OK;
+}
+
+/* ---------------------------------------------------------------------------- model calls */
+static int params_changed(const Instance *inst)
+{
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->parameter >= 0 && memcmp(&inst->values[v->offset], &inst->built_params[v->parameter], sizeof(double)))
+            return 1;
+    }
+    return 0;
+}
+
+/* the outputs (and calculated parameters) into published, if every output is finite */
+static int publish(Instance *inst, const char *fn, const char *when)
+{
+    int bad = 0;
+    char names[256] = "";
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'o' && !isfinite(inst->values[v->offset])) {
+            if (bad++ < 5)
+                snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s", bad > 1 ? ", " : "", v->name);
+        }
+    }
+    if (bad) {
+        core_log(inst, ST_ERROR, "%s: %s gave non-finite outputs (%d, e.g. %s); the last finite outputs are kept",
+                 fn, when, bad, names);
+        return 0;
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->published >= 0)
+            inst->published[v->published] = inst->values[v->offset];
+    }
+    return 1;
+}
+
+/* a failure: logged, remembered (later steps are refused with it) */
+static void fail(Instance *inst, const char *fn, const char *what, const char *why, int kept)
+{
+    snprintf(inst->reason, sizeof inst->reason, "%s failed: %s", what, why);
+    core_log(inst, ST_ERROR, "%s: %s%s", fn, inst->reason, kept ? "; the last finite outputs are kept" : "");
+    inst->failed = 1;
+}
+
+/* TableSlave._initialise: the model for the current parameters (set up only if not for these
+ * already), reset to t0 (the inputs kept), outputs published; ST_ERROR with the reason logged */
+static Status initialise(Instance *inst, const char *fn)
+{
+    char msg[1024] = "";
+    double inputs[N_VARIABLES];
+    inst->failed = 0;
+    inst->reason[0] = 0;
+    if (!inst->built || params_changed(inst)) {
+        inst->built = 0;
+        if (MODEL_SETUP(inst->values, msg, sizeof msg)) {
+            fail(inst, fn, "initialisation", msg, 0);
+            return ST_ERROR;
+        }
+        for (int k = 0; k < N_VARIABLES; k++)
+            if (VARIABLES[k].parameter >= 0)
+                inst->built_params[VARIABLES[k].parameter] = inst->values[VARIABLES[k].offset];
+        inst->built = 1;
+    }
+    for (int k = 0; k < N_VARIABLES; k++)
+        if (VARIABLES[k].causality == 'i')
+            inputs[k] = inst->values[VARIABLES[k].offset];
+    int rc = MODEL_RESET(inst->values, msg, sizeof msg);
+    for (int k = 0; k < N_VARIABLES; k++)
+        if (VARIABLES[k].causality == 'i')
+            inst->values[VARIABLES[k].offset] = inputs[k];
+    if (rc) {
+        fail(inst, fn, "initialisation", msg, 0);
+        return ST_ERROR;
+    }
+    if (!publish(inst, fn, "initialisation")) {
+        fail(inst, fn, "initialisation", "non-finite outputs", 0);
+        return ST_ERROR;
+    }
+    inst->dirty = 1; /* the inputs are applied at the next get or step, as TableSlave does */
+    return ST_OK;
+}
+
+Status core_exit_init(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INIT))
+        return ST_ERROR;
+    if (initialise(inst, fn)) {
+        inst->mode = MODE_ERROR;
+        return ST_ERROR;
+    }
+    inst->mode = MODE_STEP;
+    return ST_OK;
+}
+
+/* direct feedthrough: the new inputs evaluated at the current time */
+static Status refresh(Instance *inst, const char *fn)
+{
+    char msg[1024] = "", t[32], what[96];
+    inst->dirty = 0;
+    MODEL_INPUTS_SET(inst->values);
+    if (MODEL_EVALUATE(inst->values, msg, sizeof msg)) {
+        snprintf(what, sizeof what, "evaluating the new inputs at t = %s s",
+                 num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
+        fail(inst, fn, what, msg, 1);
+        return ST_ERROR;
+    }
+    if (!publish(inst, fn, "evaluating the new inputs")) {
+        inst->failed = 1;
+        snprintf(inst->reason, sizeof inst->reason, "evaluating the new inputs gave non-finite outputs");
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+static const char *type_name(Instance *inst, char type)
+{
+    switch (type) {
+    case 'R': return inst->fmi_version == 2 ? "Real" : "Float64";
+    case 'B': return "Boolean";
+    case 'I': return inst->fmi_version == 2 ? "Integer" : "Int32";
+    case 'S': return "String";
+    default: return "variable of the requested type";
+    }
+}
+
+static int check_vr(Instance *inst, const char *fn, char type, unsigned vr)
+{
+    if (vr >= N_VARIABLES) {
+        core_log(inst, ST_ERROR, "%s: value reference %u is not a variable of this FMU (0..%d)", fn, vr,
+                 N_VARIABLES - 1);
+        return 0;
+    }
+    if (VARIABLES[vr].type != type) {
+        core_log(inst, ST_ERROR, "%s: value reference %u (%s) is not a %s variable", fn, vr, VARIABLES[vr].name,
+                 type_name(inst, type));
+        return 0;
+    }
+    return 1;
+}
+
+Status core_get(Instance *inst, const char *fn, char type, const unsigned vr[], size_t n, double out[])
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    if (n && (!vr || !out)) {
+        core_log(inst, ST_ERROR, "%s: NULL value references or values", fn);
+        return ST_ERROR;
+    }
+    Status status = ST_OK;
+    if (inst->mode == MODE_INIT) {
+        /* outputs read in Initialization Mode are the ones initialisation gives */
+        int wants = 0;
+        for (size_t k = 0; k < n; k++)
+            if (vr[k] < N_VARIABLES && VARIABLES[vr[k]].published >= 0)
+                wants = 1;
+        if (wants && (!inst->built || params_changed(inst)) && initialise(inst, fn))
+            status = ST_ERROR;
+    }
+    if (type == 'R' && inst->dirty && inst->built && !inst->failed && (inst->mode & (MODE_INIT | MODE_STEP))
+        && refresh(inst, fn))
+        status = ST_ERROR;
+    for (size_t k = 0; k < n; k++) {
+        if (!check_vr(inst, fn, type, vr[k])) {
+            out[k] = 0.0;
+            status = ST_ERROR;
+            continue;
+        }
+        const Variable *v = &VARIABLES[vr[k]];
+        if (v->published >= 0) {
+            if (inst->mode == MODE_INSTANTIATED) {
+                core_log(inst, ST_ERROR, "%s: %s has no value before initialisation", fn, v->name);
+                status = ST_ERROR;
+            }
+            out[k] = inst->published[v->published];
+        } else {
+            out[k] = inst->values[v->offset];
+        }
+    }
+    return status;
+}
+
+Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], size_t n, const double in[])
+{
+    char a[32], b[32];
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP))
+        return ST_ERROR;
+    if (n && (!vr || !in)) {
+        core_log(inst, ST_ERROR, "%s: NULL value references or values", fn);
+        return ST_ERROR;
+    }
+    Status status = ST_OK;
+    for (size_t k = 0; k < n; k++) {
+        if (!check_vr(inst, fn, type, vr[k])) {
+            status = ST_ERROR;
+            continue;
+        }
+        const Variable *v = &VARIABLES[vr[k]];
+        double x = type == 'B' ? (in[k] != 0.0 ? 1.0 : 0.0) : in[k];
+        if (v->causality == 'i') {
+            inst->values[v->offset] = x;
+            inst->dirty = 1;
+        } else if (v->causality == 'p') {
+            if (inst->mode & (MODE_INSTANTIATED | MODE_INIT)) {
+                inst->values[v->offset] = x;
+            } else {
+                core_log(inst, ST_ERROR, "%s: parameter %s is fixed: it cannot be set after initialisation (to %s); "
+                         "refused, it keeps the value the model runs with, %s", fn, v->name, num(a, sizeof a, x),
+                         num(b, sizeof b, inst->values[v->offset]));
+                status = ST_ERROR;
+            }
+        } else {
+            core_log(inst, ST_ERROR, "%s: %s is %s: it cannot be set (to %s); refused", fn, v->name,
+                     v->causality == 'o' ? "an output" : "a calculated parameter", num(a, sizeof a, x));
+            status = ST_ERROR;
+        }
+    }
+    return status;
+}
+
+/* ---------------------------------------------------------------------------- the step */
+/* Python's float floor division h // dt (CPython's float_floor_div) */
+static double floordiv(double vx, double wx)
+{
+    double mod = fmod(vx, wx);
+    double div = (vx - mod) / wx;
+    if (mod) {
+        if ((wx < 0) != (mod < 0))
+            div -= 1.0;
+    }
+    double fl;
+    if (div) {
+        fl = floor(div);
+        if (div - fl > 0.5)
+            fl += 1.0;
+    } else {
+        fl = copysign(0.0, vx / wx);
+    }
+    return fl;
+}
+
+/* TableSlave._split: h = n steps of dt, then last (0 <= last < dt) */
+static void split(double h, double dt, long *n_out, double *last_out)
+{
+    double r = nearbyint(h / dt); /* Python's round: half to even (the default rounding mode) */
+    if (r >= 1 && fabs(r * dt - h) <= STEP_TOL * h) {
+        *n_out = (long)r;
+        *last_out = 0.0;
+        return;
+    }
+    double n = floordiv(h, dt);
+    double last = h - n * dt;
+    if (last >= dt) { /* h // dt rounded down one too many */
+        n = n + 1;
+        last = h - n * dt;
+    }
+    *n_out = (long)n;
+    *last_out = last > 0.0 ? last : 0.0;
+}
+
+Status core_do_step(Instance *inst, const char *fn, double t, double h)
+{
+    char msg[1024] = "", a[32], b[32], what[128];
+    if (core_allowed(inst, fn, MODE_STEP))
+        return ST_ERROR;
+    if (inst->failed) {
+        core_log(inst, ST_ERROR, "%s: the step from t = %s s refused: %s; restore an earlier FMU state first", fn,
+                 num(a, sizeof a, t), inst->reason);
+        return ST_ERROR;
+    }
+    if (!(h > 0.0 && isfinite(h))) {
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: it must be a positive finite number", fn,
+                 num(a, sizeof a, h));
+        return ST_ERROR;
+    }
+    double own = inst->t0 + MODEL_TIME(inst->values);
+    double scale = fabs(own) > h ? fabs(own) : h;
+    if (!(fabs(t - own) <= STEP_TOL * scale)) {
+        core_log(inst, ST_ERROR, "%s: a step from t = %s s refused: the FMU is at t = %s s", fn, num(a, sizeof a, t),
+                 num(b, sizeof b, own));
+        return ST_ERROR;
+    }
+    long n;
+    double last;
+    split(h, MODEL_STEP(inst->values), &n, &last);
+    if (inst->dirty)
+        MODEL_INPUTS_SET(inst->values);
+    inst->dirty = 0;
+    int rc = MODEL_ADVANCE(inst->values, n, last, msg, sizeof msg);
+    if (!rc)
+        rc = MODEL_EVALUATE(inst->values, msg, sizeof msg);
+    snprintf(what, sizeof what, "the step from t = %s s, h = %s s", num(a, sizeof a, t), num(b, sizeof b, h));
+    if (rc) {
+        fail(inst, fn, what, msg, 1);
+        inst->mode = MODE_STEP_FAILED;
+        return ST_DISCARD;
+    }
+    if (!publish(inst, fn, what)) {
+        inst->failed = 1;
+        snprintf(inst->reason, sizeof inst->reason, "%s gave non-finite outputs", what);
+        inst->mode = MODE_STEP_FAILED;
+        return ST_DISCARD;
+    }
+    return ST_OK;
+}
+
+/* ---------------------------------------------------------------------------- FMU states */
+typedef struct {
+    char magic[8];
+    int mode, built, dirty, failed;
+    double t0;
+    char reason[1024];
+    double built_params[N_PARAMETERS];
+    double published[N_PUBLISHED];
+    double values[MODEL_SIZE];
+} Saved;
+
+static const char MAGIC[8] = {'M', 'B', 'E', 'J', 'S', 'A', 'V', 'D'};
+
+static void save(const Instance *inst, Saved *s)
+{
+    memcpy(s->magic, MAGIC, 8);
+    s->mode = inst->mode;
+    s->built = inst->built;
+    s->dirty = inst->dirty;
+    s->failed = inst->failed;
+    s->t0 = inst->t0;
+    memcpy(s->reason, inst->reason, sizeof s->reason);
+    memcpy(s->built_params, inst->built_params, sizeof s->built_params);
+    memcpy(s->published, inst->published, sizeof s->published);
+    memcpy(s->values, inst->values, sizeof s->values);
+}
+
+Status core_get_state(Instance *inst, void **state)
+{
+    const char *fn = inst->fmi_version == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState";
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    if (!state) {
+        core_log(inst, ST_ERROR, "%s: the state pointer is NULL", fn);
+        return ST_ERROR;
+    }
+    Saved *s = *state;
+    if (s && memcmp(s->magic, MAGIC, 8) != 0) {
+        core_log(inst, ST_ERROR, "%s: the state to overwrite is not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    if (!s) {
+        s = inst->alloc(1, sizeof(Saved));
+        if (!s) {
+            core_log(inst, ST_ERROR, "%s: out of memory", fn);
+            return ST_ERROR;
+        }
+    }
+    save(inst, s);
+    *state = s;
+    return ST_OK;
+}
+
+Status core_set_state(Instance *inst, const void *state)
+{
+    const char *fn = inst->fmi_version == 2 ? "fmi2SetFMUstate" : "fmi3SetFMUState";
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    const Saved *s = state;
+    if (!s || memcmp(s->magic, MAGIC, 8) != 0) {
+        core_log(inst, ST_ERROR, "%s: %s", fn, s ? "not a state of this FMU" : "the state is NULL");
+        return ST_ERROR;
+    }
+    inst->mode = (Mode)s->mode;
+    inst->built = s->built;
+    inst->dirty = s->dirty;
+    inst->failed = s->failed;
+    inst->t0 = s->t0;
+    memcpy(inst->reason, s->reason, sizeof inst->reason);
+    memcpy(inst->built_params, s->built_params, sizeof s->built_params);
+    memcpy(inst->published, s->published, sizeof s->published);
+    memcpy(inst->values, s->values, sizeof s->values);
+    return ST_OK;
+}
+
+Status core_free_state(Instance *inst, void **state)
+{
+    if (!inst)
+        return ST_ERROR;
+    if (state && *state) {
+        inst->dealloc(*state);
+        *state = NULL;
+    }
+    return ST_OK;
+}
+
+/* the bytes of a state, little-endian:
+ *   "MBEJNATV"  u32 format version  u32 0x01020304 (byte order)  64 bytes model identifier
+ *   64 bytes build id  u32 FMI version  u32 MODEL_SIZE  u32 N_PUBLISHED  u32 N_PARAMETERS
+ *   the saved instance (Saved without its magic)  u64 FNV-1a checksum of all the bytes before it */
+#define FORMAT_VERSION 1
+#define HEAD (8 + 4 + 4 + 64 + 64 + 4 * 4)
+#define BODY (sizeof(Saved) - 8)
+
+size_t core_state_size(void)
+{
+    return HEAD + BODY + 8;
+}
+
+static uint64_t fnv1a(const unsigned char *p, size_t n)
+{
+    uint64_t h = 1469598103934665603ULL;
+    for (size_t k = 0; k < n; k++) {
+        h ^= p[k];
+        h *= 1099511628211ULL;
+    }
+    return h;
+}
+
+static void put32(unsigned char *p, uint32_t v)
+{
+    memcpy(p, &v, 4);
+}
+
+static uint32_t get32(const unsigned char *p)
+{
+    uint32_t v;
+    memcpy(&v, p, 4);
+    return v;
+}
+
+static void put_text(unsigned char *p, const char *s)
+{
+    memset(p, 0, 64);
+    strncpy((char *)p, s, 63);
+}
+
+Status core_serialize(Instance *inst, const void *state, unsigned char *bytes, size_t size)
+{
+    const char *fn = inst->fmi_version == 2 ? "fmi2SerializeFMUstate" : "fmi3SerializeFMUState";
+    const Saved *s = state;
+    if (!s || memcmp(s->magic, MAGIC, 8) != 0 || !bytes) {
+        core_log(inst, ST_ERROR, "%s: %s", fn, !bytes ? "the byte array is NULL" : "not a state of this FMU");
+        return ST_ERROR;
+    }
+    if (size < core_state_size()) {
+        core_log(inst, ST_ERROR, "%s: %lu bytes given, the state takes %lu", fn, (unsigned long)size,
+                 (unsigned long)core_state_size());
+        return ST_ERROR;
+    }
+    unsigned char *p = bytes;
+    memcpy(p, "MBEJNATV", 8);
+    put32(p + 8, FORMAT_VERSION);
+    put32(p + 12, 0x01020304u);
+    put_text(p + 16, MODEL_IDENTIFIER);
+    put_text(p + 80, BUILD_ID);
+    put32(p + 144, (uint32_t)inst->fmi_version);
+    put32(p + 148, MODEL_SIZE);
+    put32(p + 152, N_PUBLISHED);
+    put32(p + 156, N_PARAMETERS);
+    memcpy(p + HEAD, (const char *)s + 8, BODY);
+    uint64_t h = fnv1a(p, HEAD + BODY);
+    memcpy(p + HEAD + BODY, &h, 8);
+    return ST_OK;
+}
+
+Status core_deserialize(Instance *inst, const unsigned char *bytes, size_t size, void **state)
+{
+    const char *fn = inst->fmi_version == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState";
+    const char *why = NULL;
+    char text[256];
+    if (!bytes || !state)
+        why = "NULL bytes or state pointer";
+    else if (size < HEAD || memcmp(bytes, "MBEJNATV", 8) != 0)
+        why = "the bytes are not an FMU state of this FMU (no MBEJNATV header)";
+    else if (get32(bytes + 8) != FORMAT_VERSION) {
+        snprintf(text, sizeof text, "the state has format version %u, this FMU reads version %d", get32(bytes + 8),
+                 FORMAT_VERSION);
+        why = text;
+    } else if (get32(bytes + 12) != 0x01020304u)
+        why = "the state was saved on a host of the other byte order";
+    else if (size != core_state_size()) {
+        snprintf(text, sizeof text, "the state has %lu bytes, a state of this FMU %lu (truncated or of another build)",
+                 (unsigned long)size, (unsigned long)core_state_size());
+        why = text;
+    } else {
+        uint64_t h;
+        memcpy(&h, bytes + HEAD + BODY, 8);
+        if (h != fnv1a(bytes, HEAD + BODY))
+            why = "the state's checksum does not match its contents: the bytes were changed or truncated";
+        else if (strncmp((const char *)bytes + 16, MODEL_IDENTIFIER, 64) != 0) {
+            snprintf(text, sizeof text, "the state was saved by model '%.63s', this is '%s'", (const char *)bytes + 16,
+                     MODEL_IDENTIFIER);
+            why = text;
+        } else if (strncmp((const char *)bytes + 80, BUILD_ID, 64) != 0) {
+            snprintf(text, sizeof text, "the state was saved by %s build '%.63s', this is build '%s': a state can be "
+                     "restored only by the build that saved it", MODEL_IDENTIFIER, (const char *)bytes + 80, BUILD_ID);
+            why = text;
+        } else if (get32(bytes + 144) != (uint32_t)inst->fmi_version) {
+            snprintf(text, sizeof text, "the state was saved by the FMI %u.0 FMU, this is the FMI %d.0 one",
+                     get32(bytes + 144), inst->fmi_version);
+            why = text;
+        } else if (get32(bytes + 148) != MODEL_SIZE || get32(bytes + 152) != N_PUBLISHED ||
+                   get32(bytes + 156) != N_PARAMETERS)
+            why = "the state's array sizes are not this FMU's";
+    }
+    if (why) {
+        core_log(inst, ST_ERROR, "%s refused the state: %s", fn, why);
+        return ST_ERROR;
+    }
+    Saved *s = *state;
+    if (s && memcmp(s->magic, MAGIC, 8) != 0)
+        s = NULL;
+    if (!s) {
+        s = inst->alloc(1, sizeof(Saved));
+        if (!s) {
+            core_log(inst, ST_ERROR, "%s: out of memory", fn);
+            return ST_ERROR;
+        }
+    }
+    memcpy(s->magic, MAGIC, 8);
+    memcpy((char *)s + 8, bytes + HEAD, BODY);
+    int mode = s->mode;
+    if (mode & ~(MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR) ||
+        !mode) {
+        if (s != *state)
+            inst->dealloc(s);
+        core_log(inst, ST_ERROR, "%s refused the state: its mode %d is not one of this FMU's", fn, mode);
+        return ST_ERROR;
+    }
+    s->reason[sizeof s->reason - 1] = 0;
+    *state = s;
+    return ST_OK;
+}
+
+Status core_unsupported(Instance *inst, const char *fn)
+{
+    core_log(inst, ST_ERROR, "%s: not supported by this FMU (a co-simulation FMU without event mode, clocks, "
+             "derivatives or arrays)", fn);
+    return ST_ERROR;
+}
