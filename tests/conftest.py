@@ -74,3 +74,21 @@ def fmus_built(tmp_path_factory):
     """Both FMUs, built once per test run: {"vehicle": Path, "mbej": Path}."""
     from mbej_build import build_fmus
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def native_fmus(request):
+    """The native vehicle FMUs (mbej_build.native), built once and kept between sessions in pytest's
+    cache folder (rebuilt only when their inputs change: the build's own stamp): {"fmi2": Path,
+    "fmi3": Path, "stamp": dict of the FMI 3.0 one (platforms built, left out)}.  Skips without a
+    C compiler."""
+    import json
+
+    from mbej_build.native import build_native_fmus
+    from vehicle_fmu import kernel_build
+    if kernel_build.find_compiler() is None:
+        pytest.skip("no C compiler: no native FMU")
+    out = request.config.cache.mkdir("mbej_native_fmus")
+    fmus = build_native_fmus(out)
+    return {"fmi2": fmus["vehicle-native"], "fmi3": fmus["vehicle-native-fmi3"],
+            "stamp": json.loads(fmus["vehicle-native-fmi3"].with_name("vehicle-native-fmi3.fmu.sha256").read_text())}

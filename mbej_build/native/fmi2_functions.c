@@ -315,3 +315,28 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     (void)s, (void)value;
     return no_status(c, "fmi2GetStringStatus");
 }
+
+/* ---------------------------------------------------------------------------- Model Exchange */
+/* present (an importer may resolve every function of fmi2Functions.h), refused: co-simulation only */
+#define ME_ONLY(name, args, ...)                                                     \
+    fmi2Status name args                                                             \
+    {                                                                                \
+        (void)0, __VA_ARGS__;                                                        \
+        return c ? (fmi2Status)core_unsupported(INST, #name " (co-simulation only)") : fmi2Error; \
+    }
+
+ME_ONLY(fmi2EnterEventMode, (fmi2Component c), (void)0)
+ME_ONLY(fmi2NewDiscreteStates, (fmi2Component c, fmi2EventInfo *fmi2eventInfo), (void)fmi2eventInfo)
+ME_ONLY(fmi2EnterContinuousTimeMode, (fmi2Component c), (void)0)
+ME_ONLY(fmi2CompletedIntegratorStep,
+        (fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint, fmi2Boolean *enterEventMode,
+         fmi2Boolean *terminateSimulation),
+        (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation)
+ME_ONLY(fmi2SetTime, (fmi2Component c, fmi2Real time), (void)time)
+ME_ONLY(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t nx), (void)x, (void)nx)
+ME_ONLY(fmi2GetDerivatives, (fmi2Component c, fmi2Real derivatives[], size_t nx), (void)derivatives, (void)nx)
+ME_ONLY(fmi2GetEventIndicators, (fmi2Component c, fmi2Real eventIndicators[], size_t ni), (void)eventIndicators,
+        (void)ni)
+ME_ONLY(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t nx), (void)x, (void)nx)
+ME_ONLY(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x_nominal[], size_t nx), (void)x_nominal,
+        (void)nx)

@@ -1,0 +1,237 @@
+"""An FMI 3.0 co-simulation FMU behind the master's simulator interface (`master.simulator.Simulator`).
+
+`FMU3Simulator` offers exactly what `master.simulator.FMUSimulator` offers (``bind``, ``get``,
+``set``, ``do_step``, ``get_state``, ``set_state``, ``free_state``, ``failed``, ``free``,
+``instantiate``, ``missing``, ``missing_parameters``, ``messages``) over fmpy's ``FMU3Slave``, so a
+coupling algorithm runs an FMI 3.0 FMU as it runs an FMI 2.0 one: Float64 variables by name,
+checked against the causality and unit the master expects, exchanged through prebuilt ctypes
+arrays, one call per `master.coupling.Signals` per communication point; no event mode, no early
+return (the master steps with fixed communication points).  `open_simulator` picks the class by
+the model description's ``fmiVersion``.
+
+Failure rules as for FMI 2.0: a call that returns error or fatal raises `FMUError` with the FMU's
+logged messages, after which the instance is only freed.
+"""
+from __future__ import annotations
+
+import copy
+import ctypes
+import shutil
+import tempfile
+import zipfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
+
+from .coupling import Layout, Signals
+from .simulator import FMUError, FMUSimulator, InterfaceError, _RealBuffer, check_interface
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal"]
+
+
+def read_fmu3(path, label):
+    """The model description of an FMI 3.0 FMU file this platform can run (a zip archive with a
+    modelDescription.xml, a co-simulation part and ``binaries/<platform tuple>/<modelIdentifier>``);
+    InterfaceError naming the file and what is wrong otherwise."""
+    import fmpy
+
+    path = str(path)
+    what = f"{label} FMU {path!r}"
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+    except (IsADirectoryError, zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise InterfaceError(f"{what} cannot be read as an FMU: {exc}") from None
+    if "modelDescription.xml" not in names:
+        raise InterfaceError(f"{what} is not an FMU: the archive has no modelDescription.xml")
+    try:
+        md = read_model_description(path, validate=False)
+    except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike
+        raise InterfaceError(f"{what}: its modelDescription.xml cannot be read: {type(exc).__name__}: {exc}") from None
+    if md.fmiVersion != "3.0":
+        raise InterfaceError(f"{what}: FMI version {md.fmiVersion} is not 3.0")
+    if md.coSimulation is None:
+        raise InterfaceError(f"{what}: {md.modelName!r} is not a co-simulation FMU")
+    binary = f"binaries/{fmpy.platform_tuple}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    if binary not in names:
+        raise InterfaceError(f"{what} has no binary for this platform ({binary} is missing)")
+    return md
+
+
+def check_interface3(md, expected, fmu_label):
+    """`master.simulator.check_interface` for an FMI 3.0 model description: the same checks of names,
+    causalities and units (they do not depend on the FMI version; only its version check does)."""
+    if md.fmiVersion != "3.0":
+        raise InterfaceError(f"{fmu_label}: FMI version {md.fmiVersion} is not 3.0")
+    as_checked = copy.copy(md)
+    as_checked.fmiVersion = "2.0"
+    return check_interface(as_checked, expected, fmu_label)
+
+
+class FMU3Simulator:
+    """An FMI 3.0 co-simulation FMU instance (a `master.simulator.Simulator`); the parameters as for
+    `master.simulator.FMUSimulator`."""
+
+    def __init__(self, path, name, expected):
+        self.name = name
+        self.md = read_fmu3(path, name)
+        self.vars, self.missing = check_interface3(self.md, expected, name)
+        self.missing_parameters = []
+        self.messages = []
+        self.failed = False
+        self.fmu = None
+        self._tmp = tempfile.mkdtemp(prefix=f"mbej-{name}-")
+        self._path = str(path)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _logger(self, env, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append(f"[{label}] {text}")
+
+    def _call(self, what, fn, *args):
+        if self.failed:
+            raise FMUError(self.name, what, "refused", self.messages + ["instance failed before; not called again"])
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            self.failed = True
+            status = str(exc).rsplit("(", 1)[-1].rstrip(").")
+            raise FMUError(self.name, what, status, self.messages) from None
+        except Exception as exc:  # a failure of fmpy itself: treat the instance as failed
+            self.failed = True
+            raise FMUError(self.name, what, type(exc).__name__, self.messages + [str(exc)]) from None
+
+    def instantiate(self, parameters, start_time=0.0):
+        """Load, instantiate (logging on, no event mode, no early return), set parameters by name,
+        initialise."""
+        unzip = extract(self._path, unzipdir=self._tmp)
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        try:
+            self.fmu.instantiate(loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
+                                 logMessage=self._logger)
+        except Exception as exc:
+            self.failed = True
+            raise FMUError(self.name, "fmi3InstantiateCoSimulation", "failed", self.messages + [str(exc)]) from None
+        self._call("fmi3EnterInitializationMode", self.fmu.enterInitializationMode, None, start_time)
+        self.set_parameters(parameters)
+        n_before = len(self.messages)
+        self._call("fmi3ExitInitializationMode", self.fmu.exitInitializationMode)
+        errors = [m for m in self.messages[n_before:] if m.startswith(("[error]", "[fatal]"))]
+        if errors:
+            raise FMUError(self.name, "fmi3ExitInitializationMode", "error (logged)", errors)
+        # the exchange calls of every communication point go to the C functions directly
+        funcs = self.fmu._functions
+        self._raw = {name: funcs[name] for name in ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")}
+        self._comp = self.fmu.component
+        self._flags = [fmi3Boolean() for _ in range(3)]
+        self._last = fmi3Float64()
+        self._out = [ctypes.pointer(f) for f in self._flags] + [ctypes.pointer(self._last)]
+
+    def _status(self, what, res):
+        self.failed = True
+        label = _STATUS[res] if 0 <= res < len(_STATUS) else str(res)
+        raise FMUError(self.name, what() if callable(what) else what, label, self.messages)
+
+    def set_parameters(self, parameters):
+        """Set parameters by name (Float64, Int32, Boolean); one the FMU does not have is skipped and
+        listed in ``missing_parameters``."""
+        setters = {"Float64": (self.fmu.setFloat64, float), "Int32": (self.fmu.setInt32, int),
+                   "Boolean": (self.fmu.setBoolean, bool)}
+        for name, value in parameters.items():
+            v = self.vars.get(name)
+            if v is None:
+                self.missing_parameters.append(name)
+                continue
+            if v.causality not in ("parameter", "input"):
+                raise InterfaceError(f"{self.name}: {name!r} is not a parameter (causality {v.causality!r})")
+            if v.type not in setters:
+                raise InterfaceError(f"{self.name}: parameter {name!r} has unsupported type {v.type}")
+            fn, conv = setters[v.type]
+            self._call(f"fmi3Set{v.type}({name})", fn, [v.valueReference], [conv(value)])
+
+    # ------------------------------------------------------------------ exchange and step
+    def bind(self, layout: Layout) -> Signals:
+        """`Signals` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
+        buf = _RealBuffer([self.vars[n] for n in layout.names])  # fmi3ValueReference, fmi3Float64: the same C types
+        sig = Signals(layout, buf.values)
+        sig._fmi = buf
+        return sig
+
+    def get(self, sig: Signals):
+        """Read the signals into their buffer; returns the flat values."""
+        b = sig._fmi
+        if self.failed:
+            self._call("fmi3GetFloat64", None)
+        res = self._raw["fmi3GetFloat64"](self._comp, b.vr, b.n, b.buf, b.n)
+        if res > 1:
+            self._status("fmi3GetFloat64", res)
+        return sig.values
+
+    def set(self, sig: Signals):
+        """Write the signals from their buffer."""
+        b = sig._fmi
+        if self.failed:
+            self._call("fmi3SetFloat64", None)
+        res = self._raw["fmi3SetFloat64"](self._comp, b.vr, b.n, b.buf, b.n)
+        if res > 1:
+            self._status("fmi3SetFloat64", res)
+
+    def do_step(self, t, h):
+        if self.failed:
+            self._call(f"fmi3DoStep(t={t!r}, h={h!r})", None)
+        o = self._out
+        res = self._raw["fmi3DoStep"](self._comp, t, h, True, o[0], o[1], o[2], o[3])
+        if res > 1:
+            self._status(lambda: f"fmi3DoStep(t={t!r}, h={h!r})", res)
+
+    def get_state(self):
+        return self._call("fmi3GetFMUState", self.fmu.getFMUState)
+
+    def set_state(self, state):
+        self._call("fmi3SetFMUState", self.fmu.setFMUState, state)
+
+    def free_state(self, state):
+        self._call("fmi3FreeFMUState", self.fmu.freeFMUState, state)
+
+    def free(self):
+        """Terminate (if healthy) and free the instance; never raises, never calls a failed instance
+        other than freeInstance."""
+        if self.fmu is not None:
+            if not self.failed:
+                try:
+                    self.fmu.terminate()
+                except Exception as exc:  # noqa: BLE001 - report and go on freeing
+                    self.messages.append(f"[master] terminate failed: {exc}")
+            try:
+                self.fmu.fmi3FreeInstance(self.fmu.component)
+            except Exception as exc:  # noqa: BLE001
+                self.messages.append(f"[master] freeInstance failed: {exc}")
+            try:
+                self.fmu.freeLibrary()
+            except Exception as exc:  # noqa: BLE001
+                self.messages.append(f"[master] unloading the FMU's library failed: {exc}")
+            self.fmu = None
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+        return False
+
+
+def open_simulator(path, name, expected):
+    """The simulator of an FMU file by its model description's ``fmiVersion``: `FMU3Simulator` for
+    3.0, `master.simulator.FMUSimulator` otherwise (which refuses what is not 2.0).  The arguments
+    are those of both classes (a drop-in for ``FMUSimulator(path, name, expected)``)."""
+    try:
+        version = read_model_description(str(path), validate=False).fmiVersion
+    except Exception:  # noqa: BLE001 - FMUSimulator says what is wrong with the file
+        version = None
+    if version == "3.0":
+        return FMU3Simulator(path, name, expected)
+    return FMUSimulator(path, name, expected)

@@ -1,0 +1,170 @@
+"""The native vehicle FMUs without Python: in a plain C host, their binaries for every platform.
+
+``tests/c_host/native_host.c`` (compiled here) runs the FMI 2.0 vehicle alone in a process started
+with an empty environment (``env -i``): no Python is mapped (``/proc/self/maps`` read from inside
+the host before and after), and the outputs equal fmpy's run of the same FMU to the bit (the same
+binary, the same calls).  The Linux binaries need only libc and libm (``readelf -d``).  The Windows
+and macOS binaries export every function of fmpy's ``fmi2Functions.h`` and ``fmi3Functions.h``,
+read from their export tables with pefile and lief (the macOS FMI 2.0 one is a universal binary:
+both slices are read); where wine is installed, the same C host cross-compiled with zig for
+Windows runs the win64 DLL and its peak force equals the Linux one to 1e-12 relative (another libm,
+the UCRT's, rounds its sin/asin within an ulp; measured 1.2e-15 apart).
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmpy import read_model_description, simulate_fmu
+
+HERE = Path(__file__).resolve().parent
+STOP, STEP = 0.5676, 2e-4  # the default crossing, in steps of 4 internal steps [s]
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the C host is built for Linux")
+
+
+def _required(header):
+    """The functions an FMU must export: every ``FMI<n>_Export ... fmi<n>Xxx;`` of fmpy's header."""
+    from mbej_build.native import fmi_headers
+    text = (fmi_headers() / header).read_text()
+    return set(re.findall(r"^\s*FMI[23]_Export\s+\w+\s+(fmi[23]\w+)\s*;", text, re.M))
+
+
+@pytest.fixture(scope="module")
+def unzipped(native_fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("native_bin")
+    dirs = {}
+    for key in ("fmi2", "fmi3"):
+        with zipfile.ZipFile(native_fmus[key]) as z:
+            z.extractall(out / key)
+        dirs[key] = out / key
+    return dirs
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path_factory.mktemp("native_host") / "native_host"
+    subprocess.run([cc, "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HERE / "c_host" / "native_host.c"),
+                    "-ldl"], check=True, capture_output=True, text=True)
+    return exe
+
+
+def _vr(path):
+    md = read_model_description(str(path))
+    return md, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _numbers(stdout):
+    return {m[1]: float(m[2]) for m in re.finditer(r"^(\w+) ([-+.\deE]+)$", stdout, re.M)}
+
+
+def _run(cmd, env=None):
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    return run
+
+
+RECORD = ["F_RL", "F_FL", "F_RL_3", "y_w_RL", "acc_w_FL", "z_rear"]
+
+
+@pytest.mark.slow  # a C compiler, a host in a subprocess
+def test_c_host_without_python_runs_the_vehicle_as_fmpy_does(host, native_fmus, unzipped, tmp_path):
+    md, vr = _vr(native_fmus["fmi2"])
+    lib = unzipped["fmi2"] / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    needed = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True, check=True).stdout
+    assert set(re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", needed)) == {"libc.so.6", "libm.so.6"}
+    out = tmp_path / "c.txt"
+    run = _run(["env", "-i", str(host), str(lib), md.guid, "", repr(STOP), repr(STEP), str(out), "--",
+                *[str(vr[n]) for n in RECORD]], env={})
+    assert "libpython_mapped_before 0" in run.stdout and "libpython_mapped 0" in run.stdout, run.stdout
+    c = np.loadtxt(out)
+    ref = simulate_fmu(str(native_fmus["fmi2"]), stop_time=STOP, output_interval=STEP, output=RECORD)
+    assert c.shape == (len(ref), 1 + len(RECORD))
+    for k, name in enumerate(RECORD):
+        np.testing.assert_array_equal(c[:, 1 + k], ref[name], err_msg=name)
+    assert c[:, 1].max() > 1.1 * c[0, 1]  # the rear tires felt the joint
+    print(f"\nC host, env -i, no libpython: {len(c)} points equal to fmpy's; peak F_RL {c[:, 1].max():.6f} N")
+
+
+def test_linux_binaries_link_only_libc_and_libm(unzipped):
+    elftools = pytest.importorskip("lief")
+    for folder in ("x86_64-linux", "aarch64-linux"):
+        lib = next((unzipped["fmi3"] / "binaries" / folder).glob("*.so"), None)
+        if lib is None:
+            pytest.skip(f"no {folder} binary (built without zig)")
+        elf = elftools.ELF.parse(str(lib))
+        assert set(elf.libraries) == {"libc.so.6", "libm.so.6"}, (folder, elf.libraries)
+        exported = {s.name for s in elf.exported_functions}
+        assert _required("fmi2Functions.h") | _required("fmi3Functions.h") <= exported, folder
+
+
+def test_windows_binary_exports_every_fmi_function(unzipped, native_fmus):
+    pefile = pytest.importorskip("pefile")
+    if "x86_64-windows" not in native_fmus["stamp"]["platforms"]:
+        pytest.skip(f"no Windows binary: {native_fmus['stamp']['left_out']}")
+    need = _required("fmi2Functions.h") | _required("fmi3Functions.h")
+    assert len(_required("fmi2Functions.h")) >= 35 and len(_required("fmi3Functions.h")) >= 70
+    for path in (unzipped["fmi2"] / "binaries" / "win64", unzipped["fmi3"] / "binaries" / "x86_64-windows"):
+        pe = pefile.PE(str(next(path.glob("*.dll"))))
+        names = {e.name.decode() for e in pe.DIRECTORY_ENTRY_EXPORT.symbols if e.name}
+        assert need <= names, sorted(need - names)
+        imports = {i.dll.decode().lower() for i in pe.DIRECTORY_ENTRY_IMPORT}
+        # the C runtime (UCRT: math, heap, stdio, strings) and the kernel, nothing else
+        assert all(d.startswith("api-ms-win-crt-") or d == "kernel32.dll" for d in imports), imports
+
+
+def test_macos_binaries_export_every_fmi_function(unzipped, native_fmus):
+    lief = pytest.importorskip("lief")
+    lief.logging.disable()
+    if "aarch64-darwin" not in native_fmus["stamp"]["platforms"]:
+        pytest.skip(f"no macOS binaries: {native_fmus['stamp']['left_out']}")
+    need = {"_" + n for n in _required("fmi2Functions.h") | _required("fmi3Functions.h")}  # Mach-O's leading _
+    universal = lief.MachO.parse(str(next((unzipped["fmi2"] / "binaries" / "darwin64").glob("*.dylib"))))
+    slices = {str(b.header.cpu_type).split(".")[-1]: b for b in universal}
+    assert set(slices) == {"X86_64", "ARM64"}, slices   # FMI 2.0's darwin64: both Macs in one binary
+    for folder in ("x86_64-darwin", "aarch64-darwin"):
+        slices[folder] = lief.MachO.parse(str(next((unzipped["fmi3"] / "binaries" / folder).glob("*.dylib")))).at(0)
+    for name, b in slices.items():
+        exported = {s.name for s in b.exported_functions}
+        assert need <= exported, (name, sorted(need - exported)[:5])
+        assert [lib.name for lib in b.libraries][1:] == ["/usr/lib/libSystem.B.dylib"], (name, [l.name for l in b.libraries])
+        assert b.libraries[0].name.startswith("@rpath/"), b.libraries[0].name   # its own id, not a build folder
+
+
+def _wine():
+    return shutil.which("wine") or shutil.which("wine64")
+
+
+@pytest.mark.slow  # wine starts a Windows environment (~1 s, 10 s the first time)
+@pytest.mark.skipif(_wine() is None, reason="wine is not installed (apt-get install wine64): the win64 DLL is only "
+                                            "checked by its export table")
+def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipped, tmp_path):
+    from mbej_build.native import zig_command
+    zig = zig_command()
+    if zig is None:
+        pytest.skip("no zig (the ziglang wheel) to cross-compile the Windows host")
+    exe = tmp_path / "native_host.exe"
+    _run([*zig, "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(exe), str(HERE / "c_host" / "native_host.c")])
+    md, vr = _vr(native_fmus["fmi2"])
+    dll = unzipped["fmi2"] / "binaries" / "win64" / f"{md.coSimulation.modelIdentifier}.dll"
+    env = dict(os.environ, WINEDEBUG="-all")
+    win = _numbers(_run([_wine(), str(exe), str(dll), md.guid, "", repr(STOP), repr(STEP), str(tmp_path / "w.txt"), "--",
+                         str(vr["F_RL"])], env=env).stdout)
+    so = unzipped["fmi2"] / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    lin = _numbers(_run([str(host), str(so), md.guid, "", repr(STOP), repr(STEP), str(tmp_path / "l.txt"), "--",
+                         str(vr["F_RL"])]).stdout)
+    key = f"peak_{vr['F_RL']}"
+    assert win["steps"] == lin["steps"] == round(STOP / STEP)
+    assert win[key] == pytest.approx(lin[key], rel=1e-12, abs=0)
+    print(f"\nwin64 DLL under wine: peak F_RL {win[key]!r} N, Linux {lin[key]!r} N "
+          f"({abs(win[key] / lin[key] - 1):.1e} apart)")

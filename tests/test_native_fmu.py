@@ -1,0 +1,568 @@
+"""The native vehicle FMUs (issue 19): the C model behind the generic FMI layer, FMI 2.0 and 3.0.
+
+They replace the pythonfmu vehicle one for one: the same interface (checked against the pythonfmu
+FMU's model description), the same numbers in our master (the basic short crossing; μ, IM and the
+peaks to 1e-12 relative, the issue's bound: both FMUs run the same C model through the same call
+sequence, so they agree to the bit, and 1e-12 leaves room only for the summation order of a
+compiler), the same behaviour at the FMI boundary where pythonfmu could do it, and errors where it
+could not.  FMUs: the session's ``native_fmus`` (built once, kept in pytest's cache) and
+``fmus_built`` (the pythonfmu pair).  Each error case names the status FMI prescribes and the
+message the FMU logs.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import shutil
+import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from vehicle_fmu.interface import INTERFACE
+from vehicle_fmu.params import RunParams
+
+HERE = Path(__file__).resolve().parent
+GOLDEN = HERE / "data" / "golden_0dec72c"
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+DT = RunParams().dt
+RTOL = 1e-12  # the issue's bound (see the module docstring)
+WHEELS = ("FL", "FR", "RL", "RR")
+BEAM_IN = [f"{q}_{w}_{i}" for q in ("y_beam", "v_beam") for w in WHEELS for i in range(1, 6)]
+OUTPUTS = [r.name for r in INTERFACE.outputs]
+
+
+@pytest.fixture(scope="module")
+def unpacked(native_fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("native")
+    return {k: extract(str(native_fmus[k]), str(out / k)) for k in ("fmi2", "fmi3")}
+
+
+class Inst:
+    """One instance of an FMU in fmpy (FMI 2.0 or 3.0), logging on, messages collected, values by name."""
+
+    def __init__(self, path, unzip, name="veh", guid=None):
+        self.md = read_model_description(str(path))
+        self.v3 = self.md.fmiVersion == "3.0"
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.log = []
+        cls = FMU3Slave if self.v3 else FMU2Slave
+        self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=unzip,
+                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        if self.v3:
+            self.fmu.instantiate(loggingOn=True, logMessage=lambda env, status, cat, msg: self.log.append(
+                (status, cat.decode() if cat else None, msg.decode())))
+        else:
+            self._cb = fmi2CallbackFunctions()
+            self._cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: self.log.append(
+                (status, cat.decode() if cat else None, msg.decode())))
+            self._cb.allocateMemory, self._cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+            self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
+
+    def init(self, **params):
+        if self.v3:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        else:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        self.set(**params)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, **values):
+        for k, v in values.items():
+            if isinstance(v, bool):
+                self.fmu.setBoolean([self.vr[k]], [v])
+            elif self.v3:
+                self.fmu.setFloat64([self.vr[k]], [float(v)])
+            else:
+                self.fmu.setReal([self.vr[k]], [float(v)])
+
+    def set_many(self, names, values):
+        (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)([self.vr[n] for n in names], list(values))
+
+    def get(self, names):
+        return np.array((self.fmu.getFloat64 if self.v3 else self.fmu.getReal)([self.vr[n] for n in names]))
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def errors(self):
+        return [(cat, m) for s, cat, m in self.log if s >= ERROR]
+
+    def free(self):
+        self.fmu.freeInstance()
+
+
+def _status(exc_info):
+    return exc_info.value.status
+
+
+# --------------------------------------------------------------------------- the interface
+def _variables(md):
+    return {v.name: v for v in md.modelVariables}
+
+
+def test_model_descriptions_declare_the_pythonfmu_vehicles_interface(native_fmus, fmus_built):
+    """Every variable of the pythonfmu vehicle, in both native FMUs, with its value reference, type,
+    causality, variability, initial, unit, description and start value, and every output with the
+    same direct dependencies; nothing else but FMI 3.0's independent variable ``time``.  Start values:
+    equal to 1e-15 relative, since pythonfmu writes 16 significant digits (v = 16.66666666666667 for
+    60/3.6 = 16.666666666666668, the value it runs with) and the native FMUs write the exact double."""
+    ref = read_model_description(str(fmus_built["vehicle"]))
+    rv = _variables(ref)
+    for key in ("fmi2", "fmi3"):
+        md = read_model_description(str(native_fmus[key]))
+        nv = _variables(md)
+        extra = set(nv) - set(rv)
+        assert extra == (set() if key == "fmi2" else {"time"}), extra
+        inexact = []
+        for name, r in rv.items():
+            n = nv[name]
+            assert n.valueReference == r.valueReference, name
+            assert (n.causality, n.variability, n.initial, n.unit, n.description) == \
+                (r.causality, r.variability, r.initial, r.unit, r.description), name
+            assert n.type == ({"Real": "Float64"}.get(r.type, r.type) if key == "fmi3" else r.type), name
+            if r.start is None or n.start is None:
+                assert r.start is None and n.start is None, name
+            elif r.type == "Boolean":
+                assert str(n.start).lower() == str(r.start).lower(), name
+            else:
+                a, b = float(n.start), float(r.start)
+                assert a == pytest.approx(b, rel=1e-15, abs=0), name
+                if a != b:
+                    inexact.append(f"{name}: {b!r} -> {a!r}")
+        deps = {u.variable.name: sorted(d.name for d in (u.dependencies or [])) for u in md.outputs}
+        assert deps == {u.variable.name: sorted(d.name for d in (u.dependencies or [])) for u in ref.outputs}
+        assert {u.variable.name for u in md.initialUnknowns} == {u.variable.name for u in ref.initialUnknowns}
+        assert md.defaultExperiment.stopTime == ref.defaultExperiment.stopTime
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        assert md.coSimulation.canHandleVariableCommunicationStepSize
+        if key == "fmi3":
+            assert nv["time"].causality == "independent" and nv["time"].valueReference == len(INTERFACE.rows)
+            assert md.coSimulation.hasEventMode is False and md.coSimulation.mightReturnEarlyFromDoStep is False
+        print(f"\n{key}: {len(rv)} variables as pythonfmu's; start values written exactly where pythonfmu rounds: "
+              f"{inexact}")
+    assert any("16.66666666666667" in s for s in inexact)  # the comparison saw the one it must
+
+
+def test_both_validate_in_fmpy(native_fmus):
+    for key in ("fmi2", "fmi3"):
+        assert validate_fmu(str(native_fmus[key])) == [], key
+    assert read_model_description(str(native_fmus["fmi3"])).fmiVersion == "3.0"
+
+
+def _broken_copy(src, dest):
+    """A copy with one illegal variable (a continuous calculated parameter)."""
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dest, "w") as o:
+        for item in z.infolist():
+            data = z.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'causality="calculatedParameter" variability="fixed"',
+                                    b'causality="calculatedParameter" variability="continuous"', 1)
+            o.writestr(item, data)
+    return dest
+
+
+@pytest.mark.slow  # a tool in a subprocess
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_fmu_manipulation_toolbox_finds_no_error(native_fmus, key, tmp_path):
+    fmutool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
+    if not Path(fmutool).exists():
+        pytest.skip("fmu-manipulation-toolbox is not installed (the test extra)")
+    run = subprocess.run([fmutool, "-input", str(native_fmus[key]), "-check"], capture_output=True, text=True,
+                         timeout=120)
+    text = run.stdout + run.stderr
+    version = "2" if key == "fmi2" else "3"
+    assert run.returncode == 0 and f"No semantic error against the FMI-{version} standard" in text, text
+    bad = subprocess.run([fmutool, "-input", str(_broken_copy(native_fmus[key], tmp_path / "bad.fmu")), "-check"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "cannot be combined" in bad.stdout + bad.stderr  # the check can fail
+
+
+# --------------------------------------------------------------------------- in our master
+@pytest.fixture(scope="module")
+def crossings(native_fmus, fmus_built):
+    """The short crossing (tests/data/golden_0dec72c/short.toml: d_out 0.6 m, reference at 30 km/h) in
+    our master's default co-simulation, with the joint FMU and each vehicle FMU: the pythonfmu one
+    and the native FMI 2.0 one through master.simulator.FMUSimulator, the native FMI 3.0 one through
+    master.simulator_fmi3.FMU3Simulator (master.cosim opens its FMUs with FMUSimulator: here with
+    open_simulator instead, the function a master selects the class with)."""
+    import master.cosim as cosim
+    from master.cosim import CoSimulation, CosimOptions
+    from master.report import crossing_summary
+    from master.run import run_with_reference
+    from master.scenario import ScenarioInput
+    from master.simulator_fmi3 import open_simulator
+
+    sc = ScenarioInput.from_file(GOLDEN / "short.toml").build()
+    out = {}
+    original = cosim.FMUSimulator
+    try:
+        for key, path in (("pythonfmu", fmus_built["vehicle"]), ("fmi2", native_fmus["fmi2"]),
+                          ("fmi3", native_fmus["fmi3"])):
+            cosim.FMUSimulator = open_simulator if key == "fmi3" else original
+            c = run_with_reference(sc, CoSimulation(CosimOptions(), {"vehicle": path, "mbej": fmus_built["mbej"]}))
+            assert c.error is None, (key, c.error)
+            out[key] = crossing_summary(c)
+    finally:
+        cosim.FMUSimulator = original
+    return out
+
+
+def _flat(d, prefix=""):
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _flat(v, f"{prefix}.{k}")
+    elif isinstance(d, list):
+        for k, v in enumerate(d):
+            yield from _flat(v, f"{prefix}[{k}]")
+    else:
+        yield prefix, d
+
+
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_native_vehicle_gives_the_pythonfmu_vehicles_crossing(crossings, key):
+    ref, got = crossings["pythonfmu"], crossings[key]
+    worst = 0.0
+    for part in ("mu", "IM", "peak_tire_force", "peak_beam_deflection", "static_beam_deflection", "static_tire_force"):
+        for (pa, a), (pb, b) in zip(_flat(ref[part], part), _flat(got[part], part)):
+            assert pa == pb
+            assert b == pytest.approx(a, rel=RTOL, abs=0), (pa, a, b)
+            worst = max(worst, abs(b - a) / max(abs(a), 1e-300))
+    assert got["steps"] == ref["steps"] and got["mode"] == ref["mode"]
+    assert ref["mu"]["RL"] > 0.01  # a crossing that loads the tires
+    print(f"\nnative {key} vs pythonfmu vehicle in the master, short crossing: worst relative difference {worst:.1e}")
+
+
+def test_fmi3_alone_in_fmpy_equals_fmi2(native_fmus):
+    """fmpy.simulate_fmu of each native FMU alone (inputs at their start values: a rigid joint) over
+    the default experiment: every output equal to the bit (the same binary code, the same calls)."""
+    kw = dict(stop_time=INTERFACE.default_experiment[1], output_interval=1e-4, output=OUTPUTS)
+    a = simulate_fmu(str(native_fmus["fmi2"]), **kw)
+    b = simulate_fmu(str(native_fmus["fmi3"]), **kw)
+    assert len(a) == len(b) == round(kw["stop_time"] / 1e-4) + 1
+    for name in OUTPUTS:
+        np.testing.assert_array_equal(b[name], a[name], err_msg=name)
+    assert a["F_RL"].max() > 1.1 * a["F_RL"][0]  # the rigid joint shows
+
+
+# --------------------------------------------------------------------------- behaviour
+def _beam(k, h):
+    """Beam inputs (4 x 5 displacements, then velocities) at communication point k."""
+    t = k * h
+    y = -1e-3 * (1 + np.sin(60 * t + np.arange(20)))
+    v = -60e-3 * np.cos(60 * t + np.arange(20))
+    return np.concatenate([y, v])
+
+
+def _drive(inst, n, h, z_start=-0.2, t0=0.0, k0=0):
+    rows = []
+    for k in range(k0, k0 + n):
+        inst.set_many(BEAM_IN, _beam(k, h))
+        rows.append(inst.get(OUTPUTS))
+        inst.step(t0 + (k - k0) * h, h)
+    rows.append(inst.get(OUTPUTS))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("h", [2 * DT, 1.37 * DT])
+def test_steps_of_any_length_with_feedthrough_equal_pythonfmu(native_fmus, unpacked, fmus_built, tmp_path, h):
+    """400 communication steps over the joint with moving beam inputs (set before each step, read back
+    through the feedthrough first), of 2 dt and of 1.37 dt (a step of dt and a shorter one: Zhai with
+    the step ratio, the compensated clock): the native FMUs' outputs are the pythonfmu vehicle's
+    (1e-12 of each output's largest magnitude; measured equal)."""
+    py = Inst(fmus_built["vehicle"], extract(str(fmus_built["vehicle"]), str(tmp_path / "py"))).init(z_start=-0.2)
+    ref = _drive(py, 400, h)
+    py.free()
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-300)
+    for key in ("fmi2", "fmi3"):
+        inst = Inst(native_fmus[key], unpacked[key]).init(z_start=-0.2)
+        got = _drive(inst, 400, h)
+        assert not inst.errors(), inst.errors()
+        inst.free()
+        worst = float(np.max(np.abs(got - ref) / scale))
+        assert worst <= RTOL, (key, worst)
+    assert np.ptp(ref[:, OUTPUTS.index("F_FL_1")]) > 1e3  # the front tires crossed CB 1
+
+
+def test_outputs_in_initialization_mode_are_those_after_it(native_fmus, unpacked):
+    for key in ("fmi2", "fmi3"):
+        inst = Inst(native_fmus[key], unpacked[key])
+        if inst.v3:
+            inst.fmu.enterInitializationMode(startTime=0.0)
+        else:
+            inst.fmu.setupExperiment(startTime=0.0)
+            inst.fmu.enterInitializationMode()
+        inst.set(z_start=-0.8, m_C=14000.0)
+        names = OUTPUTS + [f"F_static_{w}" for w in WHEELS]
+        during = inst.get(names)
+        inst.fmu.exitInitializationMode()
+        after = inst.get(names)
+        assert not inst.errors(), inst.errors()
+        inst.free()
+        np.testing.assert_array_equal(during, after)
+        assert during[names.index("z_front")] == -0.8 and during[names.index("F_static_FL")] > 1e4
+
+
+def test_several_instances_share_nothing(native_fmus, unpacked):
+    """Two instances of each FMU with other parameters, stepped in turn, give what each gives alone."""
+    alone = {}
+    for z in (-0.2, -0.5):
+        inst = Inst(native_fmus["fmi2"], unpacked["fmi2"]).init(z_start=z)
+        alone[z] = _drive(inst, 150, 2 * DT)
+        inst.free()
+    for key in ("fmi2", "fmi3"):
+        a = Inst(native_fmus[key], unpacked[key], "a").init(z_start=-0.2)
+        b = Inst(native_fmus[key], unpacked[key], "b").init(z_start=-0.5)
+        ra, rb = [], []
+        for k in range(150):
+            for inst, rows in ((a, ra), (b, rb)):
+                inst.set_many(BEAM_IN, _beam(k, 2 * DT))
+                rows.append(inst.get(OUTPUTS))
+                inst.step(k * 2 * DT, 2 * DT)
+        ra.append(a.get(OUTPUTS))
+        rb.append(b.get(OUTPUTS))
+        np.testing.assert_array_equal(np.array(ra), alone[-0.2])
+        np.testing.assert_array_equal(np.array(rb), alone[-0.5])
+        a.free()
+        b.free()
+
+
+def test_a_numerical_failure_is_discarded_and_a_restored_state_steps_on(native_fmus, unpacked):
+    """A beam input of 1e300 m: the step returns Discard with the reason logged, the outputs stay the
+    last finite ones, the next step is refused (Error) until a saved state is restored; from it the
+    instance steps on as an uninterrupted one."""
+    h = 2 * DT
+    for key in ("fmi2", "fmi3"):
+        inst = Inst(native_fmus[key], unpacked[key]).init(z_start=-0.1)
+        _drive(inst, 20, h)
+        state = inst.fmu.getFMUstate() if not inst.v3 else inst.fmu.getFMUState()
+        before = inst.get(OUTPUTS)
+        inst.set(y_beam_FL_2=1e300)
+        with pytest.raises(FMICallException) as e:
+            inst.step(20 * h, h)
+        assert _status(e) == DISCARD
+        assert any("non-finite contact force" in m or "did not converge" in m for _, m in inst.errors()), inst.log
+        np.testing.assert_array_equal(inst.get(OUTPUTS), before)
+        with pytest.raises(FMICallException) as e:
+            inst.step(21 * h, h)
+        assert _status(e) == ERROR
+        assert "refused" in inst.errors()[-1][1] or "not allowed" in inst.errors()[-1][1]
+        (inst.fmu.setFMUState if inst.v3 else inst.fmu.setFMUstate)(state)
+        after = _drive(inst, 10, h, t0=20 * h, k0=20)
+        ref = Inst(native_fmus[key], unpacked[key], "ref").init(z_start=-0.1)
+        _drive(ref, 20, h)
+        np.testing.assert_array_equal(after, _drive(ref, 10, h, t0=20 * h, k0=20))
+        inst.free()
+        ref.free()
+
+
+def test_serialized_states_restore_into_another_instance(native_fmus, unpacked):
+    for key in ("fmi2", "fmi3"):
+        a = Inst(native_fmus[key], unpacked[key], "a").init(z_start=-0.1, bridging=0.5)
+        _drive(a, 30, 2 * DT)
+        f = a.fmu
+        blob = (f.serializeFMUState(f.getFMUState()) if a.v3 else f.serializeFMUstate(f.getFMUstate()))
+        ref = _drive(a, 20, 2 * DT, t0=30 * 2 * DT, k0=30)
+        b = Inst(native_fmus[key], unpacked[key], "b").init()   # other parameters: the state brings its own
+        g = b.fmu
+        state = g.deserializeFMUState(blob) if b.v3 else g.deSerializeFMUstate(blob)
+        (g.setFMUState if b.v3 else g.setFMUstate)(state)
+        np.testing.assert_array_equal(_drive(b, 20, 2 * DT, t0=30 * 2 * DT, k0=30), ref)
+        assert b.get(["bridging"])[0] == 0.5   # the parameters came with the state
+        a.free()
+        b.free()
+
+
+# --------------------------------------------------------------------------- errors at the boundary
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+@pytest.mark.parametrize("params,text", [
+    ({"m_C": -1.0}, "parameter m_C = -1.0 is out of range: it must be > 0 kg"),
+    ({"dt": 2e-3}, "parameter dt = 0.002 is out of range: it must be in (0, 0.001] s"),
+    ({"a_s": 0.6}, "parameter a_s = 0.6 is out of range: it must be < r0 = 0.5425 m"),
+    ({"bridging": 1.5}, "parameter bridging = 1.5 is out of range: it must be in [0, 1]"),
+])
+def test_a_parameter_out_of_range_fails_exit_initialization_mode(native_fmus, unpacked, key, params, text):
+    """fmi2/3ExitInitializationMode returns Error and logs the parameter with its allowed range (the
+    pythonfmu FMU could only log it and refuse the steps); the instance is then in the Error state."""
+    inst = Inst(native_fmus[key], unpacked[key])
+    with pytest.raises(FMICallException) as e:
+        inst.init(**params)
+    assert _status(e) == ERROR
+    assert any(cat == "logStatusError" and text in m for cat, m in inst.errors()), inst.log
+    with pytest.raises(FMICallException) as e:
+        inst.step(0.0, 1e-4)
+    assert _status(e) == ERROR and "not allowed in the Error state" in inst.errors()[-1][1]
+    inst.free()
+
+
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_a_wrong_guid_gets_no_instance_and_a_message(native_fmus, unpacked, key):
+    """fmi2Instantiate / fmi3InstantiateCoSimulation with another GUID (instantiation token): NULL, and
+    one error message, with a category, naming both tokens."""
+    md = read_model_description(str(native_fmus[key]))
+    log = []
+    logger = lambda *a: log.append((a[-3], a[-2], a[-1].decode()))  # noqa: E731  (..., status, category, message)
+    args = dict(guid="{wrong}", unzipDirectory=unpacked[key], modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="veh")
+    if key == "fmi3":
+        fmu = FMU3Slave(**args)
+        with pytest.raises(Exception, match="Failed to instantiate"):
+            fmu.instantiate(loggingOn=True, logMessage=lambda env, status, cat, msg: logger(status, cat, msg))
+    else:
+        fmu = FMU2Slave(**args)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: logger(status, cat, msg))
+        cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+        with pytest.raises(Exception, match="Failed to instantiate"):
+            fmu.instantiate(callbacks=cb, loggingOn=True)
+    assert len(log) == 1 and log[0][0] == ERROR and log[0][1] == b"logStatusError", log
+    assert "'{wrong}'" in log[0][2] and md.guid in log[0][2], log
+
+
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_calls_out_of_order_and_bad_steps_are_errors(native_fmus, unpacked, key):
+    inst = Inst(native_fmus[key], unpacked[key])
+    with pytest.raises(FMICallException) as e:   # before initialisation
+        inst.step(0.0, 1e-4)
+    assert _status(e) == ERROR and "not allowed in the Instantiated state" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:
+        inst.fmu.exitInitializationMode()
+    assert _status(e) == ERROR and "ExitInitializationMode: not allowed" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:   # an output has no value yet
+        inst.get(["F_FL"])
+    assert _status(e) == ERROR
+    inst.init(z_start=-0.2)
+    for h in (0.0, -1e-4, math.nan, math.inf):
+        with pytest.raises(FMICallException) as e:
+            inst.step(0.0, h)
+        assert _status(e) == ERROR and "it must be a positive finite number" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:   # not the FMU's time
+        inst.step(1e-3, 1e-4)
+    assert _status(e) == ERROR and "the FMU is at t = 0 s" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:   # a fixed parameter after initialisation
+        inst.set(m_C=1.0)
+    assert _status(e) == ERROR and "parameter m_C is fixed" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:   # an output
+        inst.set(F_FL=1.0)
+    assert _status(e) == ERROR and "F_FL is an output" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException) as e:   # a Boolean through the Real call
+        inst.set_many(["belt"], [0.0])
+    assert _status(e) == ERROR and "is not a" in inst.errors()[-1][1]
+    assert inst.get(["m_C"])[0] == 15600.0
+    n_errors = len(inst.errors())
+    inst.step(0.0, 1e-4)   # nothing of the refused calls changed the instance
+    assert len(inst.errors()) == n_errors
+    assert all(cat is not None for cat, _ in inst.errors())
+    inst.free()
+
+
+def _fnv1a(data):
+    h = 1469598103934665603
+    for b in data:
+        h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_state_bytes_of_another_build_changed_or_foreign_are_refused(native_fmus, unpacked, fmus_built, key):
+    inst = Inst(native_fmus[key], unpacked[key]).init()
+    f = inst.fmu
+    blob = f.serializeFMUState(f.getFMUState()) if inst.v3 else f.serializeFMUstate(f.getFMUstate())
+    deser = f.deserializeFMUState if inst.v3 else f.deSerializeFMUstate
+    assert blob[:8] == b"MBEJNATV"
+    other_build = bytearray(blob)
+    other_build[80:96] = b"0badc0de0badc0de"                            # the build id field
+    other_build[-8:] = struct.pack("<Q", _fnv1a(bytes(other_build[:-8])))  # with a valid checksum
+    changed = bytearray(blob)
+    changed[len(blob) // 2] ^= 1
+    py = Inst(fmus_built["vehicle"], extract(str(fmus_built["vehicle"]))) if key == "fmi2" else None
+    foreign = py.fmu.serializeFMUstate(py.fmu.getFMUstate()) if py else b"MBEJSTAT" + bytes(100)
+    for what, data, text in (("another build", other_build, "saved by MbejVehicleNative build '0badc0de0badc0de', "
+                                                              "this is build"),
+                             ("one bit changed", changed, "checksum does not match"),
+                             ("truncated", blob[:-9], "truncated"),
+                             ("pythonfmu's", foreign, "no MBEJNATV header")):
+        with pytest.raises(FMICallException) as e:
+            deser(bytes(data))
+        assert _status(e) == ERROR, what
+        assert text in inst.errors()[-1][1], (what, inst.errors()[-1])
+    deser(blob)  # the bytes themselves are fine
+    if py:
+        py.free()
+    inst.free()
+
+
+def _raw(unzipped, key):
+    md = read_model_description(str(Path(unzipped) / "modelDescription.xml"))
+    import fmpy
+    folder = fmpy.platform if key == "fmi2" else fmpy.platform_tuple
+    return ctypes.CDLL(str(Path(unzipped) / "binaries" / folder / f"{md.coSimulation.modelIdentifier}.so")), md
+
+
+def test_null_instance_and_null_callbacks_do_not_crash(native_fmus, unpacked):
+    """Every call on a NULL instance returns Error; fmi2Instantiate without callbacks (nothing to log
+    with) and with callbacks lacking allocateMemory (logged, with a category) returns NULL."""
+    lib, md = _raw(unpacked["fmi2"], "fmi2")
+    lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    lib.fmi2Instantiate.restype = ctypes.c_void_p
+    lib.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_void_p,
+                                    ctypes.c_int, ctypes.c_int]
+    lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+    vr = (ctypes.c_uint * 1)(0)
+    val = (ctypes.c_double * 1)()
+    assert lib.fmi2DoStep(None, 0.0, 1e-4, 1) == ERROR
+    assert lib.fmi2GetReal(None, vr, 1, val) == ERROR
+    assert lib.fmi2SetReal(None, vr, 1, val) == ERROR
+    assert lib.fmi2ExitInitializationMode(None) == ERROR
+    assert lib.fmi2Terminate(None) == ERROR
+    assert lib.fmi2GetFMUstate(None, ctypes.byref(ctypes.c_void_p())) == ERROR
+    lib.fmi2FreeInstance(None)
+    guid = md.guid.encode()
+    assert lib.fmi2Instantiate(b"v", 1, guid, b"", None, 0, 1) is None
+    log = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: log.append((status, cat, msg.decode())))
+    cb.freeMemory = defaultCallbacks.freeMemory   # no allocateMemory
+    assert lib.fmi2Instantiate(b"v", 1, guid, b"", ctypes.byref(cb), 0, 1) is None
+    assert log and log[-1][1] == b"logStatusError" and "allocateMemory" in log[-1][2], log
+    log.clear()
+    assert lib.fmi2Instantiate(None, 1, guid, b"", ctypes.byref(cb), 0, 1) is None   # no instance name
+    assert log and log[-1][1] == b"logStatusError"
+    lib3, _ = _raw(unpacked["fmi3"], "fmi3")
+    lib3.fmi3DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool] + [ctypes.c_void_p] * 4
+    assert lib3.fmi3DoStep(None, 0.0, 1e-4, True, None, None, None, None) == ERROR
+    assert lib3.fmi3GetFloat64(None, vr, 1, val, 1) == ERROR
+    lib3.fmi3FreeInstance(None)
+
+
+def test_fmi3_refuses_event_mode_and_arrays_it_does_not_have(native_fmus, unpacked):
+    md = read_model_description(str(native_fmus["fmi3"]))
+    log = []
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=unpacked["fmi3"], modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="veh")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        fmu.instantiate(loggingOn=True, eventModeUsed=True,
+                        logMessage=lambda env, status, cat, msg: log.append((status, cat, msg.decode())))
+    assert log and log[-1][0] == ERROR and b"logStatusError" == log[-1][1] and "no event mode" in log[-1][2]
+    inst = Inst(native_fmus["fmi3"], unpacked["fmi3"]).init()
+    vr = (ctypes.c_uint * 2)(inst.vr["F_FL"], inst.vr["F_FR"])
+    val = (ctypes.c_double * 2)()
+    assert inst.fmu._functions["fmi3GetFloat64"](inst.fmu.component, vr, 2, val, 1) == ERROR  # 1 value for 2
+    assert "every variable of this FMU is a scalar" in inst.errors()[-1][1]
+    with pytest.raises(FMICallException):
+        inst.fmu.enterEventMode()
+    inst.free()
