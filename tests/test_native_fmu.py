@@ -566,3 +566,31 @@ def test_fmi3_refuses_event_mode_and_arrays_it_does_not_have(native_fmus, unpack
     with pytest.raises(FMICallException):
         inst.fmu.enterEventMode()
     inst.free()
+
+
+# --------------------------------------------------------------------------- the build
+def test_without_zig_the_build_makes_the_hosts_platform_and_names_the_others(tmp_path, monkeypatch):
+    """No ziglang: the host's binary only (the system compiler), the log and the stamp say which
+    platforms were left out and why; the FMUs still validate, and are rebuilt only when asked or when
+    an input changes (here: the platforms, when zig is back)."""
+    from mbej_build import native
+    monkeypatch.setattr(native, "zig_command", lambda: None)
+    lines = []
+    fmus = native.build_native_fmus(tmp_path, log=lines.append)
+    left = [line for line in lines if "left out" in line]
+    assert len(left) == 1 and all(p in left[0] for p in ("aarch64-linux", "x86_64-windows", "x86_64-darwin",
+                                                          "aarch64-darwin", "no zig (pip install ziglang"))
+    for key, folder in (("vehicle-native", "linux64"), ("vehicle-native-fmi3", "x86_64-linux")):
+        with zipfile.ZipFile(fmus[key]) as z:
+            assert [n for n in z.namelist() if n.startswith("binaries/")] == \
+                [f"binaries/{folder}/MbejVehicleNative.so"]
+        assert validate_fmu(str(fmus[key])) == []
+        assert set(json.loads(Path(f"{fmus[key]}.sha256").read_text())["left_out"]) == {
+            "aarch64-linux", "x86_64-windows", "x86_64-darwin", "aarch64-darwin"}
+    mtime = fmus["vehicle-native"].stat().st_mtime_ns
+    assert native.build_native_fmus(tmp_path)["vehicle-native"].stat().st_mtime_ns == mtime   # reused
+    assert native.build_native_fmus(tmp_path, force=True)["vehicle-native"].stat().st_mtime_ns != mtime
+    host_only = native.inputs_digest(native.VEHICLE, native.plan()[0])
+    monkeypatch.undo()
+    if native.zig_command() is not None:   # zig back: other platforms, another digest, a rebuild
+        assert native.inputs_digest(native.VEHICLE, native.plan()[0]) != host_only

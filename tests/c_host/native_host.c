@@ -8,9 +8,10 @@
  * Instantiates the FMU (logging on; RESOURCES: its fmuResourceLocation URI, "" if it needs none), runs from 0 to STOP in communication steps of STEP with the
  * inputs at their start values (the vehicle: a rigid joint) and writes RESULTS: one line per
  * communication point, t and the VR_OUT values, %.17g.  With REPEATS > 0 and input value
- * references VR_IN, it also times REPEATS communication steps (fmi2SetReal of the inputs,
- * fmi2DoStep, fmi2GetReal of the outputs), each from a state saved at t = STOP (fmi2SetFMUstate
- * before each), and prints the median "step_us".
+ * references VR_IN, it then times REPEATS communication steps from the state at t = STOP (restored
+ * with fmi2SetFMUstate before each, the inputs set to 0 by fmi2SetReal): the median of fmi2DoStep
+ * alone ("step_us") and of the whole exchange fmi2SetReal + fmi2DoStep + fmi2GetReal of the
+ * outputs ("exchange_us").
  *
  * stdout: "libpython_mapped 0|1" (from /proc/self/maps on Linux; -1 elsewhere), "peak_<vr> <max>"
  * of each recorded output, timings.  Exit status 0, 2 if a call failed (messages on stderr), 1 usage.
@@ -191,6 +192,15 @@ int main(int argc, char **argv)
         CALL(getState(c, &s), "fmi2GetFMUstate");
         for (int r = 0; r < repeats; r++) {
             CALL(setState(c, s), "fmi2SetFMUstate");
+            CALL(setReal(c, vin, nin, tin), "fmi2SetReal");
+            double a = now();
+            CALL(doStep(c, t_now, h, 1), "fmi2DoStep");
+            times[r] = now() - a;
+        }
+        qsort(times, (size_t)repeats, sizeof(double), cmp);
+        printf("step_us %.4f\n", 1e6 * times[repeats / 2]);
+        for (int r = 0; r < repeats; r++) {
+            CALL(setState(c, s), "fmi2SetFMUstate");
             double a = now();
             CALL(setReal(c, vin, nin, tin), "fmi2SetReal");
             CALL(doStep(c, t_now, h, 1), "fmi2DoStep");
@@ -198,7 +208,7 @@ int main(int argc, char **argv)
             times[r] = now() - a;
         }
         qsort(times, (size_t)repeats, sizeof(double), cmp);
-        printf("step_us %.4f\n", 1e6 * times[repeats / 2]);
+        printf("exchange_us %.4f\n", 1e6 * times[repeats / 2]);
         CALL(freeState(c, &s), "fmi2FreeFMUstate");
         free(times);
     }
