@@ -45,7 +45,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 NATIVE_DIR = HERE / "native"
-CORE_SOURCES = tuple(NATIVE_DIR / f for f in ("fmu_core.c", "fmi2_functions.c", "fmi3_functions.c"))
+CORE_SOURCES = tuple(NATIVE_DIR / f for f in ("fmu_core.c", "fmu_states.c", "fmi2_functions.c", "fmi3_functions.c"))
 CORE_HEADERS = (NATIVE_DIR / "fmu_core.h",)
 BUILD_MODULES = tuple(HERE / f for f in ("native.py", "model_description.py"))
 FORMAT = 1  # of the stamp

@@ -77,18 +77,19 @@ def fmus_built(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def native_fmus(request):
+def native_fmus(request, tmp_path_factory):
     """The native vehicle FMUs (mbej_build.native), built once and kept between sessions in pytest's
-    cache folder (rebuilt only when their inputs change: the build's own stamp): {"fmi2": Path,
-    "fmi3": Path, "stamp": dict of the FMI 3.0 one (platforms built, left out)}.  Skips without a
-    C compiler."""
+    cache folder (rebuilt only when their inputs change: the build's own stamp; a temporary folder
+    with ``-p no:cacheprovider``): {"fmi2": Path, "fmi3": Path, "stamp": dict of the FMI 3.0 one
+    (platforms built, left out)}.  Skips without a C compiler."""
     import json
 
     from mbej_build.native import build_native_fmus
     from vehicle_fmu import kernel_build
     if kernel_build.find_compiler() is None:
         pytest.skip("no C compiler: no native FMU")
-    out = request.config.cache.mkdir("mbej_native_fmus")
+    cache = getattr(request.config, "cache", None)
+    out = cache.mkdir("mbej_native_fmus") if cache is not None else tmp_path_factory.mktemp("native_fmus")
     fmus = build_native_fmus(out)
     return {"fmi2": fmus["vehicle-native"], "fmi3": fmus["vehicle-native-fmi3"],
             "stamp": json.loads(fmus["vehicle-native-fmi3"].with_name("vehicle-native-fmi3.fmu.sha256").read_text())}

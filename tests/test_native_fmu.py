@@ -298,6 +298,29 @@ def test_steps_of_any_length_with_feedthrough_equal_pythonfmu(native_fmus, unpac
     assert np.ptp(ref[:, OUTPUTS.index("F_FL_1")]) > 1e3  # the front tires crossed CB 1
 
 
+def test_no_clock_drift_over_many_steps_shorter_than_dt(native_fmus, unpacked):
+    """60000 communication steps of 0.37 dt (each one step shorter than dt), from t = k h: every step is
+    accepted (the FMU's own time matches the master's grid to 1e-9 relative) and the FMU's time at
+    the end is k h to within 2 ulp (its clock: an integer count of dt plus a compensated sum), where a
+    plain running sum of the steps has drifted by several hundred ulp."""
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+    h = 0.37 * DT
+    n = 60000
+    inst = Inst(native_fmus["fmi2"], unpacked["fmi2"]).init(v=0.0)   # parked: any time is in the run
+    do_step, comp = inst.fmu._functions["fmi2DoStep"], inst.fmu.component
+    plain = 0.0
+    for k in range(n):
+        assert do_step(comp, k * h, h, 1) == OK, (k, inst.errors())
+        plain += h
+    t = inst.fmu.getRealStatus(fmi2LastSuccessfulTime)
+    inst.free()
+    ulp = math.ulp(n * h)
+    assert abs(t - n * h) <= 2 * ulp, (t, n * h)
+    assert abs(plain - n * h) > 100 * ulp   # the criterion can fail: what a running sum gives
+    print(f"\n{n} steps of 0.37 dt: FMU time {abs(t - n * h) / ulp:.0f} ulp from n h, a running sum "
+          f"{abs(plain - n * h) / ulp:.0f} ulp")
+
+
 def test_outputs_in_initialization_mode_are_those_after_it(native_fmus, unpacked):
     for key in ("fmi2", "fmi3"):
         inst = Inst(native_fmus[key], unpacked[key])

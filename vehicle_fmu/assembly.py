@@ -2,7 +2,7 @@
 wheel paths, the tires, the surface segments, and the check that needs the vehicle and the surface
 together (docs/model.md §1-§3).
 
-The Python reference of ``vehicle_setup`` in ``vehicle_fmu/c/vehicle.c`` (which the compiled
+The Python reference of ``vehicle_setup`` in ``vehicle_fmu/c/setup.c`` (which the compiled
 implementation and the native FMU run instead).  DOF order of the matrices: y_C, theta_C, phi_C,
 y_w of FL, FR, RL, RR.
 """

@@ -8,7 +8,7 @@ tests (a source tree has none) and by hand in a source tree::
 
     python -m vehicle_fmu.kernel_build          # writes vehicle_fmu/_kernel.so beside the sources
 
-The sources: the physics (`PHYSICS_SOURCES`: chord, tread, tire, brentq, vehicle; no FMI, no
+The sources: the physics (`PHYSICS_SOURCES`: chord, tread, tire, brentq, setup, vehicle; no FMI, no
 Python), and ``kernel.c``, the ctypes face of the library.  ``vehicle_generated.h`` is written at
 build time from ``vehicle_fmu/layout.py`` (the array layout) and ``vehicle_fmu/params.py`` (each
 parameter's name, unit and range): the C model's range table is the Python one, not a copy.
@@ -42,7 +42,7 @@ from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = tuple(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "vehicle.c"))
+PHYSICS_SOURCES = tuple(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c"))
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
 HEADERS = tuple(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h"))
 GENERATED = "vehicle_generated.h"

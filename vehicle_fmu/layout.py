@@ -2,7 +2,7 @@
 
 Both implementations keep a vehicle in one such array (`vehicle_fmu.state.VehicleState` holds the
 named views): the Python reference writes its results into it, the C model
-(``vehicle_fmu/c/vehicle.c``) reads and writes nothing else, and the native FMU's variables are
+(``vehicle_fmu/c/``) reads and writes nothing else, and the native FMU's variables are
 offsets into it.  The layout is declared here once; ``vehicle_fmu/kernel_build.py`` generates the
 C enum from it (``V_<NAME>``, ``T_<NAME>``, ``P_<name>``), and the loader checks that a library's
 layout is this one.

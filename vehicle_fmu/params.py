@@ -10,7 +10,7 @@ table, and the range table of the C model (``vehicle_fmu/kernel_build.py`` gener
 Two kinds of checks:
 
 * a field's own range (``range=`` of its `parameter`): read by :func:`check_ranges` here and,
-  generated, by ``vehicle_setup`` in ``vehicle_fmu/c/vehicle.c``;
+  generated, by ``vehicle_setup`` in ``vehicle_fmu/c/setup.c``;
 * cross-field conditions (``a_s < r0``, ``|dh_i| < HZ``, and in the vehicle ``B < 2 a_s`` with
   the frozen supported patch, a tread stiffer than K_T): equations, written by hand here (and in
   ``vehicle_fmu/tire.py``, ``vehicle_fmu/assembly.py``) and in C; ``tests/test_native_model.py``
@@ -95,7 +95,7 @@ class VehicleParams:
 
     def __post_init__(self):
         check_ranges(self)
-        # cross-field (also in vehicle_setup, vehicle_fmu/c/vehicle.c)
+        # cross-field (also in vehicle_setup, vehicle_fmu/c/setup.c)
         require(self.a_s < self.r0, "a_s", self.a_s, f"< r0 = {self.r0!r}", "m")
 
 
@@ -121,7 +121,7 @@ class SurfaceParams:
 
     def __post_init__(self):
         check_ranges(self)
-        # cross-field (also in vehicle_setup, vehicle_fmu/c/vehicle.c)
+        # cross-field (also in vehicle_setup, vehicle_fmu/c/setup.c)
         for name in OFFSETS:
             value = getattr(self, name)
             require(abs(value) < self.HZ, name, value, f"of magnitude < HZ = {self.HZ!r}", "m")

@@ -92,7 +92,7 @@ Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], 
 
 Status core_do_step(Instance *inst, const char *fn, double t, double h);
 
-/* FMU states: a copy of the instance's values (allocated with its allocator) */
+/* FMU states (fmu_states.c): a copy of the instance (allocated with its allocator) and its bytes */
 Status core_get_state(Instance *inst, void **state);
 Status core_set_state(Instance *inst, const void *state);
 Status core_free_state(Instance *inst, void **state);
