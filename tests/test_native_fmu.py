@@ -340,6 +340,18 @@ def test_outputs_in_initialization_mode_are_those_after_it(native_fmus, unpacked
         assert during[names.index("z_front")] == -0.8 and during[names.index("F_static_FL")] > 1e4
 
 
+def test_fmi3_time_variable_reads_the_fmus_time(native_fmus, unpacked):
+    inst = Inst(native_fmus["fmi3"], unpacked["fmi3"]).init()
+    for k in range(7):
+        inst.step(k * 1.37 * DT, 1.37 * DT)
+    t, z = inst.get(["time", "z_front"])
+    assert t == pytest.approx(7 * 1.37 * DT, rel=1e-15)   # 14 steps summed exactly to the last bits
+    assert z == -1.0 + RunParams().v * t                  # the axle position the FMU computed at that time
+    with pytest.raises(FMICallException):
+        inst.set(time=1.0)   # the independent variable is not set by the host
+    inst.free()
+
+
 def test_several_instances_share_nothing(native_fmus, unpacked):
     """Two instances of each FMU with other parameters, stepped in turn, give what each gives alone."""
     alone = {}

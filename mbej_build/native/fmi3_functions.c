@@ -137,13 +137,31 @@ static int scalars(fmi3Instance instance, const char *fn, size_t nvr, size_t nVa
     return 1;
 }
 
+/* the independent variable "time" FMI 3.0 requires: the value reference after the table's rows */
+#define TIME_VR N_VARIABLES
+
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
                           size_t nValues)
 {
+    const char *fn = "fmi3GetFloat64";
     CHECK_INSTANCE
-    if (!scalars(instance, "fmi3GetFloat64", nvr, nValues))
+    if (!scalars(instance, fn, nvr, nValues))
         return fmi3Error;
-    return (fmi3Status)core_get(INST, "fmi3GetFloat64", 'R', vr, nvr, values);
+    size_t k = 0;
+    while (vr && k < nvr && vr[k] != TIME_VR)
+        k++;
+    if (k == nvr) /* no "time": one call */
+        return (fmi3Status)core_get(INST, fn, 'R', vr, nvr, values);
+    Status worst = core_allowed(INST, fn, MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR);
+    for (k = 0; k < nvr && !worst; k++) {
+        Status s = ST_OK;
+        if (vr[k] == TIME_VR)
+            values[k] = INST->t0 + MODEL_TIME(INST->values);
+        else
+            s = core_get(INST, fn, 'R', vr + k, 1, values + k);
+        worst = s > worst ? s : worst;
+    }
+    return (fmi3Status)worst;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
