@@ -168,3 +168,18 @@ def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipp
     assert win[key] == pytest.approx(lin[key], rel=1e-12, abs=0)
     print(f"\nwin64 DLL under wine: peak F_RL {win[key]!r} N, Linux {lin[key]!r} N "
           f"({abs(win[key] / lin[key] - 1):.1e} apart)")
+
+
+@pytest.mark.slow  # valgrind runs the host ~50x slower
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_native_fmu_in_the_c_host_is_valgrind_clean(host, native_fmus, unzipped, tmp_path):
+    """Instantiate, initialise, 250 steps, 20 state restores with exchanges, terminate, free: no invalid
+    access, no uninitialised value used, nothing leaked (valgrind's memcheck, errors fail the run)."""
+    md, vr = _vr(native_fmus["fmi2"])
+    lib = unzipped["fmi2"] / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    ins = [str(vr[f"{q}_{w}_{i}"]) for q in ("y_beam", "v_beam") for w in ("FL", "FR", "RL", "RR") for i in range(1, 6)]
+    run = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=definite",
+                          "-q", str(host), str(lib), md.guid, "", "0.05", repr(STEP), str(tmp_path / "v.txt"), "20",
+                          *ins, "--", str(vr["F_RL"])], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "step_us" in run.stdout
