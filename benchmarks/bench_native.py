@@ -77,7 +77,6 @@ def host_step(exe, fmu, tmp, calls):
 def crossing_times(repeats):
     import master.cosim as cosim
     from master.cosim import CoSimulation, CosimOptions
-    from master.impact import impact_factors, peaks  # noqa: F401  (the run's own figures below)
     from master.monolithic import Monolithic, joint_stepper
     from master.scenario import build_scenario
     from master.simulator_fmi3 import open_simulator

@@ -34,7 +34,6 @@ import hashlib
 import importlib
 import json
 import os
-import shutil
 import struct
 import subprocess
 import sys

@@ -137,7 +137,8 @@ def test_macos_binaries_export_every_fmi_function(unzipped, native_fmus):
     for name, b in slices.items():
         exported = {s.name for s in b.exported_functions}
         assert need <= exported, (name, sorted(need - exported)[:5])
-        assert [lib.name for lib in b.libraries][1:] == ["/usr/lib/libSystem.B.dylib"], (name, [l.name for l in b.libraries])
+        libs = [lib.name for lib in b.libraries]
+        assert libs[1:] == ["/usr/lib/libSystem.B.dylib"], (name, libs)
         assert b.libraries[0].name.startswith("@rpath/"), b.libraries[0].name   # its own id, not a build folder
 
 
@@ -158,8 +159,8 @@ def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipp
     md, vr = _vr(native_fmus["fmi2"])
     dll = unzipped["fmi2"] / "binaries" / "win64" / f"{md.coSimulation.modelIdentifier}.dll"
     env = dict(os.environ, WINEDEBUG="-all")
-    win = _numbers(_run([_wine(), str(exe), str(dll), md.guid, "", repr(STOP), repr(STEP), str(tmp_path / "w.txt"), "--",
-                         str(vr["F_RL"])], env=env).stdout)
+    win = _numbers(_run([_wine(), str(exe), str(dll), md.guid, "", repr(STOP), repr(STEP), str(tmp_path / "w.txt"),
+                         "--", str(vr["F_RL"])], env=env).stdout)
     so = unzipped["fmi2"] / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     lin = _numbers(_run([str(host), str(so), md.guid, "", repr(STOP), repr(STEP), str(tmp_path / "l.txt"), "--",
                          str(vr["F_RL"])]).stdout)

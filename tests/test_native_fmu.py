@@ -12,7 +12,6 @@ message the FMU logs.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import json
 import math
 import shutil
@@ -578,7 +577,8 @@ def test_null_instance_and_null_callbacks_do_not_crash(native_fmus, unpacked):
     assert lib.fmi2Instantiate(None, 1, guid, b"", ctypes.byref(cb), 0, 1) is None   # no instance name
     assert log and log[-1][1] == b"logStatusError"
     lib3, _ = _raw(unpacked["fmi3"], "fmi3")
-    lib3.fmi3DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool] + [ctypes.c_void_p] * 4
+    lib3.fmi3DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool] + \
+        [ctypes.c_void_p] * 4
     assert lib3.fmi3DoStep(None, 0.0, 1e-4, True, None, None, None, None) == ERROR
     assert lib3.fmi3GetFloat64(None, vr, 1, val, 1) == ERROR
     lib3.fmi3FreeInstance(None)

@@ -47,7 +47,8 @@ FUNCTIONS = [
 
 
 @pytest.mark.parametrize("k", range(len(FUNCTIONS)))
-@pytest.mark.parametrize("xtol,rtol", [(1e-16, 8.9e-16), (1e-17, 8.9e-16), (2e-12, 4 * np.finfo(float).eps), (1e-6, 1e-10)])
+@pytest.mark.parametrize("xtol,rtol", [(1e-16, 8.9e-16), (1e-17, 8.9e-16), (2e-12, 4 * np.finfo(float).eps),
+                                       (1e-6, 1e-10)])
 def test_brentq_port_finds_scipys_root_to_the_bit(k, xtol, rtol):
     f, a, b = FUNCTIONS[k]
     ref = brentq(f, a, b, xtol=xtol, rtol=rtol, maxiter=200)

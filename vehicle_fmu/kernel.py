@@ -4,9 +4,10 @@ The C model (``vehicle_fmu/c/``: the setup, the tire contact, the Zhai steps) is
 as the Python modules, which stay the reference and the fallback; ``compiled.CompiledBackend`` runs
 a `Vehicle` on it, and the native FMU is built from the same sources.  The library is plain C
 without the Python API, loaded with ``ctypes``, so one build serves any CPython of the host (an
-FMU may run in another Python than the one that built it).  It is found beside this file as ``_kernel*.so``: built by ``pip install .`` (``setup.py``,
-an optional extension: a failed compile leaves the Python path), compiled into the vehicle FMU's
-resources by ``mbej_build``, or by hand with ``python -m vehicle_fmu.kernel_build``.
+FMU may run in another Python than the one that built it).  It is found beside this file as
+``_kernel*.so``: built by ``pip install .`` (``setup.py``, an optional extension: a failed compile
+leaves the Python path), compiled into the vehicle FMU's resources by ``mbej_build``, or by hand
+with ``python -m vehicle_fmu.kernel_build``.
 
 A library is used only if its recorded source hash equals that of the C sources beside it
 (``kernel_build.source_hash``: a stale build of older sources is refused, with the reason), it was

@@ -46,10 +46,10 @@ class PythonBackend:
 
     def _write_constants(self):
         """The constants into the array, as ``vehicle_setup`` leaves them (so the state reads alike)."""
-        s, a, O = self.state, self.state.array, layout.OFFSET
-        a[O["DT"]], a[O["ZSTART"]], a[O["SPEED"]] = self.rp.dt, self.rp.z_start, self.rp.v
-        a[O["WHEELBASE"]], a[O["R0"]] = self.wheelbase, self.vp.r0
-        a[O["NSEG"]], a[O["USE_GAPS"]] = len(self._segments), float(self._use_gaps)
+        s, a, at = self.state, self.state.array, layout.OFFSET
+        a[at["DT"]], a[at["ZSTART"]], a[at["SPEED"]] = self.rp.dt, self.rp.z_start, self.rp.v
+        a[at["WHEELBASE"]], a[at["R0"]] = self.wheelbase, self.vp.r0
+        a[at["NSEG"]], a[at["USE_GAPS"]] = len(self._segments), float(self._use_gaps)
         for w, t in enumerate(self.tires):
             s.tires[w] = [float(getattr(t, attr)) for _, attr in layout.TIRE_FIELDS]
         s.segs[:len(self._segments)] = self._segments
