@@ -210,13 +210,15 @@ def _compilers_text(built):
 # ------------------------------------------------------------------------------------------ digest
 def inputs_digest(model: NativeModel, built):
     """SHA-256 over everything the FMUs are made of: the model's C sources and generated header, the
-    FMI layer, this builder and the model-description generator, the interface table (through the
-    config and model descriptions it gives), the flags, the compilers and the platforms built."""
+    FMI layer and fmpy's FMI headers, this builder and the model-description generator, the interface
+    table (through the config and model descriptions it gives), the flags, the compilers and the
+    platforms built."""
     from .model_description import native_model_description
     kb = importlib.import_module(model.build)
     iface = importlib.import_module(model.interface).INTERFACE
     h = hashlib.sha256()
     parts = [(p.name, p.read_bytes()) for p in (*CORE_SOURCES, *CORE_HEADERS, *BUILD_MODULES)]
+    parts += [(f"fmpy/{p.name}", p.read_bytes()) for p in sorted(fmi_headers().glob("fmi[23]*.h"))]
     parts += kb.physics_inputs()
     parts.append(("config.h", config_header(model, "TOKEN", "BUILD").encode()))
     for v in (2, 3):

@@ -52,7 +52,7 @@ void core_log(Instance *inst, Status status, const char *fmt, ...)
     inst->log(inst, status, category(status), text);
 }
 
-/* a double as the shortest text that reads back as it (the model's repr) */
+/* a double in the shortest %g text that reads back as it (for messages) */
 static const char *num(char *buf, size_t n, double x)
 {
     for (int p = 1; p <= 17; p++) {
