@@ -1,7 +1,7 @@
 """The native vehicle FMU against the pythonfmu one (issue 19): one communication step in a C host,
 and the basic crossing in our master against the monolithic run.
 
-    python benchmarks/bench_native.py [--repeats 7] [--calls 2000] [--skip-crossing]
+    python benchmarks/bench_native.py [--repeats 7] [--calls 2000] [--skip-crossing] [--cli]
 
 1. A plain C host (``tests/c_host/native_host.c``, compiled here) runs each vehicle FMU alone to
    t = 0.0828 s (front axle over the middle of the joint, 60 km/h, inputs at 0: a rigid joint),
@@ -16,6 +16,10 @@ and the basic crossing in our master against the monolithic run.
    ``master.simulator_fmi3.open_simulator``); wall time of the time loop (``History.wall_time``, the
    FMUs' start-up apart), median of the repeats, each repeat running all four in turn, so the
    ratios come from the same moments of a machine whose speed drifts.
+3. With ``--cli``: the commands themselves, ``python -m master.cli run --json --monolithic`` and
+   ``... --vehicle-fmu fmus/vehicle-native.fmu`` (and ``fmus/vehicle.fmu``), in turn, each in a fresh
+   process: the whole run (crossing, its 10 km/h reference, the static reference, the fatigue), the
+   command's own wall time and its parts (``timings``).
 
 The machine is shared: every absolute figure is printed beside the reference measured in the
 same run (the monolithic run, the pythonfmu FMU).
@@ -112,11 +116,30 @@ def crossing_times(repeats):
     return sc, walls, peak
 
 
+def cli_times(repeats):
+    """{label: [(total wall time, crossing time loop, reference time loop)]} of the run commands."""
+    commands = {"monolithic": ["--monolithic"],
+                "native FMI 2.0 vehicle": ["--vehicle-fmu", str(ROOT / "fmus" / "vehicle-native.fmu")],
+                "pythonfmu vehicle": ["--vehicle-fmu", str(ROOT / "fmus" / "vehicle.fmu")]}
+    out = {k: [] for k in commands}
+    for _ in range(repeats):
+        for label, extra in commands.items():
+            run = subprocess.run([sys.executable, "-m", "master.cli", "run", "--json", *extra], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=900)
+            if run.returncode != 0:
+                raise RuntimeError(f"{label}: {run.stderr[-2000:]}")
+            s = json.loads(run.stdout)
+            t = s["timings"]
+            out[label].append((s["wall_time_total_s"], t["crossing"]["total_s"], t["reference"]["total_s"]))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--calls", type=int, default=2000)
     ap.add_argument("--skip-crossing", action="store_true")
+    ap.add_argument("--cli", action="store_true", help="also time the run commands (fresh processes)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         exe = compile_host(tmp)
@@ -144,6 +167,16 @@ def main():
         print(f"  {name:<32} {m:7.3f} s   {m / mono:5.2f} x monolithic   peak F_RL {peak[name]:.6f} N   "
               f"runs {[round(x, 3) for x in w]}")
     print(json.dumps({k: statistics.median(v) for k, v in walls.items()}))
+    if not args.cli:
+        return
+    cli = cli_times(args.repeats)
+    ref = statistics.median(v[0] for v in cli["monolithic"])
+    print(f"\npython -m master.cli run --json (the basic run: crossing, 10 km/h reference, static reference, "
+          f"fatigue), median of {args.repeats}, in turn:")
+    for label, v in cli.items():
+        total = statistics.median(x[0] for x in v)
+        print(f"  {label:<24} {total:6.2f} s   {total / ref:5.2f} x monolithic   (crossing "
+              f"{statistics.median(x[1] for x in v):.2f} s, reference {statistics.median(x[2] for x in v):.2f} s)")
 
 
 if __name__ == "__main__":
