@@ -113,7 +113,7 @@ class CompiledBackend:
         counts = np.zeros(2, np.int64)
         segs, tags = np.zeros((nmax, 4)), np.zeros(nmax, np.int64)
         gaps, gtags = np.zeros((gmax, 8)), np.zeros((gmax, 2), np.int64)
-        byv, bvv = np.asarray(by, float), np.asarray(bv, float)
+        byv, bvv = np.ascontiguousarray(by, float), np.ascontiguousarray(bv, float)
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
         self._lib.mbej_vehicle_surface(self._p, float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
                                        ptr(tags), ptr(gaps), ptr(gtags))
@@ -122,5 +122,5 @@ class CompiledBackend:
         tag_list = [int(t) for t in tags[:ns]]
         if self.state.array.item(layout.OFFSET["USE_GAPS"]) == 0.0:
             return seg_list, tag_list, None, None
-        return ([*seg_list], tag_list, [tuple(map(float, gaps[k])) for k in range(ng)],
+        return (seg_list, tag_list, [tuple(map(float, gaps[k])) for k in range(ng)],
                 [tuple(int(v) for v in gtags[k]) for k in range(ng)])
