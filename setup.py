@@ -1,5 +1,5 @@
-"""Build step beyond pyproject.toml: the compiled kernels of the vehicle (vehicle_fmu/_kernel.c)
-and of the joint (mbej_fmu/_kernel.c).
+"""Build step beyond pyproject.toml: the compiled kernels of the vehicle (its C model,
+vehicle_fmu/c/) and of the joint (mbej_fmu/_kernel.c).
 
 Each is a plain C library (no Python API) that its package's kernel.py loads with ctypes; each is
 declared as an *optional* extension so that ``pip install .`` compiles it where there is a
@@ -11,7 +11,7 @@ compiler: setuptools adds the flags the Python itself was built with (``-O3 -g -
 and one set of flags for every build path (this one, the FMU build, the tests' session build) is
 what keeps the results independent of how the kernel was installed (issue 17).
 """
-import importlib.util
+import importlib
 import sys
 from pathlib import Path
 
@@ -20,17 +20,11 @@ from setuptools.command.build_ext import build_ext
 from setuptools.errors import CompileError
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))  # the joint's kernel_build imports mbej_common.ckernel (no numpy)
+sys.path.insert(0, str(HERE))  # the kernel_build modules import this tree's mbej_common.ckernel, vehicle_fmu.layout (no numpy)
 
 
-def _build_module(package):
-    spec = importlib.util.spec_from_file_location(f"_{package}_kernel_build", HERE / package / "kernel_build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-BUILDERS = {f"{package}._kernel": _build_module(package) for package in ("vehicle_fmu", "mbej_fmu")}
+# this source tree's packages (their __init__ import nothing: no numpy in a bare build environment)
+BUILDERS = {f"{package}._kernel": importlib.import_module(f"{package}.kernel_build") for package in ("vehicle_fmu", "mbej_fmu")}
 
 
 class BuildKernel(build_ext):
@@ -48,6 +42,12 @@ class BuildKernel(build_ext):
 
 ext_modules = []
 if sys.platform.startswith("linux"):
-    ext_modules += [Extension(name, sources=[name.replace(".", "/") + ".c"], optional=True) for name in BUILDERS]
+    # (the sources are setuptools' record only: each kernel_build compiles its own, with its flags)
+    vb = BUILDERS["vehicle_fmu._kernel"]
+    ext_modules += [
+        Extension("vehicle_fmu._kernel", sources=[str(p.relative_to(HERE)) for p in (*vb.PHYSICS_SOURCES, vb.KERNEL_SOURCE)],
+                  optional=True),
+        Extension("mbej_fmu._kernel", sources=["mbej_fmu/_kernel.c"], optional=True),
+    ]
 
 setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildKernel})

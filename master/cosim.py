@@ -1,7 +1,8 @@
 """The co-simulation engine: the two FMUs coupled by an algorithm of `master.algorithms`.
 
-`CoSimulation(options, fmus).run(scenario)` loads both FMU files through `FMUSimulator` (which
-checks their model descriptions against `master.contract` before anything is instantiated), sets
+`CoSimulation(options, fmus).run(scenario)` loads both FMU files (`simulator.FMUSimulator` for FMI
+2.0, `simulator_fmi3.FMU3Simulator` for 3.0, which check their model descriptions against
+`master.contract` before anything is instantiated), sets
 the scenario as FMU parameters, reads the vehicle's static tire loads from it, and runs the
 crossing through the one time loop (`master.engine.simulate`): communication points on the
 integer grid t_n = n h (h the base communication step; an event-aware run takes far steps of m h
@@ -29,7 +30,8 @@ from .contract import expected_variables, joint_parameters, vehicle_parameters
 from .engine import far_multiple, read_static_loads, simulate
 from .recorder import History, Recorder
 from .scenario import Scenario, check_exchanges, steps_per
-from .simulator import FMUSimulator, InterfaceError, SimulatorError, check_interface, read_fmu
+from .simulator import InterfaceError, SimulatorError
+from .simulator_fmi3 import check_fmu, open_simulator
 
 MAX_ITER = 100  # most iterations per step of the iterative coupling
 
@@ -87,8 +89,7 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
             continue
         if not Path(path).exists():
             raise ParameterError(option, str(path), "an existing FMU file")
-        md = read_fmu(path, role)
-        check_interface(md, expected_variables(role), f"{role} FMU {str(path)!r}")
+        check_fmu(path, role, expected_variables(role))
 
 
 @dataclass(frozen=True)
@@ -126,8 +127,8 @@ class CoSimulation:
     def _run(self, sc: Scenario, observers) -> History:
         opts = self.options.check(sc)
         # both model descriptions are checked before either FMU is instantiated
-        vehicle = FMUSimulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))
-        joint = FMUSimulator(self.fmus["mbej"], "mbej", expected_variables("mbej"))
+        vehicle = open_simulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))  # FMI 2.0 or 3.0
+        joint = open_simulator(self.fmus["mbej"], "mbej", expected_variables("mbej"))
         dt = sc.internal_step_within(opts.step)
         t_init = time.perf_counter()
         try:

@@ -7,8 +7,8 @@ post-processed from the interface table (`mbej_build.model_description.postproce
 result is checked with ``fmpy.validation.validate_fmu``.  Where a C compiler is found, the
 linux64 binary is the C-host loader (`mbej_build.loader`).
 
-Compiled kernel.  With the same compiler, each FMU ships its physics' C kernel
-(``vehicle_fmu/_kernel.c`` compiled by ``vehicle_fmu.kernel_build`` into
+Compiled kernel.  With the same compiler, each FMU ships its physics' C kernel (the vehicle's C
+model ``vehicle_fmu/c/`` compiled by ``vehicle_fmu.kernel_build`` into
 ``resources/vehicle_fmu_<digest>/_kernel.so``, the joint's ``mbej_fmu/_kernel.c`` by
 ``mbej_fmu.kernel_build`` likewise, linux64); the FMU uses it where it loads and the
 pure-Python physics elsewhere (win64, no compiler at build time), and logs which.

@@ -150,10 +150,11 @@ def _try_fmu(role, path, sc, opts):
     with the FMU's own message if that fails."""
     from ..contract import expected_variables, joint_parameters, vehicle_parameters
     from ..scenario import ScenarioError
-    from ..simulator import FMUSimulator, SimulatorError
+    from ..simulator import SimulatorError
+    from ..simulator_fmi3 import open_simulator
 
     dt = sc.internal_step_within(opts.step)
-    sim = FMUSimulator(path, role, expected_variables(role))
+    sim = open_simulator(path, role, expected_variables(role))
     try:
         sim.instantiate(vehicle_parameters(sc, dt=dt) if role == "vehicle" else joint_parameters(sc, dt=dt))
     except SimulatorError as exc:

@@ -1,0 +1,335 @@
+/* The 7-DOF vehicle at run time: the contact of the four tires (Vehicle._contact, _tire, surface),
+ * the accelerations and Zhai steps of any length (Vehicle.advance, advance_span; mbej_common/zhai.py,
+ * clock.py), in C, operation for operation (see vehicle.h; the setup is setup.c).  The one exception
+ * to bit-identity with the Python reference: the 7 x 7 products of the accelerations, which numpy
+ * hands to BLAS (its own summation order): round-off, ~1e-16 relative. */
+#include <math.h>
+#include <stdio.h>
+
+#include "tire.h"
+#include "vehicle.h"
+
+#define PSI 0.5 /* Zhai parameters after the first step (mbej_common/zhai.py) */
+#define PHI 0.5
+
+static const char *const WHEEL_NAMES[4] = MBEJ_WHEELS;
+
+/* ---------------------------------------------------------------------------- model.py */
+/* Vehicle.surface and Vehicle._gaps: the segments and gaps under a tire at zk */
+void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
+                    double *segs, int *tags, int *ngap, double *gaps, int *gtags)
+{
+    double r0 = V[V_R0];
+    int ns = (int)V[V_NSEG];
+    const double *sd = V + V_SEGS;
+    int n = 0;
+    for (int s = 0; s < ns; s++) {
+        double lo = sd[4 * s], hi = sd[4 * s + 1], dh = sd[4 * s + 3];
+        int i = (int)sd[4 * s + 2];
+        double lo_k = lo - zk, hi_k = hi - zk;
+        if (hi_k <= -r0 || lo_k >= r0)
+            continue;
+        lo_k = lo_k < -r0 ? -r0 : lo_k;
+        hi_k = hi_k > r0 ? r0 : hi_k;
+        double *o = segs + 4 * n;
+        o[0] = lo_k;
+        o[1] = hi_k;
+        if (i < 0) {
+            o[2] = dh;
+            o[3] = 0.0;
+        } else {
+            double y = by[i] + bv[i] * tau;
+            if (dh != 0.0)
+                y += dh;
+            o[2] = y;
+            o[3] = bv[i];
+        }
+        tags[n++] = i;
+    }
+    *nseg = n;
+    *ngap = 0;
+    if (V[V_USE_GAPS] == 0.0)
+        return;
+    int m = 0;
+    for (int s = 0; s + 1 < ns; s++) {
+        double za = sd[4 * s + 1] - zk;
+        double zb = sd[4 * (s + 1)] - zk;
+        if (zb <= -r0 || za >= r0)
+            continue;
+        double *o = gaps + 8 * m;
+        for (int e = 0; e < 2; e++) {
+            const double *sg = sd + 4 * (s + e);
+            int i = (int)sg[2];
+            double dh = sg[3];
+            if (i < 0) {
+                o[4 + 2 * e] = dh;
+                o[5 + 2 * e] = 0.0;
+            } else {
+                double y = by[i] + bv[i] * tau;
+                if (dh != 0.0)
+                    y += dh;
+                o[4 + 2 * e] = y;
+                o[5 + 2 * e] = bv[i];
+            }
+        }
+        o[0] = -r0 > za ? -r0 : za;
+        o[1] = r0 < zb ? r0 : zb;
+        o[2] = za;
+        o[3] = zb;
+        gtags[2 * m] = (int)sd[4 * s + 2];
+        gtags[2 * m + 1] = (int)sd[4 * (s + 1) + 2];
+        m++;
+    }
+    *ngap = m;
+}
+
+/* Vehicle._tire: res = (F, f_b, a); row (5) receives the force on each centre beam */
+int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by,
+                        const double *bv, double tau, double f_b_guess, double res[3], double *row)
+{
+    double segs[4 * NSEG_MAX], gaps[8 * NGAP_MAX], out[NSEG_MAX], gout[2 * NGAP_MAX];
+    int tags[NSEG_MAX], gtags[2 * NGAP_MAX], nseg, ngap;
+    vehicle_surface(V, zk, by, bv, tau, &nseg, segs, tags, &ngap, gaps, gtags);
+    int rc = tire_contact(V + V_TIRES + TIRE_N * w, y_w, ydot_w, nseg, segs, ngap, gaps, f_b_guess, res, out, gout);
+    if (rc)
+        return rc;
+    for (int i = 0; i < N_CB; i++)
+        row[i] = 0.0;
+    for (int k = 0; k < nseg; k++)
+        if (tags[k] >= 0)
+            row[tags[k]] = out[k];
+    for (int k = 0; k < ngap; k++) {
+        if (gtags[2 * k] >= 0)
+            row[gtags[2 * k]] += gout[2 * k];
+        if (gtags[2 * k + 1] >= 0)
+            row[gtags[2 * k + 1]] += gout[2 * k + 1];
+    }
+    return 0;
+}
+
+/* Vehicle._contact(t): contact of the four tires and the accelerations */
+int vehicle_contact(double *V, double t)
+{
+    double zf = V[V_ZSTART] + V[V_SPEED] * t;
+    double zr = zf - V[V_WHEELBASE];
+    double tau = t - V[V_TSET];
+    double F_beam[4 * N_CB], F_tire[4], a_patch[4], res[3];
+    double *X = V + V_X, *Vel = V + V_VEL;
+    for (int w = 0; w < 4; w++) {
+        double zk = w < 2 ? zf : zr;
+        int rc = vehicle_tire(V, w, zk, X[3 + w], Vel[3 + w], V + V_BY + N_CB * w, V + V_BV + N_CB * w, tau,
+                              V[V_FB + w], res, F_beam + N_CB * w);
+        if (rc) {
+            V[V_ERR_TIRE] = w;
+            V[V_ERR_T] = t;
+            V[V_ERR_LO] = res[0];
+            V[V_ERR_HI] = res[1];
+            return rc;
+        }
+        if (!isfinite(res[0])) {
+            V[V_ERR_TIRE] = w;
+            V[V_ERR_T] = t;
+            return 1;
+        }
+        V[V_FB + w] = res[1];
+        F_tire[w] = res[0];
+        a_patch[w] = res[2];
+    }
+    for (int k = 0; k < 4 * N_CB; k++)
+        V[V_FBEAM + k] = F_beam[k];
+    for (int w = 0; w < 4; w++) {
+        V[V_FTIRE + w] = F_tire[w];
+        V[V_APATCH + w] = a_patch[w];
+    }
+    V[V_ZAXLES] = zf;
+    V[V_ZAXLES + 1] = zr;
+    double R[N_DOF] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    for (int w = 0; w < 4; w++)
+        R[3 + w] = F_tire[w] - V[V_FSTATIC + w];
+    const double *Cm = V + V_CMAT, *Km = V + V_KMAT, *Minv = V + V_MINV;
+    double *A = V + V_ACC;
+    for (int i = 0; i < N_DOF; i++) {
+        double cv = 0.0, kx = 0.0;
+        for (int j = 0; j < N_DOF; j++) {
+            cv += Cm[N_DOF * i + j] * Vel[j];
+            kx += Km[N_DOF * i + j] * X[j];
+        }
+        A[i] = Minv[i] * (R[i] - cv - kx);
+    }
+    return 0;
+}
+
+
+double vehicle_time(const double *V)
+{
+    return V[V_NSTEPS] * V[V_DT] + (V[V_TPART] + V[V_TPART + 1]);
+}
+
+double vehicle_step(const double *V)
+{
+    return V[V_DT];
+}
+
+void vehicle_error_text(const double *V, int rc, char *msg, size_t n)
+{
+    int w = (int)V[V_ERR_TIRE];
+    char a[64], b[64];
+    if (w < 0 || w > 3)
+        w = 0;
+    if (rc == VEHICLE_ENONFINITE) {
+        vehicle_repr(V[V_ERR_T], a, sizeof a);
+        snprintf(msg, n, "tire %s: non-finite contact force at t = %s s", WHEEL_NAMES[w], a);
+    } else if (rc == VEHICLE_ENOROOT) {
+        vehicle_repr(V[V_ERR_LO], a, sizeof a);
+        vehicle_repr(V[V_ERR_HI], b, sizeof b);
+        snprintf(msg, n, "belt displacement did not converge (bracket %s..%s; tire %s)", a, b, WHEEL_NAMES[w]);
+    } else if (rc) {
+        snprintf(msg, n, "vehicle model error %d", rc);
+    }
+}
+
+static int failed(const double *V, int rc, char *msg, size_t n)
+{
+    if (rc && msg)
+        vehicle_error_text(V, rc, msg, n);
+    return rc;
+}
+
+int vehicle_evaluate(double *V, char *msg, size_t n)
+{
+    if (V[V_STALE] != 0.0) {
+        int rc = vehicle_contact(V, vehicle_time(V));
+        if (rc)
+            return failed(V, rc, msg, n);
+        V[V_STALE] = 0.0;
+    }
+    return 0;
+}
+
+void vehicle_beams_set(double *V)
+{
+    V[V_TSET] = vehicle_time(V);
+    V[V_STALE] = 1.0;
+}
+
+int vehicle_reset(double *V, char *msg, size_t n)
+{
+    for (int k = V_NSTEPS; k < V_SIZE; k++)
+        V[k] = 0.0;
+    V[V_FIRST] = 1.0;
+    for (int w = 0; w < 4; w++)
+        V[V_FB + w] = V[V_TIRES + TIRE_N * w + T_FBS];
+    V[V_STALE] = 1.0;
+    return vehicle_evaluate(V, msg, n);
+}
+
+/* Vehicle.advance(n): evaluate, Zhai step (mbej_common/zhai.py zhai_update), n times */
+int vehicle_advance(double *V, long n, char *msg, size_t len)
+{
+    double dt = V[V_DT];
+    double *X = V + V_X, *Vel = V + V_VEL, *A = V + V_ACC, *Ap = V + V_APREV;
+    for (long s = 0; s < n; s++) {
+        int rc = vehicle_evaluate(V, msg, len);
+        if (rc)
+            return rc;
+        if (V[V_FIRST] != 0.0) {
+            for (int i = 0; i < N_DOF; i++) {
+                double x = X[i] + Vel[i] * dt + 0.5 * A[i] * dt * dt;
+                Vel[i] = Vel[i] + A[i] * dt;
+                X[i] = x;
+            }
+        } else {
+            for (int i = 0; i < N_DOF; i++) {
+                double x = X[i] + Vel[i] * dt + (0.5 + PSI) * A[i] * dt * dt - PSI * Ap[i] * dt * dt;
+                Vel[i] = Vel[i] + (1.0 + PHI) * A[i] * dt - PHI * Ap[i] * dt;
+                X[i] = x;
+            }
+        }
+        V[V_FIRST] = 0.0;
+        for (int i = 0; i < N_DOF; i++)
+            Ap[i] = A[i];
+        V[V_NSTEPS] += 1.0;
+        V[V_STALE] = 1.0;
+    }
+    return 0;
+}
+
+/* mbej_common/clock.py add: the compensated pair part plus h */
+static void clock_add(double *part, double h)
+{
+    double s = part[0], c = part[1];
+    double t = s + h;
+    if (fabs(s) >= fabs(h))
+        c += (s - t) + h;
+    else
+        c += (h - t) + s;
+    part[0] = t;
+    part[1] = c;
+}
+
+/* Vehicle._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
+ * (mbej_common/zhai.py zhai_update_ratio) */
+static int step_of(double *V, double h, char *msg, size_t len)
+{
+    double dt = V[V_DT];
+    double *X = V + V_X, *Vel = V + V_VEL, *A = V + V_ACC, *Ap = V + V_APREV;
+    int rc = vehicle_evaluate(V, msg, len);
+    if (rc)
+        return rc;
+    double r = h / (V[V_HPREV] == 0.0 ? dt : V[V_HPREV]);
+    if (V[V_FIRST] != 0.0) {
+        for (int i = 0; i < N_DOF; i++) {
+            double x = X[i] + Vel[i] * h + 0.5 * A[i] * h * h;
+            Vel[i] = Vel[i] + A[i] * h;
+            X[i] = x;
+        }
+    } else {
+        double psi = PSI * r, phi = PHI * r;
+        for (int i = 0; i < N_DOF; i++) {
+            double x = X[i] + Vel[i] * h + (0.5 + psi) * A[i] * h * h - psi * Ap[i] * h * h;
+            Vel[i] = Vel[i] + (1.0 + phi) * A[i] * h - phi * Ap[i] * h;
+            X[i] = x;
+        }
+    }
+    V[V_FIRST] = 0.0;
+    for (int i = 0; i < N_DOF; i++)
+        Ap[i] = A[i];
+    if (h == dt) {
+        V[V_NSTEPS] += 1.0;
+        V[V_HPREV] = 0.0;
+    } else {
+        clock_add(V + V_TPART, h);
+        V[V_HPREV] = h;
+    }
+    V[V_STALE] = 1.0;
+    return 0;
+}
+
+int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len)
+{
+    double dt = V[V_DT];
+    int rc;
+    if (n < 0) {
+        if (msg)
+            snprintf(msg, len, "argument n = %ld is out of range: it must be >= 0", n);
+        return VEHICLE_EARG;
+    }
+    if (!(0.0 <= last && last <= dt)) {
+        char a[64], b[64];
+        vehicle_repr(last, a, sizeof a);
+        vehicle_repr(dt, b, sizeof b);
+        if (msg)
+            snprintf(msg, len, "argument last = %s is out of range: it must be in [0, dt = %s] s", a, b);
+        return VEHICLE_EARG;
+    }
+    if (n && V[V_HPREV] != 0.0) {
+        if ((rc = step_of(V, dt, msg, len)))
+            return rc;
+        n -= 1;
+    }
+    if (n && (rc = vehicle_advance(V, n, msg, len)))
+        return rc;
+    if (last > 0.0 && (rc = step_of(V, last, msg, len)))
+        return rc;
+    return 0;
+}
