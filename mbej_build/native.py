@@ -174,14 +174,17 @@ def _tool_version(cmd):
     return (run.stdout or run.stderr).strip().splitlines()[0] if run.returncode == 0 else None
 
 
-def plan(cc=None):
-    """Which platforms can be built here and with what: ``({tuple: compiler command}, {tuple: why not})``."""
+def plan(cc=None, host_only=False):
+    """Which platforms can be built here and with what: ``({tuple: compiler command}, {tuple: why not})``;
+    ``host_only``: this machine's platform alone (what a run needs; `mbej-cosim build` makes them all)."""
     from vehicle_fmu.kernel_build import find_compiler
     cc = cc or find_compiler()
     zig = zig_command()
     host = _host_tuple()
     built, left = {}, {}
     for p in PLATFORMS:
+        if host_only and p.tuple != host:
+            continue
         if p.tuple == host and cc is not None:
             built[p.tuple] = [cc]
         elif zig is not None:
@@ -317,8 +320,27 @@ def _fresh(dest, digest):
         return False
 
 
-def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel = VEHICLE):
-    """Build (or reuse) the native FMUs of ``model`` in ``out_dir``.
+def native_fmu_paths(out_dir="fmus", model: NativeModel = VEHICLE):
+    """Where `build_native_fmus` puts the FMUs: {name: Path}."""
+    out_dir = Path(out_dir)
+    return {model.name: out_dir / f"{model.name}.fmu", f"{model.name}-fmi3": out_dir / f"{model.name}-fmi3.fmu"}
+
+
+def native_stale(out_dir="fmus", host_only=False, model: NativeModel = VEHICLE):
+    """Whether `build_native_fmus` (with ``host_only``) would build: the FMUs missing or made of other
+    inputs (FMUs made for every platform serve a host-only request too)."""
+    dests = native_fmu_paths(out_dir, model).values()
+    for h in ((True, False) if host_only else (False,)):
+        built, _ = plan(host_only=h)
+        if built and all(_fresh(d, inputs_digest(model, built)) for d in dests):
+            return False
+    return True
+
+
+def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel = VEHICLE, host_only=False):
+    """Build (or reuse) the native FMUs of ``model`` in ``out_dir``: for every platform this machine
+    can build (zig for the others), or with ``host_only`` for its own (what a run needs; FMUs made
+    for every platform are reused then too).
 
     Returns ``{"vehicle-native": Path (FMI 2.0), "vehicle-native-fmi3": Path (FMI 3.0)}``.  ``log``
     is called with a line before each step that takes time and with the platforms left out (no
@@ -328,8 +350,10 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
     from .model_description import native_model_description
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    dests = {model.name: out_dir / f"{model.name}.fmu", f"{model.name}-fmi3": out_dir / f"{model.name}-fmi3.fmu"}
-    built, left = plan()
+    dests = native_fmu_paths(out_dir, model)
+    if not force and host_only and not native_stale(out_dir, host_only=True, model=model):
+        return dests
+    built, left = plan(host_only=host_only)
     if left and log is not None:
         log(f"{model.name}: left out {', '.join(f'{k} ({v})' for k, v in left.items())}")
     if not built:

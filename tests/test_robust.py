@@ -30,7 +30,7 @@ import pytest
 from master.cli import main
 
 SHORT = "[run]\nd_out = 0.6\nref_speed_kmh = 20.0\n"
-FAST = ["--dt", "5e-4", "--step", "5e-4"]
+FAST = ["--dt", "5e-4", "--step", "5e-4", "--step-far", "0"]  # every step exchanged: the Ctrl-C tests catch the loops
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
@@ -145,12 +145,18 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
     history and a summary that says what was interrupted.  (Before: exit 1 'FMU ... fatal ...
     KeyboardInterrupt()', or a segfault about one time in four.)"""
     codes = []
-    # where: the phase's bar at 0 % (its FMUs starting: instantiate, initialise) or past it (the time loop)
+    # where: the phase's bar at 0 % (its FMUs starting: instantiate, initialise) or past it (the time loop);
+    # the reference at 10 km/h and 2.5e-4 s steps: its loop lasts long enough (~2 s with the native
+    # vehicle, ~10 000 exchanges) for the Ctrl-C sent after its bar moved to land in it (the bar lags the
+    # loop by up to 0.25 s, and the loop ended before it with 5e-4 s steps)
+    slow_ref = tmp_path / "slow_ref.toml"
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 10.0"))
     plan = [("crossing", False), ("crossing", True), ("reference run", True), ("reference run", False),
             ("crossing", True)]
     for i, (part, in_loop) in enumerate(plan):
         out = tmp_path / f"run{i}"
-        t = Terminal("run", "--scenario", short, *FAST, "--speed", "30", "--fmu-dir", fmu_dir, "--out", out)
+        t = Terminal("run", "--scenario", slow_ref, "--dt", "2.5e-4", "--step", "2.5e-4", "--step-far", "0", "--speed",
+                     "30", "--fmu-dir", fmu_dir, "--out", out)
         percent = rb"[1-9][0-9]?%" if in_loop else rb"0%"
         assert t.wait_for(part.encode() + rb"[^:]*: +" + percent), t.err.decode(errors="replace")
         time.sleep(random.Random(i).uniform(0.0, 0.2))
@@ -529,7 +535,7 @@ RUN_OPTIONS = {
     "--dt": (1, {}, "dt"), "--bridging": (1, {"0": 0}, "bridging"), "--exit-step": (1, {"0": 0, "-1": 0}, "exit"),
     "--dh": (5, {"0": 0, "-1": 0}, "dh"), "--detail-category": (1, {}, "detail"),
     "--aashto-category": (1, {}, "aashto"), "--step": (1, {}, "step"), "--extrapolation": (1, {"0": 0}, "extrapolation"),
-    "--rtol": (1, {}, "rtol"), "--atol": (1, {}, "atol"), "--max-iter": (1, {}, "max"), "--step-far": (1, {}, "step"),
+    "--rtol": (1, {}, "rtol"), "--atol": (1, {}, "atol"), "--max-iter": (1, {}, "max"), "--step-far": (1, {"0": 0}, "step"),  # 0: no far steps
     "--belt": (1, {}, "belt"), "--patch": (1, {}, "patch"), "--reference": (1, {}, "reference"),
     "--patch-length": (1, {}, "patch-length"), "--algorithm": (1, {}, "algorithm"),
 }

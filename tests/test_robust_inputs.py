@@ -137,7 +137,7 @@ def test_the_dry_run_loads_and_initialises_the_fmus_it_checks(fmus_built):
 # --------------------------------------------------------------------------- options that cannot act
 @pytest.mark.parametrize("argv, words", [
     (["run", "--monolithic", "--algorithm", "iterative"], ["--algorithm", "monolithic"]),
-    (["run", "--monolithic", "--step-far", "1e-3"], ["--step-far", "monolithic"]),
+    (["run", "--monolithic", "--step", "1e-3"], ["--step", "monolithic"]),
     (["run", "--monolithic", "--vehicle-fmu", "/nonexistent.fmu"], ["--vehicle-fmu", "monolithic"]),
     (["run", "--rtol", "1e-3"], ["--rtol", "iterative"]),
     (["run", "--algorithm", "jacobi", "--atol", "1e-3", "--max-iter", "4"], ["--atol", "--max-iter", "iterative"]),

@@ -7,7 +7,8 @@ from .options import STARTED, log, seconds
 
 
 def add_parser(sub):
-    build = sub.add_parser("build", help="build fmus/vehicle.fmu and fmus/mbej.fmu (only when stale)")
+    build = sub.add_parser("build", help="build the FMUs into fmus/ (only when stale): vehicle.fmu and mbej.fmu "
+                                         "(PythonFMU), vehicle-native.fmu (FMI 2.0) and vehicle-native-fmi3.fmu")
     build.add_argument("--fmu-dir", default="fmus", metavar="DIR")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(handler=cmd_build)
@@ -31,6 +32,13 @@ def cmd_build(args):
         log(line)
 
     paths = build_fmus(args.fmu_dir, force=args.force, log=step)
+    from mbej_build.native import build_native_fmus, native_stale
+    if args.force or native_stale(args.fmu_dir):
+        todo += ["vehicle-native", "vehicle-native-fmi3"]
+    try:  # every platform zig can reach (without it: this machine's, the others named)
+        paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step))
+    except RuntimeError as exc:
+        log(f"the native vehicle FMUs were not built: {exc}")
     if last[1] is not None:
         times[last[1]] = time.perf_counter() - last[0]
     for name, path in paths.items():

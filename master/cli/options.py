@@ -154,33 +154,48 @@ def check_fmus(fmu_dir, vehicle_fmu=None, joint_fmu=None):
     the given files (--vehicle-fmu, --joint-fmu: FMUs for this platform with our interface) and,
     if any FMU must be built, a writable --fmu-dir.  Returns the names that would be built."""
     from mbej_build import stale_fmus
+    from mbej_build.native import native_stale
 
     from ..cosim import check_fmu_files
     from ..outputs import check_output_dir
 
     check_fmu_files(vehicle_fmu, joint_fmu)
-    need = [n for n, p in (("vehicle", vehicle_fmu), ("mbej", joint_fmu)) if not p]
-    stale = stale_fmus(fmu_dir, only=need) if need else []
+    stale = stale_fmus(fmu_dir, only=["mbej"]) if not joint_fmu else []
+    if not vehicle_fmu and native_stale(fmu_dir, host_only=True):
+        stale.append("vehicle-native")
     if stale:
         check_output_dir(fmu_dir, "--fmu-dir")
     return stale
 
 
-def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None):
+def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None, all_platforms=False):
     """The FMU files of a co-simulated command: the given ones, else built (only if stale) in
-    ``fmu_dir`` (each build step said on stderr)."""
+    ``fmu_dir`` (each build step said on stderr): the native vehicle (FMI 2.0, this platform's
+    binary; docs/other-tools.md: the same results as the PythonFMU vehicle, to the bit, in half the
+    time, needing no Python) and the PythonFMU joint.  Where the native vehicle cannot be built (no
+    C compiler) the PythonFMU vehicle stands in, said on stderr.  ``all_platforms``: the native
+    vehicle with every platform's binary zig can build (an archive for other machines), else this
+    machine's (a run here)."""
     from pathlib import Path
 
     from mbej_build import build_fmus
+    from mbej_build.native import build_native_fmus
 
     from ..cosim import check_fmu_files
 
     check_fmu_files(vehicle_fmu, joint_fmu)
-    need = [n for n, p in (("vehicle", vehicle_fmu), ("mbej", joint_fmu)) if not p]
-    paths = build_fmus(fmu_dir, only=need, log=log) if need else {}
-    for role, given in (("vehicle", vehicle_fmu), ("mbej", joint_fmu)):
-        if given:
-            paths[role] = Path(given)
+    paths = build_fmus(fmu_dir, only=["mbej"], log=log) if not joint_fmu else {}
+    if vehicle_fmu:
+        paths["vehicle"] = Path(vehicle_fmu)
+    else:
+        try:
+            paths["vehicle"] = build_native_fmus(fmu_dir, log=log, host_only=not all_platforms)["vehicle-native"]
+        except RuntimeError as exc:
+            log(f"the native vehicle FMU cannot be built here ({str(exc).splitlines()[0]}): using the PythonFMU "
+                f"vehicle, which needs this Python at run time")
+            paths["vehicle"] = build_fmus(fmu_dir, only=["vehicle"], log=log)["vehicle"]
+    if joint_fmu:
+        paths["mbej"] = Path(joint_fmu)
     return paths
 
 

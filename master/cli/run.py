@@ -120,8 +120,8 @@ def _dry_run(args, sc, opts, plan, stale):
     fmus = {}
     if not args.monolithic:
         for role, path in (("vehicle", args.vehicle_fmu), ("mbej", args.joint_fmu)):
-            built = f"{args.fmu_dir}/{role}.fmu"
-            if path is None and role in stale:
+            built = f"{args.fmu_dir}/{'vehicle-native' if role == 'vehicle' else role}.fmu"
+            if path is None and (role in stale or (role == "vehicle" and "vehicle-native" in stale)):
                 fmus[role] = {"path": built, "status": "would be built", "loaded": False}
                 continue
             fmus[role] = {"path": path or built, "status": "given" if path else "up to date",

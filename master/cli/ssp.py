@@ -19,6 +19,10 @@ def add_parser(sub):
     e.add_argument("--step", type=float, default=2e-4, metavar="S",
                    help="communication step written for libcosim (OSP annotation) [s] (default 2e-4)")
     e.add_argument("--fmu-dir", dest="fmu_dir", default="fmus", metavar="DIR", help="where the FMUs are built")
+    e.add_argument("--vehicle-fmu", dest="vehicle_fmu", metavar="FMU",
+                   help="ship this vehicle FMU (default: the native one, every platform zig builds; "
+                        "fmus/vehicle.fmu is the PythonFMU one)")
+    e.add_argument("--joint-fmu", dest="joint_fmu", metavar="FMU", help="ship this MBEJ FMU")
     e.set_defaults(handler=cmd_export_ssp)
 
     c = sub.add_parser("check-ssp", help="validate an SSP archive of the vehicle and MBEJ FMUs")
@@ -48,10 +52,11 @@ def cmd_export_ssp(args):
     for kmh in sc.speeds:  # the archive's step, as another tool will run it
         check_exchanges(sc, args.step, "step", kmh)
     check_output_file(args.out, kind=is_ssp_archive)
-    stale = check_fmus(args.fmu_dir)
+    stale = check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
     if stale:
         log(f"building {', '.join(stale)} in {args.fmu_dir}")
-    out = export_ssp(sc, args.out, step=args.step, fmu_paths=fmu_paths(args.fmu_dir))
+    out = export_ssp(sc, args.out, step=args.step,
+                     fmu_paths=fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu, all_platforms=True))
     print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter set "
           f"{SSV_PATH}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
     return 0
