@@ -102,21 +102,24 @@ def static_deflections(sc: Scenario):
         return static_reference(sc.vehicle, sc.surface, sc.run_params(), sc.joint, sc.monitor).as_dict()
 
 
-def run_crossing(sc: Scenario, engine, reference_cache=None, reference=True, progress=None, stop=None) -> Crossing:
+def run_crossing(sc: Scenario, engine, reference_cache=None, reference=True, progress=None, stop=None,
+                 on_crossing=None) -> Crossing:
     """A crossing and its references.
 
     ``reference_cache`` (a dict) shares reference runs between scenarios that differ only in
     speed; ``reference=False`` runs the crossing alone.  The reference is not run after a failed
     or interrupted crossing.  ``progress``: a sink (`master.progress`) told each part and the
     simulated time; ``stop``: a `interrupt.StopRequest` that ends the running part between two
-    steps and keeps the next from starting (default: Ctrl-C's, inside `interrupt.deferred_sigint`).
+    steps and keeps the next from starting (default: Ctrl-C's, inside `interrupt.deferred_sigint`);
+    ``on_crossing``: called with the crossing's `History` as soon as it is done, before the
+    references (the plots are drawn meanwhile, `outputs.PlotWorker`).
     """
     with interrupt.deferred_sigint(stop) as stop:
         observers = [StopOnRequest(stop)] + ([ProgressReport(progress)] if progress is not None else [])
-        return _run_parts(sc, engine, reference_cache, reference, progress, stop, observers)
+        return _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing)
 
 
-def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers):
+def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing=None):
     timings = {}
     parts = {"history": None, "reference_history": None}
 
@@ -133,6 +136,8 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
     phase("crossing", sc.stop_time)
     parts["history"] = h = engine.run(sc, observers=observers)
     timings["crossing"] = time.perf_counter() - t0
+    if on_crossing is not None:
+        on_crossing(h)
     if not reference or h.error is not None or h.interrupted:
         return done()
     if stop.requested:
@@ -204,18 +209,30 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
 
     ``started``: when the command began (``time.perf_counter()``), for the total wall time and
     the part spent outside the runs (default: now)."""
-    from .outputs import write_json_file, write_run_files
-    from .summary import crossing_summary, json_safe
+    from .outputs import PlotWorker, write_json_file, write_run_files
+    from .summary import crossing_summary, fatigue_of, json_safe
 
     started = time.perf_counter() if started is None else started
-    with interrupt.deferred_sigint() as stop:
-        c = run_crossing(sc, engine, progress=progress, stop=stop)
-        summary = json_safe(crossing_summary(c))
-        written, failed, t_out = [], [], None
-        if out is not None:
-            t0 = time.perf_counter()
-            written, failed = write_run_files(out, c, summary)
-            t_out = time.perf_counter() - t0
+    plots = PlotWorker() if out is not None else None  # draws the crossing's plots while the references run
+
+    def crossing_done(h):
+        plots.submit(out, h, sc, None if h.interrupted else fatigue_of(h, sc))
+
+    try:
+        with interrupt.deferred_sigint() as stop:
+            c = run_crossing(sc, engine, progress=progress, stop=stop,
+                             on_crossing=crossing_done if plots is not None else None)
+            summary = json_safe(crossing_summary(c))
+            written, failed, t_out = [], [], None
+            if out is not None:
+                t0 = time.perf_counter()
+                written, failed = write_run_files(out, c, summary, plots=False)
+                w, f = plots.result()
+                written, failed = written + w, failed + f
+                t_out = time.perf_counter() - t0
+    finally:
+        if plots is not None:
+            plots.close()
         total = time.perf_counter() - started
         summary["wall_time_total_s"] = total
         summary["timings"] = json_safe(timings(c, t_out, total))

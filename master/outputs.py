@@ -67,37 +67,121 @@ def check_output_file(path, option="--out", kind=None):
     return p
 
 
-def write_run_files(out_dir, c, summary):
+def _attempt(out, written, failed, what, fn, *args):
+    """``fn(*args)``, its files noted in ``written``; a failure (a full disk, a folder in the way, a
+    plot failing) noted in ``failed`` as (what, reason) and costing only itself."""
+    try:
+        result = fn(*args)
+    except (OSError, ValueError, RuntimeError) as exc:
+        failed.append((what, getattr(exc, "strerror", None) or str(exc)))
+        return None
+    written.extend(result if isinstance(result, list) else [Path(out) / what])
+    return result
+
+
+def plot_files(out_dir, history, scenario, fatigue):
+    """The crossing's plots into ``out_dir`` (`report.plot_crossing`, and `report.plot_fatigue` with a
+    fatigue result): returns (paths written, [(what, reason)] not written)."""
+    from . import report
+
+    written, failed = [], []
+    if len(history.t) > 1:
+        title = f"{scenario.speed_kmh:g} km/h, B = {scenario.joint.B * 1e3:g} mm"
+        _attempt(out_dir, written, failed, "plots", report.plot_crossing, Path(out_dir), history, scenario.W, title)
+        if fatigue is not None:
+            _attempt(out_dir, written, failed, "fatigue plots", report.plot_fatigue, Path(out_dir), history, fatigue,
+                     title)
+    return written, failed
+
+
+def _plot_worker_init():
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command ends the worker; Ctrl-C is the command's
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401  (imported while the crossing runs, not when its plots are due)
+
+
+class PlotWorker:
+    """The crossing's plots drawn in a second process while this one runs the references (the
+    plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
+    the command (its interpreter and matplotlib load while the crossing runs), given the crossing
+    when it is done (`submit`), waited for at the end (`result`).  Where a process cannot be
+    started the plots are drawn here, at `result`."""
+
+    def __init__(self):
+        self._pool = self._future = self._args = None
+        import signal
+        import threading
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_plot_worker_init)
+            # starts the worker now (its start-up overlaps the crossing), with SIGINT ignored from its
+            # first instruction on (an ignored signal survives exec): a Ctrl-C to the command's process
+            # group must not end the worker in its imports with a traceback on the terminal
+            self._pool.submit(int)
+        except (OSError, RuntimeError, ImportError):
+            self._pool = None
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+
+    def submit(self, out_dir, history, scenario, fatigue):
+        """Draw the plots of ``history`` (the crossing) into ``out_dir``."""
+        self._args = (str(out_dir), history, scenario, fatigue)
+        try:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass  # write_run_files says why
+        if self._pool is not None:
+            try:
+                self._future = self._pool.submit(plot_files, *self._args)
+            except RuntimeError:  # the pool broke (its process died): draw here
+                self._future = None
+
+    def result(self):
+        """(paths written, [(what, reason)] not written) of the plots (([], []) if none were asked)."""
+        try:
+            if self._future is not None:
+                try:
+                    return self._future.result()
+                except Exception:  # noqa: BLE001 - the worker died or could not unpickle: draw here instead
+                    pass
+            return plot_files(*self._args) if self._args is not None else ([], [])
+        finally:
+            self.close()
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+
+def write_run_files(out_dir, c, summary, plots=True):
     """A crossing's files into ``out_dir``, one at a time, so that a file that cannot be written
-    costs only itself: crossing.csv, reference.csv, the plots (summary.json is the job's last file,
-    `write_json_file`).  Returns (paths written, [(what, reason)] not written)."""
+    costs only itself: crossing.csv, reference.csv and, with ``plots``, the plots (summary.json is
+    the job's last file, `write_json_file`).  Returns (paths written, [(what, reason)] not written)."""
     from . import report
 
     out = Path(out_dir)
     written, failed = [], []
-
-    def attempt(what, fn, *args):
-        try:
-            result = fn(*args)
-        except (OSError, ValueError, RuntimeError) as exc:  # a full disk, a folder in the way, a plot failing
-            failed.append((what, getattr(exc, "strerror", None) or str(exc)))
-            return None
-        written.extend(result if isinstance(result, list) else [out / what])
-        return result
-
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return [], [(str(out), exc.strerror or str(exc))]
-    attempt("crossing.csv", report.write_history_csv, out / "crossing.csv", c.history)
+    _attempt(out, written, failed, "crossing.csv", report.write_history_csv, out / "crossing.csv", c.history)
     if c.reference_history is not None:
-        attempt("reference.csv", report.write_history_csv, out / "reference.csv", c.reference_history)
-    if len(c.history.t) > 1:
-        sc = c.scenario
-        title = f"{sc.speed_kmh:g} km/h, B = {sc.joint.B * 1e3:g} mm"
-        attempt("plots", report.plot_crossing, out, c.history, sc.W, title)
-        if "fatigue" in summary:
-            attempt("fatigue plots", report.plot_fatigue, out, c.history, summary["fatigue"], title)
+        _attempt(out, written, failed, "reference.csv", report.write_history_csv, out / "reference.csv",
+                 c.reference_history)
+    if plots:
+        w, f = plot_files(out, c.history, c.scenario, summary.get("fatigue"))
+        written += w
+        failed += f
     return written, failed
 
 

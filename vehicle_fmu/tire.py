@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 
-from scipy.optimize import brentq
-
 from mbej_common.parameters import require
 
 from .chord import flat_tread, half_chord
@@ -70,6 +68,8 @@ class FlexibleRollerTire:
         self.patch_supported = False  # the calibration is that of the geometric patch (identical on flat ground)
         if not 0.0 <= self.bridging <= 1.0:
             raise ValueError(f"parameter bridging = {bridging!r} is out of range: it must be in [0, 1]")
+        from scipy.optimize import brentq  # here, not at import: scipy.optimize costs ~0.3 s (the C model has its own)
+
         if belt:
             f_s = r0 - math.sqrt(r0 * r0 - a_s * a_s)  # static tread deflection [m]
             Fh, dFh = flat_tread(r0, f_s)

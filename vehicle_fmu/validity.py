@@ -24,9 +24,20 @@ def static_loads(vp):
 
 
 def calibrated_tires(vp, belt, patch_variable):
-    """The four calibrated tires (`tire.FlexibleRollerTire`, FL, FR, RL, RR; the two sides of an
-    axle alike); raises what the calibration raises (ValueError, ArithmeticError) for a front
-    (index 0) or rear (2) tire, with ``.axle_index`` set on the exception."""
+    """The four calibrated tires (FL, FR, RL, RR; the two sides of an axle alike), calibrated by the
+    vehicle's own implementation (the C model where the compiled kernel loads: no scipy to import;
+    the Python reference elsewhere, bit for bit the same constants); raises what the calibration
+    raises (ValueError, ArithmeticError), with ``.axle_index`` set to the front (0) or rear (2) tire
+    that failed."""
+    from . import kernel
+
+    if kernel.select() == "c":
+        from .model import Vehicle
+        from .params import RunParams, SurfaceParams
+        try:
+            return tuple(Vehicle(vp, SurfaceParams(), RunParams(belt=belt, patch_variable=patch_variable)).tires)
+        except (ArithmeticError, ValueError):
+            pass  # the Python calibration below says which tire, with the same message
     F = static_tire_loads(vp)
     K_T = (vp.K_T1, vp.K_T1, vp.K_T2, vp.K_T2)
     C_T = (vp.C_T1, vp.C_T1, vp.C_T2, vp.C_T2)
