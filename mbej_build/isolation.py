@@ -5,7 +5,8 @@ host (a master that imports ``vehicle_fmu`` itself, a partner FMU built with ano
 pythonfmu): the first module loaded under a name wins for the whole process.  So every
 top-level name an FMU ships is suffixed with a short digest of its build's source hash
 (:func:`shipped_names`): ``vehicle_fmu_3f2a9c1e``, ``mbej_common_3f2a9c1e``, the slave module
-``mbej_cosim_vehicle_slave_3f2a9c1e`` and pythonfmu's Python side, ``pythonfmu_3f2a9c1e``
+``mbej_cosim_vehicle_slave_3f2a9c1e``, the single-file modules shipped beside them
+(``threadpoolctl_3f2a9c1e``) and pythonfmu's Python side, ``pythonfmu_3f2a9c1e``
 (pythonfmu's binary finds the slave through ``resources/slavemodule.txt`` and the class through
 its ``Fmi2Slave`` base, never through the name ``pythonfmu``).  The absolute imports of the
 shipped sources are rewritten to the new names (relative imports stay), and the result is
@@ -36,7 +37,7 @@ _ALLOWED_OLD_NAMES = {("pythonfmu", "__main__.py"), ("pythonfmu", "builder.py"),
 def shipped_names(spec, digest):
     """Source top-level name -> name shipped in the FMU, for every module and package it ships."""
     d = digest[:DIGEST_LEN]
-    return {name: f"{name}_{d}" for name in (spec.module, spec.package, *spec.shared, "pythonfmu")}
+    return {name: f"{name}_{d}" for name in (spec.module, spec.package, *spec.shared, *spec.modules, "pythonfmu")}
 
 
 # ------------------------------------------------------------------------------------------

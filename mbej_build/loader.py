@@ -1,4 +1,5 @@
-"""The C-host loader of the pythonfmu FMUs (``fmi_loader/loader.c``): configuration and compiling.
+"""The C-host loader of the pythonfmu FMUs (``fmi_loader/loader.c``): configuration, compiling and
+the record it checks.
 
 pythonfmu's Linux library does not link libpython, so a host without Python fails at
 ``dlopen``.  Where a C compiler is found (``$CC``, ``cc``, ``gcc``), the loader is compiled into
@@ -6,6 +7,11 @@ pythonfmu's Linux library does not link libpython, so a host without Python fail
 ``libpythonfmu-export.so``; the loader loads libpython when the process has none
 (``$MBEJ_LIBPYTHON``, else the build's shared libpython) and forwards every fmi2 function.
 Without a compiler the FMU keeps pythonfmu's library (Python hosts only) and the build warns.
+
+The loader checks at ``fmi2Instantiate`` what the build recorded in the archive
+(:func:`write_record`, ``resources/mbej_loader.txt``): the GUID pythonfmu wrote into the model
+description (a host passing another is refused) and the Python modules the FMU imports from the
+host's interpreter (one that does not import is named, with the Python it was looked for in).
 """
 from __future__ import annotations
 
@@ -26,6 +32,9 @@ REAL_LIBRARY = "libpythonfmu-export.so"  # pythonfmu's library beside the loader
 
 
 LIBPYTHON_ENV = "MBEJ_LIBPYTHON"          # run-time override of the libpython path (loader.c)
+
+
+RECORD = "resources/mbej_loader.txt"      # what the loader checks at fmi2Instantiate (loader.c, RECORD_FILE)
 
 
 class NoCompilerWarning(UserWarning):
@@ -117,3 +126,32 @@ def compile_loader(out_dir, config):
         warnings.warn(f"this Python has no shared libpython: in a host without Python the FMUs need "
                       f"{LIBPYTHON_ENV}=/path/to/libpython3.X.so", RuntimeWarning, stacklevel=3)
     return so
+
+
+# ------------------------------------------------------------------------------------------
+# The record the loader checks
+# ------------------------------------------------------------------------------------------
+def record_text(model, guid, modules):
+    """Text of ``resources/mbej_loader.txt``: one ``key value`` per line (``loader.c``, ``read_record``)."""
+    for what, value in (("model name", model), ("GUID", guid), *(("module", m) for m in modules)):
+        if not value or any(c.isspace() for c in value) or len(value) > 255:
+            raise ValueError(f"{what} {value!r} cannot be recorded for the loader: 1 to 255 characters, no spaces")
+    return ("# written by mbej_build (mbej_build/loader.py): checked by binaries/linux64/<model>.so at fmi2Instantiate\n"
+            f"model {model}\nguid {guid}\n" + "".join(f"module {m}\n" for m in modules))
+
+
+def write_record(fmu, modules):
+    """Add ``resources/mbej_loader.txt`` to the FMU archive ``fmu``: its model name and the GUID of its
+    ``modelDescription.xml`` (as pythonfmu wrote it), and ``modules``, the Python modules the FMU imports
+    from the host's interpreter.  Returns the text written."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    with zipfile.ZipFile(fmu) as z:
+        if RECORD in z.namelist():
+            raise RuntimeError(f"{fmu} already holds {RECORD}")
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    text = record_text(root.get("modelName", ""), root.get("guid", ""), modules)
+    with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(RECORD, text)
+    return text

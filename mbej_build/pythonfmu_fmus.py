@@ -1,11 +1,14 @@
 """Build the two pythonfmu FMUs (``fmus/vehicle.fmu``, ``fmus/mbej.fmu``).
 
-Each FMU ships its physics package, ``mbej_common`` and its slave module in ``resources/``,
-every top-level name suffixed with the build's digest (`mbej_build.isolation`).  pythonfmu 0.7
+Each FMU ships its physics package, ``mbej_common``, its slave module and ``threadpoolctl`` (the
+BLAS thread limit, pure Python: copied from the build's environment with its licence) in
+``resources/``, every top-level name suffixed with the build's digest (`mbej_build.isolation`), so
+that it needs only numpy and scipy (``FmuSpec.needs``) from the host's Python.  pythonfmu 0.7
 cannot write units or output dependencies, so the archive's ``modelDescription.xml`` is
 post-processed from the interface table (`mbej_build.model_description.postprocess_fmu`) and the
 result is checked with ``fmpy.validation.validate_fmu``.  Where a C compiler is found, the
-linux64 binary is the C-host loader (`mbej_build.loader`).
+linux64 binary is the C-host loader (`mbej_build.loader`), and the archive records for it the
+GUID pythonfmu wrote and the modules the FMU imports from the host (``resources/mbej_loader.txt``).
 
 Compiled kernel.  With the same compiler, the vehicle FMU ships its physics' C kernel
 (``vehicle_fmu/_kernel.c`` compiled by ``vehicle_fmu.kernel_build`` into
@@ -31,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .isolation import isolate_fmu, shipped_names
-from .loader import LOADER_SOURCE, compile_loader, loader_config
+from .loader import LOADER_SOURCE, compile_loader, loader_config, write_record
 
 HERE = Path(__file__).resolve()
 BUILD_MODULES = ("pythonfmu_fmus.py", "isolation.py", "loader.py", "model_description.py")  # what makes these FMUs
@@ -46,6 +49,8 @@ class FmuSpec:
     module: str        # module name of the slave inside the FMU (+ the build's digest)
     shared: tuple = ("mbej_common",)  # further packages shipped
     kernel: str = ""   # module with compile_kernel(dest, cc): a C kernel compiled into the package
+    modules: tuple = ("threadpoolctl",)  # single-file modules shipped from the build's environment
+    needs: tuple = ("numpy", "scipy")  # what the FMU imports from the host's Python (the loader checks)
 
 
 SPECS = (
@@ -58,9 +63,38 @@ def _package_dir(name):
     return Path(importlib.import_module(name).__file__).resolve().parent
 
 
+def _module_file(name):
+    """Source file of the single-file module ``name`` in the build's environment (not imported)."""
+    import importlib.util
+    found = importlib.util.find_spec(name)
+    origin = Path(found.origin) if found is not None and found.origin else None
+    if origin is None or origin.suffix != ".py" or found.submodule_search_locations is not None:
+        raise RuntimeError(f"cannot ship {name!r} in the FMUs: it must be a single-file Python module "
+                           f"in the build's environment (found {origin}); pip install {name}")
+    return origin
+
+
+def _licence_file(name):
+    """The licence file of the distribution that installs module ``name`` (None if it ships none)."""
+    from importlib.metadata import PackageNotFoundError, distribution
+    try:
+        files = distribution(name).files or []
+    except PackageNotFoundError:
+        return None
+    for f in files:
+        if Path(str(f)).name.upper().startswith(("LICENSE", "LICENCE", "COPYING")):
+            return Path(f.locate())
+    return None
+
+
 def _shipped_files(spec):
     """(archive-relative path, source path) of every file shipped in resources/."""
     files = [(f"{spec.module}.py", _package_dir(spec.package) / "slave.py")]
+    for name in spec.modules:   # a module and its licence (named *.txt: no module name to isolate)
+        files.append((f"{name}.py", _module_file(name)))
+        licence = _licence_file(name)
+        if licence is not None:
+            files.append((f"{name}-LICENSE.txt", licence))
     for pkg in (spec.package, *spec.shared):
         root = _package_dir(pkg)
         for f in sorted(root.rglob("*")):
@@ -117,9 +151,10 @@ def _build_one(spec, dest, digest, loader=None):
         if spec.kernel and config is not None:  # linux64 with a compiler (the Python fallback elsewhere)
             kb = importlib.import_module(spec.kernel)
             kb.compile_kernel(stage / spec.package / kb.LIBRARY, config["cc"])
+        extras = [rel for rel, _ in _shipped_files(spec) if "/" not in rel and rel != f"{spec.module}.py"]
         cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(stage / f"{spec.module}.py"),
                "-d", str(out), "--handle-state", "--serialize-state",
-               *(str(stage / p) for p in (spec.package, *spec.shared))]
+               *(str(stage / p) for p in (spec.package, *spec.shared, *extras))]
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
         run = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
         built = out / f"{iface.model_name}.fmu"
@@ -131,6 +166,8 @@ def _build_one(spec, dest, digest, loader=None):
         tmp_fmu = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         postprocess_fmu(isolated, tmp_fmu, iface,
                         f"PythonFMU {pfmu_version} via mbej-cosim {own_version} (mbej_build)")
+        if loader is not None:
+            write_record(tmp_fmu, spec.needs)
         problems = validate_fmu(str(tmp_fmu))
         if problems:
             tmp_fmu.unlink()

@@ -8,8 +8,9 @@ of their calls and then restore what the host had: ``with single_blas_thread(): 
 
 Cost.  ``threadpoolctl.threadpool_limits`` as that context costs ~320 us per call here (it
 looks up every loaded library each time; a joint step costs ~760 us), so the libraries are
-looked up once per process with ``threadpoolctl.ThreadpoolController`` and their thread-count
-functions called directly: 2 calls (~1.5 us) when the host already runs one thread, 6 calls
+looked up with ``threadpoolctl.ThreadpoolController`` (~0.3 ms) when an FMU is instantiated
+(:func:`unavailable`: its modules have imported their BLAS by then, e.g. scipy's own OpenBLAS
+beside numpy's) and their thread-count functions called directly: 2 calls (~1.5 us) when the host already runs one thread, 6 calls
 (~4 us) when it runs more (get, set, restore for numpy's and scipy's OpenBLAS).
 ``benchmarks/bench_threads.py`` measures it.
 
@@ -23,8 +24,11 @@ only, a lock, a depth and the saved counts).
 The OpenBLAS functions are called directly (``openblas_set_num_threads``), not through
 threadpoolctl's ``set_num_threads``, which on OpenBLAS's pthreads layer silently does nothing
 in any thread but the first that ever set a limit (a host's main thread, while libcosim calls
-FMUs from its workers).  Without threadpoolctl the guard does nothing and says so
-(:data:`UNAVAILABLE`).
+FMUs from its workers).
+
+threadpoolctl ships inside each FMU (``threadpoolctl_<digest>``, `mbej_build.isolation`), so a
+host needs only numpy and scipy; from the source tree (our master's own physics) it is the
+environment's.  Without threadpoolctl the guard does nothing and says so (:func:`unavailable`).
 """
 from __future__ import annotations
 
@@ -33,7 +37,6 @@ import threading
 import types
 
 _SHARED = "_mbej_cosim_blas_guard_1"
-UNAVAILABLE = None  # why the guard cannot limit (None if it can); set on first use
 
 
 def _record():
@@ -108,9 +111,11 @@ class single_blas_thread:
 
 
 def unavailable():
-    """Why the guard cannot limit the threads (None if it can); looks the libraries up if needed."""
+    """Why the guard cannot limit the threads (None if it can).  Looks the BLAS libraries up again:
+    an FMU calls it when instantiated, after its modules imported theirs (a library loaded after
+    the last look-up would run with the host's thread count)."""
     g = _G
     with g.lock:
-        if g.libs is None:
-            g.libs = _find_libraries(g)
+        g.unavailable = None
+        g.libs = _find_libraries(g)
     return g.unavailable
