@@ -4,7 +4,7 @@ From an ``mbej_common.fmi_table.Interface``: the README section "## FMI interfac
 (:func:`readme_section`, kept in each package README by ``python -m mbej_build --readme``
 and checked by a test) and the post-processing of pythonfmu's ``modelDescription.xml``
 (:func:`postprocess_fmu`): units, ``ModelStructure`` dependencies, ``generationTool``, state
-capabilities.
+capabilities, the default experiment's communication step.
 """
 from __future__ import annotations
 
@@ -13,6 +13,19 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from mbej_common.fmi_table import UNITS
+
+# The communication step of the coupled system [s]: the step an exported SSD gives by default
+# (master.ssp.export_ssp, mbej-cosim export-ssp --step) and our master's (CosimOptions.step); the
+# model descriptions' DefaultExperiment says it too, so that a tool reading an FMU's default sees
+# the step the system is run with (tests/test_ssp.py checks the three agree).
+SYSTEM_STEP = 2e-4
+
+
+def default_experiment(iface):
+    """(start, stop, step) [s] the model description's DefaultExperiment says: the interface
+    table's start and stop, the system's communication step `SYSTEM_STEP`."""
+    t0, t1, _ = iface.default_experiment
+    return t0, t1, SYSTEM_STEP
 
 
 def readme_section(iface):
@@ -92,9 +105,14 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
       ``unit=`` on every Real;
     * ``description`` on every variable (checked: pythonfmu writes it from the table);
     * ``generationTool``; ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` true;
-    * ``ModelStructure``: every output with its direct dependencies on inputs
-      (``dependencies=""`` = none), and every output and calculated parameter as an initial
-      unknown (``initial="calculated"``; no ``dependencies`` attribute = may depend on all knowns).
+    * ``ModelStructure``: every output with its direct dependencies on inputs at a communication
+      point (``dependencies=""`` = none; FMI 2.0 §2.2.8: the knowns there are the inputs), and every
+      output and calculated parameter as an initial unknown with its dependencies on the knowns of
+      Initialization Mode, the inputs and the variables with ``initial="exact"``: the inputs its
+      output feeds through from, and every parameter (all are exact, and the model is built from
+      all of them when an output is first read), so an importer sees that the vehicle's contact
+      quantities depend on its beam inputs there too and nothing of the joint on its forces;
+    * ``DefaultExperiment``: the step `SYSTEM_STEP` (:func:`default_experiment`).
     """
     root = ET.fromstring(xml_bytes)
     root.set("generationTool", generation_tool)
@@ -112,8 +130,10 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
         ET.SubElement(el, "BaseUnit", {k: str(v) for k, v in UNITS[u].items()})
     root.insert(list(root).index(cs) + 1, units)
 
-    index = {}
+    index, exact = {}, []
     for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
+        if sv.get("initial") == "exact":
+            exact.append(k)   # a known of Initialization Mode (FMI 2.0 §2.2.8), as the inputs are
         name = sv.get("name")
         r = iface.by_name.get(name)
         if r is None:
@@ -134,14 +154,25 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
     outs = ET.SubElement(ms, "Outputs")
     for r in iface.outputs:
         attrs = {"index": str(index[r.name]),
-                 "dependencies": " ".join(str(index[d]) for d in r.depends_on)}
+                 "dependencies": " ".join(str(k) for k in sorted(index[d] for d in r.depends_on))}
         if r.depends_on:
             attrs["dependenciesKind"] = " ".join("dependent" for _ in r.depends_on)
         ET.SubElement(outs, "Unknown", attrs)
     init = ET.SubElement(ms, "InitialUnknowns")  # outputs and calculated parameters, by index (FMI 2.0 §2.2.8)
+    if exact != sorted(index[r.name] for r in iface.params):
+        raise ValueError("the variables with initial=\"exact\" are not the table's parameters")
     for r in sorted(iface.outputs + iface.calculated, key=lambda r: index[r.name]):
-        ET.SubElement(init, "Unknown", {"index": str(index[r.name])})
+        deps = sorted({index[d] for d in r.depends_on} | set(exact))   # ordered by index (FMI 2.0)
+        ET.SubElement(init, "Unknown", {"index": str(index[r.name]), "dependencies": " ".join(map(str, deps))})
     root.insert(pos, ms)
+
+    de = root.find("DefaultExperiment")
+    if de is None:
+        raise ValueError("modelDescription.xml has no DefaultExperiment (pythonfmu writes one from the table)")
+    t0, t1, h = default_experiment(iface)
+    de.set("startTime", repr(float(t0)))
+    de.set("stopTime", repr(float(t1)))
+    de.set("stepSize", repr(float(h)))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

@@ -24,7 +24,7 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,  # no
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from mbej_build import build_fmus, source_hash, SPECS  # noqa: E402
-from mbej_build.model_description import extract_section, readme_section  # noqa: E402
+from mbej_build.model_description import SYSTEM_STEP, default_experiment, extract_section, readme_section  # noqa: E402
 from mbej_common.fmi_table import UNITS  # noqa: E402
 from mbej_fmu import interface as mbej_if  # noqa: E402
 from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
@@ -148,7 +148,8 @@ def test_model_description_units_descriptions_structure(fmus, name, iface):
     for r in iface.outputs:
         assert deps[r.name] == sorted(r.depends_on), r.name
     de = md.defaultExperiment
-    assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == iface.default_experiment
+    assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == default_experiment(iface)
+    assert float(de.stepSize) == SYSTEM_STEP  # the coupled system's step (what an exported SSD says)
 
 
 def test_declared_dependencies():
