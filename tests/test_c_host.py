@@ -39,13 +39,18 @@ pytestmark = [pytest.mark.skipif(not sys.platform.startswith("linux"), reason="l
 
 def read_config(path):
     """The host config (see tests/c_host/host.c) as a dict of lists."""
-    cfg = {"fmu": [], "time": None, "real": [], "couple": [], "record": []}
+    cfg = {"fmu": [], "time": None, "real": [], "couple": [], "record": [], "bench": None, "null_calls": False}
     for line in Path(path).read_text().splitlines():
         kind, *f = line.split()
         if kind == "fmu":
             cfg["fmu"].append({"dir": f[1], "id": f[2], "guid": f[3], "name": f[4]})
         elif kind == "time":
             cfg["time"] = tuple(map(float, f))
+        elif kind == "bench":
+            k, calls, repeats, n, *vrs = map(int, f)
+            cfg["bench"] = (k, calls, repeats, vrs[:n])
+        elif kind == "null_calls":
+            cfg["null_calls"] = True
         else:
             cfg[kind].append(tuple(float(x) if "." in x or "e" in x else int(x) for x in f))
     return cfg
@@ -111,6 +116,15 @@ def fmpy_host(config, results):
     for f in fmus:
         f.exitInitializationMode()
     print(f"time_initialise {time.perf_counter() - t0:.6f}")
+    if cfg["bench"] is not None:   # as host.c: repeats x calls fmi2GetReal on prebuilt arrays
+        k, calls, repeats, vrs = cfg["bench"]
+        f, (vr, buf) = fmus[k], arrays(vrs)
+        f.fmi2GetReal(f.component, vr, len(vrs), buf)
+        for r in range(repeats):
+            b0 = time.perf_counter()
+            for _ in range(calls):
+                f.fmi2GetReal(f.component, vr, len(vrs), buf)
+            print(f"bench_getreal_{r} {(time.perf_counter() - b0) / calls:.9f}")
     n_steps = int((t_stop - t_start) / h + 0.5)
     rows = []
     t0 = time.perf_counter()

@@ -9,6 +9,10 @@
  *   real <k> <vr> <value>                      set after fmi2EnterInitializationMode
  *   couple <from k> <from vr> <to k> <to vr>   output -> input, exchanged at every point
  *   record <k> <vr>                            written to RESULTS at every point
+ *   bench <k> <calls> <repeats> <n> <vr>...    after the initialisation: <repeats> times <calls>
+ *                                              fmi2GetReal of the n values of FMU k, timed
+ *   null_calls                                 if an fmi2Instantiate returns NULL: call the other
+ *                                              functions with that NULL and print their statuses
  *
  * Per FMU: dlopen binaries/linux64/<modelIdentifier>.so, fmi2Instantiate (logging on),
  * fmi2SetupExperiment, fmi2EnterInitializationMode, the `real` values,
@@ -18,8 +22,11 @@
  * fmi2Terminate, fmi2FreeInstance, dlclose.  RESULTS: one line per point (t_0 after the
  * initialisation, then after each step): t and the recorded values, %.17g.
  *
- * stdout: "python_in_process_before 0|1" and timings "time_<what> <seconds>".  Exit status:
- * 0 success, 2 a call failed or fmi2Instantiate returned NULL (messages on stderr), 1 usage.
+ * stdout: "python_in_process_before 0|1", timings "time_<what> <seconds>", the benchmark as
+ * "bench_getreal_<repeat> <seconds per call>", the NULL calls as "null_<function> <status>".
+ * The logger prints "[log <status>] <instance> (<category>): <message>", "(NULL)" for a NULL
+ * category.  Exit status: 0 success, 2 a call failed or fmi2Instantiate returned NULL (messages
+ * on stderr), 1 usage.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -69,6 +76,13 @@ typedef struct {
 
 typedef struct { int from, from_pos, to, to_pos; } Couple;
 
+static struct {
+    int k, calls, repeats, n;
+    fmi2ValueReference vr[MAX_VR];
+    fmi2Real val[MAX_VR];
+} bench = {-1, 0, 0, 0, {0}, {0}};
+static int null_calls = 0;
+
 static Fmu fmu[MAX_FMU];
 static int n_fmu = 0;
 static Couple couples[MAX_VR];
@@ -82,7 +96,7 @@ static void logger(void *env, fmi2String instance, fmi2Status status, fmi2String
     (void)env;
     if (status >= fmi2Error)
         errors_logged++;
-    fprintf(stderr, "[log %d] %s (%s): %s\n", (int)status, instance ? instance : "?", category ? category : "",
+    fprintf(stderr, "[log %d] %s (%s): %s\n", (int)status, instance ? instance : "?", category ? category : "NULL",
             message ? message : "");
 }
 
@@ -168,6 +182,14 @@ int main(int argc, char **argv)
             if (fscanf(cfg, "%d %u", &k, &vr) != 2)
                 return 1;
             fmu[k].rec_vr[fmu[k].n_rec++] = vr;
+        } else if (!strcmp(word, "bench")) {
+            if (fscanf(cfg, "%d %d %d %d", &bench.k, &bench.calls, &bench.repeats, &bench.n) != 4 || bench.n > MAX_VR)
+                return 1;
+            for (int i = 0; i < bench.n; i++)
+                if (fscanf(cfg, "%u", &bench.vr[i]) != 1)
+                    return 1;
+        } else if (!strcmp(word, "null_calls")) {
+            null_calls = 1;
         } else {
             fprintf(stderr, "host: unknown config item %s\n", word);
             return 1;
@@ -207,6 +229,20 @@ int main(int argc, char **argv)
         f->c = f->instantiate(f->name, fmi2CoSimulation, f->guid, uri, &cb, 0, 1);
         if (!f->c) {
             fprintf(stderr, "host: fmi2Instantiate returned NULL (FMU %d)\n", k);
+            if (null_calls) {  /* what a host that goes on anyway meets (ecos calls fmi2SetupExperiment) */
+                fmi2ValueReference vr = 0;
+                fmi2Real v = 0.0;
+                printf("null_fmi2SetupExperiment %d\n", (int)f->setup(NULL, 0, 0.0, t_start, 1, t_stop));
+                printf("null_fmi2EnterInitializationMode %d\n", (int)f->enterInit(NULL));
+                printf("null_fmi2ExitInitializationMode %d\n", (int)f->exitInit(NULL));
+                printf("null_fmi2SetReal %d\n", (int)f->setReal(NULL, &vr, 1, &v));
+                printf("null_fmi2GetReal %d\n", (int)f->getReal(NULL, &vr, 1, &v));
+                printf("null_fmi2DoStep %d\n", (int)f->doStep(NULL, t_start, h, 1));
+                printf("null_fmi2Terminate %d\n", (int)f->terminate(NULL));
+                f->freeInstance(NULL);
+                printf("null_fmi2FreeInstance done\n");
+                fflush(stdout);
+            }
             return 2;
         }
         printf("time_instantiate_%d %.6f\n", k, now() - t0);
@@ -224,6 +260,16 @@ int main(int argc, char **argv)
     if (errors_logged) {
         fprintf(stderr, "host: errors logged during initialisation\n");
         fail("initialisation", -1);
+    }
+    if (bench.k >= 0) {
+        Fmu *f = &fmu[bench.k];
+        CHECK(f->getReal(f->c, bench.vr, (size_t)bench.n, bench.val), "fmi2GetReal", bench.k);  /* warm */
+        for (int r = 0; r < bench.repeats; r++) {
+            double b0 = now();
+            for (int i = 0; i < bench.calls; i++)
+                CHECK(f->getReal(f->c, bench.vr, (size_t)bench.n, bench.val), "fmi2GetReal", bench.k);
+            printf("bench_getreal_%d %.9f\n", r, (now() - b0) / bench.calls);
+        }
     }
 
     long n_steps = (long)((t_stop - t_start) / h + 0.5);
