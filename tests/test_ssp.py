@@ -15,7 +15,7 @@ import pytest
 
 from master import ssp
 from master.cli import main, make_parser, scenario_input
-from master.contract import VEHICLE_IN, Layout, expected_variables, signal, vehicle_parameters, VEHICLE_TABLE
+from master.contract import VEHICLE_IN, Layout, expected_variables, table_signal, vehicle_parameters, VEHICLE_TABLE
 from master.cosim import CoSimulation, CosimOptions
 from master.scenario import build_scenario
 from master.simulator import FMUSimulator
@@ -93,18 +93,19 @@ def test_archive_is_standard_ssp(archive, sc):
 
     with zipfile.ZipFile(archive) as zf:
         assert {"SystemStructure.ssd", "resources/vehicle.fmu", "resources/mbej.fmu",
-                "resources/scenario.ssv"} <= set(zf.namelist())
-        ssv = zf.read("resources/scenario.ssv").decode()
+                "resources/vehicle.ssv", "resources/mbej.ssv"} <= set(zf.namelist())
+        ssv = {c: zf.read(f"resources/{c}.ssv").decode() for c in ("vehicle", "mbej")}
     ssd = read_ssd(str(archive), validate=True)  # fmpy checks the SSD and SSV against the SSP 1.0 schemas
     comps = {c.name: c for c in ssd.system.elements}
     assert {c: comps[c].source for c in comps} == {"vehicle": "resources/vehicle.fmu", "mbej": "resources/mbej.fmu"}
-    for c in comps.values():
-        assert [b.source for b in c.parameterBindings] == ["resources/scenario.ssv"]
+    for name, c in comps.items():
+        assert [b.source for b in c.parameterBindings] == [f"resources/{name}.ssv"]  # each its own names
     got = {(k.startElement, k.startConnector, k.endElement, k.endConnector) for k in ssd.system.connections}
     assert got == set(ssp.coupling_connections()) and len(got) == 2 * 40 // 2 + 20 + 4
-    # the gap width appears once in the set, so both FMUs get the same value
-    assert len(re.findall(r'name="B"', ssv)) == 1
+    # the gap width is in both sets, once each, with one value
+    assert [len(re.findall(r'name="B"', ssv[c])) for c in ssv] == [1, 1]
     system = ssp.check_ssp(archive)
+    assert system.warnings == []
     assert system.start_time == 0.0 and system.stop_time == pytest.approx(sc.stop_time, rel=1e-15)
     assert system.step == STEP
     assert ssp.scenario_from_ssp(system) == sc
@@ -154,7 +155,7 @@ def test_vehicle_fmu_alone_in_libcosim_is_our_rigid_joint_run(fmus, tmp_path):
     try:
         sim.instantiate(params)
         beams = sim.bind(VEHICLE_IN)
-        out = sim.bind(Layout(tuple(signal(VEHICLE_TABLE, "output", k) for k in ("F_tire", "z_front"))))
+        out = sim.bind(Layout(tuple(table_signal(VEHICLE_TABLE, "output", k) for k in ("F_tire", "z_front"))))
         assert out.layout.names == names
         sim.set(beams)  # zeros
         for k in range(n):
@@ -189,9 +190,9 @@ def test_vehicle_fmu_alone_in_libcosim_is_our_rigid_joint_run(fmus, tmp_path):
 @pytest.mark.slow
 def test_parameter_set_change_changes_libcosim_as_cli_option_changes_ours(archive, fmus, sc, ours, libcosim_run,
                                                                           tmp_path):
-    """B = 80 mm in the archive's parameter set (one edit; both FMUs take it) against --gap 80."""
-    edited = rewrite(archive, tmp_path / "gap80.ssp", {"resources/scenario.ssv": edit_text(
-        lambda s: re.sub(r'(name="B"[^>]*>\s*<ssv:Real value=")[^"]+', r"\g<1>0.08", s))})
+    """B = 80 mm in the archive's parameter sets (one edit in each; both FMUs take it) against --gap 80."""
+    gap80 = edit_text(lambda s: re.sub(r'(name="B"[^>]*>\s*<ssv:Real value=")[^"]+', r"\g<1>0.08", s))
+    edited = rewrite(archive, tmp_path / "gap80.ssp", {"resources/vehicle.ssv": gap80, "resources/mbej.ssv": gap80})
     system = ssp.check_ssp(edited)
     for comp in system.components.values():
         assert comp.effective_parameters()["B"] == 0.08
@@ -229,7 +230,7 @@ SSD = "SystemStructure.ssd"
 VEHICLE_FMU_BYTES = []  # filled by the test from the archive
 BAD = {
     "missing FMU": ({"resources/mbej.fmu": None}, r"FMU 'resources/mbej.fmu' is not in the archive"),
-    "missing parameter set": ({"resources/scenario.ssv": None}, r"parameter set 'resources/scenario.ssv' is not in"),
+    "missing parameter set": ({"resources/mbej.ssv": None}, r"parameter set 'resources/mbej.ssv' is not in"),
     "units differ": ({SSD: edit_text(lambda s: s.replace(
         'startElement="mbej" startConnector="y_beam_FL_1"', 'startElement="mbej" startConnector="v_beam_FL_2"'))},
         r"units differ: mbej.v_beam_FL_2 is in 'm/s', vehicle.y_beam_FL_1 in 'm'"),
@@ -251,9 +252,9 @@ BAD = {
     "no co-simulation": ({"resources/vehicle.fmu": _model_description_edit(lambda s: re.sub(
         r"<CoSimulation.*?(/>|</CoSimulation>)", "", s, flags=re.S))}, r"is not a co-simulation FMU"),
     "parameters disagree": ({SSD: edit_text(lambda s: s.replace(
-        '<ssd:ParameterBinding source="resources/scenario.ssv" type="application/x-ssp-parameter-set" />\n'
+        '<ssd:ParameterBinding source="resources/mbej.ssv" type="application/x-ssp-parameter-set" />\n'
         '        </ssd:ParameterBindings>\n      </ssd:Component>\n    </ssd:Elements>',
-        '<ssd:ParameterBinding source="resources/scenario.ssv" type="application/x-ssp-parameter-set" />\n'
+        '<ssd:ParameterBinding source="resources/mbej.ssv" type="application/x-ssp-parameter-set" />\n'
         '<ssd:ParameterBinding source="resources/gap.ssv" />\n'
         '        </ssd:ParameterBindings>\n      </ssd:Component>\n    </ssd:Elements>')),
         "resources/gap.ssv": b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
@@ -262,7 +263,7 @@ BAD = {
         r"parameter 'B' differs between the components: vehicle 0.06, mbej 0.07"),
     "stop time too short": ({SSD: edit_text(lambda s: re.sub(r'stopTime="[^"]+"', 'stopTime="0.2"', s))},
                             r"stopTime = 0.2 s ends before the rear tire has left the joint"),
-    "value out of range": ({"resources/scenario.ssv": edit_text(lambda s: re.sub(
+    "value out of range": ({"resources/vehicle.ssv": edit_text(lambda s: re.sub(
         r'(name="x_LR"[^>]*>\s*<ssv:Real value=")[^"]+', r"\g<1>11.5", s))}, r"parameter wheel_x = 11.5 is out of range"),
 }
 
@@ -318,7 +319,7 @@ def test_cli_export_check_and_run(fmus, tmp_path, capsys):
     assert sc == build_scenario({"run": RUN}, gap_mm=70, speed_kmh=50)
     assert main(["check-ssp", str(out)]) == 0
     assert "OK" in capsys.readouterr().out
-    for tool in ("libcosim", "fmpy"):
+    for tool in ("libcosim", "ecos", "fmpy"):
         assert main(["run-ssp", str(out), "--tool", tool, "--stop", "0.01", "--json"]) == 0
         assert '"steps": 50' in capsys.readouterr().out
     assert main(["export-ssp", "--out", str(out), "--dt", "5e-5", "--step", "1.2e-4", "--fmu-dir", str(fmu_dir)]) == 2

@@ -23,9 +23,11 @@ def add_parser(sub):
     c.add_argument("file", metavar="FILE")
     c.set_defaults(handler=cmd_check_ssp)
 
-    r = sub.add_parser("run-ssp", help="check an SSP archive, run it in libcosim or fmpy, print the peaks")
+    r = sub.add_parser("run-ssp", help="check an SSP archive, run it in libcosim, ecos or fmpy, print the peaks")
     r.add_argument("file", metavar="FILE")
-    r.add_argument("--tool", choices=list(RUNNERS), default="libcosim", help="which tool runs it (default libcosim)")
+    r.add_argument("--tool", choices=list(RUNNERS), default="libcosim",
+                   help="which tool runs it: libcosim, ecos (ecospy's Python API, in this process), ecos-cli "
+                        "(ecos's own executable, a process without Python), fmpy (default libcosim)")
     r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: the SSD's)")
     r.add_argument("--stop", type=float, metavar="S", help="stop time [s] (default: the SSD's)")
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -36,7 +38,7 @@ def add_parser(sub):
 def cmd_export_ssp(args):
     from ..outputs import check_output_file, is_ssp_archive
     from ..scenario import check_exchanges
-    from ..ssp import SSV_PATH, coupling_connections, export_ssp
+    from ..ssp import SSV_PATHS, coupling_connections, export_ssp
 
     from mbej_common.parameters import positive
 
@@ -50,8 +52,8 @@ def cmd_export_ssp(args):
     if stale:
         log(f"building {', '.join(stale)} in {args.fmu_dir}")
     out = export_ssp(sc, args.out, step=args.step, fmu_paths=fmu_paths(args.fmu_dir))
-    print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter set "
-          f"{SSV_PATH}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
+    print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter sets "
+          f"{', '.join(SSV_PATHS.values())}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
     return 0
 
 
@@ -69,6 +71,8 @@ def cmd_check_ssp(args):
             print(f"component {comp.name!r} lacks (not recorded): {', '.join(comp.missing)}")
     if system.missing_parameters:
         print(f"parameters no component has (defaults assumed): {', '.join(system.missing_parameters)}")
+    for warning in system.warnings:
+        print(f"mbej-cosim: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -88,6 +92,10 @@ def cmd_run_ssp(args):
     summary = {"tool": res.tool, "steps": len(res.t) if res.steps_done is None else res.steps_done,
                "stop_time": float(res.t[-1]) if len(res.t) else None,
                "wall_time_s": res.wall_time, "wall_time_total_s": total, "timings": parts}
+    if res.parameters:
+        summary["parameters"] = res.parameters
+    if res.resolution:
+        summary["resolution"] = {k: v for k, v in res.resolution.items() if k.endswith(("F_FL", "y_mon_1"))}
     if len(res.t):
         pk = res.peak_values()
         summary.update({"F_tire_max_N": dict(zip(("FL", "FR", "RL", "RR"), map(float, pk["F_tire_max"]))),
@@ -100,8 +108,14 @@ def cmd_run_ssp(args):
         names = {"load_s": "FMU loading", "steps_s": "steps", "read_s": "reading the results",
                  "other_s": "other (start-up, checking the archive)"}
         to = f" to t = {summary['stop_time']:.6g} s" if summary["stop_time"] is not None else ""
+        names.update(process_s="the ecos process")
         print(f"{res.tool}: {summary['steps']} steps{to}; wall time {seconds(total)}: "
-              + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items()))
+              + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items() if v is not None))
+        if res.parameters:
+            print("parameters as the components report them: "
+                  + ", ".join(f"{k} = {v:g}" for k, v in res.parameters.items()))
+        if res.resolution:
+            print("values as the tool wrote them: 6 decimals (ecos's CSV), i.e. 0.5e-6 N, 0.5e-6 m")
         if "F_tire_max_N" in summary:
             print("peak tire force [kN]:      " + "  ".join(f"{k} {v / 1e3:8.3f}" for k, v in summary["F_tire_max_N"].items()))
             print("peak CB deflection [mm]:   " + "  ".join(f"{k} {v * 1e3:7.4f}" for k, v in summary["deflection_max_m"].items()))

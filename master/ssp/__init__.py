@@ -7,12 +7,16 @@ An exported archive holds
                             communication step as an OSP ``FixedStepAlgorithm`` annotation)
     resources/vehicle.fmu   MbejVehicle
     resources/mbej.fmu      MbejJoint
-    resources/scenario.ssv  the scenario's parameters, one set bound to *both* components
+    resources/vehicle.ssv   the scenario's parameters of the vehicle (its names only)
+    resources/mbej.ssv      ... and of the joint; both sets are named "scenario"
 
-The parameter set uses the FMUs' bare variable names (SI units).  The two FMUs share the names
-of the quantities they must agree on (``B``, ``BZ``, ``HZ``, ``dt``), so each appears once in the
-set and cannot differ between them; every other name exists in one FMU only, and SSP says a
-component ignores the names it does not have (libcosim logs each one at warning level).
+Each component is bound the set of its own names (bare FMU variable names, SI units), so no
+importer meets a name its component lacks (OMSimulator stops applying a set at the first such
+name; ecos and libcosim log them).  The quantities both FMUs must agree on (``B``, ``BZ``, ``HZ``,
+``dt``) are in both sets with one value; ``check-ssp`` refuses an archive where they differ and
+warns about a set naming variables its component lacks.  The system carries OMSimulator's
+``org.openmodelica`` annotation (a co-simulation system with its fixed-step master ``oms-ma`` and
+the step) beside the OSP one of the DefaultExperiment (libcosim, ecos).
 
 Couplings (``master.contract``): vehicle ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>`` <- mbej outputs of the
 same name; mbej ``F_<W>_<i>``, ``x_<W>`` <- vehicle outputs of the same name.  The vehicle's contact
@@ -20,18 +24,19 @@ forces feed through from its beam inputs; the joint's outputs do not depend on i
 ``x_<W>``), so a plain Jacobi master with held inputs (libcosim's fixed-step algorithm, fmpy's SSP
 runner) has no algebraic loop to solve.
 
-Modules: `common` (names, errors, the shared parameter set), `export` (`export_ssp`), `read`
+Modules: `common` (names, errors, the parameter sets), `export` (`export_ssp`), `read`
 (`read_ssp`), `check` (`check_ssp`, `scenario_from_ssp`: the archive against the FMUs' model
-descriptions and the interface our master expects), `run` (`run_libcosim`, `run_fmpy`: run one and
-return the recorded outputs).
+descriptions and the interface our master expects), `run` (`run_libcosim`, `run_ecos`,
+`run_ecos_cli`, `run_fmpy`: run one and return the recorded outputs).
 """
 from .check import check_ssp, scenario_from_ssp
-from .common import JOINT, MODEL_NAMES, SHARED, SSV_PATH, VEHICLE, SspError, SspRunError, coupling_connections, \
-    scenario_parameters
+from .common import (JOINT, MODEL_NAMES, PARAMETER_SET, SHARED, SSV_PATHS, VEHICLE, SspError, SspRunError,
+                     component_parameters, coupling_connections, scenario_parameters)
 from .export import export_ssp
 from .read import SspComponent, SspSystem, read_ssp
-from .run import RUNNERS, SspResult, fmpy_parameter_set, run_fmpy, run_libcosim
+from .run import RUNNERS, SspResult, fmpy_parameter_set, run_ecos, run_ecos_cli, run_fmpy, run_libcosim
 
-__all__ = ["check_ssp", "scenario_from_ssp", "JOINT", "MODEL_NAMES", "SHARED", "SSV_PATH", "VEHICLE", "SspError",
-           "SspRunError", "coupling_connections", "scenario_parameters", "export_ssp", "SspComponent", "SspSystem",
-           "read_ssp", "RUNNERS", "SspResult", "fmpy_parameter_set", "run_fmpy", "run_libcosim"]
+__all__ = ["check_ssp", "scenario_from_ssp", "JOINT", "MODEL_NAMES", "PARAMETER_SET", "SHARED", "SSV_PATHS", "VEHICLE",
+           "SspError", "SspRunError", "component_parameters", "coupling_connections", "scenario_parameters",
+           "export_ssp", "SspComponent", "SspSystem", "read_ssp", "RUNNERS", "SspResult", "fmpy_parameter_set",
+           "run_ecos", "run_ecos_cli", "run_fmpy", "run_libcosim"]

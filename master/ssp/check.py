@@ -81,6 +81,29 @@ def scenario_from_ssp(system: SspSystem):
         raise SspError(f"{system.path.name}: {exc}") from None
 
 
+def _warnings(system: SspSystem):
+    """What importers may trip over although the archive is valid SSP: a parameter set naming
+    variables its component lacks (SSP says a component ignores them; OMSimulator stops applying
+    the set at the first one, so the component runs with its defaults), and an OMSimulator step
+    that is not the OSP one."""
+    out = []
+    for comp in system.components.values():
+        variables = comp.variables
+        for binding, names in comp.bound.items():
+            lacking = sorted(n for n in names if n not in variables)
+            if lacking:
+                what = f"parameter set {binding!r}" if binding else "an inline parameter set"
+                out.append(f"component {comp.name!r}: {what} names {len(lacking)} variable(s) its FMU "
+                           f"{comp.md.modelName} lacks ({', '.join(lacking[:6])}{', ...' if len(lacking) > 6 else ''}); "
+                           f"OMSimulator stops applying a set at the first such name, so the component keeps its "
+                           f"defaults there: bind each component a set of its own names (mbej-cosim export-ssp does)")
+    if system.oms_step is not None and system.step is not None and system.oms_step != system.step:
+        out.append(f"the OMSimulator annotation's step (oms:FixedStepMaster stepSize = {system.oms_step!r} s) is not "
+                   f"the OSP one (osp:FixedStepAlgorithm baseStepSize = {system.step!r} s): the tools would run "
+                   f"different steps")
+    return out
+
+
 def check_ssp(path):
     """Validate an SSP archive as a system of our two FMUs; returns the `SspSystem`.
 
@@ -89,7 +112,8 @@ def check_ssp(path):
     interface our master expects (`master.simulator.check_interface`), every connection joins an
     existing output to an existing input of equal units (read from the model descriptions; a
     unit declared on an SSD connector must match the FMU's too), every coupling input of ours is
-    connected from its partner, the shared parameters agree and all values are in range.
+    connected from its partner, the shared parameters agree and all values are in range.  What
+    another importer may trip over is listed in ``system.warnings`` (:func:`_warnings`).
     """
     system = read_ssp(path)
     if len(system.components) != 2:
@@ -144,4 +168,5 @@ def check_ssp(path):
         raise SspError(f"{system.path.name}: {len(missing)} coupling connection(s) missing or miswired, e.g. "
                        f"{', '.join(missing[:3])}")
     scenario_from_ssp(system)
+    system.warnings = _warnings(system)
     return system

@@ -1,6 +1,7 @@
-"""Names, errors and the shared parameter set of an SSP system of our two FMUs."""
+"""Names, errors and the parameter sets of an SSP system of our two FMUs."""
 from __future__ import annotations
 
+from decimal import Decimal
 from xml.etree import ElementTree as ET
 
 from ..contract import JOINT_OUT, SHARED_PARAMETERS, VEHICLE_OUT, coupling_pairs, joint_parameters, vehicle_parameters
@@ -11,6 +12,10 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    # OMSimulator's annotations (the namespace its exporter declares, src/OMSimulatorLib/Snapshot.cpp); its
+    # importer matches the prefixed names "ssc:Annotation", "oms:Annotations", ... literally (pugixml), so
+    # the prefixes must be exactly these
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -18,7 +23,15 @@ for _prefix, _uri in NS.items():
 VEHICLE, JOINT = "vehicle", "mbej"          # component names in an exported SSD
 MODEL_NAMES = {VEHICLE: "MbejVehicle", JOINT: "MbejJoint"}
 SHARED = SHARED_PARAMETERS                  # parameters both FMUs have; they must agree
-SSV_PATH = "resources/scenario.ssv"
+# one parameter set per component, holding only that component's names (OMSimulator stops applying a
+# set at the first name its component lacks); every set is named PARAMETER_SET, because ecos applies
+# the sets of one name to all components (ecos simulate --parameterSet scenario)
+SSV_PATHS = {VEHICLE: "resources/vehicle.ssv", JOINT: "resources/mbej.ssv"}
+PARAMETER_SET = "scenario"
+OSP_ANNOTATION = "com.opensimulationplatform"  # libcosim, ecos: osp:FixedStepAlgorithm baseStepSize
+OMS_ANNOTATION = "org.openmodelica"            # OMSimulator: system type and master (Model::getSystemType)
+OMS_MASTER = "oms-ma"                          # OMSimulator's fixed-step master (SystemWC::setSolverMethod)
+OMS_TOLERANCE = 1e-4                           # oms:FixedStepMaster relativeTolerance (required; unused by it)
 # outputs exposed as SSD connectors besides the couplings (what a user plots); the lazily computed
 # bearing forces of the joint are left out so that a runner reading every connector stays cheap
 RESULT_OUTPUTS = {
@@ -40,14 +53,26 @@ def coupling_connections():
     return coupling_pairs()
 
 
-def scenario_parameters(sc: Scenario, dt=None):
-    """One parameter set for both FMUs: name -> value (SI); the shared names must agree.  ``dt``:
-    the internal step (default the scenario's)."""
+def component_parameters(sc: Scenario, dt=None):
+    """Each component's parameters for scenario ``sc``: {component: {name: value (SI)}}, the
+    names each FMU has; the shared names (`SHARED`) agree.  ``dt``: the internal step (default the
+    scenario's)."""
     pv, pj = vehicle_parameters(sc, dt=dt), joint_parameters(sc, dt=dt)
     for name in set(pv) & set(pj):
         if pv[name] != pj[name]:  # pragma: no cover - vehicle_parameters/joint_parameters guarantee it
             raise ScenarioError(f"parameter {name} differs between vehicle ({pv[name]!r}) and joint ({pj[name]!r})")
-    return {**pv, **pj}
+    return {VEHICLE: pv, JOINT: pj}
+
+
+def scenario_parameters(sc: Scenario, dt=None):
+    """Both FMUs' parameters in one mapping: name -> value (SI) (`component_parameters` merged)."""
+    parts = component_parameters(sc, dt)
+    return {**parts[VEHICLE], **parts[JOINT]}
+
+
+def xs_decimal(value):
+    """``value`` as an xs:decimal literal (no exponent: "0.0002", not "2e-04"), exactly as repr has it."""
+    return format(Decimal(repr(float(value))), "f")
 
 
 def _unit_of(v):

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .common import NS, SspError, _parse_value, _q
+from .common import NS, OMS_ANNOTATION, SspError, _parse_value, _q
 
 
 @dataclass
@@ -21,6 +21,7 @@ class SspComponent:
     connectors: dict                              # name -> (kind, unit or None) as declared in the SSD
     bindings: list                                # archive paths of the bound SSV files ("" = inline)
     parameters: dict = field(default_factory=dict)  # bound name -> (type, text) (later bindings win)
+    bound: dict = field(default_factory=dict)     # binding (as in `bindings`) -> the names it sets
     md: object = None                             # fmpy ModelDescription
     role: str | None = None                       # "vehicle" | "mbej" once checked
     missing: list = field(default_factory=list)   # exchanged variables the FMU lacks (optional ones)
@@ -54,7 +55,9 @@ class SspSystem:
     start_time: float = 0.0
     stop_time: float | None = None
     step: float | None = None        # OSP FixedStepAlgorithm baseStepSize [s], if given
+    oms_step: float | None = None    # OMSimulator's oms:FixedStepMaster stepSize [s], if given
     missing_parameters: list = field(default_factory=list)  # scenario parameters no component has
+    warnings: list = field(default_factory=list)  # what check_ssp found importers may trip over
 
     def by_role(self, role):
         for c in self.components.values():
@@ -87,6 +90,22 @@ def _parameter_set(root, where):
         else:
             raise SspError(f"{where}: parameter {pname!r} has no Real/Integer/Boolean/String value")
     return out
+
+
+def _oms_step(system_element):
+    """The stepSize of OMSimulator's fixed-step master in the system's annotations, or None: where
+    OMSimulator looks (the first ssc:Annotation of the system's ssd:Annotations, of type
+    org.openmodelica, oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster)."""
+    first = system_element.find("ssd:Annotations/ssc:Annotation", NS)
+    if first is None or first.get("type") != OMS_ANNOTATION:
+        return None
+    master = first.find("oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", NS)
+    if master is None or master.get("stepSize") is None:
+        return None
+    try:
+        return float(master.get("stepSize"))
+    except ValueError:
+        raise SspError(f"oms:FixedStepMaster stepSize {master.get('stepSize')!r} is not a number") from None
 
 
 def read_ssp(path):
@@ -128,13 +147,15 @@ def read_ssp(path):
                     src = b.get("source")
                     if src is not None:
                         where = f"component {cname!r}: parameter set {src!r}"
-                        comp.bindings.append(posixpath.normpath(src))
-                        comp.parameters.update(_parameter_set(_read_xml(zf, posixpath.normpath(src),
-                                                                        f"component {cname!r}: parameter set"), where))
+                        binding = posixpath.normpath(src)
+                        values = _parameter_set(_read_xml(zf, binding, f"component {cname!r}: parameter set"), where)
                     else:
-                        comp.bindings.append("")
+                        binding, values = "", {}
                         for inline in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
-                            comp.parameters.update(_parameter_set(inline, f"component {cname!r}: inline parameters"))
+                            values.update(_parameter_set(inline, f"component {cname!r}: inline parameters"))
+                    comp.bindings.append(binding)
+                    comp.bound.setdefault(binding, set()).update(values)
+                    comp.parameters.update(values)
                 if member not in names:
                     raise SspError(f"component {cname!r}: FMU {source!r} is not in the archive {path.name} "
                                    f"(it holds: {', '.join(sorted(n for n in names if n.endswith('.fmu'))) or 'no FMU'})")
@@ -151,6 +172,7 @@ def read_ssp(path):
                 connections.append((con.get("startElement"), con.get("startConnector"),
                                     con.get("endElement"), con.get("endConnector")))
             system = SspSystem(path, root.get("name", ""), components, connections)
+            system.oms_step = _oms_step(sysel)
             exp = root.find("ssd:DefaultExperiment", NS)
             if exp is not None:
                 system.start_time = float(exp.get("startTime", 0.0))

@@ -1,4 +1,5 @@
-"""Running an SSP archive in another tool: libcosim (fixed-step Jacobi) or fmpy's SSP runner."""
+"""Running an SSP archive in another tool: libcosim (fixed-step Jacobi), ecos (the same scheme;
+its Python API in this process, or its ``ecos`` executable) or fmpy's SSP runner."""
 from __future__ import annotations
 
 import math
@@ -10,10 +11,10 @@ import numpy as np
 
 from .. import interrupt
 from .check import check_ssp, scenario_from_ssp
-from .common import JOINT, RESULT_OUTPUTS, VEHICLE, SspError, SspRunError, _parse_value
+from .common import JOINT, PARAMETER_SET, RESULT_OUTPUTS, SHARED, VEHICLE, SspError, SspRunError, _parse_value
 from .read import SspSystem, read_ssp
 
-CHUNK = 250  # libcosim steps per call: between two calls Ctrl-C is checked and the progress shown
+CHUNK = 250  # libcosim/ecos steps per call: between two calls Ctrl-C is checked and the progress shown
 
 
 @dataclass
@@ -27,6 +28,8 @@ class SspResult:
     interrupted: bool = False        # Ctrl-C ended it between two steps: t and values up to there
     timings: dict = None             # [s] load (instantiate and initialise), steps, read the results
     steps_done: int | None = None    # steps taken, where t holds fewer (fmpy interrupted: nothing recorded)
+    parameters: dict = None          # "vehicle.B" -> value the component reports after initialisation (ecos)
+    resolution: dict = None          # name -> smallest difference the tool's output can show (ecos's CSV)
 
     def peak_values(self):
         """Peak tire forces (FL, FR, RL, RR) [N] and peak centre-beam deflections (CB 1..5, down +) [m]."""
@@ -117,7 +120,7 @@ def _run_libcosim(path, system, step_ns, n, progress, stop_request):
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
 
-    log_output_level(CosimLogLevel.ERROR)  # the shared parameter set's names unknown to a component
+    log_output_level(CosimLogLevel.ERROR)  # its warnings: e.g. a set (of another archive) naming what a component lacks
     t_load = time.perf_counter()
     progress.phase("libcosim: loading the FMUs")
     try:
@@ -263,4 +266,241 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False, progress=None)
     return SspResult("fmpy", np.asarray(res["time"], float) + h, values, wall, False, {"steps_s": wall})
 
 
-RUNNERS = {"libcosim": run_libcosim, "fmpy": run_fmpy}
+
+
+# ------------------------------------------------------------------------------------------ ecos
+ECOS_IDENT = "{}::{}"        # ecos's variable identifier: instance::variable
+ECOS_CSV_DECIMALS = 6        # the ecos executable writes Reals with std::to_string: 6 decimals
+
+
+def _tbb_library():
+    """libtbb.so.12 of the ``tbb`` package: ecospy's wheel links it but does not declare it."""
+    from importlib.metadata import PackageNotFoundError, distribution
+    try:
+        files = distribution("tbb").files or []
+    except PackageNotFoundError:
+        raise SspRunError("ecos needs oneTBB: its wheel (ecospy) links libtbb.so.12 but does not install it; "
+                          "pip install tbb") from None
+    for f in files:
+        if Path(str(f)).name == "libtbb.so.12":
+            return Path(f.locate()).resolve()
+    raise SspRunError("the installed tbb package has no libtbb.so.12 (ecos links that soname); pip install tbb")
+
+
+def _ecospy():
+    """The ecospy package, libtbb loaded first (RTLD_GLOBAL: libecosc.so then finds it by its soname)."""
+    import ctypes
+    try:
+        import importlib.util
+        if importlib.util.find_spec("ecospy") is None:
+            raise ImportError
+    except ImportError:
+        raise SspRunError("ecos is not installed: pip install ecospy tbb") from None
+    ctypes.CDLL(str(_tbb_library()), mode=ctypes.RTLD_GLOBAL)
+    try:
+        import ecospy
+    except OSError as exc:
+        raise SspRunError(f"ecospy cannot load its library: {exc}") from None
+    return ecospy
+
+
+def _check_the_vehicle_moved(system, res, sc):
+    """ecos drops the FMUs' statuses (its fmi_model_instance::step ignores fmi2DoStep's, and it logs
+    their messages at debug level): a failed step shows only as outputs that stop changing.  The
+    vehicle runs at constant speed, so its front axle must be at z_start + v t at every point."""
+    z = res.values.get(f"{VEHICLE}.z_front")
+    if z is None or not len(z):
+        return
+    want = -sc.d_in + sc.v * res.t
+    tol = 1e-9 * max(1.0, float(np.abs(want).max())) + (0.5 * 10.0 ** -ECOS_CSV_DECIMALS if res.resolution else 0.0)
+    bad = np.flatnonzero(np.abs(z - want) > tol)
+    if len(bad):
+        k = bad[0]
+        raise SspRunError(f"{res.tool}: the vehicle's front axle is at z = {z[k]!r} m at t = {res.t[k]:.6g} s, "
+                          f"not at {want[k]!r} m: a step failed there (ecos does not report the FMUs' statuses; "
+                          f"run the archive with --tool libcosim to see the FMU's message)")
+
+
+def run_ecos(path, step=None, stop=None, check=True, force=False, progress=None):
+    """Run an SSP archive in ecos through its Python API (ecospy, this process): fixed-step Jacobi
+    with held inputs, libcosim's scheme; the components' parameter sets named `PARAMETER_SET`
+    applied at initialisation.  Records every step (a listener reading the recorded outputs with
+    full precision) and the shared parameters each component reports after initialisation."""
+    system = check_ssp(path) if check else read_ssp(path)
+    step_ns, n = _grid(system, step, stop, force)
+    ecospy = _ecospy()
+    with interrupt.deferred_sigint() as stop_request:
+        return _run_ecos(ecospy, path, system, step_ns, n, _Sink(progress), stop_request)
+
+
+def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
+    h = step_ns * 1e-9
+    recorded = _recorded(system)
+    idents = [ECOS_IDENT.format(slave, var) for slave, var, _ in recorded]
+    ecospy.EcosLib.set_log_level("err")
+    t_load = time.perf_counter()
+    progress.phase("ecos: loading the FMUs")
+    try:
+        sim = ecospy.EcosSimulation(step_size=h, ssp_path=str(Path(path).resolve()))
+    except Exception as exc:  # noqa: BLE001 - ecospy raises plain exceptions with ecos's message
+        raise SspRunError(f"ecos could not load {path}: {exc}") from None
+    try:
+        if not sim.init(0.0, PARAMETER_SET):
+            raise SspRunError(f"ecos could not initialise {path}: {ecospy.EcosLib.get_last_error()}")
+        parameters = {f"{c.role}.{name}": sim.get_real(ECOS_IDENT.format(c.name, name))
+                      for c in system.components.values() for name in SHARED if name in c.variables}
+        rows = np.empty((n, len(idents)))
+        done = [0]
+        get = sim.get_real
+
+        class Recorder(ecospy.SimulationListener):
+            def post(self, info):
+                k = done[0]
+                if k < n:
+                    rows[k] = [get(i) for i in idents]
+                done[0] = k + 1
+
+        sim.add_listener("mbej_recorder", Recorder())
+        t0 = time.perf_counter()
+        load = t0 - t_load
+        progress.phase("ecos", n * h)
+        while done[0] < n:
+            sim.step(min(CHUNK, n - done[0]))
+            progress.update(done[0] * h)
+            if stop_request.requested:
+                break
+        progress.close()
+        wall = time.perf_counter() - t0
+        sim.terminate()
+    finally:
+        sim.free()
+    n = min(done[0], n)
+    res = SspResult("ecos", np.arange(1, n + 1) * h, {key: rows[:n, k] for k, (_, _, key) in enumerate(recorded)},
+                    wall, bool(stop_request.requested) and n < len(rows), {"load_s": load, "steps_s": wall},
+                    parameters=parameters)
+    _check_the_vehicle_moved(system, res, scenario_from_ssp(system))
+    return res
+
+
+def _ecos_executable(folder):
+    """ecospy's ``ecos`` executable, runnable: its wheel installs it without the execute bit, so a
+    copy with the bit set is made in ``folder`` where needed (the installed file stays as it is)."""
+    import importlib.util
+    import os
+    import shutil
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or not spec.submodule_search_locations:
+        raise SspRunError("ecos is not installed: pip install ecospy tbb")
+    exe = Path(list(spec.submodule_search_locations)[0]) / "binaries" / "ecos"
+    if not exe.is_file():
+        raise SspRunError(f"ecospy has no ecos executable for this platform ({exe} is missing)")
+    if os.access(exe, os.X_OK):
+        return exe
+    copy = Path(folder) / "ecos"
+    shutil.copy2(exe, copy)
+    copy.chmod(copy.stat().st_mode | 0o755)
+    return copy
+
+
+def _ecos_csv_config(path, system, extra):
+    """An ecos CsvConfig (its resources/schema/CsvConfig.xsd) naming the recorded variables and
+    ``extra`` ((component, variable) pairs): without one ecos writes every variable, the joint's
+    bearing forces too, which are computed on request."""
+    from xml.etree import ElementTree as ET
+    ns = "http://github.com/Ecos-platform/libecos/resources/schema/CsvConfig"
+    ET.register_namespace("ecos", ns)
+    root = ET.Element(f"{{{ns}}}CsvConfig")
+    comps = ET.SubElement(root, f"{{{ns}}}components")
+    wanted = {}
+    for slave, var in [(s, v) for s, v, _ in _recorded(system)] + list(extra):
+        wanted.setdefault(slave, []).append(var)
+    for slave, names in wanted.items():
+        el = ET.SubElement(comps, f"{{{ns}}}component", name=slave)
+        for v in names:
+            ET.SubElement(el, f"{{{ns}}}variable", name=v)
+    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+
+
+def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=None):
+    """Run an SSP archive with ecos's own executable (``ecos simulate``, a C++ process without
+    Python: the FMUs' loader loads libpython), fixed-step Jacobi like `run_ecos`, parameter sets
+    `PARAMETER_SET` applied.  The results come from ecos's CSV file, whose Reals have 6 decimals
+    (std::to_string): `SspResult.resolution` says so; the stepping time is ecos's own (its log)."""
+    import csv
+    import os
+    import re
+    import subprocess
+    import tempfile
+
+    system = check_ssp(path) if check else read_ssp(path)
+    step_ns, n = _grid(system, step, stop, force)
+    if n < 10:
+        raise SspError(f"{n} steps: the ecos executable needs at least 10 (it reports progress every n // 10 "
+                       f"steps and divides by that); lengthen --stop or shorten --step")
+    h = step_ns * 1e-9
+    lib = _tbb_library().parent
+    progress = _Sink(progress)
+    with tempfile.TemporaryDirectory(prefix="mbej-ecos-") as tmp:
+        exe = _ecos_executable(tmp)
+        config = Path(tmp) / "csv_config.xml"
+        shared = [(c.name, name) for c in system.components.values() for name in SHARED if name in c.variables]
+        _ecos_csv_config(config, system, shared)
+        env = dict(os.environ, LD_LIBRARY_PATH=os.pathsep.join(
+            [str(lib)] + ([os.environ["LD_LIBRARY_PATH"]] if os.environ.get("LD_LIBRARY_PATH") else [])))
+        # ecos runs while t + h <= stop, t a running sum: half a step more makes that exactly n steps
+        cmd = [str(exe), "simulate", "--path", str(Path(path).resolve()), "--stepSize", repr(h),
+               "--stopTime", repr((n + 0.5) * h), "--parameterSet", PARAMETER_SET, "--csvConfig", str(config),
+               "--logLevel", "info"]
+        progress.phase("ecos executable", n * h)
+        t0 = time.perf_counter()
+        with interrupt.deferred_sigint() as stop_request:
+            proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, errors="replace")
+            lines = []
+            for line in proc.stdout:
+                lines.append(line.rstrip("\n"))
+                m = re.search(r"simulated ([\d.]+)s in", line)
+                if m:
+                    progress.update(float(m[1]))
+                if stop_request.requested:
+                    proc.terminate()
+            code = proc.wait()
+        progress.close()
+        total = time.perf_counter() - t0
+        if stop_request.requested:
+            empty = np.empty(0)
+            return SspResult("ecos-cli", empty, {key: empty for _, _, key in _recorded(system)}, total, True,
+                             {"process_s": total}, 0)
+        out = Path(tmp) / f"{Path(path).resolve().stem}.csv"
+        if code != 0 or not out.is_file():
+            tail = "\n".join(lines[-15:])
+            raise SspRunError(f"the ecos executable failed on {path} (exit status {code}):\n{tail}")
+        t_read = time.perf_counter()
+        with out.open(newline="") as fh:
+            table = list(csv.reader(fh, skipinitialspace=True))
+    header = [re.sub(r"\[\w+\]$", "", name) for name in table[0]]
+    col = {name: k for k, name in enumerate(header)}
+    data = np.array([[float(x) for x in row] for row in table[1:] if row], float)
+    data = data[data[:, col["iterations"]] > 0]          # the row ecos writes after initialisation goes
+    if len(data) != n or not np.array_equal(data[:, col["iterations"]], np.arange(1, n + 1)):
+        raise SspRunError(f"the ecos executable wrote {len(data)} steps, expected {n}")
+    values = {}
+    for slave, var, key in _recorded(system):
+        ident = ECOS_IDENT.format(slave, var)
+        if ident not in col:
+            raise SspRunError(f"the ecos executable did not record {ident}")
+        values[key] = data[:, col[ident]]
+    roles = {c.name: c.role for c in system.components.values()}
+    parameters = {f"{roles[c]}.{v}": float(data[0, col[ECOS_IDENT.format(c, v)]]) for c, v in shared}
+    stepping = [float(m[2]) for m in (re.search(r"100% complete, simulated ([\d.]+)s in ([\d.]+)s", x) for x in lines)
+                if m]
+    timings = {"steps_s": stepping[-1] if stepping else None, "process_s": total,
+               "read_s": time.perf_counter() - t_read}
+    res = SspResult("ecos-cli", np.arange(1, n + 1) * h, values, timings["steps_s"] or total, False, timings,
+                    parameters=parameters,
+                    resolution={key: 0.5 * 10.0 ** -ECOS_CSV_DECIMALS for _, _, key in _recorded(system)})
+    _check_the_vehicle_moved(system, res, scenario_from_ssp(system))
+    return res
+
+
+RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos, "ecos-cli": run_ecos_cli, "fmpy": run_fmpy}
