@@ -337,6 +337,18 @@ static void name_program(void *libpython)
         set(name);
 }
 
+/* The interpreter the loader starts serves the FMUs alone (the host has no Python): its BLAS
+ * libraries start with one thread unless the environment says otherwise (OpenBLAS reads
+ * OPENBLAS_NUM_THREADS, GOTO_NUM_THREADS, OMP_NUM_THREADS when numpy loads it).  The FMUs limit
+ * BLAS to one thread inside their calls anyway (mbej_common/blas_threads.py); with more threads
+ * configured they would set and restore the count around every call, and OpenBLAS's idle server
+ * threads would spin on the host's cores between calls. */
+static void one_blas_thread(void)
+{
+    if (!getenv("OPENBLAS_NUM_THREADS") && !getenv("GOTO_NUM_THREADS") && !getenv("OMP_NUM_THREADS"))
+        setenv("OPENBLAS_NUM_THREADS", "1", 0);
+}
+
 /* libpython in the process: 1 on success; else the reason reported, 0. */
 static int ensure_python(const fmi2CallbackFunctions *cb, fmi2String instance)
 {
@@ -357,6 +369,7 @@ static int ensure_python(const fmi2CallbackFunctions *cb, fmi2String instance)
     for (int k = 0; k < n; k++) {
         void *h = dlopen(tried[k], RTLD_NOW | RTLD_GLOBAL);
         if (h) {
+            one_blas_thread();
             if (env && env[0]) {
                 snprintf(libpython_origin, sizeof libpython_origin, "loaded by this FMU from %s", LIBPYTHON_ENV);
             } else {
