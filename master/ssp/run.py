@@ -325,7 +325,9 @@ def run_ecos(path, step=None, stop=None, check=True, force=False, progress=None)
     """Run an SSP archive in ecos through its Python API (ecospy, this process): fixed-step Jacobi
     with held inputs, libcosim's scheme; the components' parameter sets named `PARAMETER_SET`
     applied at initialisation.  Records every step (a listener reading the recorded outputs with
-    full precision) and the shared parameters each component reports after initialisation."""
+    full precision) and the shared parameters each component reports after initialisation.  Its
+    Python API has no single-threaded option: ecos steps the two FMUs in parallel threads, which
+    share this interpreter's GIL (`run_ecos_cli` explains what that costs)."""
     system = check_ssp(path) if check else read_ssp(path)
     step_ns, n = _grid(system, step, stop, force)
     ecospy = _ecospy()
@@ -382,6 +384,14 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
     return res
 
 
+def _one_cpu():
+    """In the child before it runs: keep it on one of the CPUs this process may use (see
+    `run_ecos_cli`); nothing where the platform has no affinity."""
+    import os
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
 def _ecos_executable(folder):
     """ecospy's ``ecos`` executable, runnable: its wheel installs it without the execute bit, so a
     copy with the bit set is made in ``folder`` where needed (the installed file stays as it is)."""
@@ -425,7 +435,14 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     """Run an SSP archive with ecos's own executable (``ecos simulate``, a C++ process without
     Python: the FMUs' loader loads libpython), fixed-step Jacobi like `run_ecos`, parameter sets
     `PARAMETER_SET` applied.  The results come from ecos's CSV file, whose Reals have 6 decimals
-    (std::to_string): `SspResult.resolution` says so; the stepping time is ecos's own (its log)."""
+    (std::to_string): `SspResult.resolution` says so; the stepping time is ecos's own (its log).
+
+    ecos steps its instances in parallel (oneTBB) and sets and reads them in parallel after each
+    step whatever its options say, but both FMUs run in the one Python interpreter the loader
+    starts, one GIL: its worker threads only wait for it and spin on the cores meanwhile
+    (measured on 2 loaded cores, basic crossing: 0.9-4.0 s of stepping, against 0.58-0.63 s).  So
+    the executable runs with ``--noParallel`` and on one CPU (its affinity, from which oneTBB
+    takes its thread count)."""
     import csv
     import os
     import re
@@ -450,12 +467,12 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
         # ecos runs while t + h <= stop, t a running sum: half a step more makes that exactly n steps
         cmd = [str(exe), "simulate", "--path", str(Path(path).resolve()), "--stepSize", repr(h),
                "--stopTime", repr((n + 0.5) * h), "--parameterSet", PARAMETER_SET, "--csvConfig", str(config),
-               "--logLevel", "info"]
+               "--noParallel", "--logLevel", "info"]
         progress.phase("ecos executable", n * h)
         t0 = time.perf_counter()
         with interrupt.deferred_sigint() as stop_request:
             proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True, errors="replace")
+                                    text=True, errors="replace", preexec_fn=_one_cpu)
             lines = []
             for line in proc.stdout:
                 lines.append(line.rstrip("\n"))
