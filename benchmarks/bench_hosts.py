@@ -2,7 +2,7 @@
 initialisation and a crossing's stepping in a C host against a Python host, and the exported
 basic crossing in ecos (its executable and its Python API) against our master.
 
-    python benchmarks/bench_hosts.py [--repeats 5] [--compare DIR] [--out DIR]
+    python benchmarks/bench_hosts.py [--repeats 5] [--compare DIR] [--blas-threads N] [--skip-ecos] [--out DIR]
 
 1. ``tests/c_host/host.c`` (compiled here) and its fmpy twin (tests/test_c_host.py run as a
    script) run the same config: 7 x 1000 ``fmi2GetReal`` of 20 joint outputs, then the basic
@@ -51,7 +51,7 @@ def _numbers(stdout):
     return {m[1]: float(m[2]) for m in re.finditer(r"^(\w+) ([-+.\deE]+)$", stdout, re.M)}
 
 
-def _host_runs(fmus, out, repeats, label):
+def _host_runs(fmus, out, repeats, label, blas_threads=None):
     """Median per-call cost, joint initialisation and stepping, C host and fmpy, for ``fmus``."""
     from fmpy import read_model_description
     twin = _twin()
@@ -81,6 +81,8 @@ def _host_runs(fmus, out, repeats, label):
         fh.write(f"bench 1 1000 7 20 {' '.join(map(str, vrs))}\n")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "MBEJ_LIBPYTHON",
                                                             "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    if blas_threads:
+        env["OPENBLAS_NUM_THREADS"] = str(blas_threads)
     rows = {"C host": [], "fmpy": []}
     for _ in range(repeats):
         for name, cmd, path in (("C host", [str(exe)], str(out / "shim")),
@@ -130,6 +132,9 @@ def main():
     ap.add_argument("--compare", metavar="DIR", help="also measure the FMUs in DIR (vehicle.fmu, mbej.fmu)")
     ap.add_argument("--out", default=None, help="work folder (default: a temporary one)")
     ap.add_argument("--skip-ecos", action="store_true", help="only the C host against fmpy")
+    ap.add_argument("--blas-threads", type=int, metavar="N",
+                    help="OPENBLAS_NUM_THREADS for the C host and fmpy (default: unset; the C host's loader then "
+                         "starts its interpreter with 1, fmpy's BLAS runs one per core)")
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_hosts_"))
     out.mkdir(parents=True, exist_ok=True)
@@ -138,10 +143,10 @@ def main():
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     print(f"load average {load:.2f} at the start; {args.repeats} repeats")
-    _host_runs(fmus, out, args.repeats, "this build")
+    _host_runs(fmus, out, args.repeats, "this build", args.blas_threads)
     if args.compare:
         other = {k: Path(args.compare) / f"{k}.fmu" for k in ("vehicle", "mbej")}
-        _host_runs(other, out, args.repeats, Path(args.compare).name)
+        _host_runs(other, out, args.repeats, Path(args.compare).name, args.blas_threads)
     if not args.skip_ecos:
         _ecos_vs_master(fmus, out, args.repeats)
     print(f"\n{time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.2f} at the end")
