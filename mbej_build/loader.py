@@ -136,8 +136,8 @@ def record_text(model, guid, modules):
     for what, value in (("model name", model), ("GUID", guid), *(("module", m) for m in modules)):
         if not value or any(c.isspace() for c in value) or len(value) > 255:
             raise ValueError(f"{what} {value!r} cannot be recorded for the loader: 1 to 255 characters, no spaces")
-    return ("# written by mbej_build (mbej_build/loader.py): checked by binaries/linux64/<model>.so at fmi2Instantiate\n"
-            f"model {model}\nguid {guid}\n" + "".join(f"module {m}\n" for m in modules))
+    head = "# written by mbej_build (mbej_build/loader.py): checked by binaries/linux64/<model>.so at fmi2Instantiate"
+    return f"{head}\nmodel {model}\nguid {guid}\n" + "".join(f"module {m}\n" for m in modules)
 
 
 def write_record(fmu, modules):

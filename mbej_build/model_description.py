@@ -17,7 +17,7 @@ from mbej_common.fmi_table import UNITS
 # The communication step of the coupled system [s]: the step an exported SSD gives by default
 # (master.ssp.export_ssp, mbej-cosim export-ssp --step) and our master's (CosimOptions.step); the
 # model descriptions' DefaultExperiment says it too, so that a tool reading an FMU's default sees
-# the step the system is run with (tests/test_ssp.py checks the three agree).
+# the step the system is run with (tests/test_ssp_hosts.py checks that they agree).
 SYSTEM_STEP = 2e-4
 
 

@@ -10,8 +10,9 @@ Cost.  ``threadpoolctl.threadpool_limits`` as that context costs ~320 us per cal
 looks up every loaded library each time; a joint step costs ~760 us), so the libraries are
 looked up with ``threadpoolctl.ThreadpoolController`` (~0.3 ms) when an FMU is instantiated
 (:func:`unavailable`: its modules have imported their BLAS by then, e.g. scipy's own OpenBLAS
-beside numpy's) and their thread-count functions called directly: 2 calls (~1.5 us) when the host already runs one thread, 6 calls
-(~4 us) when it runs more (get, set, restore for numpy's and scipy's OpenBLAS).
+beside numpy's) and their thread-count functions called directly: 2 calls (~1.5 us) when the
+host already runs one thread, 6 calls (~4 us) when it runs more (get, set, restore for numpy's
+and scipy's OpenBLAS).
 ``benchmarks/bench_threads.py`` measures it.
 
 Shared across FMUs.  The thread count is process-wide, and a host may run several FMUs at

@@ -351,7 +351,7 @@ def test_ecos_executable_runs_the_archive_as_libcosim_does(archive80, libcosim80
     assert out["parameters"]["vehicle.B"] == out["parameters"]["mbej.B"] == 0.08
     assert main(["run-ssp", str(archive80), "--tool", "ecos-cli"]) == 0
     text = capsys.readouterr().out
-    assert "vehicle.B = 0.08" in text and "mbej.B = 0.08" in text and "6 decimals" in text
+    assert "vehicle.B = 0.08" in text and "mbej.B = 0.08" in text and "to 5e-07 (SI" in text
     monkeypatch.undo()
     # too short for the executable (it divides by n // 10): refused before it runs
     assert main(["run-ssp", str(archive80), "--tool", "ecos-cli", "--stop", "0.001"]) == 2

@@ -94,8 +94,8 @@ def cmd_run_ssp(args):
                "wall_time_s": res.wall_time, "wall_time_total_s": total, "timings": parts}
     if res.parameters:
         summary["parameters"] = res.parameters
-    if res.resolution:
-        summary["resolution"] = {k: v for k, v in res.resolution.items() if k.endswith(("F_FL", "y_mon_1"))}
+    if res.resolution:   # the smallest difference the tool's output shows (ecos's CSV) [SI]
+        summary["resolution"] = max(res.resolution.values())
     if len(res.t):
         pk = res.peak_values()
         summary.update({"F_tire_max_N": dict(zip(("FL", "FR", "RL", "RR"), map(float, pk["F_tire_max"]))),
@@ -108,14 +108,14 @@ def cmd_run_ssp(args):
         names = {"load_s": "FMU loading", "steps_s": "steps", "read_s": "reading the results",
                  "other_s": "other (start-up, checking the archive)"}
         to = f" to t = {summary['stop_time']:.6g} s" if summary["stop_time"] is not None else ""
-        names.update(process_s="the ecos process")
+        names["process_s"] = "the tool's process"
         print(f"{res.tool}: {summary['steps']} steps{to}; wall time {seconds(total)}: "
               + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items() if v is not None))
         if res.parameters:
             print("parameters as the components report them: "
                   + ", ".join(f"{k} = {v:g}" for k, v in res.parameters.items()))
         if res.resolution:
-            print("values as the tool wrote them: 6 decimals (ecos's CSV), i.e. 0.5e-6 N, 0.5e-6 m")
+            print(f"values as the tool wrote them, to {summary['resolution']:g} (SI: N, m; ecos's CSV has 6 decimals)")
         if "F_tire_max_N" in summary:
             print("peak tire force [kN]:      " + "  ".join(f"{k} {v / 1e3:8.3f}" for k, v in summary["F_tire_max_N"].items()))
             print("peak CB deflection [mm]:   " + "  ".join(f"{k} {v * 1e3:7.4f}" for k, v in summary["deflection_max_m"].items()))

@@ -93,8 +93,9 @@ def _warnings(system: SspSystem):
             lacking = sorted(n for n in names if n not in variables)
             if lacking:
                 what = f"parameter set {binding!r}" if binding else "an inline parameter set"
+                shown = ", ".join(lacking[:6]) + (", ..." if len(lacking) > 6 else "")
                 out.append(f"component {comp.name!r}: {what} names {len(lacking)} variable(s) its FMU "
-                           f"{comp.md.modelName} lacks ({', '.join(lacking[:6])}{', ...' if len(lacking) > 6 else ''}); "
+                           f"{comp.md.modelName} lacks ({shown}); "
                            f"OMSimulator stops applying a set at the first such name, so the component keeps its "
                            f"defaults there: bind each component a set of its own names (mbej-cosim export-ssp does)")
     if system.oms_step is not None and system.step is not None and system.oms_step != system.step:

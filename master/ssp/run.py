@@ -266,8 +266,6 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False, progress=None)
     return SspResult("fmpy", np.asarray(res["time"], float) + h, values, wall, False, {"steps_s": wall})
 
 
-
-
 # ------------------------------------------------------------------------------------------ ecos
 ECOS_IDENT = "{}::{}"        # ecos's variable identifier: instance::variable
 ECOS_CSV_DECIMALS = 6        # the ecos executable writes Reals with std::to_string: 6 decimals
@@ -290,12 +288,9 @@ def _tbb_library():
 def _ecospy():
     """The ecospy package, libtbb loaded first (RTLD_GLOBAL: libecosc.so then finds it by its soname)."""
     import ctypes
-    try:
-        import importlib.util
-        if importlib.util.find_spec("ecospy") is None:
-            raise ImportError
-    except ImportError:
-        raise SspRunError("ecos is not installed: pip install ecospy tbb") from None
+    import importlib.util
+    if importlib.util.find_spec("ecospy") is None:
+        raise SspRunError("ecos is not installed: pip install ecospy tbb")
     ctypes.CDLL(str(_tbb_library()), mode=ctypes.RTLD_GLOBAL)
     try:
         import ecospy
@@ -325,9 +320,14 @@ def run_ecos(path, step=None, stop=None, check=True, force=False, progress=None)
     """Run an SSP archive in ecos through its Python API (ecospy, this process): fixed-step Jacobi
     with held inputs, libcosim's scheme; the components' parameter sets named `PARAMETER_SET`
     applied at initialisation.  Records every step (a listener reading the recorded outputs with
-    full precision) and the shared parameters each component reports after initialisation.  Its
-    Python API has no single-threaded option: ecos steps the two FMUs in parallel threads, which
-    share this interpreter's GIL (`run_ecos_cli` explains what that costs)."""
+    full precision) and the shared parameters each component reports after initialisation.
+
+    ecos steps the FMUs as libcosim does, but after passing the new inputs at a communication
+    point it reads the outputs again (its simulation.cpp, ``step``): the feedthrough outputs it
+    records (the vehicle's contact quantities) are those at t_n with the new inputs, libcosim's
+    those of the end of the step (the states are the same).  Its Python API has no
+    single-threaded option: ecos steps the two FMUs in parallel threads, which share this
+    interpreter's GIL (`run_ecos_cli` says what that costs)."""
     system = check_ssp(path) if check else read_ssp(path)
     step_ns, n = _grid(system, step, stop, force)
     ecospy = _ecospy()
@@ -351,7 +351,12 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
             raise SspRunError(f"ecos could not initialise {path}: {ecospy.EcosLib.get_last_error()}")
         parameters = {f"{c.role}.{name}": sim.get_real(ECOS_IDENT.format(c.name, name))
                       for c in system.components.values() for name in SHARED if name in c.variables}
-        rows = np.empty((n, len(idents)))
+        for ident in idents:   # here, where a failure raises (inside the listener it would only print)
+            try:
+                sim.get_real(ident)
+            except Exception as exc:  # noqa: BLE001 - ecospy raises plain exceptions
+                raise SspRunError(f"ecos cannot read {ident}: {exc}") from None
+        rows = np.full((n, len(idents)), np.nan)
         done = [0]
         get = sim.get_real
 
@@ -377,6 +382,9 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
     finally:
         sim.free()
     n = min(done[0], n)
+    bad = np.argwhere(~np.isfinite(rows[:n]))
+    if len(bad):
+        raise SspRunError(f"ecos gave no value, or a non-finite one, for {idents[bad[0, 1]]} at step {bad[0, 0] + 1}")
     res = SspResult("ecos", np.arange(1, n + 1) * h, {key: rows[:n, k] for k, (_, _, key) in enumerate(recorded)},
                     wall, bool(stop_request.requested) and n < len(rows), {"load_s": load, "steps_s": wall},
                     parameters=parameters)
@@ -433,9 +441,10 @@ def _ecos_csv_config(path, system, extra):
 
 def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=None):
     """Run an SSP archive with ecos's own executable (``ecos simulate``, a C++ process without
-    Python: the FMUs' loader loads libpython), fixed-step Jacobi like `run_ecos`, parameter sets
-    `PARAMETER_SET` applied.  The results come from ecos's CSV file, whose Reals have 6 decimals
-    (std::to_string): `SspResult.resolution` says so; the stepping time is ecos's own (its log).
+    Python: the FMUs' loader loads libpython), fixed-step Jacobi like `run_ecos` (and recorded as
+    it says), parameter sets `PARAMETER_SET` applied.  The results come from ecos's CSV file,
+    whose Reals have 6 decimals (std::to_string): `SspResult.resolution` says so; the stepping
+    time is ecos's own (its log).
 
     ecos steps its instances in parallel (oneTBB) and sets and reads them in parallel after each
     step whatever its options say, but both FMUs run in the one Python interpreter the loader
