@@ -343,7 +343,7 @@ def test_ecos_executable_runs_the_archive_as_libcosim_does(archive80, libcosim80
     peak = _agrees(res, libcosim80, master80, _feedthrough(archive80), resolution=0.5e-6)   # the CSV's 6 decimals
     with capsys.disabled():
         print(f"\necos executable: peak F_RL {peak:.6f} N; stepping {res.timings['steps_s']:.3f} s "
-              f"(process {res.timings['process_s']:.2f} s)")
+              f"(the rest of its process {res.timings['load_s']:.2f} s)")
     monkeypatch.setitem(ssp.RUNNERS, "ecos-cli", lambda *a, **k: res)
     assert main(["run-ssp", str(archive80), "--tool", "ecos-cli", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

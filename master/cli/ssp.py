@@ -108,9 +108,8 @@ def cmd_run_ssp(args):
         names = {"load_s": "FMU loading", "steps_s": "steps", "read_s": "reading the results",
                  "other_s": "other (start-up, checking the archive)"}
         to = f" to t = {summary['stop_time']:.6g} s" if summary["stop_time"] is not None else ""
-        names["process_s"] = "the tool's process"
         print(f"{res.tool}: {summary['steps']} steps{to}; wall time {seconds(total)}: "
-              + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items() if v is not None))
+              + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items()))
         if res.parameters:
             print("parameters as the components report them: "
                   + ", ".join(f"{k} = {v:g}" for k, v in res.parameters.items()))

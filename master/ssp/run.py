@@ -496,7 +496,7 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
         if stop_request.requested:
             empty = np.empty(0)
             return SspResult("ecos-cli", empty, {key: empty for _, _, key in _recorded(system)}, total, True,
-                             {"process_s": total}, 0)
+                             {"steps_s": total}, 0)
         out = Path(tmp) / f"{Path(path).resolve().stem}.csv"
         if code != 0 or not out.is_file():
             tail = "\n".join(lines[-15:])
@@ -520,9 +520,10 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     parameters = {f"{roles[c]}.{v}": float(data[0, col[ECOS_IDENT.format(c, v)]]) for c, v in shared}
     stepping = [float(m[2]) for m in (re.search(r"100% complete, simulated ([\d.]+)s in ([\d.]+)s", x) for x in lines)
                 if m]
-    timings = {"steps_s": stepping[-1] if stepping else None, "process_s": total,
-               "read_s": time.perf_counter() - t_read}
-    res = SspResult("ecos-cli", np.arange(1, n + 1) * h, values, timings["steps_s"] or total, False, timings,
+    steps = stepping[-1] if stepping else total
+    # disjoint parts: the process but its stepping (start-up, loading, initialisation, exit), the stepping
+    timings = {"load_s": total - steps, "steps_s": steps, "read_s": time.perf_counter() - t_read}
+    res = SspResult("ecos-cli", np.arange(1, n + 1) * h, values, steps, False, timings,
                     parameters=parameters,
                     resolution={key: 0.5 * 10.0 ** -ECOS_CSV_DECIMALS for _, _, key in _recorded(system)})
     _check_the_vehicle_moved(system, res, scenario_from_ssp(system))
