@@ -469,7 +469,8 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     with tempfile.TemporaryDirectory(prefix="mbej-ecos-") as tmp:
         exe = _ecos_executable(tmp)
         config = Path(tmp) / "csv_config.xml"
-        shared = [(c.name, name) for c in system.components.values() for name in SHARED if name in c.variables]
+        # the parameters are read back from the CSV too, where each column costs every step: the gap only
+        shared = [(c.name, "B") for c in system.components.values() if "B" in c.variables]
         _ecos_csv_config(config, system, shared)
         env = dict(os.environ, LD_LIBRARY_PATH=os.pathsep.join(
             [str(lib)] + ([os.environ["LD_LIBRARY_PATH"]] if os.environ.get("LD_LIBRARY_PATH") else [])))
