@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import interrupt
-from .check import check_ssp, scenario_from_ssp
+from .check import _role, check_ssp, scenario_from_ssp
 from .common import JOINT, PARAMETER_SET, RESULT_OUTPUTS, SHARED, VEHICLE, SspError, SspRunError, _parse_value
 from .read import SspSystem, read_ssp
 
@@ -36,6 +36,17 @@ class SspResult:
         F = np.array([self.values[f"{VEHICLE}.F_{w}"] for w in ("FL", "FR", "RL", "RR")])
         y = np.array([self.values[f"{JOINT}.y_mon_{i}"] for i in range(1, 6)])
         return {"F_tire_max": F.max(axis=1), "deflection_max": (-y).max(axis=1)}
+
+
+def _system(path, check):
+    """The archive's system: checked (`check_ssp`), or only read, its components' roles found
+    (the runners record by role)."""
+    if check:
+        return check_ssp(path)
+    system = read_ssp(path)
+    for comp in system.components.values():
+        comp.role = _role(comp)
+    return system
 
 
 def _recorded(system):
@@ -89,7 +100,7 @@ def run_libcosim(path, step=None, stop=None, check=True, force=False, progress=N
     """
     import libcosimpy.CosimExecution  # noqa: F401  (fails here, before any work, if libcosim is missing)
 
-    system = check_ssp(path) if check else read_ssp(path)
+    system = _system(path, check)
     step_ns, n = _grid(system, step, stop, force)
     with interrupt.deferred_sigint() as stop_request:
         return _run_libcosim(path, system, step_ns, n, _Sink(progress), stop_request)
@@ -214,7 +225,7 @@ def run_fmpy(path, step=None, stop=None, check=True, force=False, progress=None)
 
     import fmpy.ssp.simulation as fmpy_ssp
 
-    system = check_ssp(path) if check else read_ssp(path)
+    system = _system(path, check)
     step_ns, n = _grid(system, step, stop, force)
     h = step_ns * 1e-9
     for slave, var, _ in _recorded(system):  # fmpy records connectors only
@@ -328,7 +339,7 @@ def run_ecos(path, step=None, stop=None, check=True, force=False, progress=None)
     those of the end of the step (the states are the same).  Its Python API has no
     single-threaded option: ecos steps the two FMUs in parallel threads, which share this
     interpreter's GIL (`run_ecos_cli` says what that costs)."""
-    system = check_ssp(path) if check else read_ssp(path)
+    system = _system(path, check)
     step_ns, n = _grid(system, step, stop, force)
     ecospy = _ecospy()
     with interrupt.deferred_sigint() as stop_request:
@@ -458,7 +469,7 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     import subprocess
     import tempfile
 
-    system = check_ssp(path) if check else read_ssp(path)
+    system = _system(path, check)
     step_ns, n = _grid(system, step, stop, force)
     if n < 10:
         raise SspError(f"{n} steps: the ecos executable needs at least 10 (it reports progress every n // 10 "
