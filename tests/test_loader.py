@@ -62,14 +62,14 @@ def _shim(folder, module):
     return Path(folder)
 
 
-def _config(path, fmus_built, unzipped, only=None, extra=(), guid=None, stop=0.002):
-    """A host config: both FMUs (or ``only`` one, as FMU 0), ``extra`` lines appended; ``guid``
-    replaces the joint's GUID."""
+def _config(path, fmus_built, unzipped, joint_alone=False, extra=(), guid=None, stop=0.002):
+    """A host config: both FMUs, coupled (or the joint alone, as FMU 0), ``extra`` lines appended;
+    ``guid`` replaces the joint's GUID."""
     ch.write_config(path, fmus_built, unzipped, stop=stop)
     lines = Path(path).read_text().splitlines()
     if guid is not None:
         lines = [re.sub(r"^(fmu 1 \S+ \S+) \S+", rf"\1 {guid}", x) for x in lines]
-    if only is not None:   # the joint alone: its fmu line as FMU 0, and the time line
+    if joint_alone:   # its fmu line as FMU 0, and the time line
         lines = [x.replace("fmu 1 ", "fmu 0 ") for x in lines if x.startswith(("fmu 1 ", "time "))]
     Path(path).write_text("\n".join(lines + list(extra)) + "\n")
     return path
@@ -99,7 +99,7 @@ def test_a_c_host_whose_python_lacks_scipy_gets_null_naming_scipy_the_python_and
     has a NULL category (pythonfmu's own, of status fmi2Fatal, comes as logStatusFatal); the calls
     a host makes anyway with the NULL return fmi2Error."""
     shim = _shim(tmp_path / "shim", "scipy")
-    cfg = _config(tmp_path / "c.cfg", fmus_built, unzipped, only="mbej", extra=["null_calls"])
+    cfg = _config(tmp_path / "c.cfg", fmus_built, unzipped, joint_alone=True, extra=["null_calls"])
     run = _run(host, cfg, tmp_path, PYTHONPATH=str(shim))
     assert run.returncode == 2 and "fmi2Instantiate returned NULL (FMU 0)" in run.stderr, run.stderr[-3000:]
     assert re.search(rf"^mbej: {SAID}: ModuleNotFoundError: No module named 'scipy' \(hidden by a test shim\) "
