@@ -337,13 +337,23 @@ def run_ecos(path, step=None, stop=None, check=True, force=False, progress=None)
     point it reads the outputs again (its simulation.cpp, ``step``): the feedthrough outputs it
     records (the vehicle's contact quantities) are those at t_n with the new inputs, libcosim's
     those of the end of the step (the states are the same).  Its Python API has no
-    single-threaded option: ecos steps the two FMUs in parallel threads, which share this
-    interpreter's GIL (`run_ecos_cli` says what that costs)."""
+    single-threaded option: ecos steps and reads the two FMUs in parallel threads, which share
+    this interpreter's GIL (`run_ecos_cli` says what that costs).  So this thread runs on one CPU
+    for the run (its affinity given back after): oneTBB, which takes its thread count from the
+    affinity when first used, then runs ecos's parallel loops in it (measured, basic crossing on 2
+    loaded cores: 0.73-1.37 s of stepping, against 0.8-2.8 s unpinned).  A process that used
+    oneTBB before keeps its worker threads."""
     system = _system(path, check)
     step_ns, n = _grid(system, step, stop, force)
     ecospy = _ecospy()
-    with interrupt.deferred_sigint() as stop_request:
-        return _run_ecos(ecospy, path, system, step_ns, n, _Sink(progress), stop_request)
+    had = _one_cpu()   # oneTBB, first used in here, then starts no worker threads (see the docstring)
+    try:
+        with interrupt.deferred_sigint() as stop_request:
+            return _run_ecos(ecospy, path, system, step_ns, n, _Sink(progress), stop_request)
+    finally:
+        if had is not None:
+            import os
+            os.sched_setaffinity(0, had)
 
 
 def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
@@ -404,11 +414,14 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
 
 
 def _one_cpu():
-    """In the child before it runs: keep it on one of the CPUs this process may use (see
-    `run_ecos_cli`); nothing where the platform has no affinity."""
+    """Keep the calling thread (a child before it runs, for `run_ecos_cli`) on one of the CPUs it
+    may use; returns the CPUs it had (None where the platform has no affinity)."""
     import os
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    had = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(had)})
+    return had
 
 
 def _ecos_executable(folder):
