@@ -303,15 +303,15 @@ def _feedthrough(archive):
     return {f"{c}.{u.variable.name}" for c, md in _mds(archive).items() for u in md.outputs if u.dependencies}
 
 
-def _agrees(res, libcosim, master, feedthrough, resolution=0.0):
+def _agrees(res, libcosim, master, feedthrough, resolution=0.0, parameters=True):
     """ecos against libcosim and our master.  ecos steps the FMUs exactly as libcosim does, but
     after passing the new inputs at a communication point it reads the outputs again
     (simulation.cpp, step: transferData, apply_sets, apply_gets), so the feedthrough outputs it
     records (the vehicle's contact quantities) are those at t_n with the joint's new state, what
     our master records, and libcosim's are those of the end of the vehicle's step; the states
     agree to round-off (measured: bit for bit), the peak F_RL too (8e-15 here)."""
-    assert res.parameters is not None
-    assert {k: v for k, v in res.parameters.items() if k.endswith(".B")} == {"vehicle.B": 0.08, "mbej.B": 0.08}
+    if parameters:
+        assert {k: v for k, v in res.parameters.items() if k.endswith(".B")} == {"vehicle.B": 0.08, "mbej.B": 0.08}
     np.testing.assert_array_equal(res.t, libcosim.t)
     states = [k for k in libcosim.values if k not in feedthrough]
     assert len(states) >= 10 and "mbej.y_mon_3" in states and "vehicle.F_RL" not in states
@@ -337,10 +337,16 @@ def test_ecos_python_api_runs_the_archive_as_libcosim_does(archive80, libcosim80
 @pytest.mark.slow
 def test_ecos_executable_runs_the_archive_as_libcosim_does(archive80, libcosim80, master80, capsys, monkeypatch):
     """ecos's own executable: a process without Python, where the FMUs' loader starts an
-    interpreter; then what run-ssp prints of that run (the runner replaced by its result)."""
+    interpreter; the crossing, then 12 steps that also record the parameters the components run
+    with (recording them costs every step); then what run-ssp prints of a run (the runner
+    replaced by its result)."""
     res = ssp.run_ecos_cli(archive80)
-    assert res.resolution and res.timings["steps_s"] > 0
-    peak = _agrees(res, libcosim80, master80, _feedthrough(archive80), resolution=0.5e-6)   # the CSV's 6 decimals
+    assert res.resolution and res.timings["steps_s"] > 0 and res.parameters is None
+    peak = _agrees(res, libcosim80, master80, _feedthrough(archive80), resolution=0.5e-6,   # the CSV's 6 decimals
+                   parameters=False)
+    short = ssp.run_ecos_cli(archive80, stop=12 * STEP, parameters=True)
+    assert len(short.t) == 12 and {short.parameters[f"{c}.B"] for c in ("vehicle", "mbej")} == {0.08}
+    res.parameters = short.parameters
     with capsys.disabled():
         print(f"\necos executable: peak F_RL {peak:.6f} N; stepping {res.timings['steps_s']:.3f} s "
               f"(the rest of its process {res.timings['load_s']:.2f} s)")

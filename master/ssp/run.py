@@ -370,8 +370,6 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
     try:
         if not sim.init(0.0, PARAMETER_SET):
             raise SspRunError(f"ecos could not initialise {path}: {ecospy.EcosLib.get_last_error()}")
-        parameters = {f"{c.role}.{name}": sim.get_real(ECOS_IDENT.format(c.name, name))
-                      for c in system.components.values() for name in SHARED if name in c.variables}
         for ident in idents:   # here, where a failure raises (inside the listener it would only print)
             try:
                 sim.get_real(ident)
@@ -399,6 +397,10 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
                 break
         progress.close()
         wall = time.perf_counter() - t0
+        # the parameters are read once the steps are done: ecos fetches every variable ever read in
+        # each step's one fmi2GetReal, and one that is not an output costs the FMUs their fast path
+        parameters = {f"{c.role}.{name}": sim.get_real(ECOS_IDENT.format(c.name, name))
+                      for c in system.components.values() for name in SHARED if name in c.variables}
         sim.terminate()
     finally:
         sim.free()
@@ -463,12 +465,15 @@ def _ecos_csv_config(path, system, extra):
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=None):
+def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=None, parameters=False):
     """Run an SSP archive with ecos's own executable (``ecos simulate``, a C++ process without
     Python: the FMUs' loader loads libpython), fixed-step Jacobi like `run_ecos` (and recorded as
     it says), parameter sets `PARAMETER_SET` applied.  The results come from ecos's CSV file,
     whose Reals have 6 decimals (std::to_string): `SspResult.resolution` says so; the stepping
-    time is ecos's own (its log).
+    time is ecos's own (its log).  ``parameters``: also record the shared parameters (B, BZ, HZ,
+    dt) of both components, to see what they run with (`SspResult.parameters`); it costs: ecos
+    fetches every recorded variable in each step's one fmi2GetReal, and one that is not an
+    output takes the FMUs off their fast path (basic crossing: ~0.2 s more).
 
     ecos steps its instances in parallel (oneTBB) and sets and reads them in parallel after each
     step whatever its options say, but both FMUs run in the one Python interpreter the loader
@@ -493,8 +498,8 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     with tempfile.TemporaryDirectory(prefix="mbej-ecos-") as tmp:
         exe = _ecos_executable(tmp)
         config = Path(tmp) / "csv_config.xml"
-        # the parameters are read back from the CSV too, where each column costs every step: the gap only
-        shared = [(c.name, "B") for c in system.components.values() if "B" in c.variables]
+        shared = [(c.name, name) for c in system.components.values() for name in SHARED
+                  if parameters and name in c.variables]
         _ecos_csv_config(config, system, shared)
         env = dict(os.environ, LD_LIBRARY_PATH=os.pathsep.join(
             [str(lib)] + ([os.environ["LD_LIBRARY_PATH"]] if os.environ.get("LD_LIBRARY_PATH") else [])))
@@ -542,14 +547,14 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
             raise SspRunError(f"the ecos executable did not record {ident}")
         values[key] = data[:, col[ident]]
     roles = {c.name: c.role for c in system.components.values()}
-    parameters = {f"{roles[c]}.{v}": float(data[0, col[ECOS_IDENT.format(c, v)]]) for c, v in shared}
+    values_of = {f"{roles[c]}.{v}": float(data[0, col[ECOS_IDENT.format(c, v)]]) for c, v in shared} or None
     stepping = [float(m[2]) for m in (re.search(r"100% complete, simulated ([\d.]+)s in ([\d.]+)s", x) for x in lines)
                 if m]
     steps = stepping[-1] if stepping else total
     # disjoint parts: the process but its stepping (start-up, loading, initialisation, exit), the stepping
     timings = {"load_s": total - steps, "steps_s": steps, "read_s": time.perf_counter() - t_read}
     res = SspResult("ecos-cli", np.arange(1, n + 1) * h, values, steps, False, timings,
-                    parameters=parameters,
+                    parameters=values_of,
                     resolution={key: 0.5 * 10.0 ** -ECOS_CSV_DECIMALS for _, _, key in _recorded(system)})
     _check_the_vehicle_moved(system, res, scenario_from_ssp(system))
     return res
