@@ -6,8 +6,9 @@ Archive: ``mbej-cosim export-ssp --gap 80 --speed 90`` on the short crossing of 
 (d_in 0.6 m, d_out 0.8 m): 1 396 steps of 2e-4 s, both axles cross the joint.
 
 Tolerances.  ecos and libcosim step the same plain Jacobi scheme (inputs held over a step) with
-the same calls in the same order on the same FMUs, so they agree to round-off: measured 8e-12
-relative on the peak F_RL; 1e-9 of each column's largest magnitude is the issue's bound.  ecos's
+the same calls in the same order on the same FMUs, so they agree to round-off: measured, the
+states bit for bit and the peak F_RL within 8e-15 relative (the feedthrough outputs ecos records
+differ: `_agrees`); 1e-9 (of each column's largest magnitude) is the issue's bound.  ecos's
 executable writes its CSV with 6 decimals (std::to_string): 5e-7 N on 7.6e4 N, inside that bound,
 but 5e-7 m on a 1e-3 m deflection, so its displacements are compared to that resolution.  Our
 master's ``--extrapolation 0`` run passes the joint the forces re-evaluated at t_n with its new
