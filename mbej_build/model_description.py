@@ -4,9 +4,10 @@ From an ``mbej_common.fmi_table.Interface``: the README section "## FMI interfac
 (:func:`readme_section`, kept in each package README by ``python -m mbej_build --readme``
 and checked by a test), the post-processing of pythonfmu's ``modelDescription.xml``
 (:func:`postprocess_fmu`): units, ``ModelStructure`` dependencies, ``generationTool``, state
-capabilities; and the whole ``modelDescription.xml`` of a native FMU, FMI 2.0 or 3.0
-(:func:`native_model_description`), with the pythonfmu FMU's variables, value references (row
-indices), units, start values, causalities, descriptions and dependencies.
+capabilities, the default experiment's communication step; and the whole ``modelDescription.xml``
+of a native FMU, FMI 2.0 or 3.0 (:func:`native_model_description`), with the pythonfmu FMU's
+variables, value references (row indices), units, start values, causalities, descriptions and
+dependencies.
 """
 from __future__ import annotations
 
@@ -15,6 +16,20 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from mbej_common.fmi_table import UNITS
+
+
+# The communication step of the coupled system [s]: the step an exported SSD gives by default
+# (master.ssp.export_ssp, mbej-cosim export-ssp --step) and our master's (CosimOptions.step); the
+# model descriptions' DefaultExperiment says it too, so that a tool reading an FMU's default sees
+# the step the system is run with (tests/test_ssp_hosts.py checks that they agree).
+SYSTEM_STEP = 2e-4
+
+
+def default_experiment(iface):
+    """(start, stop, step) [s] the model description's DefaultExperiment says: the interface
+    table's start and stop, the system's communication step `SYSTEM_STEP`."""
+    t0, t1, _ = iface.default_experiment
+    return t0, t1, SYSTEM_STEP
 
 
 def readme_section(iface):
@@ -98,24 +113,27 @@ def unit_definitions(iface):
 
 
 def model_structure(iface, ref, fmi_version):
-    """``<ModelStructure>``: every output with its direct dependencies on inputs (``dependencies=""``:
-    none), every output and calculated parameter as an initial unknown (no ``dependencies``: may depend
-    on all knowns).  ``ref``: name -> the number the version refers to a variable by (FMI 2.0: its
-    1-based index in ModelVariables; FMI 3.0: its value reference)."""
+    """``<ModelStructure>``: every output with its direct dependencies on inputs at a communication
+    point (``dependencies=""``: none), and every output and calculated parameter as an initial unknown
+    with its dependencies on the knowns of Initialization Mode (FMI 2.0 §2.2.8: the inputs it feeds
+    through from and every exact parameter, since the model is built from all of them: an importer
+    that plans its initialisation, OMSimulator, then sees no algebraic loop).  ``ref``: name -> the
+    number the version refers to a variable by (FMI 2.0: its 1-based index in ModelVariables; FMI
+    3.0: its value reference); both lists are sorted by it."""
     ms = ET.Element("ModelStructure")
+    key = "index" if fmi_version == 2 else "valueReference"
+    exact = {ref[r.name] for r in iface.params}
     out_parent = ET.SubElement(ms, "Outputs") if fmi_version == 2 else ms
     for r in iface.outputs:
-        key = "index" if fmi_version == 2 else "valueReference"
-        attrs = {key: str(ref[r.name]), "dependencies": " ".join(str(ref[d]) for d in r.depends_on)}
+        attrs = {key: str(ref[r.name]), "dependencies": " ".join(str(k) for k in sorted(ref[d] for d in r.depends_on))}
         if r.depends_on:
             attrs["dependenciesKind"] = " ".join("dependent" for _ in r.depends_on)
         ET.SubElement(out_parent, "Unknown" if fmi_version == 2 else "Output", attrs)
     init_parent = ET.SubElement(ms, "InitialUnknowns") if fmi_version == 2 else ms
-    for r in sorted(iface.outputs + iface.calculated, key=lambda r: ref[r.name]):  # FMI 2.0 §2.2.8: by index
-        if fmi_version == 2:
-            ET.SubElement(init_parent, "Unknown", {"index": str(ref[r.name])})
-        else:
-            ET.SubElement(init_parent, "InitialUnknown", {"valueReference": str(ref[r.name])})
+    for r in sorted(iface.outputs + iface.calculated, key=lambda r: ref[r.name]):
+        deps = " ".join(map(str, sorted({ref[d] for d in r.depends_on} | exact)))
+        ET.SubElement(init_parent, "Unknown" if fmi_version == 2 else "InitialUnknown",
+                      {key: str(ref[r.name]), "dependencies": deps})
     return ms
 
 
@@ -138,7 +156,7 @@ def native_model_description(iface, fmi_version, model_name, model_identifier, t
     can replace each other without changing a connection; descriptions carry the unit as pythonfmu
     writes them.  Start values are written exactly (``repr``; pythonfmu rounds to 16 digits).  FMI 3.0
     adds the independent variable ``time`` (required there) with the next free value reference."""
-    t0, t1, h = iface.default_experiment
+    t0, t1, h = default_experiment(iface)
     v2 = fmi_version == 2
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0" if v2 else "3.0", "modelName": model_name,
@@ -211,9 +229,10 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
       ``unit=`` on every Real;
     * ``description`` on every variable (checked: pythonfmu writes it from the table);
     * ``generationTool``; ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` true;
-    * ``ModelStructure``: every output with its direct dependencies on inputs
-      (``dependencies=""`` = none), and every output and calculated parameter as an initial
-      unknown (``initial="calculated"``; no ``dependencies`` attribute = may depend on all knowns).
+    * ``DefaultExperiment``: the step `SYSTEM_STEP` (:func:`default_experiment`);
+    * ``ModelStructure`` (`model_structure`): every output with its direct dependencies on inputs
+      (``dependencies=""`` = none), and every output and calculated parameter as an initial unknown
+      with its dependencies on the inputs and the exact parameters.
     """
     root = ET.fromstring(xml_bytes)
     root.set("generationTool", generation_tool)
@@ -226,8 +245,10 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
         root.remove(old)
     root.insert(list(root).index(cs) + 1, unit_definitions(iface))
 
-    index = {}
+    index, exact = {}, []
     for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
+        if sv.get("initial") == "exact":
+            exact.append(k)   # a known of Initialization Mode (FMI 2.0 §2.2.8), as the inputs are
         name = sv.get("name")
         r = iface.by_name.get(name)
         if r is None:
@@ -244,7 +265,17 @@ def postprocess_model_description(xml_bytes, iface, generation_tool):
     old = root.find("ModelStructure")
     pos = list(root).index(old)
     root.remove(old)
+    if exact != sorted(index[r.name] for r in iface.params):
+        raise ValueError("the variables with initial=\"exact\" are not the table's parameters")
     root.insert(pos, model_structure(iface, index, 2))
+
+    de = root.find("DefaultExperiment")
+    if de is None:
+        raise ValueError("modelDescription.xml has no DefaultExperiment (pythonfmu writes one from the table)")
+    t0, t1, h = default_experiment(iface)
+    de.set("startTime", repr(float(t0)))
+    de.set("stopTime", repr(float(t1)))
+    de.set("stepSize", repr(float(h)))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

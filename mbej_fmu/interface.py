@@ -22,7 +22,7 @@ X_WHEELS_START = {"FL": 5.93, "FR": 7.93, "RL": 6.0, "RR": 7.86}
 # Default experiment: the basic crossing at 60 km/h, front axle from z = -1 m until the
 # rear axle is 3 m past the joint exit W = 0.76 m: (1 + 0.76 + 3 + l1 + l2 = 4.70) / v [s].
 STOP_TIME = 0.5676
-STEP = 1e-4  # communication step of the default experiment (2 internal steps) [s]
+STEP = 2e-4  # communication step of the default experiment (4 internal steps; the coupled system's) [s]
 
 
 def _wheel(W):

@@ -177,7 +177,7 @@ def test_an_fmu_runs_its_own_code_although_the_master_imported_the_package(fmus_
     out = _python(script, broken, fmus_built["mbej"])
     module = victim[len("resources/"):-len(".py")].replace("/", ".")
     assert out.count("ERROR FMU 'vehicle'") == 3, out
-    assert re.search(rf"ERROR FMU 'vehicle': fmi2Instantiate returned failed: .*No module named '{module}'",
+    assert re.search(rf"ERROR FMU 'vehicle': fmi2Instantiate failed: .*No module named '{module}'",
                      out, re.S), out
     assert "SOUND" in out
 
@@ -297,7 +297,7 @@ def test_a_foreign_module_under_our_pythonfmu_name_is_refused_naming_the_clash(f
         print("SOUND")
     """
     out = _python(script, fmus_built["vehicle"], fmus_built["mbej"])
-    assert out.count("REFUSED FMU 'vehicle': fmi2Instantiate returned failed:") == 5, out
+    assert out.count("REFUSED FMU 'vehicle': fmi2Instantiate failed:") == 5, out
     assert "refuses to run on a foreign pythonfmu" in out
     version = importlib.metadata.version("pythonfmu")
     assert f"it ships pythonfmu {version} as package '{name}'" in out

@@ -17,7 +17,7 @@ _RP, _VP, _SP = RunParams(), VehicleParams(), SurfaceParams()
 # Default experiment: the basic crossing, front axle from z_start until the rear axle is
 # 3 m past the joint exit W: (-z_start + W + 3 + l1 + l2) / v = 0.5676 s at 60 km/h.
 STOP_TIME = round((-_RP.z_start + _SP.W + 3.0 + _VP.l1 + _VP.l2) / _RP.v, 4)
-STEP = 1e-4  # communication step of the default experiment (2 internal steps) [s]
+STEP = 2e-4  # communication step of the default experiment (4 internal steps; the coupled system's) [s]
 
 
 def _beam_inputs(W, **_):

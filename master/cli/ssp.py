@@ -29,9 +29,11 @@ def add_parser(sub):
     c.add_argument("file", metavar="FILE")
     c.set_defaults(handler=cmd_check_ssp)
 
-    r = sub.add_parser("run-ssp", help="check an SSP archive, run it in libcosim or fmpy, print the peaks")
+    r = sub.add_parser("run-ssp", help="check an SSP archive, run it in libcosim, ecos or fmpy, print the peaks")
     r.add_argument("file", metavar="FILE")
-    r.add_argument("--tool", choices=list(RUNNERS), default="libcosim", help="which tool runs it (default libcosim)")
+    r.add_argument("--tool", choices=list(RUNNERS), default="libcosim",
+                   help="which tool runs it: libcosim, ecos (ecospy's Python API, in this process), ecos-cli "
+                        "(ecos's own executable, a process without Python), fmpy (default libcosim)")
     r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: the SSD's)")
     r.add_argument("--stop", type=float, metavar="S", help="stop time [s] (default: the SSD's)")
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -42,7 +44,7 @@ def add_parser(sub):
 def cmd_export_ssp(args):
     from ..outputs import check_output_file, is_ssp_archive
     from ..scenario import check_exchanges
-    from ..ssp import SSV_PATH, coupling_connections, export_ssp
+    from ..ssp import SSV_PATHS, coupling_connections, export_ssp
 
     from mbej_common.parameters import positive
 
@@ -57,8 +59,8 @@ def cmd_export_ssp(args):
         log(f"building {', '.join(stale)} in {args.fmu_dir}")
     out = export_ssp(sc, args.out, step=args.step,
                      fmu_paths=fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu, all_platforms=True))
-    print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter set "
-          f"{SSV_PATH}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
+    print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter sets "
+          f"{', '.join(SSV_PATHS.values())}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
     return 0
 
 
@@ -76,6 +78,8 @@ def cmd_check_ssp(args):
             print(f"component {comp.name!r} lacks (not recorded): {', '.join(comp.missing)}")
     if system.missing_parameters:
         print(f"parameters no component has (defaults assumed): {', '.join(system.missing_parameters)}")
+    for warning in system.warnings:
+        print(f"mbej-cosim: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -95,6 +99,10 @@ def cmd_run_ssp(args):
     summary = {"tool": res.tool, "steps": len(res.t) if res.steps_done is None else res.steps_done,
                "stop_time": float(res.t[-1]) if len(res.t) else None,
                "wall_time_s": res.wall_time, "wall_time_total_s": total, "timings": parts}
+    if res.parameters:
+        summary["parameters"] = res.parameters
+    if res.resolution:   # the smallest difference the tool's output shows (ecos's CSV) [SI]
+        summary["resolution"] = max(res.resolution.values())
     t_reach, t_leave = joint_window(args.file)
     t_end = float(res.t[-1]) if len(res.t) else 0.0
     summary["crossing_complete"] = t_end >= t_leave * (1 - 1e-9)
@@ -121,6 +129,11 @@ def cmd_run_ssp(args):
         to = f" to t = {summary['stop_time']:.6g} s" if summary["stop_time"] is not None else ""
         print(f"{res.tool}: {summary['steps']} steps{to}; wall time {seconds(total)}: "
               + ", ".join(f"{names[k]} {seconds(v)}" for k, v in parts.items()))
+        if res.parameters:
+            print("parameters as the components report them: "
+                  + ", ".join(f"{k} = {v:g}" for k, v in res.parameters.items()))
+        if res.resolution:
+            print(f"values as the tool wrote them, to {summary['resolution']:g} (SI: N, m; ecos's CSV has 6 decimals)")
         if "F_tire_max_N" in summary:
             print("peak tire force [kN]:      " + "  ".join(f"{k} {v / 1e3:8.3f}" for k, v in summary["F_tire_max_N"].items()))
             print("peak CB deflection [mm]:   " + "  ".join(f"{k} {v * 1e3:7.4f}" for k, v in summary["deflection_max_m"].items()))
