@@ -31,7 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import minimize_scalar, root
 
 from mbej_common.parameters import ParameterError
 from mbej_fmu.model import MBEJModel, modal_basis
@@ -225,6 +224,7 @@ def parked_state(vp: VehicleParams, sp: SurfaceParams, rp: RunParams, joint_para
             converged = True
             break
     if not converged:
+        from scipy.optimize import root  # the fallback only: the import alone is 0.6 s
         scale = np.concatenate([np.full(7, float(F_s.max())), np.full(n_y, _MM)])
         sol = root(lambda v: residual(v * _MM)[0] / scale, u / _MM, method="hybr", options={"xtol": 1e-13})
         u = sol.x * _MM
@@ -308,6 +308,8 @@ def static_reference(vp: VehicleParams, sp: SurfaceParams, rp: RunParams, joint_
                     if z not in cache:
                         cache[z] = parked_state(vp, sp, rp, joint_params, z, x_monitor, guess=g)
                     return -cache[z].y_monitor[i]
+
+                from scipy.optimize import minimize_scalar
 
                 zs = np.linspace(z_i - pitch, z_i + pitch, n_scan)
                 k = int(np.argmax([down(z) for z in zs]))

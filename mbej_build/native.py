@@ -30,6 +30,7 @@ checked with ``fmpy.validation.validate_fmu`` and rebuilt only when its inputs c
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import json
@@ -166,7 +167,10 @@ def zig_command():
     return [sys.executable, "-m", "ziglang"]
 
 
+@functools.lru_cache(maxsize=None)
 def _tool_version(cmd):
+    """The first line a compiler prints of its version (``cmd`` a tuple), once per process: every
+    staleness check digests it, and starting zig costs ~30 ms."""
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.TimeoutExpired):
@@ -205,7 +209,7 @@ def _compilers_text(built):
     for cmd in built.values():
         key = tuple(cmd[:3]) if "ziglang" in cmd else (cmd[0],)
         if key not in seen:
-            seen[key] = _tool_version([*key, "version"] if "ziglang" in key else [*key, "--version"])
+            seen[key] = _tool_version((*key, "version") if "ziglang" in key else (*key, "--version"))
     return sorted(f"{' '.join(Path(k[0]).name if i == 0 else k[i] for i in range(len(k)))}: {v}"
                   for k, v in seen.items())
 
@@ -332,8 +336,10 @@ def native_stale(out_dir="fmus", host_only=False, model: NativeModel = VEHICLE):
     dests = native_fmu_paths(out_dir, model).values()
     for h in ((True, False) if host_only else (False,)):
         built, _ = plan(host_only=h)
-        if built and all(_fresh(d, inputs_digest(model, built)) for d in dests):
-            return False
+        if built:
+            digest = inputs_digest(model, built)
+            if all(_fresh(d, digest) for d in dests):
+                return False
     return True
 
 
