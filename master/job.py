@@ -102,8 +102,106 @@ def static_deflections(sc: Scenario):
         return static_reference(sc.vehicle, sc.surface, sc.run_params(), sc.joint, sc.monitor).as_dict()
 
 
+def reference_plan(sc: Scenario, engine):
+    """The reference run of ``sc``: (the scenario at its reference speed, the engine that runs it).
+    The reference gives y_s only: no weld stresses to record (fatigue is the crossing's), no
+    tire-force peaks to resolve (mu is the crossing's), so far steps wherever the joint is quiet."""
+    ref_engine = replace(engine, weld_stresses=False, tire_peaks=False) if hasattr(engine, "tire_peaks") else engine
+    return sc.at_reference_speed(), ref_engine
+
+
+_SIDE = {}  # in a ReferenceRun's worker: the parent's stop flag and the simulated time it reads
+
+
+def _side_init(stop_flag, sim_time):
+    _SIDE["stop"], _SIDE["t"] = stop_flag, sim_time
+
+
+class _FlagRequest:
+    """A stop request read from the parent's shared flag (a `StopRequest` to `StopOnRequest`)."""
+
+    __slots__ = ("flag",)
+
+    def __init__(self, flag):
+        self.flag = flag
+
+    @property
+    def requested(self):
+        return bool(self.flag.value)
+
+
+class _SharedTime:
+    """A progress sink that leaves the simulated time where the parent reads it."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def update(self, t):
+        self.value.value = t
+
+
+def _reference_in_side(ref_sc, ref_engine):
+    t0 = time.perf_counter()
+    observers = [StopOnRequest(_FlagRequest(_SIDE["stop"])), ProgressReport(_SharedTime(_SIDE["t"]))]
+    h = ref_engine.run(ref_sc, observers=observers)
+    return h, time.perf_counter() - t0
+
+
+class ReferenceRun:
+    """The reference run in a second process (`side_process`), started with the command so that
+    it runs while this process runs the crossing and the static reference (on two cores the run
+    then takes about the longer of the two instead of their sum).  The same code on the same
+    inputs: the same History to the bit.  `result` waits for it (showing its progress, passing
+    Ctrl-C on as a request to stop between two steps); `cancel` ends it unwanted (the crossing
+    failed or was interrupted).  ``started`` is False where no process could be started: the job
+    then runs the reference itself."""
+
+    def __init__(self, sc: Scenario, engine):
+        import multiprocessing
+
+        from . import side_process
+
+        ctx = multiprocessing.get_context("spawn")
+        self._stop, self._t = ctx.RawValue("b", 0), ctx.RawValue("d", 0.0)
+        self.scenario, self.engine = reference_plan(sc, engine)
+        self._pool, self._future = side_process.start(_side_init, (self._stop, self._t),
+                                                      _reference_in_side, (self.scenario, self.engine))
+
+    @property
+    def started(self):
+        return self._pool is not None
+
+    def result(self, stop, progress=None):
+        """(the reference History, its own wall time in its process [s]); a worker that died gives a
+        History that failed, saying so."""
+        from concurrent.futures import TimeoutError as FutureTimeout
+
+        from . import side_process
+        try:
+            while True:
+                if stop.requested:
+                    self._stop.value = 1
+                try:
+                    return self._future.result(timeout=0.05)
+                except FutureTimeout:
+                    if progress is not None:
+                        progress.update(self._t.value)
+                except Exception as exc:  # noqa: BLE001 - the worker died (a crash in an FMU) or could not unpickle
+                    return History.failed(f"its process ended without a result ({type(exc).__name__}: {exc})"), 0.0
+        finally:
+            side_process.stop(self._pool)
+            self._pool = None
+
+    def cancel(self):
+        from . import side_process
+
+        self._stop.value = 1
+        side_process.stop(self._pool, terminate=True)
+        self._pool = None
+
+
 def run_crossing(sc: Scenario, engine, reference_cache=None, reference=True, progress=None, stop=None,
-                 on_crossing=None) -> Crossing:
+                 on_crossing=None, beside=None) -> Crossing:
     """A crossing and its references.
 
     ``reference_cache`` (a dict) shares reference runs between scenarios that differ only in
@@ -112,14 +210,21 @@ def run_crossing(sc: Scenario, engine, reference_cache=None, reference=True, pro
     simulated time; ``stop``: a `interrupt.StopRequest` that ends the running part between two
     steps and keeps the next from starting (default: Ctrl-C's, inside `interrupt.deferred_sigint`);
     ``on_crossing``: called with the crossing's `History` as soon as it is done, before the
-    references (the plots are drawn meanwhile, `outputs.PlotWorker`).
+    references (the plots are drawn meanwhile, `outputs.PlotWorker`); ``beside``: a started
+    `ReferenceRun` of ``sc`` and ``engine`` (the reference run in a second process, waited for
+    after the static reference, cancelled if the crossing fails or is interrupted).
     """
     with interrupt.deferred_sigint(stop) as stop:
         observers = [StopOnRequest(stop)] + ([ProgressReport(progress)] if progress is not None else [])
-        return _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing)
+        try:
+            return _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing,
+                              beside)
+        finally:
+            if beside is not None:
+                beside.cancel()  # nothing once its result was taken; else it is not wanted
 
 
-def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing=None):
+def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers, on_crossing=None, beside=None):
     timings = {}
     parts = {"history": None, "reference_history": None}
 
@@ -154,15 +259,15 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
             static_error = str(exc)
     timings["static_reference"] = time.perf_counter() - t0
     if sc.reference == "run":
-        if stop.requested:
+        if stop.requested and beside is None:
             return done("reference run", static=static, static_error=static_error)
-        ref_sc = sc.at_reference_speed()
-        # the reference gives y_s only: no weld stresses to record (fatigue is the crossing's), no tire-force
-        # peaks to resolve (mu is the crossing's): far steps wherever the joint is quiet
-        ref_engine = replace(engine, weld_stresses=False, tire_peaks=False) if hasattr(engine, "tire_peaks") else engine
+        ref_sc, ref_engine = reference_plan(sc, engine)
         key = repr((ref_sc, ref_engine.fingerprint))
         t0 = time.perf_counter()
-        if reference_cache is not None and key in reference_cache:
+        if beside is not None:
+            phase(f"reference run ({ref_sc.speed_kmh:g} km/h)", ref_sc.stop_time)
+            ref, timings["reference_own"] = beside.result(stop, progress)
+        elif reference_cache is not None and key in reference_cache:
             ref = reference_cache[key]
         else:
             phase(f"reference run ({ref_sc.speed_kmh:g} km/h)", ref_sc.stop_time)
@@ -201,18 +306,26 @@ class RunResult:
         return 1 if self.crossing.error is not None or self.failed else 0
 
 
-def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunResult:
+def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None) -> RunResult:
     """The crossing of ``sc`` with ``engine`` and its references, the summary with the wall time
     of every part, and (with ``out``, a folder checked writable beforehand) its files: the
     histories as CSV and the plots, then summary.json, once, with the timings of everything
     before it.
 
     ``started``: when the command began (``time.perf_counter()``), for the total wall time and
-    the part spent outside the runs (default: now)."""
+    the part spent outside the runs (default: now).  ``parallel``: the reference run in a second
+    process beside the crossing (`ReferenceRun`; the same results to the bit); default: where this
+    process may use two CPUs or more."""
+    from . import side_process
     from .outputs import PlotWorker, write_json_file, write_run_files
     from .summary import crossing_summary, fatigue_of, json_safe
 
     started = time.perf_counter() if started is None else started
+    if parallel is None:
+        parallel = side_process.cores() >= 2
+    beside = ReferenceRun(sc, engine) if parallel and sc.reference == "run" else None
+    if beside is not None and not beside.started:
+        beside = None
     plots = PlotWorker() if out is not None else None  # draws the crossing's plots while the references run
 
     def crossing_done(h):
@@ -221,7 +334,7 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
     try:
         with interrupt.deferred_sigint() as stop:
             c = run_crossing(sc, engine, progress=progress, stop=stop,
-                             on_crossing=crossing_done if plots is not None else None)
+                             on_crossing=crossing_done if plots is not None else None, beside=beside)
             summary = json_safe(crossing_summary(c))
             written, failed, t_out = [], [], None
             if out is not None:
@@ -233,6 +346,8 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
     finally:
         if plots is not None:
             plots.close()
+        if beside is not None:
+            beside.cancel()
         total = time.perf_counter() - started
         summary["wall_time_total_s"] = total
         summary["timings"] = json_safe(timings(c, t_out, total))
@@ -244,7 +359,10 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None) -> RunR
 def timings(c: Crossing, t_outputs, t_total):
     """The wall time of a run's parts {name: {"total_s", ...}} [s]: each part (with the FMU start-up,
     the time loop and its steps where it had one), the outputs, and the rest of ``t_total``
-    (start-up of Python and the libraries, checks, FMU build)."""
+    (start-up of Python and the libraries, checks, FMU build).  The parts' ``total_s`` add up to
+    ``t_total``: a reference run in a second process counts with the time the command waited for
+    it after the crossing and the static reference, and gives its own duration as
+    ``own_process_s``."""
     parts = {}
     for key, h in (("crossing", c.history), ("static_reference", None), ("reference", c.reference_history)):
         if key not in c.timings:
@@ -253,6 +371,8 @@ def timings(c: Crossing, t_outputs, t_total):
             parts[key] = {"total_s": c.timings[key]}
         else:
             parts[key] = {"total_s": c.timings[key], "time_loop_s": h.wall_time, "steps": h.steps}
+            if key == "reference" and "reference_own" in c.timings:
+                parts[key]["own_process_s"] = c.timings["reference_own"]
             if "init_time_s" in h.info:      # co-simulated: loading and initialising the FMUs
                 parts[key]["fmu_startup_s"] = h.info["init_time_s"]
             if "setup_time_s" in h.info:     # monolithic: building the physics

@@ -95,9 +95,6 @@ def plot_files(out_dir, history, scenario, fatigue):
 
 
 def _plot_worker_init():
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command ends the worker; Ctrl-C is the command's
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401  (imported while the crossing runs, not when its plots are due)
@@ -106,30 +103,15 @@ def _plot_worker_init():
 class PlotWorker:
     """The crossing's plots drawn in a second process while this one runs the references (the
     plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
-    the command (its interpreter and matplotlib load while the crossing runs), given the crossing
-    when it is done (`submit`), waited for at the end (`result`).  Where a process cannot be
-    started the plots are drawn here, at `result`."""
+    the command (`side_process.start`: its interpreter and matplotlib load while the crossing
+    runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
+    a process cannot be started the plots are drawn here, at `result`."""
 
     def __init__(self):
-        self._pool = self._future = self._args = None
-        import signal
-        import threading
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_plot_worker_init)
-            # starts the worker now (its start-up overlaps the crossing), with SIGINT ignored from its
-            # first instruction on (an ignored signal survives exec): a Ctrl-C to the command's process
-            # group must not end the worker in its imports with a traceback on the terminal
-            self._pool.submit(int)
-        except (OSError, RuntimeError, ImportError):
-            self._pool = None
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
+        from . import side_process
+
+        self._future = self._args = None
+        self._pool, _ = side_process.start(_plot_worker_init)
 
     def submit(self, out_dir, history, scenario, fatigue):
         """Draw the plots of ``history`` (the crossing) into ``out_dir``."""
@@ -157,9 +139,10 @@ class PlotWorker:
             self.close()
 
     def close(self):
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        from . import side_process
+
+        side_process.stop(self._pool)
+        self._pool = None
 
 
 def write_run_files(out_dir, c, summary, plots=True):

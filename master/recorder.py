@@ -58,6 +58,12 @@ class History:
     def ok(self):
         return self.error is None and not self.interrupted
 
+    @classmethod
+    def failed(cls, error, F_static=None):
+        """A run that recorded nothing and failed with ``error``."""
+        arrays = {k: np.empty((0, *shape)) for k, shape in CHANNELS.items()}
+        return cls(np.empty(0), F_static=np.full(4, np.nan) if F_static is None else F_static, error=error, **arrays)
+
 
 class Recorder:
     """Preallocated rows of the `CHANNELS`; ``record(t, *sources)`` takes each channel from the

@@ -112,3 +112,29 @@ class FakeJoint(Fake):
 
     def restore(self, s):
         self.y, self.ydot = s[0].copy(), s[1].copy()
+
+
+class DiesInAnotherProcess:
+    """An engine: the monolithic one in the process that made it, ``os._exit(3)`` in any other
+    (a reference run's worker that crashes, as an FMU's segfault would end it)."""
+
+    label = "monolithic"
+
+    def __init__(self):
+        import os
+
+        from master.monolithic import Monolithic
+        self.pid, self.inner = os.getpid(), Monolithic(step_far=0)
+
+    @property
+    def fingerprint(self):
+        return {"engine": "dies-in-another-process"}
+
+    def cost(self, sc):
+        return self.inner.cost(sc)
+
+    def run(self, sc, observers=()):
+        import os
+        if os.getpid() != self.pid:
+            os._exit(3)
+        return self.inner.run(sc, observers=observers)

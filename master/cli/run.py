@@ -41,7 +41,10 @@ def timings_line(parts):
             lines.append(f"other {seconds(p['total_s'])} (start-up of Python and the libraries, checks, FMU build)")
         elif "steps" in p:
             detail = (f"FMU start-up {seconds(p['fmu_startup_s'])}, " if p.get("fmu_startup_s") else "")
-            lines.append(f"{names[key]} {seconds(p['total_s'])} ({detail}{p['steps']} steps {seconds(p['time_loop_s'])})")
+            detail += f"{p['steps']} steps {seconds(p['time_loop_s'])}"
+            if "own_process_s" in p:  # run in a second process beside the crossing: total_s is the wait for it
+                detail = f"waited for; {seconds(p['own_process_s'])} in a second process beside the crossing: {detail}"
+            lines.append(f"{names[key]} {seconds(p['total_s'])} ({detail})")
         else:
             lines.append(f"{names[key]} {seconds(p['total_s'])}")
     return f"wall time {seconds(sum(p['total_s'] for p in parts.values()))}: " + ", ".join(lines)

@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import os
-import sys
 import time
 from concurrent.futures import Future
 
@@ -38,53 +37,6 @@ class SerialExecutor:
         pass
 
 
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-def _die_with_parent(parent_pid):
-    """End this process when ``parent_pid`` ends, however it ends (SIGKILL too): the kernel's
-    parent-death signal on Linux (prctl through ctypes), and everywhere a daemon thread that
-    polls the parent pid every 0.5 s (a process whose parent died is re-parented)."""
-    import ctypes
-    import signal
-    import threading
-
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent_pid:  # the parent died before the signal was armed
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
-
-
-def _worker_init(parent_pid=None):
-    """A pool worker: single-threaded BLAS for the whole process (the products are small; threads of
-    several workers would fight over the cores); Ctrl-C ignored (a terminal's Ctrl-C reaches the
-    whole process group: the parent stops the workers, no worker prints a traceback); it ends
-    when its parent ends (no orphaned workers after a SIGKILL of the study).  The workers share
-    the joint's modal bases through the basis cache on disk (mbej_fmu.model.modal_basis: ~0.9 s
-    each; on by default, $MBEJ_BASIS_CACHE, inherited from the parent's environment), and make
-    their temporary folders under the parent's (`master.tempdirs`, $MBEJ_TMP_ROOT inherited)."""
-    import signal
-
-    from threadpoolctl import threadpool_limits
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if parent_pid is not None:
-        _die_with_parent(parent_pid)
-    threadpool_limits(limits=1)
-
-
 class PoolExecutor:
     """A process pool over the local cores; workers are spawned (no forked threads or FMUs).
     After an interruption (`cancel`) `close` terminates the workers instead of waiting for their
@@ -95,9 +47,15 @@ class PoolExecutor:
         from concurrent.futures import ProcessPoolExecutor
 
         from .. import tempdirs
+        from ..side_process import worker_init
         tempdirs.root()  # made before the workers start, so that they inherit it
+        # each worker (`side_process.worker_init`): one BLAS thread for the whole process (the products are
+        # small; several workers' threads would fight over the cores), Ctrl-C ignored (the parent stops the
+        # workers, none prints a traceback), ended with its parent (no orphans after a SIGKILL of the
+        # study); the joint's modal bases shared through the basis cache on disk ($MBEJ_BASIS_CACHE
+        # inherited), the temporary folders under the parent's ($MBEJ_TMP_ROOT inherited)
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_worker_init, initargs=(os.getpid(),))
+                                        initializer=worker_init, initargs=(os.getpid(),))
         self._abort = False
 
     def submit(self, fn, *a, priority=0, key=None):

@@ -1,0 +1,85 @@
+"""The job of ``mbej-cosim run`` with its reference run in a second process beside the crossing
+(`master.job.ReferenceRun`): the same results to the bit as run in line, Ctrl-C passed on to it,
+and a worker that dies reported as the reference's failure, the crossing kept."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from master import interrupt
+from master.cosim import CoSimulation, CosimOptions
+from master.job import run_crossing, run_job, ReferenceRun
+from master.monolithic import Monolithic
+from master.scenario import build_scenario
+
+from fakes import DiesInAnotherProcess  # noqa: E402  (tests/ is on the path)
+
+SHORT = dict(d_out=0.6, ref_speed_kmh=20.0, dt=5e-4)
+
+
+def _same_history(a, b):
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), f.name
+    assert (a.steps, a.error, a.interrupted, a.missing) == (b.steps, b.error, b.interrupted, b.missing)
+
+
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_the_reference_run_beside_the_crossing_gives_the_same_results_to_the_bit(engine, fmus_built, tmp_path):
+    sc = build_scenario(**SHORT)
+    eng = (CoSimulation(CosimOptions(step=5e-4), {"vehicle": fmus_built["vehicle"], "mbej": fmus_built["mbej"]})
+           if engine == "cosim" else Monolithic())
+    serial = run_job(sc, eng, parallel=False)
+    beside = run_job(sc, eng, tmp_path, parallel=True)
+    assert beside.exit_status == 0 and serial.exit_status == 0, (beside.crossing.error, serial.crossing.error)
+    _same_history(serial.crossing.history, beside.crossing.history)
+    _same_history(serial.crossing.reference_history, beside.crossing.reference_history)
+    drop = ("timings", "wall_time_total_s", "wall_time_s", "init_time_s", "setup_time_s")  # times
+    assert {k: v for k, v in beside.summary.items() if k not in drop} == \
+        {k: v for k, v in serial.summary.items() if k not in drop}
+    ref = beside.summary["timings"]["reference"]
+    assert "own_process_s" in ref and "own_process_s" not in serial.summary["timings"]["reference"]
+    assert sum(p["total_s"] for p in beside.summary["timings"].values()) == \
+        pytest.approx(beside.summary["wall_time_total_s"], rel=1e-9)
+    assert (tmp_path / "reference.csv").is_file()
+
+
+class _StopInTheReference:
+    """A progress sink that requests a stop once the job waits for the reference run."""
+
+    def __init__(self, stop):
+        self.stop, self.part = stop, None
+
+    def phase(self, name, total=None):
+        self.part = name
+
+    def update(self, t):
+        if self.part.startswith("reference run") and t > 0.05:
+            self.stop.set()
+
+    def close(self):
+        pass
+
+
+def test_a_stop_request_while_waiting_ends_the_reference_between_two_steps_in_its_process():
+    sc = build_scenario(**dict(SHORT, ref_speed_kmh=5.0))   # a long reference: the stop lands in its loop
+    eng = Monolithic(step_far=0)
+    stop = interrupt.StopRequest()
+    c = run_crossing(sc, eng, progress=_StopInTheReference(stop), stop=stop, beside=ReferenceRun(sc, eng))
+    assert c.history.ok and c.reference_history.interrupted and c.reference_history.error is None
+    part = c.interruption
+    assert part.part == "reference run" and 0.05 < part.at_s < sc.at_reference_speed().stop_time, part
+    assert len(c.reference_history.t) == c.reference_history.steps + 1  # the rows up to there are kept
+
+
+def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_crossing_is_kept():
+    sc = build_scenario(**SHORT)
+    res = run_job(sc, DiesInAnotherProcess(), parallel=True)
+    c = res.crossing
+    assert c.history.ok and len(c.history.t) > 100
+    assert "its process ended without a result" in c.reference_history.error
+    assert c.error.startswith("reference run at 20 km/h: its process ended") and res.exit_status == 1
+    assert res.summary["error"] == c.error and "mu" not in res.summary  # as for any failed reference run
