@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from mbej_common.parameters import ParameterError, in_range, integer, one_of, positive, require
@@ -28,7 +27,7 @@ from mbej_common.parameters import ParameterError, in_range, integer, one_of, po
 from .algorithms import ALGORITHMS
 from .contract import expected_variables, joint_parameters, vehicle_parameters
 from .engine import far_multiple, read_static_loads, simulate
-from .recorder import History, Recorder
+from .recorder import History
 from .scenario import Scenario, check_exchanges, steps_per
 from .simulator import InterfaceError, SimulatorError
 from .simulator_fmi3 import check_fmu, open_simulator
@@ -138,7 +137,7 @@ class CoSimulation:
                 F_static = read_static_loads(vehicle)
             except (SimulatorError, InterfaceError) as exc:
                 init_time = time.perf_counter() - t_init
-                history = Recorder(1, np.full(4, np.nan)).history(error=str(exc))
+                history = History.failed(str(exc))
                 iterations = {"total": 0, "mean": 0.0, "max": 0, "not_converged": 0}
             else:
                 init_time = time.perf_counter() - t_init

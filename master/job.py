@@ -306,6 +306,21 @@ class RunResult:
         return 1 if self.crossing.error is not None or self.failed else 0
 
 
+def reference_beside(sc: Scenario, parallel=None):
+    """Whether `run_job` runs the reference run in a second process beside the crossing
+    (``parallel``: default where this process may use two CPUs or more, `side_process.cores`)."""
+    from . import side_process
+
+    if parallel is None:
+        parallel = side_process.cores() >= 2
+    return bool(parallel) and sc.reference == "run"
+
+
+def run_processes(sc: Scenario, out=None, parallel=None):
+    """The processes `run_job` uses: its own, the reference run's beside it, the plot worker's (``out``)."""
+    return 1 + reference_beside(sc, parallel) + (out is not None)
+
+
 def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None) -> RunResult:
     """The crossing of ``sc`` with ``engine`` and its references, the summary with the wall time
     of every part, and (with ``out``, a folder checked writable beforehand) its files: the
@@ -316,26 +331,26 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     the part spent outside the runs (default: now).  ``parallel``: the reference run in a second
     process beside the crossing (`ReferenceRun`; the same results to the bit); default: where this
     process may use two CPUs or more."""
-    from . import side_process
     from .outputs import PlotWorker, write_json_file, write_run_files
     from .summary import crossing_summary, fatigue_of, json_safe
 
     started = time.perf_counter() if started is None else started
-    if parallel is None:
-        parallel = side_process.cores() >= 2
-    beside = ReferenceRun(sc, engine) if parallel and sc.reference == "run" else None
+    beside = ReferenceRun(sc, engine) if reference_beside(sc, parallel) else None
     if beside is not None and not beside.started:
         beside = None
     plots = PlotWorker() if out is not None else None  # draws the crossing's plots while the references run
 
+    fatigue = {}  # the crossing's, evaluated once: for its plots and its summary
+
     def crossing_done(h):
-        plots.submit(out, h, sc, None if h.interrupted else fatigue_of(h, sc))
+        fatigue["crossing"] = None if h.interrupted else fatigue_of(h, sc)
+        plots.submit(out, h, sc, fatigue["crossing"])
 
     try:
         with interrupt.deferred_sigint() as stop:
             c = run_crossing(sc, engine, progress=progress, stop=stop,
                              on_crossing=crossing_done if plots is not None else None, beside=beside)
-            summary = json_safe(crossing_summary(c))
+            summary = json_safe(crossing_summary(c, fatigue["crossing"]) if fatigue else crossing_summary(c))
             written, failed, t_out = [], [], None
             if out is not None:
                 t0 = time.perf_counter()

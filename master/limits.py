@@ -1,15 +1,17 @@
 """How big and how long a run is, known before it runs: the plan ``run --dry-run`` prints, the
-size limit every run is held to (unless ``--force``) and the expected wall time.
+size limit every run is held to (unless ``--force``), the expected wall time and peak memory.
 
-A run records one row per communication point (per internal step monolithic) of the crossing
-and of its reference run: `row_bytes` each (44 values, 94 with the weld stresses of the
-fatigue evaluation).  Its cost is a sum of measured per-step costs (`COSTS`).
+A run records one row per communication point (per internal step monolithic, each far step one
+point) of the crossing and of its reference run: `row_bytes` each (44 values, 94 with the weld
+stresses of the fatigue evaluation); how many points the far steps leave is estimated from the
+run's timeline (`recorded_points`).  Its cost is a sum of measured per-point and per-step costs
+(`COSTS`), its memory a measured base per process and a multiple of the histories.
 
 Limits (``--force`` passes both):
 
-* `MAX_HISTORY_BYTES`, 1 GiB of recorded histories.  The basic run records 15 MB; the limit
-  leaves room for a run-out of hundreds of metres or a 1 km/h crossing (about 130 MB) and
-  refuses what cannot fit (``d_out = 1e9`` asked numpy for 2 TiB, ``--speed 1e-6`` for 1.2 TiB).
+* `MAX_HISTORY_BYTES`, 1 GiB of recorded histories.  The basic run records 8 MB; the limit
+  leaves room for a run-out of hundreds of metres or a 1 km/h crossing and refuses what cannot
+  fit (``d_out = 1e9`` asked numpy for 2 TiB, ``--speed 1e-6`` for 1.2 TiB).
 * `MAX_INTERNAL_STEPS`, 2e7 internal steps of the physics (crossing and reference): nothing is
   recorded inside a communication step, so this bounds the work a run does between two rows
   (``--dz 1e-9`` would be 1e12 steps).  2e7 steps are 8-15 minutes monolithic, about as long
@@ -29,19 +31,35 @@ ANNOUNCE_S = 20.0  # say the expected time before a run expected to take longer 
 MAX_STUDY_POINTS = 2000  # points of a study (or grid) run without --force: `study all` has 35, a 2-D grid of 40 x 50
 
 # Wall time per step [s], measured with `python benchmarks/bench_limits.py` on this project's 2-core
-# machine (load average 0.6-0.9, the compiled vehicle kernel, fmpy 0.3.32): monolithic 22 us per
-# internal step, 38 us with the weld stresses; co-simulated 131 us per communication step (two FMUs:
-# set, doStep, get; the joint's modal transition is one per step, whatever its length), 193 us when
-# the joint's 50 weld stresses are read at every point as well, plus 0.8 us per internal step of the
-# vehicle inside doStep; 0.85 s to load, instantiate and initialise both FMUs the first time in a
-# process (0.06 s once the joint's modal basis is cached), 0.8 s to assemble and solve the joint
-# model for a monolithic run.  Without the compiled kernel (pure Python vehicle) add 70 us per
-# internal step (README, bench_kernel.py).  Another machine or load scales them all.
+# machine (see there for the figures and the load): a recorded point (monolithic: the joint's modal
+# transition, the coupling, the recording; co-simulated: an exchange with both FMUs, set, doStep,
+# get), more with the weld stresses read and recorded at every point (fatigue), plus each internal
+# step of the vehicle (dt; inside doStep co-simulated); the set-up of a run (monolithic: the joint
+# model and its basis from the cache, the vehicle; co-simulated: loading, instantiating and
+# initialising both FMUs).  Without the compiled vehicle kernel add `python_vehicle_step` per
+# internal step.  Another machine or load scales them all.
 COSTS = {
-    "monolithic_step": 22e-6, "monolithic_step_fatigue": 38e-6, "monolithic_setup": 0.8,
+    "monolithic_point": 22e-6, "monolithic_point_fatigue": 38e-6, "monolithic_internal": 1.5e-6,
+    "monolithic_setup": 0.3,
     "cosim_exchange": 131e-6, "cosim_exchange_fatigue": 193e-6, "cosim_internal": 0.8e-6, "cosim_setup": 0.85,
     "python_vehicle_step": 70e-6,
 }
+
+# The far steps' timeline (`engine.FarSteps`), estimated: a point every base step while an axle's
+# tires can reach the joint, and after each axle until the run is quiet again: the joint
+# `SETTLE_JOINT_S` (its monitor deflection within 1 % of its peak for 0.1 s: measured 0.3-0.4 s on
+# the default joint at 10 km/h) and, when the run's tire peaks count (the crossing, not its reference),
+# the tires `SETTLE_TIRE_TAU` time constants of the vehicle's slowest mode (their forces within 1e-4
+# of the static loads: measured 5.5-6.9 s after the rear axle at 30-100 km/h, the slowest mode
+# decaying at 0.89 1/s: 4.9-6.1 time constants).
+SETTLE_JOINT_S = 0.4
+SETTLE_TIRE_TAU = 5.5
+# Memory: each process of a run (the command, its reference-run and plot workers: Python, numpy,
+# scipy, fmpy, the FMUs) `BASE_PROCESS_BYTES`, and each run's histories `HISTORY_COPIES` times their
+# size (the recorder's rows, the History cut from them, the CSV written, the copy sent from a
+# worker); measured with `python benchmarks/bench_estimates.py`.
+BASE_PROCESS_BYTES = 130 << 20
+HISTORY_COPIES = 3.5
 
 
 def row_bytes(sc: Scenario, fatigue=False):
@@ -62,10 +80,11 @@ class Part:
     stop_time: float        # [s]
     internal_step: float    # [s]
     exchange_step: float    # [s]: the communication step (the internal step monolithic)
-    rows: int
+    rows: int               # recorded points (fewer than steps of the base step where it takes far steps)
     internal_steps: int
-    bytes: int
+    bytes: int              # its histories (a row per recorded point)
     seconds: float          # expected wall time
+    base_rows: int = 0      # rows without far steps (one per base step)
 
 
 @dataclass
@@ -75,6 +94,8 @@ class Plan:
     engine: str
     parts: list = field(default_factory=list)
     kernel: bool = True
+    processes: int = 1      # processes the run uses (the command, a reference-run worker, a plot worker)
+    beside: bool = False    # the reference run in a second process, beside the crossing (`job.ReferenceRun`)
 
     @property
     def bytes(self):
@@ -86,7 +107,16 @@ class Plan:
 
     @property
     def seconds(self):
+        """Expected wall time of the runs [s]: their sum, or the longer of the two when they run side
+        by side."""
+        if self.beside and len(self.parts) == 2:
+            return max(p.seconds for p in self.parts)
         return sum(p.seconds for p in self.parts)
+
+    @property
+    def memory_bytes(self):
+        """Expected peak memory of the run's processes together [bytes]."""
+        return int(self.processes * BASE_PROCESS_BYTES + HISTORY_COPIES * self.bytes)
 
     def check(self, force=False):
         """ScenarioError (exit 2) if the run exceeds a size limit, unless ``force``; returns self."""
@@ -112,6 +142,7 @@ class Plan:
         import dataclasses
         return {"engine": self.engine, "parts": [dataclasses.asdict(p) for p in self.parts], "bytes": self.bytes,
                 "internal_steps": self.internal_steps, "expected_wall_time_s": self.seconds,
+                "expected_peak_memory_bytes": self.memory_bytes,
                 "compiled_vehicle": self.kernel, "limits": {"bytes": MAX_HISTORY_BYTES,
                                                             "internal_steps": MAX_INTERNAL_STEPS}}
 
@@ -119,11 +150,15 @@ class Plan:
         """The plan as lines of text (``run --dry-run``)."""
         lines = [f"plan: {self.engine}"]
         for p in self.parts:
-            lines.append(f"  {p.name:<14} {p.speed_kmh:g} km/h, {p.stop_time:.4g} s simulated: {p.rows - 1:,} steps of "
-                         f"{p.exchange_step:.4g} s, internal step {p.internal_step:.4g} s ({p.internal_steps:,} "
-                         f"internal steps), {_size(p.bytes)} of histories, about {duration(p.seconds)}")
-        lines.append(f"  expected wall time about {duration(self.seconds)} (measured per-step costs of "
-                     f"master/limits.py{'' if self.kernel else ', pure-Python vehicle'}; plus start-up and outputs)")
+            steps = (f"{p.rows - 1:,} steps expected ({p.base_rows - 1:,} of {p.exchange_step:.4g} s without far "
+                     f"steps)" if p.rows < p.base_rows else f"{p.rows - 1:,} steps of {p.exchange_step:.4g} s")
+            lines.append(f"  {p.name:<14} {p.speed_kmh:g} km/h, {p.stop_time:.4g} s simulated: {steps}, internal step "
+                         f"{p.internal_step:.4g} s ({p.internal_steps:,} internal steps), {_size(p.bytes)} of "
+                         f"histories, about {duration(p.seconds)}")
+        lines.append(f"  expected wall time about {duration(self.seconds)} ({'the two runs side by side; ' if self.beside else ''}"
+                     f"measured per-step costs of master/limits.py{'' if self.kernel else ', pure-Python vehicle'}; plus "
+                     f"start-up and outputs), "
+                     f"peak memory about {_size(self.memory_bytes)}")
         lines.append(f"  size {_size(self.bytes)} of {_size(MAX_HISTORY_BYTES)}, {self.internal_steps:,} of "
                      f"{MAX_INTERNAL_STEPS:,} internal steps allowed without --force")
         return lines
@@ -152,36 +187,86 @@ def _kernel_available():
     return compiled_vehicle()
 
 
-def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, reference=True):
+_DECAY = {}  # VehicleParams, belt, patch -> the slowest decay rate of the vehicle's modes [1/s]
+
+
+def _slowest_decay(sc: Scenario):
+    from vehicle_fmu.validity import slowest_decay_rate
+
+    key = (sc.vehicle, sc.belt, sc.patch)
+    if key not in _DECAY:
+        if len(_DECAY) > 64:
+            _DECAY.clear()
+        try:
+            _DECAY[key] = slowest_decay_rate(sc.vehicle, sc.belt, sc.patch == "variable")
+        except (ArithmeticError, ValueError):  # refused elsewhere, with its reason
+            _DECAY[key] = 0.0
+    return _DECAY[key]
+
+
+def _fine_time(sc: Scenario, far_span, tire_peaks):
+    """Simulated time [s] in which the far steps' schedule takes base steps (see `SETTLE_JOINT_S`)."""
+    rp = sc.run_params()
+    v, reach = rp.v, 1.5 * sc.vehicle.a_s + 0.05
+    settle = SETTLE_JOINT_S
+    if tire_peaks:
+        rate = _slowest_decay(sc)
+        settle = max(settle, SETTLE_TIRE_TAU / rate if rate > 0 else math.inf)
+    spans = []
+    for shift in (0.0, sc.wheelbase):  # the front axle, the rear one (its position: z_start - wheelbase + v t)
+        z0 = rp.z_start - shift
+        t_in = (-reach - v * far_span - z0) / v      # a far step may not bring a tire within reach
+        t_out = (sc.W + reach - z0) / v
+        spans.append((max(0.0, t_in), min(sc.stop_time, t_out + settle)))
+    (a0, a1), (b0, b1) = sorted(spans)
+    return (a1 - a0) + max(0.0, b1 - max(b0, a1))
+
+
+def recorded_points(sc: Scenario, step, far, tire_peaks=True):
+    """Expected points of a run at base step ``step`` [s] with far steps of ``far`` base steps."""
+    n_total = int(math.ceil(sc.stop_time / step - 1e-9))
+    if far <= 1:
+        return n_total
+    fine = min(sc.stop_time, _fine_time(sc, far * step, tire_peaks))
+    return min(n_total, int(math.ceil(fine / step + (sc.stop_time - fine) / (far * step))))
+
+
+def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, reference=True, step_far=None,
+             processes=1, beside=False):
     """The `Plan` of a run of ``sc`` (and its reference run when ``sc.reference == "run"`` and
-    ``reference``): monolithic, or co-simulated with `cosim.CosimOptions` ``options``."""
+    ``reference``): monolithic (far steps of ``step_far``: None the default, 0 none), or
+    co-simulated with `cosim.CosimOptions` ``options``; ``processes``: how many the run uses;
+    ``beside``: the reference run in a second process beside the crossing."""
+    from .engine import far_multiple
+
     kernel = _kernel_available() if monolithic else True
-    plan = Plan("monolithic" if monolithic else f"co-simulation ({options.algorithm})", kernel=kernel)
+    plan = Plan("monolithic" if monolithic else f"co-simulation ({options.algorithm})", kernel=kernel,
+                processes=processes, beside=beside)
     runs = [("crossing", sc)]
     if reference and sc.reference == "run":
         runs.append(("reference run", sc.at_reference_speed()))
     c = COSTS
     for name, s in runs:
-        fatigue_here = fatigue and name == "crossing"  # the reference run records no weld stresses
+        crossing = name == "crossing"
+        fatigue_here = fatigue and crossing  # the reference run records no weld stresses
         if monolithic:
-            dt = s.internal_step
-            n_int = int(math.ceil(s.stop_time / dt - 1e-9))
-            rows = n_int + 1
-            per = c["monolithic_step_fatigue" if fatigue_here else "monolithic_step"]
-            if not kernel:
-                per += c["python_vehicle_step"]
-            seconds = c["monolithic_setup"] + n_int * per
-            exchange = dt
+            base = dt = s.internal_step
+            far = far_multiple(step_far, base)
+            per_point = c["monolithic_point_fatigue" if fatigue_here else "monolithic_point"]
+            per_internal = c["monolithic_internal"] + (0.0 if kernel else c["python_vehicle_step"])
+            setup = c["monolithic_setup"]
         else:
-            exchange = options.step
-            dt = s.internal_step_within(exchange)
-            n_ex = int(math.ceil(s.stop_time / exchange - 1e-9))
-            rows = n_ex + 1
-            n_int = n_ex * max(1, round(exchange / dt))
-            seconds = (c["cosim_setup"] + n_ex * c["cosim_exchange_fatigue" if fatigue_here else "cosim_exchange"]
-                       + n_int * c["cosim_internal"])
-        plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, exchange, rows, n_int, rows * row_bytes(s, fatigue_here),
-                               seconds))
+            base = options.step
+            dt = s.internal_step_within(base)
+            far = far_multiple(options.step_far, base)
+            per_point = c["cosim_exchange_fatigue" if fatigue_here else "cosim_exchange"]
+            per_internal, setup = c["cosim_internal"], c["cosim_setup"]
+        n_base = int(math.ceil(s.stop_time / base - 1e-9))
+        n_int = n_base * max(1, round(base / dt))
+        points = recorded_points(s, base, far, tire_peaks=crossing)
+        seconds = setup + points * per_point + n_int * per_internal
+        plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, base, points + 1, n_int,
+                               (points + 1) * row_bytes(s, fatigue_here), seconds, n_base + 1))
     return plan
 
 

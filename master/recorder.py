@@ -66,21 +66,25 @@ class History:
 
 
 class Recorder:
-    """Preallocated rows of the `CHANNELS`; ``record(t, *sources)`` takes each channel from the
-    first source (a mapping: `contract.SignalBuffer` or dict of arrays) that has it.
+    """Rows of the `CHANNELS`, at most ``n_rows``; ``record(t, *sources)`` takes each channel from
+    the first source (a mapping: `contract.SignalBuffer` or dict of arrays) that has it.
 
     A `contract.SignalBuffer` source is kept whole, its flat buffer copied once per row (the
     channels are cut out of those rows when the history is made): one copy per source and
     communication point instead of one per channel.  Memory: the rows of each source (allocated
-    at the first record) and, while the history is made, the channels cut from them, one at a
-    time; the rows are then released (peak about twice the history, `master.limits`)."""
+    at the first record for `INITIAL_ROWS`, doubled when full: a run with far steps records a
+    fraction of its ``n_rows``) and, while the history is made, the channels cut from them, one at
+    a time; the rows are then released (peak about twice the history, `master.limits`)."""
+
+    INITIAL_ROWS = 4096
 
     def __init__(self, n_rows, F_static, sigma_shape=None):
         self.n = 0
         self.n_rows = n_rows
-        self.t = np.empty(n_rows)
+        self.capacity = min(n_rows, self.INITIAL_ROWS)
+        self.t = np.empty(self.capacity)
         self.data = {}       # channel -> rows, for the channels of mapping sources
-        self.sigma = None if sigma_shape is None else np.full((n_rows, *sigma_shape), np.nan)
+        self.sigma = None if sigma_shape is None else np.empty((self.capacity, *sigma_shape))
         self.F_static = np.asarray(F_static, float)
         self._plan = None    # per channel of a mapping source: (rows, source index, key)
         self._flat = None    # per SignalBuffer source: (rows (n_rows, size), source index, layout, keys)
@@ -93,20 +97,38 @@ class Recorder:
                 continue
             taken.update(keys)
             if hasattr(src, "layout") and hasattr(src, "values"):  # contract.SignalBuffer: whole rows
-                self._flat.append((np.full((self.n_rows, src.values.size), np.nan), j, src.layout, keys))
+                self._flat.append((np.empty((self.capacity, src.values.size)), j, src.layout, keys))
             else:
                 for k in keys:
-                    self.data[k] = np.full((self.n_rows, *CHANNELS[k]), np.nan)
+                    self.data[k] = np.empty((self.capacity, *CHANNELS[k]))
                 self._plan += [(self.data[k], j, k) for k in keys]
+
+    def _grow(self):
+        """Twice the rows (at most ``n_rows``), the recorded ones copied."""
+        n, cap = self.n, min(self.n_rows, 2 * self.capacity)
+
+        def grown(rows):
+            new = np.empty((cap, *rows.shape[1:]))
+            new[:n] = rows[:n]
+            return new
+        self.t = grown(self.t)
+        if self.sigma is not None:
+            self.sigma = grown(self.sigma)
+        self.data = {k: grown(rows) for k, rows in self.data.items()}
+        self._plan = [(self.data[k], j, k) for _, j, k in self._plan]
+        self._flat = [(grown(rows), j, layout, keys) for rows, j, layout, keys in self._flat]
+        self.capacity = cap
 
     def record(self, t, *sources, sigma=None):
         """A row at time t: each channel from the first source that has it; ``sigma`` the weld
         stresses (n_xb, 5) [Pa] if the recorder keeps them."""
         n = self.n
-        if self.sigma is not None:
-            self.sigma[n] = sigma
         if self._plan is None:  # which source (by position) holds each channel, fixed for a run
             self._make_plan(sources)
+        if n == self.capacity:
+            self._grow()
+        if self.sigma is not None:
+            self.sigma[n] = sigma
         self.t[n] = t
         for rows, j, _, _ in self._flat:
             rows[n] = sources[j].values
@@ -120,7 +142,7 @@ class Recorder:
         n = self.n
         arrays = {}
         for k, rows in self.data.items():
-            arrays[k] = rows[:n].copy() if n < self.n_rows else rows
+            arrays[k] = rows[:n].copy() if n < self.capacity else rows
         found = set(arrays)
         for rows, _, layout, keys in self._flat or ():
             start = 0
@@ -134,6 +156,6 @@ class Recorder:
         for k in CHANNELS:
             if k not in arrays:
                 arrays[k] = np.full((n, *CHANNELS[k]), np.nan)
-        sigma = None if self.sigma is None else (self.sigma[:n].copy() if n < self.n_rows else self.sigma)
-        t = self.t[:n].copy() if n < self.n_rows else self.t
+        sigma = None if self.sigma is None else (self.sigma[:n].copy() if n < self.capacity else self.sigma)
+        t = self.t[:n].copy() if n < self.capacity else self.t
         return History(t, F_static=self.F_static, missing=missing, sigma=sigma, **arrays, **meta)

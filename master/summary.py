@@ -71,16 +71,21 @@ def fatigue_of(h: History, sc):
     return assess(h.sigma, sc.fatigue)
 
 
-def crossing_summary(c):
-    """`run_summary` of a `job.Crossing` (its histories)."""
+_UNSET = object()
+
+
+def crossing_summary(c, fatigue=_UNSET):
+    """`run_summary` of a `job.Crossing` (its histories); ``fatigue``: the crossing's `fatigue_of`
+    if the caller has it already (1.3 s for a 500 m run-out), else it is evaluated here."""
     W = c.scenario.W
     cut = c.interruption
+    if fatigue is _UNSET:
+        fatigue = fatigue_of(c.history, c.scenario) if cut is None or cut.part != "crossing" else None
     ok = c.error is None and cut is None  # a part cut by Ctrl-C gives no impact factors
     h, ref = c.history, c.reference_history
     summary = run_summary(c.scenario, c.engine.label, peaks(h, W) if ok else None,
                           peaks(ref, W) if ok and ref is not None else None, h.steps, h.wall_time, h.info,
-                          c.error, c.static,
-                          fatigue_of(h, c.scenario) if cut is None or cut.part != "crossing" else None)
+                          c.error, c.static, fatigue)
     if c.static is None and c.static_error is not None:
         summary["static_reference_error"] = c.static_error
     if cut is not None:  # what Ctrl-C stopped, and the last instant computed of it

@@ -83,3 +83,18 @@ def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_cro
     assert "its process ended without a result" in c.reference_history.error
     assert c.error.startswith("reference run at 20 km/h: its process ended") and res.exit_status == 1
     assert res.summary["error"] == c.error and "mu" not in res.summary  # as for any failed reference run
+
+
+@pytest.mark.parametrize("overrides", [{}, {"d_in": 50.0}, {"speed_kmh": 100.0, "d_out": 20.0}])
+def test_the_plan_expects_the_points_the_far_steps_leave(overrides):
+    """`limits.recorded_points` against the monolithic runs (crossing and reference): within 3 %
+    (measured: crossings +0.2 to +0.4 %, reference runs +1.1 to +2.0 %; a 500 m run-out's crossing
+    +2.8 %, where the tires' settling after the joint is estimated from the vehicle's slowest mode)."""
+    from master.engine import far_multiple
+    from master.limits import recorded_points
+
+    sc = build_scenario(**overrides)
+    for s, tire_peaks in ((sc, True), (sc.at_reference_speed(), False)):
+        h = Monolithic(tire_peaks=tire_peaks).run(s)
+        expected = recorded_points(s, s.internal_step, far_multiple(None, s.internal_step), tire_peaks)
+        assert expected == pytest.approx(h.steps, rel=0.03), (overrides, tire_peaks, expected, h.steps)

@@ -210,8 +210,11 @@ def test_force_passes_the_size_limit_and_dry_run_states_the_plan(tmp_path):
     assert rc == 0 and "internal steps" in out and "expected wall time" in out and "nothing simulated" in out
     rc, out, _ = call("run", "--monolithic", "--dry-run")
     assert rc == 0
-    assert re.search(r"crossing +60 km/h, 0.5676 s simulated: 11,352 steps of 5e-05 s", out), out
-    assert "reference run  10 km/h" in out and "MiB of histories" in out
+    assert re.search(r"crossing +60 km/h, 0.5676 s simulated: [\d,]+ steps expected \(11,352 of 5e-05 s without far "
+                     r"steps\)", out), out
+    assert "reference run  10 km/h" in out and "MiB of histories" in out and "peak memory about" in out
+    rc, out, _ = call("run", "--monolithic", "--dry-run", "--step-far", "0")
+    assert rc == 0 and re.search(r"crossing +60 km/h, 0.5676 s simulated: 11,352 steps of 5e-05 s", out), out
 
 
 # ------------------------------------------------------------------------------ 3. output paths

@@ -64,3 +64,19 @@ def zhai_radius(vp, tires, step, margin):
         C[3 + w, 3 + w] += tire.C_T
     with np.errstate(all="ignore"):
         return spectral_radius(M, C, K, step)
+
+
+def slowest_decay_rate(vp, belt, patch_variable):
+    """The slowest decay rate [1/s] of the vehicle's free vibration on flat ground: the smallest
+    -Re(lambda) of its linear system (the body, the axles and the tires, each tire its flat-ground
+    stiffness K_T and damping, C_T in series with the belt: C_T (1 - K_T / k_b))."""
+    import numpy as np
+
+    M, C, K, _ = vehicle_matrices(vp)
+    for w, tire in enumerate(calibrated_tires(vp, belt, patch_variable)):
+        K[3 + w, 3 + w] += tire.K_T
+        C[3 + w, 3 + w] += tire.C_T * (1.0 - tire.K_T / tire.k_b if tire.belt else 1.0)
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+    return float(-np.linalg.eigvals(A).real.max())

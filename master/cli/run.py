@@ -60,7 +60,7 @@ def monolithic_step_far(value):
 
 def cmd_run(args):
     from .. import progress
-    from ..job import run_job
+    from ..job import reference_beside, run_job, run_processes
     from ..limits import ANNOUNCE_S, duration, plan_run
     from ..outputs import check_output_dir
     from ..report import format_run_table
@@ -72,7 +72,9 @@ def cmd_run(args):
     opts = None if args.monolithic else opts.check(sc)
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
-    plan = plan_run(sc, args.monolithic, opts, args.fatigue).check(args.force)
+    plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out),
+                    beside=reference_beside(sc),
+                    step_far=monolithic_step_far(args.step_far) if args.monolithic else None).check(args.force)
     stale = [] if args.monolithic else check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
     if sc.reference == "run" and sc.ref_speed_kmh == sc.speed_kmh:
         log(f"warning: the crossing runs at its reference speed ({sc.speed_kmh:g} km/h): its IM is 0 by definition "

@@ -70,7 +70,8 @@ class EngineSpec:
         sc.check_reference()
         if not self.monolithic:
             self.options.check(sc)
-        plan_run(sc, self.monolithic, self.options, self.fatigue).check(self.force)
+        plan_run(sc, self.monolithic, self.options, self.fatigue,
+                 step_far=self.step_far if self.monolithic else None).check(self.force)
 
     def make(self, fmus=None):
         """The engine, in a worker (``fmus``: an `FmuFiles` or `FmuBlobs`)."""
