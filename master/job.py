@@ -172,22 +172,25 @@ class ReferenceRun:
         return self._pool is not None
 
     def result(self, stop, progress=None):
-        """(the reference History, its own wall time in its process [s]); a worker that died gives a
-        History that failed, saying so."""
+        """(the reference History, its own wall time in its process [s]); a worker that died (a crash
+        in an FMU) gives a History that failed, saying so; what the engine raised there is raised
+        here, as it would be in line."""
         from concurrent.futures import TimeoutError as FutureTimeout
+        from concurrent.futures.process import BrokenProcessPool
 
         from . import side_process
         try:
             while True:
                 if stop.requested:
                     self._stop.value = 1
+                if progress is not None:
+                    progress.update(self._t.value)  # where its loop is (the bar shows what ran meanwhile)
                 try:
                     return self._future.result(timeout=0.05)
                 except FutureTimeout:
-                    if progress is not None:
-                        progress.update(self._t.value)
-                except Exception as exc:  # noqa: BLE001 - the worker died (a crash in an FMU) or could not unpickle
-                    return History.failed(f"its process ended without a result ({type(exc).__name__}: {exc})"), 0.0
+                    pass
+                except BrokenProcessPool:
+                    return History.failed("its process ended without a result (it crashed or was killed)"), 0.0
         finally:
             side_process.stop(self._pool)
             self._pool = None
@@ -347,28 +350,28 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
         plots.submit(out, h, sc, fatigue["crossing"])
 
     try:
-        with interrupt.deferred_sigint() as stop:
+        with interrupt.deferred_sigint() as stop:  # summary.json too is written before Ctrl-C may end the process
             c = run_crossing(sc, engine, progress=progress, stop=stop,
                              on_crossing=crossing_done if plots is not None else None, beside=beside)
             summary = json_safe(crossing_summary(c, fatigue["crossing"]) if fatigue else crossing_summary(c))
             written, failed, t_out = [], [], None
             if out is not None:
                 t0 = time.perf_counter()
-                written, failed = write_run_files(out, c, summary, plots=False)
+                written, failed = write_run_files(out, c)
                 w, f = plots.result()
                 written, failed = written + w, failed + f
                 t_out = time.perf_counter() - t0
-    finally:
+            total = time.perf_counter() - started
+            summary["wall_time_total_s"] = total
+            summary["timings"] = json_safe(timings(c, t_out, total))
+            if out is not None:
+                written, failed = write_json_file(out, "summary.json", summary, written, failed)
+            return RunResult(c, summary, written, failed, interrupted_after=stop.requested and c.interruption is None)
+    finally:  # the workers ended however the job ends (an error propagates to the command's handlers)
         if plots is not None:
             plots.close()
         if beside is not None:
             beside.cancel()
-        total = time.perf_counter() - started
-        summary["wall_time_total_s"] = total
-        summary["timings"] = json_safe(timings(c, t_out, total))
-        if out is not None:
-            written, failed = write_json_file(out, "summary.json", summary, written, failed)
-        return RunResult(c, summary, written, failed, interrupted_after=stop.requested and c.interruption is None)
 
 
 def timings(c: Crossing, t_outputs, t_total):

@@ -1,7 +1,11 @@
-"""Output paths, checked before any work: a folder (``--out DIR`` of run, study, fit) or a file
-(``export-ssp --out FILE``) must be writable where it is, which is tried by creating (and
-removing) a file there, since permission bits say nothing to root and nothing about a
-read-only file system.  Nothing is created by the check itself."""
+"""A run's output files, and their paths checked before any work.
+
+Checks: a folder (``--out DIR`` of run, study, fit) or a file (``export-ssp --out FILE``) must be
+writable where it is, which is tried by creating (and removing) a file there, since permission
+bits say nothing to root and nothing about a read-only file system; nothing is created by the
+check itself.  Files: the histories as CSV (`write_run_files`), the crossing's plots drawn in a
+second process (`PlotWorker`), JSON (`write_json_file`); each file that cannot be written is
+named with its reason, the others are written anyway."""
 from __future__ import annotations
 
 import os
@@ -105,13 +109,14 @@ class PlotWorker:
     plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
     the command (`side_process.start`: its interpreter and matplotlib load while the crossing
     runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
-    a process cannot be started the plots are drawn here, at `result`."""
+    a process cannot be started (or on one CPU) the plots are drawn here, at `result`."""
 
     def __init__(self):
         from . import side_process
 
         self._future = self._args = None
-        self._pool, _ = side_process.start(_plot_worker_init)
+        # on one CPU a second process would only slow the crossing down
+        self._pool = side_process.start(_plot_worker_init)[0] if side_process.cores() >= 2 else None
 
     def submit(self, out_dir, history, scenario, fatigue):
         """Draw the plots of ``history`` (the crossing) into ``out_dir``."""
@@ -130,10 +135,14 @@ class PlotWorker:
         """(paths written, [(what, reason)] not written) of the plots (([], []) if none were asked)."""
         try:
             if self._future is not None:
+                import pickle
+                from concurrent.futures.process import BrokenProcessPool
                 try:
                     return self._future.result()
-                except Exception:  # noqa: BLE001 - the worker died or could not unpickle: draw here instead
-                    pass
+                except (BrokenProcessPool, pickle.PicklingError):
+                    pass  # the worker died, or the history could not go there: drawn here instead
+                except Exception as exc:  # noqa: BLE001 - a failure of the plotting itself: the plots are not written
+                    return [], [("plots", f"{type(exc).__name__}: {exc}")]
             return plot_files(*self._args) if self._args is not None else ([], [])
         finally:
             self.close()
@@ -145,10 +154,11 @@ class PlotWorker:
         self._pool = None
 
 
-def write_run_files(out_dir, c, summary, plots=True):
-    """A crossing's files into ``out_dir``, one at a time, so that a file that cannot be written
-    costs only itself: crossing.csv, reference.csv and, with ``plots``, the plots (summary.json is
-    the job's last file, `write_json_file`).  Returns (paths written, [(what, reason)] not written)."""
+def write_run_files(out_dir, c):
+    """A crossing's histories into ``out_dir``, one file at a time, so that a file that cannot be
+    written costs only itself: crossing.csv, reference.csv (the plots are `PlotWorker`'s,
+    summary.json the job's last file, `write_json_file`).  Returns (paths written, [(what, reason)]
+    not written)."""
     from . import report
 
     out = Path(out_dir)
@@ -161,10 +171,6 @@ def write_run_files(out_dir, c, summary, plots=True):
     if c.reference_history is not None:
         _attempt(out, written, failed, "reference.csv", report.write_history_csv, out / "reference.csv",
                  c.reference_history)
-    if plots:
-        w, f = plot_files(out, c.history, c.scenario, summary.get("fatigue"))
-        written += w
-        failed += f
     return written, failed
 
 

@@ -101,9 +101,18 @@ def write_history_csv(path, h: History):
 
 
 def write_json(path, summary):
+    """``summary`` as JSON at ``path``, whole or not at all (written beside it, then renamed)."""
+    import os
+
     from .summary import json_safe
 
-    Path(path).write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def plot_crossing(out_dir, h: History, W, title=""):

@@ -1,12 +1,13 @@
-"""A second process beside the command's, for a part of its work that does not need the first:
-the crossing's plots (`outputs.PlotWorker`) and the reference run (`job.ReferenceRun`).
+"""Processes beside the command's: the crossing's plots (`outputs.PlotWorker`), the reference run
+(`job.ReferenceRun`), a study's workers (`study.executors.PoolExecutor`).
 
-`start` gives a one-worker process pool, spawned (no forked FMUs, threads or BLAS state), whose
-worker ignores SIGINT from its first instruction (a terminal's Ctrl-C reaches the whole process
-group: the command decides what Ctrl-C does, and a worker stopped in its imports would print a
-traceback), runs BLAS on one thread (its products are small; threads would fight over the two
-cores with this process) and ends when its parent ends, however it ends (`die_with_parent`:
-SIGKILL too).  It inherits this command's temporary root (`master.tempdirs`) and the basis cache.
+`pool` gives a process pool, spawned (no forked FMUs, threads or BLAS state), whose workers ignore
+SIGINT from their first instruction (a terminal's Ctrl-C reaches the whole process group: the
+command decides what Ctrl-C does, and a worker stopped in its imports would print a traceback),
+run BLAS on one thread (their products are small; threads would fight over the cores) and end
+when their parent ends, however it ends (`die_with_parent`: SIGKILL too).  They inherit this
+command's temporary root (`master.tempdirs`) and the basis cache.  `start` is a one-worker pool
+with its first task; `stop` ends a pool without waiting for it.
 """
 from __future__ import annotations
 
@@ -65,32 +66,50 @@ def cores():
         return os.cpu_count() or 1
 
 
-def start(then=None, args=(), first=None, first_args=()):
-    """A one-worker pool started now, its worker initialised with ``then(*args)`` after
-    `worker_init`, and ``first(*first_args)`` submitted at once (its future is returned with the
-    pool; ``first`` None: a no-op, so that the worker starts now and its start-up overlaps the
-    caller's work).  Returns (pool, future), or (None, None) where no process can be started."""
+def pool(workers, then=None, args=()):
+    """A pool of ``workers`` spawned processes (`worker_init`, then ``then(*args)``), all started
+    now with SIGINT ignored meanwhile, so that it is ignored in each worker from its first
+    instruction on (an ignored signal survives exec; the pool spawns its workers lazily, at the
+    submits, where the caller's handler would not be).  Raises what starting a process raises."""
     import multiprocessing
     import signal
     from concurrent.futures import ProcessPoolExecutor
 
     from . import tempdirs
 
-    tempdirs.root()  # made before the worker starts, so that it inherits it
+    tempdirs.root()  # made before the workers start, so that they inherit it
     main = threading.current_thread() is threading.main_thread()
-    # the worker is spawned by the first submit; SIGINT ignored meanwhile, so that it is ignored in the
-    # worker from its first instruction on (an ignored signal survives exec)
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    executor = None
     try:
-        pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=worker_init, initargs=(os.getpid(), then, args))
-        future = pool.submit(first, *first_args) if first is not None else pool.submit(int)
-        return pool, future
-    except (OSError, RuntimeError, ImportError):
-        return None, None
+        executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=worker_init, initargs=(os.getpid(), then, args))
+        for _ in range(workers):  # each submit spawns a worker while none is idle yet
+            executor.submit(int)
+        return executor
+    except BaseException:
+        if executor is not None:
+            executor.shutdown(wait=False, cancel_futures=True)
+        raise
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
+
+
+def start(then=None, args=(), first=None, first_args=()):
+    """A one-worker `pool` whose worker is initialised with ``then(*args)``, and ``first(*first_args)``
+    submitted to it at once (its future is returned with the pool; ``first`` None: nothing more,
+    the worker's start-up then overlaps the caller's work).  Returns (pool, future), or (None,
+    None) where no process can be started."""
+    try:
+        executor = pool(1, then, args)
+    except (OSError, RuntimeError, ImportError):
+        return None, None
+    try:
+        return executor, executor.submit(first, *first_args) if first is not None else None
+    except RuntimeError:  # the worker died at once
+        executor.shutdown(wait=False, cancel_futures=True)
+        return None, None
 
 
 def stop(pool, terminate=False):

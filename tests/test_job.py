@@ -80,7 +80,7 @@ def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_cro
     res = run_job(sc, DiesInAnotherProcess(), parallel=True)
     c = res.crossing
     assert c.history.ok and len(c.history.t) > 100
-    assert "its process ended without a result" in c.reference_history.error
+    assert "its process ended without a result (it crashed or was killed)" == c.reference_history.error
     assert c.error.startswith("reference run at 20 km/h: its process ended") and res.exit_status == 1
     assert res.summary["error"] == c.error and "mu" not in res.summary  # as for any failed reference run
 

@@ -146,11 +146,12 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
     KeyboardInterrupt()', or a segfault about one time in four.)"""
     codes = []
     # where: the phase's bar at 0 % (its FMUs starting: instantiate, initialise) or past it (the time loop);
-    # the reference at 10 km/h and 2.5e-4 s steps: its loop lasts long enough (~2 s with the native
-    # vehicle, ~10 000 exchanges) for the Ctrl-C sent after its bar moved to land in it (the bar lags the
-    # loop by up to 0.25 s, and the loop ended before it with 5e-4 s steps)
+    # the reference runs in its own process beside the crossing (its bar shown once the crossing is done):
+    # at 5 km/h and 2.5e-4 s steps (~20 000 exchanges, ~4 s with the native vehicle) it is still under
+    # way then, so that the Ctrl-C sent after its bar moved lands in its loop (the bar lags the loop by up
+    # to 0.25 s)
     slow_ref = tmp_path / "slow_ref.toml"
-    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 10.0"))
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
     plan = [("crossing", False), ("crossing", True), ("reference run", True), ("reference run", False),
             ("crossing", True)]
     for i, (part, in_loop) in enumerate(plan):
@@ -177,9 +178,13 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
     print(f"\nexit codes of 5 interrupted runs: {codes}")
 
 
-def test_ctrl_c_during_a_monolithic_run_too(short, tmp_path):
-    t = Terminal("run", "--monolithic", "--scenario", short, "--out", tmp_path)
-    assert t.wait_for(rb"reference run \(20 km/h\): +[0-9]+%")
+def test_ctrl_c_during_a_monolithic_run_too(tmp_path):
+    # the reference (in its own process beside the crossing) at 5 km/h in 1e-4 s steps: ~50 000 steps,
+    # still under way when the crossing's 4 000 are done and its bar has moved
+    slow_ref = tmp_path / "slow_ref.toml"
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
+    t = Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0", "--out", tmp_path)
+    assert t.wait_for(rb"reference run \(5 km/h\): +[1-9][0-9]?%")
     t.ctrl_c()
     rc, _, stderr = t.finish()
     assert rc == 130 and "Traceback" not in stderr

@@ -4,7 +4,6 @@
 ``close``; `master.study.execute` runs the study's tasks on one of them."""
 from __future__ import annotations
 
-import os
 import time
 from concurrent.futures import Future
 
@@ -43,19 +42,14 @@ class PoolExecutor:
     running crossings."""
 
     def __init__(self, workers):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from .. import side_process
 
-        from .. import tempdirs
-        from ..side_process import worker_init
-        tempdirs.root()  # made before the workers start, so that they inherit it
         # each worker (`side_process.worker_init`): one BLAS thread for the whole process (the products are
-        # small; several workers' threads would fight over the cores), Ctrl-C ignored (the parent stops the
-        # workers, none prints a traceback), ended with its parent (no orphans after a SIGKILL of the
-        # study); the joint's modal bases shared through the basis cache on disk ($MBEJ_BASIS_CACHE
-        # inherited), the temporary folders under the parent's ($MBEJ_TMP_ROOT inherited)
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=worker_init, initargs=(os.getpid(),))
+        # small; several workers' threads would fight over the cores), Ctrl-C ignored from its first
+        # instruction (the parent stops the workers, none prints a traceback), ended with its parent (no
+        # orphans after a SIGKILL of the study); the joint's modal bases shared through the basis cache on
+        # disk ($MBEJ_BASIS_CACHE inherited), the temporary folders under the parent's ($MBEJ_TMP_ROOT)
+        self.pool = side_process.pool(workers)
         self._abort = False
 
     def submit(self, fn, *a, priority=0, key=None):
@@ -71,16 +65,14 @@ class PoolExecutor:
             f.cancel()
 
     def close(self):
+        """Wait for the workers; after an interruption (`cancel`) terminate them instead (nothing of
+        their running crossings is stored)."""
+        from .. import side_process
+
         if not self._abort:
             self.pool.shutdown(wait=True, cancel_futures=True)
             return
-        processes = list((getattr(self.pool, "_processes", None) or {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:  # running crossings are not waited for: nothing of them is stored
-            if p.is_alive():
-                p.terminate()
-        for p in processes:
-            p.join(timeout=5)
+        side_process.stop(self.pool, terminate=True)
 
 
 CONNECT_TIMEOUT_S = 5.0  # how long to wait for a Dask scheduler to answer [s] (distributed's default: 30)
