@@ -56,14 +56,13 @@ STEP_FAR_DEFAULT = 4e-3  # longest step while no tire can touch the joint, unles
 
 
 def far_multiple(step_far, step):
-    """How many base steps ``step`` a far step spans: ``step_far`` None is the default (the most base
-    steps within `STEP_FAR_DEFAULT`), 0 turns far steps off (1), a value is that many steps (an
-    integer multiple of ``step``: checked where it is given)."""
-    if step_far is None:
-        return max(1, int(STEP_FAR_DEFAULT / step * (1 + 1e-9)))
+    """How many base steps ``step`` a far step spans: the most within ``step_far`` (None: within
+    `STEP_FAR_DEFAULT`), at least one; 0 turns far steps off (1).  (A co-simulation's step_far is
+    checked to be a multiple of its communication step; a monolithic run's base step, dz / v,
+    differs between the crossing and its reference, so there it is a bound.)"""
     if step_far == 0:
         return 1
-    return max(1, int(round(step_far / step)))
+    return max(1, int((STEP_FAR_DEFAULT if step_far is None else step_far) / step * (1 + 1e-9)))
 
 
 class FarSteps:

@@ -81,15 +81,12 @@ def _release_pythonfmu_state(dll):
     release()
 
 
-def read_fmu(path, label):
-    """The model description of an FMU file, after checking that it is one this platform can
-    run: a zip archive with a modelDescription.xml that parses, a co-simulation part and its
-    binary for this platform (``binaries/linux64/<modelIdentifier>.so`` here).  InterfaceError
-    naming the file and what is wrong otherwise; reads the archive's directory and the model
-    description only."""
+def read_archive(path, label):
+    """(``what``, member names, model description) of an FMU file, after the checks every FMI
+    version shares: a zip archive, a modelDescription.xml that parses, no member outside the
+    archive's folder.  InterfaceError naming the file (``what``: "<label> FMU '<path>'") and what is
+    wrong otherwise; reads the archive's directory and the model description only."""
     import zipfile
-
-    import fmpy
 
     path = str(path)
     what = f"{label} FMU {path!r}"
@@ -107,21 +104,39 @@ def read_fmu(path, label):
     unsafe = sorted(n for n in names if n.startswith(("/", "\\")) or ".." in n.replace("\\", "/").split("/")
                     or (len(n) > 1 and n[1] == ":"))
     if unsafe:
-        raise InterfaceError(f"{what}: the archive has members outside its folder ({', '.join(unsafe[:3])}): "
-                             f"refused (unpacking it would write elsewhere)")
+        raise InterfaceError(f"{what}: the archive has members with absolute or parent paths "
+                             f"({', '.join(unsafe[:3])}): refused (an unpacker may write outside its folder)")
     try:
         md = read_model_description(path, validate=False)
     except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike
         raise InterfaceError(f"{what}: its modelDescription.xml cannot be read: {type(exc).__name__}: {exc}") from None
+    return what, names, md
+
+
+def check_runnable(what, names, md, platform_folder):
+    """InterfaceError unless the FMU has a co-simulation part, its binary in
+    ``binaries/<platform_folder>/`` and, built with pythonfmu, its resources/."""
+    import fmpy
+
     if md.coSimulation is None:
         raise InterfaceError(f"{what}: {md.modelName!r} is not a co-simulation FMU")
-    binary = f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    binary = f"binaries/{platform_folder}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
     if binary not in names:
         raise InterfaceError(f"{what} has no binary for this platform ({binary} is missing)")
     if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
         # pythonfmu's library dereferences what it reads from resources/ unchecked: a SIGSEGV, no message
         raise InterfaceError(f"{what} is a PythonFMU FMU without its resources/ (resources/slavemodule.txt is "
                              f"missing): its binary would crash the host; rebuild it")
+
+
+def read_fmu(path, label):
+    """The model description of an FMU file this platform can run (`read_archive`, `check_runnable`
+    for ``binaries/linux64/<modelIdentifier>.so`` here); InterfaceError naming the file and what is
+    wrong otherwise."""
+    import fmpy
+
+    what, names, md = read_archive(path, label)
+    check_runnable(what, names, md, fmpy.platform)
     return md
 
 
@@ -200,7 +215,72 @@ class _RealBuffer:
         self.values = np.ctypeslib.as_array(self.buf)  # numpy view of the buffer (no copy)
 
 
-class FMUSimulator:
+class FMUInstance:
+    """What an FMU instance of either FMI version does alike: calls that mark it failed and raise
+    `FMUError` with what it logged (`_call`, `_status`), the temporary folder it is unpacked into,
+    and `free` (terminate if healthy, free the instance, unload the library, remove the folder;
+    never raises).  Subclasses set ``fmu`` and give `_free_instance`."""
+
+    def __init__(self, name, md, vars_, missing, path):
+        self.name, self.md, self.vars, self.missing = name, md, vars_, missing
+        self.missing_parameters = []
+        self.messages = []
+        self.failed = False
+        self.fmu = None
+        self._tmp = tempdirs.mkdtemp(prefix=f"mbej-{name}-")
+        self._path = str(path)
+
+    def _call(self, what, fn, *args):
+        if self.failed:
+            raise FMUError(self.name, what, "refused", self.messages + ["instance failed before; not called again"])
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            self.failed = True
+            status = str(exc).rsplit("(", 1)[-1].rstrip(").")
+            raise FMUError(self.name, what, status, self.messages) from None
+        except Exception as exc:  # a failure of fmpy itself: treat the instance as failed
+            self.failed = True
+            raise FMUError(self.name, what, type(exc).__name__, self.messages + [str(exc)]) from None
+
+    def _status(self, what, res):
+        """After a raw call returned ``res`` > warning: the instance failed (FMUError)."""
+        self.failed = True
+        label = _STATUS[res] if 0 <= res < len(_STATUS) else str(res)
+        raise FMUError(self.name, what() if callable(what) else what, label, self.messages)
+
+    def _free_instance(self):
+        raise NotImplementedError
+
+    def free(self):
+        """Terminate (if healthy) and free the instance; never raises, never calls a failed instance
+        other than freeInstance."""
+        if self.fmu is not None:
+            if not self.failed:
+                try:
+                    self.fmu.terminate()
+                except Exception as exc:  # noqa: BLE001 - report and go on freeing
+                    self.messages.append(f"[master] terminate failed: {exc}")
+            try:
+                self._free_instance()
+            except Exception as exc:  # noqa: BLE001
+                self.messages.append(f"[master] freeInstance failed: {exc}")
+            try:
+                self.fmu.freeLibrary()
+            except Exception as exc:  # noqa: BLE001
+                self.messages.append(f"[master] unloading the FMU's library failed: {exc}")
+            self.fmu = None
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+        return False
+
+
+class FMUSimulator(FMUInstance):
     """An FMU instance: instantiate, parameterise, step, exchange, save/restore, free (a `Simulator`).
 
     Parameters
@@ -215,34 +295,14 @@ class FMUSimulator:
     """
 
     def __init__(self, path, name, expected):
-        self.name = name
-        self.md = read_fmu(path, name)
-        self.vars, self.missing = check_interface(self.md, expected, name)
-        self.missing_parameters = []
-        self.messages = []
-        self.failed = False
-        self.fmu = None
-        self._tmp = tempdirs.mkdtemp(prefix=f"mbej-{name}-")
-        self._path = str(path)
+        md = read_fmu(path, name)
+        super().__init__(name, md, *check_interface(md, expected, name), path)
 
     # ------------------------------------------------------------------ lifecycle
     def _logger(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         self.messages.append(f"[{label}] {text}")
-
-    def _call(self, what, fn, *args):
-        if self.failed:
-            raise FMUError(self.name, what, "refused", self.messages + ["instance failed before; not called again"])
-        try:
-            return fn(*args)
-        except FMICallException as exc:
-            self.failed = True
-            status = str(exc).rsplit("(", 1)[-1].rstrip(").")
-            raise FMUError(self.name, what, status, self.messages) from None
-        except Exception as exc:  # a failure of fmpy itself: treat the instance as failed
-            self.failed = True
-            raise FMUError(self.name, what, type(exc).__name__, self.messages + [str(exc)]) from None
 
     def instantiate(self, parameters, start_time=0.0):
         """Load, instantiate (logging on), set parameters by name, initialise."""
@@ -280,12 +340,6 @@ class FMUSimulator:
         funcs = self.fmu._functions
         self._raw = {name: funcs[name] for name in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")}
         self._comp = self.fmu.component
-
-    def _status(self, what, res):
-        """After a raw call returned ``res`` > fmi2Warning: the instance failed (FMUError)."""
-        self.failed = True
-        label = _STATUS[res] if 0 <= res < len(_STATUS) else str(res)
-        raise FMUError(self.name, what() if callable(what) else what, label, self.messages)
 
     def set_parameters(self, parameters):
         """Set parameters by name; one the FMU does not have is skipped and listed in
@@ -349,30 +403,8 @@ class FMUSimulator:
     def free_state(self, state):
         self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
-    def free(self):
-        """Terminate (if healthy) and free the instance; never raises, never calls a failed instance
-        other than freeInstance."""
-        if self.fmu is not None:
-            if not self.failed:
-                try:
-                    self.fmu.terminate()
-                except Exception as exc:  # noqa: BLE001 - report and go on freeing
-                    self.messages.append(f"[master] terminate failed: {exc}")
-            try:
-                self.fmu.fmi2FreeInstance(self.fmu.component)
-            except Exception as exc:  # noqa: BLE001
-                self.messages.append(f"[master] freeInstance failed: {exc}")
+    def _free_instance(self):
+        try:
+            self.fmu.fmi2FreeInstance(self.fmu.component)
+        finally:
             _release_pythonfmu_state(self.fmu.dll)
-            try:
-                self.fmu.freeLibrary()
-            except Exception as exc:  # noqa: BLE001
-                self.messages.append(f"[master] unloading the FMU's library failed: {exc}")
-            self.fmu = None
-        shutil.rmtree(self._tmp, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.free()
-        return False

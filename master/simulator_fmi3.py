@@ -16,46 +16,27 @@ from __future__ import annotations
 
 import copy
 import ctypes
-import shutil
-import zipfile
 
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
-from . import tempdirs
 from .contract import Layout, SignalBuffer
-from .simulator import FMUError, FMUSimulator, InterfaceError, _RealBuffer, check_interface
+from .simulator import (FMUError, FMUInstance, FMUSimulator, InterfaceError, _RealBuffer, check_interface,
+                        check_runnable, read_archive)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal"]
 
 
 def read_fmu3(path, label):
-    """The model description of an FMI 3.0 FMU file this platform can run (a zip archive with a
-    modelDescription.xml, a co-simulation part and ``binaries/<platform tuple>/<modelIdentifier>``);
-    InterfaceError naming the file and what is wrong otherwise."""
+    """The model description of an FMI 3.0 FMU file this platform can run (`simulator.read_archive`,
+    FMI 3.0, `simulator.check_runnable` for ``binaries/<platform tuple>/``); InterfaceError naming the
+    file and what is wrong otherwise."""
     import fmpy
 
-    path = str(path)
-    what = f"{label} FMU {path!r}"
-    try:
-        with zipfile.ZipFile(path) as zf:
-            names = set(zf.namelist())
-    except (IsADirectoryError, zipfile.BadZipFile, EOFError, OSError) as exc:
-        raise InterfaceError(f"{what} cannot be read as an FMU: {exc}") from None
-    if "modelDescription.xml" not in names:
-        raise InterfaceError(f"{what} is not an FMU: the archive has no modelDescription.xml")
-    try:
-        md = read_model_description(path, validate=False)
-    except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike
-        raise InterfaceError(f"{what}: its modelDescription.xml cannot be read: {type(exc).__name__}: {exc}") from None
+    what, names, md = read_archive(path, label)
     if md.fmiVersion != "3.0":
         raise InterfaceError(f"{what}: FMI version {md.fmiVersion} is not 3.0")
-    if md.coSimulation is None:
-        raise InterfaceError(f"{what}: {md.modelName!r} is not a co-simulation FMU")
-    binary = f"binaries/{fmpy.platform_tuple}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
-    if binary not in names:
-        raise InterfaceError(f"{what} has no binary for this platform ({binary} is missing)")
+    check_runnable(what, names, md, fmpy.platform_tuple)
     return md
 
 
@@ -69,39 +50,19 @@ def check_interface3(md, expected, fmu_label):
     return check_interface(as_checked, expected, fmu_label)
 
 
-class FMU3Simulator:
+class FMU3Simulator(FMUInstance):
     """An FMI 3.0 co-simulation FMU instance (a `master.simulator.Simulator`); the parameters as for
     `master.simulator.FMUSimulator`."""
 
     def __init__(self, path, name, expected):
-        self.name = name
-        self.md = read_fmu3(path, name)
-        self.vars, self.missing = check_interface3(self.md, expected, name)
-        self.missing_parameters = []
-        self.messages = []
-        self.failed = False
-        self.fmu = None
-        self._tmp = tempdirs.mkdtemp(prefix=f"mbej-{name}-")
-        self._path = str(path)
+        md = read_fmu3(path, name)
+        super().__init__(name, md, *check_interface3(md, expected, name), path)
 
     # ------------------------------------------------------------------ lifecycle
     def _logger(self, env, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         self.messages.append(f"[{label}] {text}")
-
-    def _call(self, what, fn, *args):
-        if self.failed:
-            raise FMUError(self.name, what, "refused", self.messages + ["instance failed before; not called again"])
-        try:
-            return fn(*args)
-        except FMICallException as exc:
-            self.failed = True
-            status = str(exc).rsplit("(", 1)[-1].rstrip(").")
-            raise FMUError(self.name, what, status, self.messages) from None
-        except Exception as exc:  # a failure of fmpy itself: treat the instance as failed
-            self.failed = True
-            raise FMUError(self.name, what, type(exc).__name__, self.messages + [str(exc)]) from None
 
     def instantiate(self, parameters, start_time=0.0):
         """Load, instantiate (logging on, no event mode, no early return), set parameters by name,
@@ -134,11 +95,6 @@ class FMU3Simulator:
         self._flags = [fmi3Boolean() for _ in range(3)]
         self._last = fmi3Float64()
         self._out = [ctypes.pointer(f) for f in self._flags] + [ctypes.pointer(self._last)]
-
-    def _status(self, what, res):
-        self.failed = True
-        label = _STATUS[res] if 0 <= res < len(_STATUS) else str(res)
-        raise FMUError(self.name, what() if callable(what) else what, label, self.messages)
 
     def set_parameters(self, parameters):
         """Set parameters by name (Float64, Int32, Boolean); one the FMU does not have is skipped and
@@ -201,32 +157,8 @@ class FMU3Simulator:
     def free_state(self, state):
         self._call("fmi3FreeFMUState", self.fmu.freeFMUState, state)
 
-    def free(self):
-        """Terminate (if healthy) and free the instance; never raises, never calls a failed instance
-        other than freeInstance."""
-        if self.fmu is not None:
-            if not self.failed:
-                try:
-                    self.fmu.terminate()
-                except Exception as exc:  # noqa: BLE001 - report and go on freeing
-                    self.messages.append(f"[master] terminate failed: {exc}")
-            try:
-                self.fmu.fmi3FreeInstance(self.fmu.component)
-            except Exception as exc:  # noqa: BLE001
-                self.messages.append(f"[master] freeInstance failed: {exc}")
-            try:
-                self.fmu.freeLibrary()
-            except Exception as exc:  # noqa: BLE001
-                self.messages.append(f"[master] unloading the FMU's library failed: {exc}")
-            self.fmu = None
-        shutil.rmtree(self._tmp, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.free()
-        return False
+    def _free_instance(self):
+        self.fmu.fmi3FreeInstance(self.fmu.component)
 
 
 def open_simulator(path, name, expected):

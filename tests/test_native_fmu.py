@@ -157,6 +157,23 @@ def test_model_descriptions_declare_the_pythonfmu_vehicles_interface(native_fmus
     assert any("16.66666666666667" in s for s in inexact)  # the comparison saw the one it must
 
 
+@pytest.mark.parametrize("member", ["/tmp/mbej-evil.txt", "resources/../../evil.txt"])
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions(native_fmus, key, member, tmp_path):
+    """The archive checks are one function for FMI 2.0 and 3.0 (the 3.0 reader had none of them)."""
+    from master.simulator import InterfaceError
+    from master.simulator_fmi3 import check_fmu
+    from master.contract import expected_variables
+
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(native_fmus[key]) as src, zipfile.ZipFile(bad, "w") as out:
+        for info in src.infolist():
+            out.writestr(info, src.read(info))
+        out.writestr(member, "x")
+    with pytest.raises(InterfaceError, match="absolute or parent paths"):
+        check_fmu(bad, "vehicle", expected_variables("vehicle"))
+
+
 def test_both_validate_in_fmpy(native_fmus):
     for key in ("fmi2", "fmi3"):
         assert validate_fmu(str(native_fmus[key])) == [], key

@@ -120,7 +120,6 @@ def test_a_damaged_fmu_is_refused_by_the_dry_run_with_its_reason(kind, words, st
     rc, out, err, _ = cli("run", "--dry-run", "--vehicle-fmu", broken_fmus[kind], "--joint-fmu", fmus_built["mbej"])
     assert rc == status and all(w in err for w in words), err
     assert "Traceback" not in err and "findClass" not in err
-    assert not Path("/tmp/mbej-evil.txt").exists()
 
 
 def test_the_dry_run_loads_and_initialises_the_fmus_it_checks(fmus_built):
@@ -335,3 +334,14 @@ def test_temporary_folders_are_removed_after_a_failed_load_and_after_a_killed_st
     run = subprocess.run([sys.executable, "-m", "master.cli", "run", "--dry-run", "--monolithic"], env=env,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0 and list(tmp.iterdir()) == [], list(tmp.iterdir())
+
+
+def test_a_monolithic_step_far_is_its_own_not_a_multiple_of_the_communication_step():
+    """--step-far 3e-4 was refused with --monolithic as 'a multiple of step = 0.0002 s', a step a
+    monolithic run does not have; there it bounds the far steps (the most internal steps within it)."""
+    rc, out, err = call("run", "--monolithic", "--step-far", "3e-4", "--dry-run")
+    assert rc == 0 and "steps expected" in out, err
+    rc, _, err = call("run", "--step-far", "3e-4", "--dry-run")
+    assert rc == 2 and "multiple of step" in err
+    rc, _, err = call("run", "--monolithic", "--step-far", "-1", "--dry-run")
+    assert rc == 2 and "step_far" in err

@@ -74,8 +74,9 @@ def add_cosim_options(p):
     p.add_argument("--atol", type=float, help="iterative: absolute tolerance, normalised values (default 1e-6)")
     p.add_argument("--max-iter", type=int, dest="max_iter", help="iterative: iterations per step (default 10)")
     p.add_argument("--step-far", type=float, dest="step_far", metavar="S",
-                   help="step while no tire patch is near the joint [s] (default 4e-3 in whole steps; 0: none; "
-                        "monolithic runs too)")
+                   help="step while nothing recorded could change (no tire near the joint, the joint and, for mu, "
+                        "the tires quiet) [s]: a multiple of --step (default: the most steps within 4e-3 s; 0: "
+                        "none); monolithic: the most internal steps within it")
     p.add_argument("--fmu-dir", dest="fmu_dir", default="fmus", metavar="DIR",
                    help="where the FMUs are built (default fmus)")
     p.add_argument("--vehicle-fmu", dest="vehicle_fmu", metavar="FMU", help="use another vehicle FMU")
@@ -143,10 +144,23 @@ def refuse_inert(args, monolithic, fatigue=True):
             raise ScenarioError(f"{', '.join(inert)}: the fatigue evaluation is off (--no-fatigue)")
 
 
-def cosim_options(args):
+def cosim_options(args, monolithic=False):
+    """The `cosim.CosimOptions` of the command line (checked on their own: a bad value is refused
+    with --monolithic too, not ignored); with ``monolithic`` without --step-far, which is then the
+    monolithic run's (`monolithic_step_far`), not a multiple of a communication step."""
     from ..cosim import CosimOptions
 
-    return CosimOptions(**{k: getattr(args, k) for k in COSIM_OPTIONS if getattr(args, k, None) is not None})
+    return CosimOptions(**{k: getattr(args, k) for k in COSIM_OPTIONS if getattr(args, k, None) is not None
+                           and not (monolithic and k == "step_far")})
+
+
+def monolithic_step_far(value):
+    """--step-far of a monolithic run: 0 (none), None (the default), or a positive finite step [s]
+    (the far steps are the most internal steps within it)."""
+    from mbej_common.parameters import require
+    if value is not None and value != 0:
+        require(isinstance(value, float) and 0 < value < 1e3, "step_far", value, "> 0 (or 0: none)", "s")
+    return value
 
 
 def check_fmus(fmu_dir, vehicle_fmu=None, joint_fmu=None):
@@ -236,9 +250,10 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
         integer("workers", args.workers, 0)
     if args.scheduler:
         study.check_scheduler(args.scheduler)
-    opts = cosim_options(args)
+    opts = cosim_options(args, monolithic)
     if monolithic:
-        engine, fmus = study.engine_spec(True, fatigue=fatigue, force=args.force, step_far=args.step_far)
+        engine, fmus = study.engine_spec(True, fatigue=fatigue, force=args.force,
+                                         step_far=monolithic_step_far(args.step_far))
     else:
         opts.check(base_sc)
         check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)

@@ -6,6 +6,7 @@ import json
 import sys
 
 from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
+                      monolithic_step_far,
                       refuse_inert, scenario_input, seconds)
 
 
@@ -50,14 +51,6 @@ def timings_line(parts):
     return f"wall time {seconds(sum(p['total_s'] for p in parts.values()))}: " + ", ".join(lines)
 
 
-def monolithic_step_far(value):
-    """--step-far of a monolithic run: 0 (none), None (the default), or a positive finite step [s]."""
-    from mbej_common.parameters import require
-    if value is not None and value != 0:
-        require(isinstance(value, float) and value > 0 and value < 1e3, "step_far", value, "> 0 (or 0: none)", "s")
-    return value
-
-
 def cmd_run(args):
     from .. import progress
     from ..job import reference_beside, run_job, run_processes
@@ -68,7 +61,7 @@ def cmd_run(args):
     # every check first: options, scenario, output folder, size, FMU files; nothing is loaded yet
     refuse_inert(args, args.monolithic, args.fatigue)
     sc = scenario_input(args).build().check_reference()
-    opts = cosim_options(args)  # made with --monolithic too: a bad value is refused, not ignored
+    opts = cosim_options(args, args.monolithic)  # made with --monolithic too: a bad value is refused, not ignored
     opts = None if args.monolithic else opts.check(sc)
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
