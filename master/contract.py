@@ -15,7 +15,7 @@ descriptions):
     vehicle ``x_wheels`` (x_<W>)                                ->  joint ``x`` (once, after initialisation)
 
 The vehicle's contact outputs feed through from its beam inputs; the joint's outputs do not
-depend on its forces.  SignalBuffer the master only records (tire forces, wheel motion, axle
+depend on its forces.  The signals the master only records (tire forces, wheel motion, axle
 positions, monitor deflections) and the vehicle's static tire loads ``F_static`` (calculated
 parameters ``F_static_<W>``, read once after initialisation) are *optional*: a foreign FMU without
 them still couples, and the run reports them as missing (a vehicle without ``F_static_<W>`` is

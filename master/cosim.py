@@ -91,6 +91,12 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
         check_fmu(path, role, expected_variables(role))
 
 
+def cosim_fingerprint(options, fmu_digests, weld_stresses, tire_peaks):
+    """What identifies a co-simulation's results ({name: SHA-256} of its FMU files)."""
+    return {"engine": "cosim", "options": dataclasses.asdict(options), "fmus": dict(fmu_digests),
+            **({"fatigue": True} if weld_stresses else {}), **({} if tire_peaks else {"tire_peaks": False})}
+
+
 @dataclass(frozen=True)
 class CoSimulation:
     """The co-simulation engine: ``options`` and the two FMU files ``fmus`` {"vehicle", "mbej"}."""
@@ -108,8 +114,7 @@ class CoSimulation:
     def fingerprint(self):
         """What identifies this engine's results: the options and the SHA-256 of both FMU files."""
         digests = {n: hashlib.sha256(Path(self.fmus[n]).read_bytes()).hexdigest() for n in ("vehicle", "mbej")}
-        return {"engine": "cosim", "options": dataclasses.asdict(self.options), "fmus": digests,
-                **({"fatigue": True} if self.weld_stresses else {}), **({} if self.tire_peaks else {"tire_peaks": False})}
+        return cosim_fingerprint(self.options, digests, self.weld_stresses, self.tire_peaks)
 
     def cost(self, sc: Scenario):
         """Relative cost of a crossing (communication steps), for scheduling the longest first."""

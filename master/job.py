@@ -265,12 +265,12 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
         if stop.requested and beside is None:
             return done("reference run", static=static, static_error=static_error)
         ref_sc, ref_engine = reference_plan(sc, engine)
-        key = repr((ref_sc, ref_engine.fingerprint))
+        key = repr((ref_sc, ref_engine.fingerprint)) if reference_cache is not None else None  # (digests the FMUs)
         t0 = time.perf_counter()
         if beside is not None:
             phase(f"reference run ({ref_sc.speed_kmh:g} km/h)", ref_sc.stop_time)
             ref, timings["reference_own"] = beside.result(stop, progress)
-        elif reference_cache is not None and key in reference_cache:
+        elif key is not None and key in reference_cache:
             ref = reference_cache[key]
         else:
             phase(f"reference run ({ref_sc.speed_kmh:g} km/h)", ref_sc.stop_time)
@@ -335,7 +335,7 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     process beside the crossing (`ReferenceRun`; the same results to the bit); default: where this
     process may use two CPUs or more."""
     from .outputs import PlotWorker, write_json_file, write_run_files
-    from .summary import crossing_summary, fatigue_of, json_safe
+    from .summary import crossing_fatigue, crossing_summary, json_safe
 
     started = time.perf_counter() if started is None else started
     beside = ReferenceRun(sc, engine) if reference_beside(sc, parallel) else None
@@ -346,7 +346,7 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     fatigue = {}  # the crossing's, evaluated once: for its plots and its summary
 
     def crossing_done(h):
-        fatigue["crossing"] = None if h.interrupted else fatigue_of(h, sc)
+        fatigue["crossing"] = crossing_fatigue(h, sc)
         plots.submit(out, h, sc, fatigue["crossing"])
 
     try:

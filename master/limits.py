@@ -4,7 +4,7 @@ size limit every run is held to (unless ``--force``), the expected wall time and
 A run records one row per communication point (per internal step monolithic, each far step one
 point) of the crossing and of its reference run: `row_bytes` each (44 values, 94 with the weld
 stresses of the fatigue evaluation); how many points the far steps leave is estimated from the
-run's timeline (`recorded_points`).  Its cost is a sum of measured per-point and per-step costs
+run's timeline (`expected_steps`).  Its cost is a sum of measured per-point and per-step costs
 (`COSTS`), its memory a measured base per process and a multiple of the histories.
 
 Limits (``--force`` passes both):
@@ -183,8 +183,8 @@ def duration(seconds):
 
 
 def _kernel_available():
-    from .monolithic import compiled_vehicle
-    return compiled_vehicle()
+    from vehicle_fmu.validity import compiled_kernel
+    return compiled_kernel()
 
 
 _DECAY = {}  # VehicleParams, belt, patch -> the slowest decay rate of the vehicle's modes [1/s]
@@ -222,8 +222,9 @@ def _fine_time(sc: Scenario, far_span, tire_peaks):
     return (a1 - a0) + max(0.0, b1 - max(b0, a1))
 
 
-def recorded_points(sc: Scenario, step, far, tire_peaks=True):
-    """Expected points of a run at base step ``step`` [s] with far steps of ``far`` base steps."""
+def expected_steps(sc: Scenario, step, far, tire_peaks=True):
+    """Expected steps of a run at base step ``step`` [s] with far steps of ``far`` base steps (it
+    records one point more)."""
     n_total = int(math.ceil(sc.stop_time / step - 1e-9))
     if far <= 1:
         return n_total
@@ -263,10 +264,10 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
             per_internal, setup = c["cosim_internal"], c["cosim_setup"]
         n_base = int(math.ceil(s.stop_time / base - 1e-9))
         n_int = n_base * max(1, round(base / dt))
-        points = recorded_points(s, base, far, tire_peaks=crossing)
-        seconds = setup + points * per_point + n_int * per_internal
-        plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, base, points + 1, n_int,
-                               (points + 1) * row_bytes(s, fatigue_here), seconds, n_base + 1))
+        steps = expected_steps(s, base, far, tire_peaks=crossing)
+        seconds = setup + steps * per_point + n_int * per_internal
+        plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, base, steps + 1, n_int,
+                               (steps + 1) * row_bytes(s, fatigue_here), seconds, n_base + 1))
     return plan
 
 

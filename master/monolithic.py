@@ -63,16 +63,6 @@ def joint_stepper(sc: Scenario):
     return st
 
 
-def compiled_vehicle():
-    """Whether the monolithic run's vehicle runs on the compiled kernel (for the cost estimate of
-    `master.limits`: the pure-Python vehicle costs ~70 µs more per step)."""
-    from vehicle_fmu import kernel
-    try:
-        return bool(kernel.status()["available"]) and kernel.requested() != "python"
-    except (OSError, RuntimeError, ValueError):  # an estimate only: a bad $MBEJ_VEHICLE_KERNEL is refused elsewhere
-        return False
-
-
 def make_vehicle(sc: Scenario):
     """The vehicle physics of a scenario, in static equilibrium at the start."""
     return Vehicle(sc.vehicle, sc.surface, sc.run_params())

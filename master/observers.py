@@ -22,7 +22,7 @@ class Recording:
     Parameters
     ----------
     n_rows : int
-        Rows to preallocate (points of the run).
+        Most rows the run can record (its points without far steps); the recorder grows to them.
     F_static : array (4,)
         The static tire loads [N] the history carries.
     kinematics : callable

@@ -87,7 +87,7 @@ class Recorder:
         self.sigma = None if sigma_shape is None else np.empty((self.capacity, *sigma_shape))
         self.F_static = np.asarray(F_static, float)
         self._plan = None    # per channel of a mapping source: (rows, source index, key)
-        self._flat = None    # per SignalBuffer source: (rows (n_rows, size), source index, layout, keys)
+        self._flat = None    # per SignalBuffer source: (rows (capacity, size), source index, layout, keys)
 
     def _make_plan(self, sources):
         self._plan, self._flat, taken = [], [], set()

@@ -62,6 +62,11 @@ def run_summary(sc, mode, run_peaks=None, ref_peaks=None, steps=0, wall_time=0.0
     return summary
 
 
+def crossing_fatigue(h: History, sc):
+    """The crossing's `fatigue_of`, none for a crossing Ctrl-C cut (its ranges are not the crossing's)."""
+    return None if h.interrupted else fatigue_of(h, sc)
+
+
 def fatigue_of(h: History, sc):
     """`master.fatigue.assess` of a history's weld stresses (None if not recorded or empty)."""
     from .fatigue import assess
@@ -80,7 +85,7 @@ def crossing_summary(c, fatigue=_UNSET):
     W = c.scenario.W
     cut = c.interruption
     if fatigue is _UNSET:
-        fatigue = fatigue_of(c.history, c.scenario) if cut is None or cut.part != "crossing" else None
+        fatigue = crossing_fatigue(c.history, c.scenario)
     ok = c.error is None and cut is None  # a part cut by Ctrl-C gives no impact factors
     h, ref = c.history, c.reference_history
     summary = run_summary(c.scenario, c.engine.label, peaks(h, W) if ok else None,

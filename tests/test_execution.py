@@ -34,14 +34,16 @@ def _coupling():
 class Watch:
     """An observer that notes every call."""
 
-    def __init__(self, stop_at=None):
-        self.calls, self.stop_at = [], stop_at
+    def __init__(self, stop_at=None, log=None):
+        self.calls, self.stop_at, self.log = [], stop_at, log
 
     def started(self, execution):
         self.calls.append(("started", execution.step))
 
     def observe(self, n, t, c):
         self.calls.append(("observe", n, t))
+        if self.log is not None:
+            self.log.append(("watch", "observe", n))
         return n == self.stop_at
 
     def finished(self, outcome):
@@ -50,16 +52,25 @@ class Watch:
 
 def test_the_loop_calls_each_observer_once_per_point_on_the_integer_grid():
     c, log = _coupling()
-    w = Watch()
+    w = Watch(log=log)
     out = Execution(c, Jacobi(), H, 10, [w]).run()
     assert w.calls[0] == ("started", H) and w.calls[-1] == ("finished", 10, False)
     points = [call for call in w.calls if call[0] == "observe"]
     assert [p[1] for p in points] == list(range(11))
     assert [p[2] for p in points] == [n * H for n in range(11)]  # n h exactly, no running sum
     assert out.points == 11 and out.error is None
-    # observers see each point after the coupling observed it: the joint read before the observer
-    first_observe = next(k for k, e in enumerate(log) if e[:2] == ("mbej", "get"))
-    assert log[first_observe][2] == ("y", "ydot")
+    # observers see each point after the coupling observed it: at every point both simulators were read
+    # (the joint's outputs, the vehicle's) after the last step and before the observer is called
+    observed = [k for k, e in enumerate(log) if e[:2] == ("watch", "observe")]
+    assert len(observed) == 11
+    previous = -1
+    for k in observed:
+        since = [e[:2] for e in log[previous + 1:k]]
+        assert ("mbej", "get") in since and ("vehicle", "get") in since, (k, since)
+        steps = [i for i, e in enumerate(log[:k]) if e[1] == "do_step"]
+        gets = [i for i, e in enumerate(log[:k]) if e[:2] == ("mbej", "get")]
+        assert not steps or gets[-1] > steps[-1]  # the point's values, read after its step
+        previous = k
 
 
 def test_an_observer_that_returns_true_ends_the_run_after_that_point():
@@ -139,6 +150,22 @@ def test_ctrl_c_sets_the_stop_request_instead_of_raising():
             assert inner is request
     assert request.requested and out.stopped and out.steps in (2, 3)
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_a_nested_block_with_its_own_request_is_set_by_ctrl_c_too():
+    """A caller's request given to a nested block (run_crossing(stop=...) inside run_job's block) was
+    dropped for the outer one: Ctrl-C never reached it."""
+    mine = interrupt.StopRequest()
+    with interrupt.deferred_sigint() as outer:
+        with interrupt.deferred_sigint(mine) as inner:
+            assert inner is mine
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs at the next bytecode
+                if mine.requested:
+                    break
+        assert mine.requested and outer.requested
+        with interrupt.deferred_sigint(outer) as same:
+            assert same is outer
 
 
 def test_a_simulator_failure_ends_the_loop_with_its_message_and_the_points_so_far():

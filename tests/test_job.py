@@ -22,6 +22,7 @@ SHORT = dict(d_out=0.6, ref_speed_kmh=20.0, dt=5e-4)
 def _same_history(a, b):
     for f in dataclasses.fields(a):
         x, y = getattr(a, f.name), getattr(b, f.name)
+        assert type(x) is type(y), f.name
         if isinstance(x, np.ndarray):
             assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), f.name
     assert (a.steps, a.error, a.interrupted, a.missing) == (b.steps, b.error, b.interrupted, b.missing)
@@ -40,10 +41,14 @@ def test_the_reference_run_beside_the_crossing_gives_the_same_results_to_the_bit
     drop = ("timings", "wall_time_total_s", "wall_time_s", "init_time_s", "setup_time_s")  # times
     assert {k: v for k, v in beside.summary.items() if k not in drop} == \
         {k: v for k, v in serial.summary.items() if k not in drop}
-    ref = beside.summary["timings"]["reference"]
-    assert "own_process_s" in ref and "own_process_s" not in serial.summary["timings"]["reference"]
-    assert sum(p["total_s"] for p in beside.summary["timings"].values()) == \
-        pytest.approx(beside.summary["wall_time_total_s"], rel=1e-9)
+    parts = beside.summary["timings"]
+    ref = parts["reference"]
+    assert "own_process_s" not in serial.summary["timings"]["reference"]
+    # the wait counts in the command's time (it may exceed the reference's own duration: the worker's
+    # start-up too), its own duration beside it: no part negative (counting the own duration as a part
+    # made 'other' negative)
+    assert ref["total_s"] >= 0 and ref["own_process_s"] >= ref["time_loop_s"] > 0
+    assert all(p["total_s"] >= 0 for p in parts.values()), parts
     assert (tmp_path / "reference.csv").is_file()
 
 
@@ -87,14 +92,14 @@ def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_cro
 
 @pytest.mark.parametrize("overrides", [{}, {"d_in": 50.0}, {"speed_kmh": 100.0, "d_out": 20.0}])
 def test_the_plan_expects_the_points_the_far_steps_leave(overrides):
-    """`limits.recorded_points` against the monolithic runs (crossing and reference): within 3 %
+    """`limits.expected_steps` against the monolithic runs (crossing and reference): within 3 %
     (measured: crossings +0.2 to +0.4 %, reference runs +1.1 to +2.0 %; a 500 m run-out's crossing
     +2.8 %, where the tires' settling after the joint is estimated from the vehicle's slowest mode)."""
     from master.engine import far_multiple
-    from master.limits import recorded_points
+    from master.limits import expected_steps
 
     sc = build_scenario(**overrides)
     for s, tire_peaks in ((sc, True), (sc.at_reference_speed(), False)):
         h = Monolithic(tire_peaks=tire_peaks).run(s)
-        expected = recorded_points(s, s.internal_step, far_multiple(None, s.internal_step), tire_peaks)
+        expected = expected_steps(s, s.internal_step, far_multiple(None, s.internal_step), tire_peaks)
         assert expected == pytest.approx(h.steps, rel=0.03), (overrides, tire_peaks, expected, h.steps)

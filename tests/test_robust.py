@@ -304,7 +304,7 @@ def test_ctrl_c_in_a_serial_study_stores_no_failure_and_resume_completes(short, 
     assert rc == 0, err
     res = json.loads(out)
     assert res["interrupted"] is False and all(p["status"] == "ok" for p in res["points"])
-    assert res["runs"] == {"computed": 5 - len(stored), "reused": len(stored)}  # 4 points and their one reference
+    assert res["runs"] == {"computed": 5 - len(stored), "reused": len(stored), "unreadable_lines": 0}  # 4 points, 1 ref
 
 
 def test_a_stored_failure_is_retried_with_retry_failed_and_damaged_lines_are_recomputed(short, tmp_path):
@@ -325,16 +325,18 @@ def test_a_stored_failure_is_retried_with_retry_failed_and_damaged_lines_are_rec
     rc, out, err = call(*argv, "--resume")
     assert rc == 1 and "Traceback" not in err
     res = json.loads(out)
-    assert res["runs"] == {"computed": 0, "reused": 4}
+    assert res["runs"] == {"computed": 0, "reused": 4, "unreadable_lines": 3}  # binary, no key, cut
     assert any("unknown error" in p["status"] for p in res["points"])
     rc, out, err = call(*argv, "--retry-failed")
     assert rc == 0, err
     res = json.loads(out)
-    assert res["runs"] == {"computed": 1, "reused": 3} and all(p["status"] == "ok" for p in res["points"])
+    assert res["runs"] == {"computed": 1, "reused": 3, "unreadable_lines": 3} and all(p["status"] == "ok" for p in
+                                                                                      res["points"])
     # the damaged lines: a resume that reads them and finds everything else skips them
     (tmp_path / "runs.jsonl").write_bytes(b"\x89PNG\r\n\x1a\n" + (tmp_path / "runs.jsonl").read_bytes())
     rc, out, err = call(*argv, "--resume")
-    assert rc == 0 and json.loads(out)["runs"] == {"computed": 0, "reused": 4}
+    runs = json.loads(out)["runs"]  # the 3 lines before and the PNG header's two (it holds a newline)
+    assert rc == 0 and runs == {"computed": 0, "reused": 4, "unreadable_lines": 5}, runs
 
 
 def test_a_killed_study_leaves_no_process_behind(short, tmp_path):

@@ -227,7 +227,7 @@ def test_a_stored_study_is_neither_discarded_nor_overwritten_without_being_asked
     rc, out, err = call(*_study(short, tmp_path, "--resume", "--overwrite"))
     assert rc == 2 and "exclude each other" in err
     rc, out, err = call(*_study(short, tmp_path, "--overwrite"))
-    assert rc == 0 and json.loads(out)["runs"] == {"computed": 4, "reused": 0}, err  # 2 points, their 2 references
+    assert rc == 0 and json.loads(out)["runs"] == {"computed": 4, "reused": 0, "unreadable_lines": 0}, err  # 2 points, 2 refs
 
 
 def test_stored_lines_of_the_wrong_shape_are_recomputed_not_a_traceback(short, tmp_path):
@@ -246,7 +246,8 @@ def test_stored_lines_of_the_wrong_shape_are_recomputed_not_a_traceback(short, t
     rc, out, err = call(*_study(short, tmp_path, "--resume"))
     assert rc == 0 and "Traceback" not in err, err
     res = json.loads(out)
-    assert res["runs"] == {"computed": 1, "reused": 3} and all(p["status"] == "ok" for p in res["points"])
+    assert res["runs"] == {"computed": 1, "reused": 3, "unreadable_lines": 3} and all(p["status"] == "ok" for p in
+                                                                                      res["points"])
 
 
 def test_a_study_too_large_is_refused_with_its_count_and_estimate_before_planning(tmp_path):
@@ -328,9 +329,9 @@ def test_temporary_folders_are_removed_after_a_failed_load_and_after_a_killed_st
                                                and runs.read_text().count("\n") >= 1):
         time.sleep(0.1)  # the pool's root made, its workers at work
     assert list(tmp.glob("mbej-cosim-*")), "the study made no temporary root"
-    os.killpg(proc.pid, signal.SIGKILL)
+    os.kill(proc.pid, signal.SIGKILL)  # the study only: its workers die with it (PR_SET_PDEATHSIG)
     proc.wait(timeout=30)
-    time.sleep(1.0)  # its workers die with it (PR_SET_PDEATHSIG)
+    time.sleep(1.0)
     run = subprocess.run([sys.executable, "-m", "master.cli", "run", "--dry-run", "--monolithic"], env=env,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0 and list(tmp.iterdir()) == [], list(tmp.iterdir())

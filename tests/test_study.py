@@ -75,7 +75,7 @@ def test_a_study_gives_the_impact_factors_of_separate_runs(pool_study, scenario_
     assert [p["params"] for p in pts] == [{"speed": int(v)} for v in SPEEDS]
     assert all(p["study"] == "speed" and p["status"] == "ok" for p in pts)
     # three points that differ only in speed share one reference run: 4 crossings, not 6
-    assert res["runs"] == {"computed": 4, "reused": 0}
+    assert res["runs"] == {"computed": 4, "reused": 0, "unreadable_lines": 0}
     for p, v in zip(pts, SPEEDS):
         assert main(["run", "--speed", v, "--scenario", scenario_file, *FAST, "--json"]) == 0
         single = json.loads(capsys.readouterr().out)
@@ -120,7 +120,7 @@ def test_an_interrupted_study_resumes_to_the_same_table_and_recomputes_no_finish
             "--scenario", scenario_file, "--dt", "5e-4", "--monolithic", "--workers", "2", "--no-plots"]
     full = tmp_path / "full"
     rc, res = _study(capsys, *grid, "--out", str(full))
-    assert rc == 0 and res["runs"] == {"computed": 6, "reused": 0}
+    assert rc == 0 and res["runs"] == {"computed": 6, "reused": 0, "unreadable_lines": 0}
     assert [p["params"] for p in res["points"]] == [{"speed": s, "gap": g} for s in (30, 60) for g in (40, 80)]
     assert {p["study"] for p in res["points"]} == {"speed*gap"}
 
@@ -133,15 +133,15 @@ def test_an_interrupted_study_resumes_to_the_same_table_and_recomputes_no_finish
     (cut / "points.jsonl").write_text(points[0])
     rc, res2 = _study(capsys, *grid, "--out", str(cut), "--resume")
     assert rc == 0
-    assert res2["runs"] == {"computed": 3, "reused": 3}
+    assert res2["runs"] == {"computed": 3, "reused": 3, "unreadable_lines": 1}  # the cut line, computed again
     assert _table(cut / "study.csv") == _table(full / "study.csv")
     assert [p["mu"] for p in res2["points"]] == [p["mu"] for p in res["points"]]
 
     # resuming a finished study computes nothing; a larger study reuses every stored crossing
     rc, res3 = _study(capsys, *grid, "--out", str(cut), "--resume")
-    assert res3["runs"] == {"computed": 0, "reused": 6}
+    assert res3["runs"] == {"computed": 0, "reused": 6, "unreadable_lines": 1}  # (it stays in the file)
     rc, res4 = _study(capsys, *grid[:5], "90", *grid[5:], "--out", str(cut), "--resume")
-    assert res4["runs"] == {"computed": 2, "reused": 6}
+    assert res4["runs"] == {"computed": 2, "reused": 6, "unreadable_lines": 1}
     assert len(res4["points"]) == 6
 
 
@@ -164,7 +164,7 @@ def test_a_study_stopped_by_ctrl_c_resumes_and_computes_only_what_had_not_finish
     assert 2 <= stored < 11
     rc, res = _study(capsys, *argv[1:], "--resume")
     assert rc == 0
-    assert res["runs"] == {"computed": 11 - stored, "reused": stored}
+    assert res["runs"] == {"computed": 11 - stored, "reused": stored, "unreadable_lines": 0}  # whole lines stored
     assert [p["params"]["speed"] for p in res["points"]] == [int(v) for v in speeds]
     assert all(p["status"] == "ok" for p in res["points"])
 

@@ -2,8 +2,9 @@
 
 The parameter dataclasses (`params`) check each value on its own; what only the physics can tell
 is here: whether the tires can be calibrated for their static loads (`calibrated_tires`), the
-spectral radius of the Zhai update at a step (`zhai_radius`), and the lateral wheel paths of a
-vehicle (`wheel_paths`).  The master imports this module and `params`, never the physics modules
+spectral radius of the Zhai update at a step (`zhai_radius`), the lateral wheel paths of a
+vehicle (`wheel_paths`), and for the master's estimates the slowest decay of the vehicle's free
+vibration (`slowest_decay_rate`) and whether the compiled kernel runs (`compiled_kernel`).  The master imports this module and `params`, never the physics modules
 themselves (docs/decisions.md, "What the master knows of the FMUs").
 """
 from __future__ import annotations
@@ -11,6 +12,16 @@ from __future__ import annotations
 from .model import static_tire_loads, vehicle_matrices
 from .model import wheel_paths as _wheel_paths
 from .tire import FlexibleRollerTire
+
+
+def compiled_kernel():
+    """Whether the vehicle physics of this process runs on the compiled kernel (a master's cost
+    estimate: the pure-Python vehicle costs ~70 us more per internal step)."""
+    from . import kernel
+    try:
+        return bool(kernel.status()["available"]) and kernel.requested() != "python"
+    except (OSError, RuntimeError, ValueError):  # an estimate only: a bad $MBEJ_VEHICLE_KERNEL is refused elsewhere
+        return False
 
 
 def wheel_paths(vp, x_LR):

@@ -86,12 +86,16 @@ def cmd_study(args):
         executor.close()
     res = job.result
     if args.json:
-        print(json.dumps(json_safe({"points": res.points, "runs": {"computed": res.computed, "reused": res.reused},
+        print(json.dumps(json_safe({"points": res.points, "runs": {"computed": res.computed, "reused": res.reused,
+                                                                   "unreadable_lines": res.unreadable},
                           "wall_time_s": res.wall_time, "interrupted": res.interrupted})))
     else:
         print(study.format_study_table(res.points))
         print(f"\n{len(res.points)} points ({job.failed_points} failed); {res.computed} crossings computed, "
               f"{res.reused} reused, {res.wall_time:.1f} s")
+        if res.unreadable:
+            print(f"{res.unreadable} stored line(s) of {args.out} did not read back (damaged or edited): "
+                  f"what they held was computed again")
         if job.written:
             print(f"results written to {args.out}")
     for what, why in job.failed:

@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..cosim import CoSimulation, CosimOptions
+from ..cosim import CoSimulation, CosimOptions, cosim_fingerprint
 from ..impact import Peaks, peaks
 from ..monolithic import Monolithic
 from ..summary import fatigue_of, run_summary
@@ -54,8 +54,7 @@ class EngineSpec:
     def fingerprint(self):
         if self.monolithic:
             return Monolithic(self.fatigue, self.step_far, self.tire_peaks).fingerprint
-        return {"engine": "cosim", "options": dataclasses.asdict(self.options), "fmus": dict(self.fmu_digests),
-                **({"fatigue": True} if self.fatigue else {}), **({} if self.tire_peaks else {"tire_peaks": False})}
+        return cosim_fingerprint(self.options, self.fmu_digests, self.fatigue, self.tire_peaks)
 
     def cost(self, sc):
         """Relative cost of a crossing (number of steps) for scheduling the longest first."""
@@ -207,6 +206,7 @@ class StudyResult:
     wall_time: float              # [s]
     interrupted: bool = False
     files: list = field(default_factory=list)
+    unreadable: int = 0           # stored lines that did not read back (damaged, edited): computed again
 
 
 def _failed_point(p, message):
@@ -228,8 +228,9 @@ def plan_points(named_params, base: ScenarioInput, engine: EngineSpec):
             p.run_key = crossing_key(p.sc, engine)
         points.append(p)
     # A reference gives y_s only, so it records no weld stresses (fatigue is the crossing's) and resolves
-    # no tire-force peaks (far steps wherever the joint is quiet), unless it is another point's crossing
-    # anyway (the speed study's 10 km/h point), which serves as it is.
+    # no tire-force peaks (far steps wherever the joint is quiet; job.reference_plan, the same rule for an
+    # engine), unless it is another point's crossing anyway (the speed study's 10 km/h point), which
+    # serves as it is.
     plain = dataclasses.replace(engine, fatigue=False, tire_peaks=False)
     crossings = {p.run_key for p in points if p.run_key is not None}
     for p in points:
@@ -351,4 +352,4 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
             executor.close()
     done = [p.result for p in points if p.result is not None]
     return StudyResult(done if interrupted else [p.result for p in points], computed, reused,
-                       time.perf_counter() - t0, interrupted)
+                       time.perf_counter() - t0, interrupted, unreadable=store.skipped)

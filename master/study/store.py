@@ -93,13 +93,12 @@ class Store:
 
     def __init__(self, out, resume):
         self.out = Path(out) if out is not None else None
-        self.skipped = 0
+        self.skipped = 0  # stored lines that did not read back (damaged, edited): computed again
         self.runs, self.points = {}, {}
         self._fh = {}
         if self.out is None:
             return
         self.out.mkdir(parents=True, exist_ok=True)
-        self.skipped = 0  # stored lines that did not read back (computed again)
         for name, valid in (("runs", valid_run), ("points", valid_point)):
             path = self.out / f"{name}.jsonl"
             if resume:
