@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import sysconfig
 import warnings
 from pathlib import Path
+
+from mbej_common.ckernel import compiler_command, tool_version
 
 HERE = Path(__file__).resolve()
 LOADER_SOURCE = HERE.parent / "fmi_loader" / "loader.c"
@@ -39,14 +40,6 @@ RECORD = "resources/mbej_loader.txt"      # what the loader checks at fmi2Instan
 
 class NoCompilerWarning(UserWarning):
     """The FMUs were built without the C-host loader (no C compiler)."""
-
-
-def _compiler():
-    """Path of the C compiler for the loader: ``$CC`` if set (None if not found), else cc/gcc."""
-    if "CC" in os.environ:
-        cc = os.environ["CC"].split()
-        return shutil.which(cc[0]) if cc else None
-    return shutil.which("cc") or shutil.which("gcc")
 
 
 def libpython():
@@ -67,11 +60,12 @@ def loader_config():
     or off Linux x86-64 (the only platform the loader is for)."""
     if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
         return None
-    cc = _compiler()
+    cc = compiler_command()
     if cc is None:
         return None
     path, soname = libpython()
-    return {"cc": cc, "libpython": path, "soname": soname, "python": build_python()}
+    return {"cc": cc, "cc_version": tool_version((*cc, "--version")), "libpython": path, "soname": soname,
+            "python": build_python()}
 
 
 def build_python():
@@ -115,7 +109,7 @@ def compile_loader(out_dir, config):
         f"#define MBEJ_DEFAULT_LIBPYTHON_SONAME {_c_string(config['soname'])}\n"
         f"#define MBEJ_DEFAULT_PYTHON {_c_string(config['python'])}\n")
     so = out_dir / "loader.so"
-    cmd = [config["cc"], *os.environ.get("CC", "").split()[1:], "-shared", "-fPIC", "-O2", "-Wall",
+    cmd = [*config["cc"], "-shared", "-fPIC", "-O2", "-Wall",
            "-fvisibility=hidden", "-include", str(header), "-o", str(so), str(LOADER_SOURCE),
            "-ldl", "-lpthread"]
     run = subprocess.run(cmd, capture_output=True, text=True)

@@ -34,7 +34,7 @@ def default_experiment(iface):
 
 def readme_section(iface):
     """Markdown text of the README section "## FMI interface" (generated, do not edit)."""
-    t0, t1, h = iface.default_experiment
+    t0, t1, h = default_experiment(iface)  # what the model description says
     lines = [
         "## FMI interface",
         "",

@@ -18,7 +18,7 @@ causalities, descriptions and output dependencies are the pythonfmu vehicle's; t
 the independent variable ``time``.  The C config (``config.h``: where each variable lives in the
 model's array, the model's functions, the token, the build id) is generated from the same table.
 
-The x86_64-linux binary is compiled with the system C compiler, the others with zig (the
+The binary of the host's platform is compiled with the system C compiler, the others with zig (the
 ``ziglang`` wheel, ``python -m ziglang cc -target ...``); without zig only the host's platform is
 built and the log says which were left out.  Every binary is compiled with the flags of
 ``vehicle_fmu.kernel_build`` (``-ffp-contract=off``: the ctypes kernel's arithmetic), the FMI
@@ -30,7 +30,6 @@ checked with ``fmpy.validation.validate_fmu`` and rebuilt only when its inputs c
 """
 from __future__ import annotations
 
-import functools
 import hashlib
 import importlib
 import json
@@ -42,6 +41,8 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from mbej_common.ckernel import tool_version
 
 HERE = Path(__file__).resolve().parent
 NATIVE_DIR = HERE / "native"
@@ -69,7 +70,6 @@ PLATFORMS = (
     Platform("x86_64-darwin", "darwin64", "x86_64-macos", ".dylib"),
     Platform("aarch64-darwin", "darwin64", "aarch64-macos", ".dylib"),
 )
-HOST = "x86_64-linux"  # built with the system C compiler where this is the host
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,8 @@ VEHICLE = NativeModel(
            "RESET(v, msg, n)": "vehicle_reset(v, msg, n)", "INPUTS_SET(v)": "vehicle_beams_set(v)",
            "EVALUATE(v, msg, n)": "vehicle_evaluate(v, msg, n)",
            "ADVANCE(v, n, last, msg, len)": "vehicle_advance_span(v, n, last, msg, len)",
-           "TIME(v)": "vehicle_time(v)", "STEP(v)": "vehicle_step(v)"})
+           "TIME(v)": "vehicle_time(v)", "STEP(v)": "vehicle_step(v)",
+           "STATE_CHECK(v, msg, n)": "vehicle_state_check(v, msg, n)"})
 
 
 def fmi_headers():
@@ -167,22 +168,11 @@ def zig_command():
     return [sys.executable, "-m", "ziglang"]
 
 
-@functools.lru_cache(maxsize=None)
-def _tool_version(cmd):
-    """The first line a compiler prints of its version (``cmd`` a tuple), once per process: every
-    staleness check digests it, and starting zig costs ~30 ms."""
-    try:
-        run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    return (run.stdout or run.stderr).strip().splitlines()[0] if run.returncode == 0 else None
-
-
 def plan(cc=None, host_only=False):
     """Which platforms can be built here and with what: ``({tuple: compiler command}, {tuple: why not})``;
     ``host_only``: this machine's platform alone (what a run needs; `mbej-cosim build` makes them all)."""
-    from vehicle_fmu.kernel_build import find_compiler
-    cc = cc or find_compiler()
+    from mbej_common.ckernel import compiler_command
+    cc = compiler_command(cc)
     zig = zig_command()
     host = _host_tuple()
     built, left = {}, {}
@@ -190,7 +180,7 @@ def plan(cc=None, host_only=False):
         if host_only and p.tuple != host:
             continue
         if p.tuple == host and cc is not None:
-            built[p.tuple] = [cc]
+            built[p.tuple] = list(cc)
         elif zig is not None:
             built[p.tuple] = [*zig, "cc", "-target", p.zig_target]
         else:
@@ -207,9 +197,9 @@ def _compilers_text(built):
     """What compiled (for the stamp): the system compiler's and zig's version lines."""
     seen = {}
     for cmd in built.values():
-        key = tuple(cmd[:3]) if "ziglang" in cmd else (cmd[0],)
+        key = tuple(cmd[:3]) if "ziglang" in cmd else tuple(cmd)  # zig's interpreter and module; the compiler's words
         if key not in seen:
-            seen[key] = _tool_version((*key, "version") if "ziglang" in key else (*key, "--version"))
+            seen[key] = tool_version((*key, "version") if "ziglang" in key else (*key, "--version"))
     return sorted(f"{' '.join(Path(k[0]).name if i == 0 else k[i] for i in range(len(k)))}: {v}"
                   for k, v in seen.items())
 
@@ -277,6 +267,7 @@ def _compile_all(model, built, work, token, build_id, log):
         if proc.returncode != 0 or not out.is_file():
             for *_, other in running:
                 other.kill()
+                other.wait()  # no zombie, and nothing writes into the folder about to be removed
             raise RuntimeError(f"compiling {model.model_identifier} for {tup} failed ({proc.returncode}):\n"
                                f"{' '.join(map(str, cmd))}\n{text}")
         results[tup] = out
@@ -320,8 +311,16 @@ def _fresh(dest, digest):
     stamp = dest.with_name(dest.name + ".sha256")
     try:
         return dest.is_file() and json.loads(stamp.read_text()).get("sha256") == digest
-    except (OSError, ValueError):
+    except (OSError, ValueError, AttributeError):  # a damaged stamp: built again
         return False
+
+
+def _stamped_platforms(dest):
+    """The platforms the stamp of ``dest`` lists ([] if none can be read)."""
+    try:
+        return list(json.loads(dest.with_name(dest.name + ".sha256").read_text()).get("platforms", []))
+    except (OSError, ValueError, AttributeError):
+        return []
 
 
 def native_fmu_paths(out_dir="fmus", model: NativeModel = VEHICLE):
@@ -367,6 +366,11 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
     digest = inputs_digest(model, built)
     if not force and all(_fresh(d, digest) for d in dests.values()):
         return dests
+    if host_only and log is not None:
+        others = sorted(set(_stamped_platforms(dests[model.name])) - {p.fmi2 for p in PLATFORMS if p.tuple in built})
+        if others:  # FMUs for other machines too, made of other inputs (a source or a compiler changed)
+            log(f"{model.name}: rebuilt for this platform only (the FMUs there also had {', '.join(others)}: "
+                f"mbej-cosim build makes every platform)")
     token, build_id = _token(digest), digest[:16]
     iface = importlib.import_module(model.interface).INTERFACE
     with tempfile.TemporaryDirectory(prefix=f"mbej_native_{model.name}_") as tmp:
@@ -398,7 +402,10 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
             stamp = {"sha256": digest, "format": FORMAT, "build_id": build_id, "token": token,
                      "platforms": sorted(f.split("/")[1] for f in (fmi2_files if key == model.name else fmi3_files)),
                      "left_out": left, "compilers": _compilers_text(built)}
-            dests[key].with_name(dests[key].name + ".sha256").write_text(json.dumps(stamp, indent=1) + "\n")
+            path = dests[key].with_name(dests[key].name + ".sha256")
+            tmp_stamp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # whole or not at all
+            tmp_stamp.write_text(json.dumps(stamp, indent=1) + "\n")
+            os.replace(tmp_stamp, path)
     return dests
 
 

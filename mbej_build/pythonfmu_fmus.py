@@ -151,7 +151,7 @@ def _build_one(spec, dest, digest, loader=None):
         config = loader_config()
         if spec.kernel and config is not None:  # linux64 with a compiler (the Python fallback elsewhere)
             kb = importlib.import_module(spec.kernel)
-            kb.compile_kernel(stage / spec.package / kb.LIBRARY, config["cc"])
+            kb.compile_kernel(stage / spec.package / kb.LIBRARY, config["cc"][0])  # (the rest of $CC added there)
         extras = [rel for rel, _ in _shipped_files(spec) if "/" not in rel and rel != f"{spec.module}.py"]
         cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(stage / f"{spec.module}.py"),
                "-d", str(out), "--handle-state", "--serialize-state",
@@ -186,13 +186,17 @@ def stale_fmus(out_dir="fmus", only=None):
             continue
         dest = out_dir / f"{spec.name}.fmu"
         stamp = dest.with_name(dest.name + ".sha256")
-        try:
-            fresh = dest.is_file() and stamp.is_file() and json.loads(stamp.read_text()).get("sha256") == source_hash(spec)
-        except (OSError, ValueError):
-            fresh = False
-        if not fresh:
+        if not _fresh(dest, stamp, source_hash(spec)):
             stale.append(spec.name)
     return stale
+
+
+def _fresh(dest, stamp, digest):
+    """Whether ``dest`` was built from ``digest`` (its stamp says so; a damaged stamp: not fresh)."""
+    try:
+        return dest.is_file() and stamp.is_file() and json.loads(stamp.read_text()).get("sha256") == digest
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def build_fmus(out_dir="fmus", force=False, only=None, log=None):
@@ -225,9 +229,7 @@ def build_fmus(out_dir="fmus", force=False, only=None, log=None):
             dest = out_dir / f"{spec.name}.fmu"
             stamp = dest.with_name(dest.name + ".sha256")
             digest = source_hash(spec)
-            fresh = (dest.exists() and stamp.exists()
-                     and json.loads(stamp.read_text()).get("sha256") == digest)
-            if force or not fresh:
+            if force or not _fresh(dest, stamp, digest):
                 if not compiled:
                     if log is not None:
                         log("compiling the C-host loader")
@@ -236,11 +238,13 @@ def build_fmus(out_dir="fmus", force=False, only=None, log=None):
                     log(f"building {dest} (pythonfmu, {'with' if spec.kernel and loader else 'no'} compiled kernel)"
                         if spec.kernel else f"building {dest} (pythonfmu)")
                 _build_one(spec, dest, digest, loader)
-                stamp.write_text(json.dumps({"sha256": digest, "pythonfmu": _versions()[0],
-                                             "names": shipped_names(spec, digest),
-                                             "c_host_loader": loader is not None,
-                                             "compiled_kernel": bool(spec.kernel) and loader is not None})
-                                 + "\n")
+                tmp_stamp = stamp.with_name(f".{stamp.name}.{os.getpid()}.tmp")  # whole or not at all
+                tmp_stamp.write_text(json.dumps({"sha256": digest, "pythonfmu": _versions()[0],
+                                                 "names": shipped_names(spec, digest),
+                                                 "c_host_loader": loader is not None,
+                                                 "compiled_kernel": bool(spec.kernel) and loader is not None})
+                                     + "\n")
+                os.replace(tmp_stamp, stamp)
             result[spec.name] = dest
     return result
 

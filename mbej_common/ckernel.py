@@ -22,6 +22,7 @@ or ``"python"``.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
@@ -35,11 +36,34 @@ IMPLS = ("auto", "c", "python")
 
 
 def find_compiler():
-    """The C compiler: ``$CC`` (its first word; None if not found), else ``cc`` or ``gcc``."""
+    """The C compiler: ``$CC`` (its first word; None if not found), else ``cc`` or ``gcc``.  Every
+    build of this project (the kernels, the FMU loader, the native FMUs) finds it here."""
     if "CC" in os.environ:
         cc = os.environ["CC"].split()
         return shutil.which(cc[0]) if cc else None
     return shutil.which("cc") or shutil.which("gcc")
+
+
+def compiler_command(cc=None):
+    """The compiler's command words: ``cc`` (default `find_compiler`) and the rest of ``$CC``
+    (``CC="ccache gcc"``: ccache's path and ``gcc``); None without a compiler."""
+    cc = cc or find_compiler()
+    if cc is None:
+        return None
+    return [cc, *(os.environ.get("CC", "").split()[1:] if "CC" in os.environ else [])]
+
+
+@functools.lru_cache(maxsize=None)
+def tool_version(cmd):
+    """The first line a compiler prints of its version (``cmd`` a tuple, e.g. ``("gcc", "--version")``),
+    once per process (every staleness check digests it; starting zig costs ~30 ms); None if it cannot
+    be told."""
+    try:
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    lines = (run.stdout or run.stderr).strip().splitlines()
+    return lines[0] if run.returncode == 0 and lines else None
 
 
 class KernelBuild:
@@ -65,13 +89,12 @@ class KernelBuild:
 
         ``cc``: the compiler (default :func:`find_compiler`); raises ``RuntimeError`` if there is
         none or it fails."""
-        cc = cc or find_compiler()
+        cc = compiler_command(cc)
         if cc is None:
             raise RuntimeError("no C compiler found (set CC, or install cc/gcc)")
         dest = Path(dest)
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-        extra = os.environ.get("CC", "").split()[1:] if "CC" in os.environ else []
-        cmd = [cc, *extra, *self.cflags, f'-DMBEJ_KERNEL_HASH="{self.source_hash()}"',
+        cmd = [*cc, *self.cflags, f'-DMBEJ_KERNEL_HASH="{self.source_hash()}"',
                f'-DMBEJ_KERNEL_FLAGS="{self.flags_text()}"', "-o", str(tmp), str(self.source), *self.ldflags]
         run = subprocess.run(cmd, capture_output=True, text=True)
         if run.returncode != 0 or not tmp.exists():

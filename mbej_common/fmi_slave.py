@@ -171,6 +171,8 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
     slave module, so a slave module imports this class under the name ``Fmi2Slave``.
     """
 
+    _MODES = (_INSTANTIATED, _INIT, _STEP, _TERMINATED)  # the FMI modes, by their index in FMU states
+
     INTERFACE: Interface = None
     FEEDTHROUGH = False
     LAZY_SOURCES = ()

@@ -46,7 +46,7 @@ class ExchangeMixin:
                 else:
                     self._publish(lazy, f"evaluating {what}")
                 self._lazy_done = done
-        plan = self._real_plans.get(tuple(vrs), None) if self._real_plans is not None else None
+        plan = self._real_plans.get(tuple(vrs), None)
         if plan is None:
             plan = self._real_plan(vrs)
         if plan is not False and plan[0] is self.y:

@@ -33,13 +33,14 @@ class RefusedState:
 
 class FmuStateMixin:
     """The FMU-state calls of a `fmi_slave.TableSlave` (its attributes: ``u``, ``y``, ``c``,
-    ``par``, the clock, ``physics`` and the hooks ``_physics_state`` / ``_set_physics_state``)."""
+    ``par``, the clock, the FMI mode ``_mode`` (one of ``_MODES``), ``physics`` and the hooks
+    ``_physics_state`` / ``_set_physics_state``)."""
 
     def _get_fmu_state(self):
         return {
             "u": self.u.copy(), "y": self.y.copy(), "c": self.c.copy(), "par": dict(self.par),
             "t0": self.t0, "n_done": self.n_done, "t_part": self.t_part,
-            "stale": self.stale, "failed": self.failed,
+            "stale": self.stale, "failed": self.failed, "mode": self._mode,
             "built_par": None if self._built_par is None else dict(self._built_par),
             "physics": None if self.physics is None else self._physics_state(),
         }
@@ -75,8 +76,11 @@ class FmuStateMixin:
             self.stale, self.failed = bool(state["stale"]), bool(state["failed"])
             self.fail_reason = None
             self._lazy_done = set()
+            self._mode = state["mode"]  # a state from before initialisation: steps refused until initialised
             if state["physics"] is not None:
                 self._set_physics_state(state["physics"])
+            else:  # and the next initialisation builds the physics for the parameters then
+                self.physics, self._built_par = None, None
 
     def _state_mismatch(self, state):
         """Why ``state`` does not fit this instance (None if it does): keys and array shapes."""
@@ -103,6 +107,7 @@ class FmuStateMixin:
     def _flatten(cls, state):
         names = [r.name for r in cls.INTERFACE.params]
         flat = {k: state[k] for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
+        flat["mode"] = float(cls._MODES.index(state["mode"]))
         flat["par"] = np.array([state["par"][n] for n in names], float)
         bp = state["built_par"]
         flat["built_par"] = None if bp is None else np.array([bp[n] for n in names], float)
@@ -115,7 +120,7 @@ class FmuStateMixin:
     @classmethod
     def _unflatten(cls, flat):
         rows = cls.INTERFACE.params
-        need = ("u", "y", "c", "par", "built_par", "t0", "n_done", "t_part", "stale", "failed", "physics")
+        need = ("u", "y", "c", "par", "built_par", "t0", "n_done", "t_part", "stale", "failed", "mode", "physics")
         missing = [k for k in need if k not in flat]
         if missing:
             raise fmi_state.StateError(f"entries {missing} are missing")
@@ -133,6 +138,10 @@ class FmuStateMixin:
         state = {k: fmi_state.scalar(flat[k]) for k in ("u", "y", "c", "t0", "n_done", "t_part", "stale", "failed")}
         if np.shape(state["t_part"]) != (2,):
             raise fmi_state.StateError("entry t_part must hold 2 values")
+        mode = fmi_state.scalar(flat["mode"])
+        if not (isinstance(mode, float) and mode in range(len(cls._MODES))):
+            raise fmi_state.StateError(f"entry mode = {mode!r} is not one of this FMU's modes")
+        state["mode"] = cls._MODES[int(mode)]
         state["par"] = params(flat["par"])
         state["built_par"] = None if flat["built_par"] is None else params(flat["built_par"])
         physics = {k[len("physics."):]: fmi_state.scalar(v) for k, v in flat.items() if k.startswith("physics.")}

@@ -6,7 +6,8 @@
  *   - every sum of products is written out in a fixed order of explicit fused multiply-adds (one
  *     rounding each, "sums of products" below): the force term G f column after column, the
  *     output rows (and the dense form's transition) as dot products in 8 interleaved lanes combined
- *     pairwise.  numpy hands them to BLAS (OpenBLAS: blocked, with fused multiply-adds, its order
+ *     pairwise; but the welds' static share D f_last, a short sum of a few nonzero forces, is plain
+ *     multiplies and adds in column order.  numpy hands them to BLAS (OpenBLAS: blocked, with fused multiply-adds, its order
  *     chosen by the CPU); this file's order is its own, so its results are the same on every CPU
  *     with FMA, by either implementation of the products (AVX2 or scalar fma());
  *   - the complex product z * adv is (zr ar - zi ai, zr ai + zi ar), rounded after each operation

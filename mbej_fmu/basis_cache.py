@@ -49,7 +49,10 @@ OFF = ("off", "0", "no", "false", "none")  # values of $MBEJ_BASIS_CACHE that tu
 FORMAT = 2        # layout of the files (meta and arrays); part of the key [-]
 MAX_FILES = 16    # bases kept in the folder, the most recently used [-]
 STALE_TMP_S = 3600.0  # age after which a temporary file is a dead writer's [s]
-CODE = ("hermite.py", "assembly.py", "welds.py", "basis.py")  # the modules that compute a basis
+# the modules that compute a basis: the mesh and the parameters' derived geometry (params.py: x_xb,
+# z_axes, z_box), the elements, the assembly, the welds, the eigen-solution (tests/test_basis_cache.py
+# checks that every module of the package they import is here)
+CODE = ("params.py", "hermite.py", "assembly.py", "welds.py", "basis.py")
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from mbej_common import ckernel
 
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
-find_compiler = ckernel.find_compiler  # as vehicle_fmu.kernel_build has it
+find_compiler = ckernel.find_compiler  # (the tests ask each kernel's build for it)
 BUILD = ckernel.KernelBuild(Path(__file__).resolve().with_name("_kernel.c"), LIBRARY, "joint kernel")
 SOURCE = BUILD.source
 

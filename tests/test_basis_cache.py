@@ -87,6 +87,23 @@ def test_the_key_names_everything_the_bits_depend_on():
     assert len(names) == 5   # each changed input, down to the last bit of a parameter, is another file
 
 
+def test_the_key_digests_every_module_of_the_package_that_a_basis_depends_on():
+    """The key's CODE lacked params.py, whose derived geometry (x_xb, z_axes, z_box) sets the mesh: a
+    change there would have kept serving the old basis from every warm cache.  Every module of
+    mbej_fmu that a CODE module imports (relative imports) must be in CODE (but the cache itself)."""
+    import ast
+
+    here = Path(basis_cache.__file__).parent
+    needed = set()
+    for name in basis_cache.CODE:
+        for node in ast.walk(ast.parse((here / name).read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                mods = [node.module] if node.module else [a.name for a in node.names]
+                needed.update(f"{m}.py" for m in mods if (here / f"{m}.py").is_file())
+    assert needed - {"basis_cache.py"} <= set(basis_cache.CODE), needed - set(basis_cache.CODE)
+    assert "params.py" in needed
+
+
 def test_a_later_process_reads_the_basis_instead_of_solving(cache):
     """A second process with the same joint pays nothing for the basis: its eigen-solver is
     replaced by one that fails, and its stepper is built all the same, with the first one's bits."""

@@ -357,6 +357,32 @@ def test_rollback_and_serialisation_are_bit_identical(fmus, kind, params):
 
 
 @pytest.mark.parametrize("kind,params", [("vehicle", {}), ("mbej", FAST_MBEJ)])
+def test_a_state_from_before_initialisation_restores_the_mode_too(fmus, kind, params):
+    """A state taken right after instantiation (a master's 'reset' point) kept the stepping mode and the
+    advanced physics when set after steps: doStep(0, h) went on from the wrong state.  Now, as in the
+    native FMU, the restored instance is not initialised: steps are refused until it is, and its
+    initialisation starts afresh, giving the first run again to the bit."""
+    a = Instance(fmus[kind], "a")
+    state = a.fmu.getFMUstate()          # instantiated, not initialised
+    a.init(**params)
+    first = _drive(a, kind, 0, 30)
+    a.fmu.setFMUstate(state)
+    with pytest.raises(FMICallException):
+        a.fmu.doStep(0.0, H)
+    assert "not initialised" in a.messages()
+    a.init(**params)
+    assert np.array_equal(_drive(a, kind, 0, 30), first)
+    blob = a.fmu.serializeFMUstate(state)   # and through bytes
+    a.fmu.freeFMUstate(state)
+    st = a.fmu.deSerializeFMUstate(blob)
+    a.fmu.setFMUstate(st)
+    a.fmu.freeFMUstate(st)
+    with pytest.raises(FMICallException):
+        a.fmu.doStep(0.0, H)
+    a.free()
+
+
+@pytest.mark.parametrize("kind,params", [("vehicle", {}), ("mbej", FAST_MBEJ)])
 def test_two_instances_do_not_interfere(fmus, kind, params):
     solo = Instance(fmus[kind], "solo").init(**params)
     ref = _drive(solo, kind, 0, 120)

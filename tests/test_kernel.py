@@ -216,6 +216,26 @@ def test_advance_and_state_equal_python_over_a_crossing(kw):
 
 
 @needs_kernel
+def test_a_gap_wider_than_the_tire_gives_no_contact_in_both():
+    """With B > 2 r0 a tire in the middle of the gap has no segment under it: the C contact read an
+    uninitialised value there (the Python one raised on max() of nothing); both now give the gap
+    edges alone, here no contact at all.  (The master refuses such a gap; an FMU host may set it.)"""
+    sp = SurfaceParams(B=1.4)
+    rp = RunParams(z_start=-0.6)
+    py, c = Vehicle(VP, sp, rp, impl="python"), Vehicle(VP, sp, rp, impl="c")
+    assert c.impl == "c"
+    mid = 0.7   # the front axle over the middle of the first gap [0, B]: 0.7 m from either edge, more than r0
+    for veh in (py, c):
+        veh.set_beam(np.zeros((4, 5)), np.zeros((4, 5)))
+    steps = int(round((mid + 0.6) / (rp.v * rp.dt)))
+    for veh in (py, c):
+        veh.advance(steps)
+        veh.evaluate()
+    assert np.array_equal(np.asarray(py.F_tire), np.asarray(c.F_tire)), (py.F_tire, c.F_tire)
+    assert np.all(np.isfinite(np.asarray(c.F_tire)))
+
+
+@needs_kernel
 def test_steps_of_other_lengths_equal_python():
     """Communication steps that are not a multiple of dt (`Vehicle.advance_span`: n steps of dt and
     a shorter last one, the FMU's any-step rule): the kernel's loop reads the time as n_steps dt

@@ -549,6 +549,36 @@ def test_state_bytes_of_another_build_changed_or_foreign_are_refused(native_fmus
     inst.free()
 
 
+@pytest.mark.parametrize("key", ["fmi2", "fmi3"])
+@pytest.mark.parametrize("field,value,text", [("NSEG", 99.0, "its surface has 99 segments"),
+                                              ("DT", 0.0, "its internal step is 0 s")])
+def test_state_bytes_edited_with_a_valid_checksum_are_refused_by_the_models_check(native_fmus, unpacked, key, field,
+                                                                                   value, text):
+    """The checksum tells accidents, not edits: a state whose segment count indexes past the model's
+    arrays (a stack overflow in the contact) or whose step is 0 is refused by the model's structure
+    check, and the host's state object is left as it was."""
+    from vehicle_fmu import layout
+
+    inst = Inst(native_fmus[key], unpacked[key]).init()
+    f = inst.fmu
+    get, ser = (f.getFMUState, f.serializeFMUState) if inst.v3 else (f.getFMUstate, f.serializeFMUstate)
+    deser = f.deserializeFMUState if inst.v3 else f.deSerializeFMUstate
+    live = get()
+    blob = ser(live)
+    head = 8 + 4 + 4 + 64 + 64 + 16
+    n_par, n_pub = struct.unpack("<II", blob[152:160])[1], struct.unpack("<I", blob[152:156])[0]
+    values = head + (4 * 4 + 8 + 1024) + 8 * (n_par + n_pub)  # Saved after its magic: ints, t0, reason, arrays
+    at = values + 8 * layout.OFFSET[field]
+    edited = bytearray(blob)
+    edited[at:at + 8] = struct.pack("<d", value)
+    edited[-8:] = struct.pack("<Q", _fnv1a(bytes(edited[:-8])))
+    with pytest.raises(FMICallException) as e:
+        deser(bytes(edited))
+    assert _status(e) == ERROR and text in inst.errors()[-1][1], inst.errors()[-1]
+    assert ser(live) == blob  # (a refused state did not overwrite one)
+    inst.free()
+
+
 def _raw(unzipped, key):
     md = read_model_description(str(Path(unzipped) / "modelDescription.xml"))
     import fmpy

@@ -145,6 +145,7 @@ def _bad_values():
         {"K_T2": 3e7, "belt": True},
         {"m_C": -1.0, "B": 0.0, "dt": 0.0},                                        # several: the first
         {"r0": 0.1, "dh_5": 1.0},
+        {"m_C": -0.30000000000000004}, {"dh_2": 0.1 + 0.2},                     # shown to 12 digits (0.3)
     ]
     return cases
 

@@ -51,12 +51,10 @@ def _bind(lib):
         "mbej_repr": ([d, p, n], None),
         "mbej_vehicle_setup": ([p, p, p, n], n),
         "mbej_vehicle_reset": ([p, p, n], n),
-        "mbej_vehicle_beams_set": ([p], None),
         "mbej_vehicle_contact": ([p, d], n),
         "mbej_vehicle_evaluate": ([p, p, n], n),
         "mbej_vehicle_advance": ([p, n, p, n], n),
         "mbej_vehicle_advance_span": ([p, n, d, p, n], n),
-        "mbej_vehicle_time": ([p], d),
         "mbej_vehicle_error_text": ([p, n, p, n], None),
         "mbej_vehicle_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
         "mbej_vehicle_surface": ([p, d, p, p, d, p, p, p, p, p], None),
@@ -105,7 +103,7 @@ def _search():
             for path in _candidates():
                 try:
                     lib, layout = _open(path)
-                except (OSError, RuntimeError, AttributeError) as e:
+                except (OSError, RuntimeError, AttributeError, ValueError) as e:  # (as mbej_common.ckernel: a bad hash text too)
                     reasons.append(f"{path.name}: {e}")
                     continue
                 _state = (lib, layout, path, "")
@@ -129,11 +127,6 @@ def load(path):
 def library():
     """The loaded ctypes library, or None."""
     return _search()[0]
-
-
-def layout():
-    """Offsets of the kernel's state array as the library reports them (`vehicle_fmu.layout` names)."""
-    return _search()[1]
 
 
 def status():

@@ -30,11 +30,12 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from mbej_common.ckernel import compiler_command, find_compiler  # noqa: F401  (find_compiler: this package's too)
 
 from . import layout
 from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
@@ -132,14 +133,6 @@ def flags_text():
     return " ".join(CFLAGS + LDFLAGS)
 
 
-def find_compiler():
-    """The C compiler: ``$CC`` (its first word; None if not found), else ``cc`` or ``gcc``."""
-    if "CC" in os.environ:
-        cc = os.environ["CC"].split()
-        return shutil.which(cc[0]) if cc else None
-    return shutil.which("cc") or shutil.which("gcc")
-
-
 def compile_command(cc, include, sources, output, defines=(), cflags=(), ldflags=None):
     """The command line that compiles ``sources`` with `CFLAGS` (+ ``cflags``, e.g. a zig target) and the
     generated header's folder ``include`` into the shared library ``output``."""
@@ -153,15 +146,14 @@ def compile_kernel(dest, cc=None):
 
     ``cc``: the compiler (default :func:`find_compiler`); raises ``RuntimeError`` if there is
     none or it fails."""
-    cc = cc or find_compiler()
+    cc = compiler_command(cc)
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc)")
     dest = Path(dest)
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-    extra = os.environ.get("CC", "").split()[1:] if "CC" in os.environ else []
     with tempfile.TemporaryDirectory(prefix="mbej_kernel_") as inc:
         write_generated_header(inc)
-        cmd = compile_command([cc, *extra], inc, (*PHYSICS_SOURCES, KERNEL_SOURCE), tmp,
+        cmd = compile_command(cc, inc, (*PHYSICS_SOURCES, KERNEL_SOURCE), tmp,
                               [f'-DMBEJ_KERNEL_HASH="{source_hash()}"', f'-DMBEJ_KERNEL_FLAGS="{flags_text()}"'])
         run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0 or not tmp.exists():

@@ -21,7 +21,7 @@ import math
 from mbej_common.parameters import require
 
 from .chord import flat_tread, half_chord
-from .tread import bridge, clear, supported_length, tread_force
+from .tread import clear, tread_force
 
 _INF = float("inf")
 _ACCEPT = 1e-8  # belt Newton step [m] below which the updated root is accepted without re-evaluation
@@ -114,13 +114,6 @@ class FlexibleRollerTire:
         return tire
 
     _tread_force = tread_force  # the tread force at a given c - f_b (vehicle_fmu.tread)
-    _bridge = bridge
-    _supported_length = supported_length
-
-    @property
-    def static_patch_half_length(self):
-        """Contact-patch half-length in the static state [m]."""
-        return self.a_static
 
     def contact(self, y_w, ydot_w, segs, f_b_guess, out=None, gaps=None, gout=None):
         """Contact force with the belt in quasi-static equilibrium, F_T(f_b) = k_b f_b.
@@ -157,7 +150,7 @@ class FlexibleRollerTire:
         # bracket: R(0) = F(0) >= 0; R(f_hi) < 0 where no segment is in contact any more (a
         # virtual surface lies between the elevations of its two edges)
         lo = 0.0
-        top = max(s[2] for s in segs)
+        top = max((s[2] for s in segs), default=-math.inf)  # no segment under the tire: the gap edges only
         if gaps:
             for gap in gaps:
                 top = max(top, gap[4], gap[6])

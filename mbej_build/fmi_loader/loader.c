@@ -44,8 +44,9 @@
  *     of 20 values 12.2 us instead of 2.5 us from a Python thread).  The loader gives such a
  *     thread one thread state at its first call and keeps it, the GIL released
  *     (PyGILState_Ensure + PyEval_SaveThread); pythonfmu's Ensure/Release then only take and give
- *     back the GIL.  When the thread ends, the state is deleted if the loader loaded libpython (a
- *     C host) and the interpreter is neither finalising nor gone; in a Python host it is left to
+ *     back the GIL.  When the thread ends, the state is deleted if a loader (this FMU's, or another
+ *     of ours in the process: $MBEJ_LOADER_STARTED_PYTHON) loaded libpython (a C host) and the
+ *     interpreter is neither finalising nor gone; in a Python host it is left to
  *     the interpreter's finalisation (deleting it needs the GIL, which a host thread joining the
  *     worker may hold).
  *
@@ -77,6 +78,7 @@
 #include <string.h>
 #include <limits.h>
 #include <sys/stat.h>
+#include <unistd.h>
 #include <wchar.h>
 
 #ifndef MBEJ_DEFAULT_LIBPYTHON
@@ -89,6 +91,7 @@
 #define MBEJ_DEFAULT_PYTHON ""
 #endif
 #define LIBPYTHON_ENV "MBEJ_LIBPYTHON"
+#define STARTED_ENV "MBEJ_LOADER_STARTED_PYTHON"  /* "<pid>:<how>": a loader of this process loaded libpython */
 #define REAL_LIBRARY "libpythonfmu-export.so"
 #define RECORD_FILE "mbej_loader.txt"     /* in the FMU's resources/ (mbej_build/loader.py) */
 #define MAX_MODULES 16
@@ -212,7 +215,7 @@ static struct {
     void (*DecRef)(PyObj *);
 } py;
 static char libpython_file[4096];   /* the library (or executable) the interpreter lives in */
-static char libpython_origin[256];  /* how the loader found it ("" = the process had Python) */
+static char libpython_origin[256];  /* how a loader found it ("" = the process had Python: a Python host) */
 static volatile int python_gone = 0; /* set before the interpreter is finalised at exit */
 
 /* ---- what mbej_build recorded for this FMU (resources/mbej_loader.txt) ---- */
@@ -357,8 +360,15 @@ static int ensure_python(const fmi2CallbackFunctions *cb, fmi2String instance)
     const char *tried[2];
     char errors[2][1024];
     int n = 0;
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
-        return 1;  /* a Python host, or another FMU loaded it: never load a second one */
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {  /* a Python host, or another FMU loaded it: never a second one */
+        /* another FMU's loader (ours) in this process of a C host: then it is a C host for this one too */
+        const char *mark = getenv(STARTED_ENV);
+        char pid[32];
+        snprintf(pid, sizeof pid, "%ld:", (long)getpid());
+        if (mark && strncmp(mark, pid, strlen(pid)) == 0)
+            snprintf(libpython_origin, sizeof libpython_origin, "%s (another FMU's loader)", mark + strlen(pid));
+        return 1;
+    }
     if (env && env[0]) {
         tried[n++] = env;
     } else {
@@ -377,6 +387,9 @@ static int ensure_python(const fmi2CallbackFunctions *cb, fmi2String instance)
                 snprintf(libpython_origin, sizeof libpython_origin, "loaded by this FMU: the Python that built it");
                 name_program(h);
             }
+            char mark[320];  /* for the other FMUs' loaders of this process (their globals are their own) */
+            snprintf(mark, sizeof mark, "%ld:%s", (long)getpid(), libpython_origin);
+            setenv(STARTED_ENV, mark, 1);
             return 1;
         }
         const char *e = dlerror();

@@ -13,7 +13,8 @@
 /* FMI 2.0's logger is printf-like: a '%' in the text is doubled so that it prints as it is */
 static void to_host(Instance *inst, Status status, const char *category, const char *message)
 {
-    const fmi2CallbackFunctions *cb = inst->callbacks;
+    fmi2CallbackLogger logger = (fmi2CallbackLogger)inst->host_log;  /* copied at instantiation: FMI 2.0 does
+                                                                       * not say the host's struct outlives it */
     char text[4096];
     size_t k = 0;
     for (const char *p = message; *p && k + 2 < sizeof text; p++) {
@@ -22,8 +23,8 @@ static void to_host(Instance *inst, Status status, const char *category, const c
         text[k++] = *p;
     }
     text[k] = 0;
-    if (cb && cb->logger)
-        cb->logger(cb->componentEnvironment, inst->name, (fmi2Status)status, category, text);
+    if (logger)
+        logger(inst->env, inst->name, (fmi2Status)status, category, text);
 }
 
 #define INST ((Instance *)c)
@@ -62,8 +63,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                           "logStatusError", "fmi2Instantiate: this FMU implements co-simulation only");
         return NULL;
     }
-    return core_new(instanceName, fmuGUID, 2, functions->componentEnvironment, to_host, functions, NULL,
-                    functions->allocateMemory, functions->freeMemory, loggingOn != fmi2False);
+    return core_new(instanceName, fmuGUID, 2, functions->componentEnvironment, to_host,
+                    (void (*)(void))functions->logger, functions->allocateMemory, functions->freeMemory,
+                    loggingOn != fmi2False);
 }
 
 void fmi2FreeInstance(fmi2Component c)

@@ -61,7 +61,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                      : "fmi3InstantiateCoSimulation: this FMU provides no intermediate update");
         return NULL;
     }
-    return core_new(instanceName, instantiationToken, 3, instanceEnvironment, to_host, NULL, (void (*)(void))logMessage,
+    return core_new(instanceName, instantiationToken, 3, instanceEnvironment, to_host, (void (*)(void))logMessage,
                     calloc_, free, loggingOn);
 }
 
@@ -150,10 +150,15 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     size_t k = 0;
     while (vr && k < nvr && vr[k] != TIME_VR)
         k++;
-    if (k == nvr) /* no "time": one call */
+    if (k == nvr || !vr || !values) /* no "time": one call (which refuses NULL arrays, with a message) */
         return (fmi3Status)core_get(INST, fn, 'R', vr, nvr, values);
     Status worst = core_allowed(INST, fn, MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR);
-    for (k = 0; k < nvr && !worst; k++) {
+    if (worst) {
+        for (k = 0; k < nvr; k++)
+            values[k] = 0.0;
+        return (fmi3Status)worst;
+    }
+    for (k = 0; k < nvr; k++) { /* every value written, as core_get does (0.0 for a refused one) */
         Status s = ST_OK;
         if (vr[k] == TIME_VR)
             values[k] = INST->t0 + MODEL_TIME(INST->values);

@@ -79,8 +79,8 @@ static void start_values(Instance *inst)
     inst->mode = MODE_INSTANTIATED;
 }
 
-Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, const void *callbacks,
-                   void (*host_log)(void), void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on)
+Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, void (*host_log)(void),
+                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on)
 {
     /* a stand-in, to log before there is an instance */
     static const Instance blank;
@@ -88,7 +88,6 @@ Instance *core_new(const char *name, const char *token, int fmi_version, void *e
     snprintf(tmp.name, sizeof tmp.name, "%s", name && *name ? name : "?");
     tmp.env = env;
     tmp.log = log;
-    tmp.callbacks = callbacks;
     tmp.host_log = host_log;
     tmp.fmi_version = fmi_version;
     const char *fn = fmi_version == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
@@ -453,6 +452,11 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
     if (!(fabs(t - own) <= STEP_TOL * scale)) {
         core_log(inst, ST_ERROR, "%s: a step from t = %s s refused: the FMU is at t = %s s", fn, num(a, sizeof a, t),
                  num(b, sizeof b, own));
+        return ST_ERROR;
+    }
+    if (!(h / MODEL_STEP(inst->values) < 1e15)) { /* (the step count is a long) */
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: more than 1e15 internal steps of %s s", fn,
+                 num(a, sizeof a, h), num(b, sizeof b, MODEL_STEP(inst->values)));
         return ST_ERROR;
     }
     long n;

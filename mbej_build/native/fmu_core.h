@@ -45,8 +45,7 @@ struct Instance {
     int fmi_version;          /* 2 or 3 */
     void *env;                /* the host's component / instance environment */
     LogFn log;                /* the wrapper's logger (NULL: no logging possible) */
-    const void *callbacks;    /* the host's callbacks (FMI 2.0: its fmi2CallbackFunctions) */
-    void (*host_log)(void);   /* the host's logger (FMI 3.0: its fmi3LogMessageCallback) */
+    void (*host_log)(void);   /* the host's logger (fmi2CallbackLogger, fmi3LogMessageCallback), a copy */
     void *(*alloc)(size_t, size_t);
     void (*dealloc)(void *);
     int logging_on;
@@ -54,7 +53,7 @@ struct Instance {
     double t0;                /* start time [s] */
     int built;                /* the model was set up for built_params */
     int dirty;                /* an input was written since the outputs were computed */
-    int failed;               /* a step failed or a state was refused: steps refused until a state is set */
+    int failed;               /* a step failed: steps refused until a state is set */
     char reason[1024];        /* why (for the refusals) */
     double built_params[N_PARAMETERS];
     double published[N_PUBLISHED]; /* last finite outputs, calculated parameters */
@@ -72,8 +71,8 @@ void core_log(Instance *inst, Status status, const char *fmt, ...)
     ;
 
 /* a new instance (NULL with a message through log if the arguments are wrong) */
-Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, const void *callbacks,
-                   void (*host_log)(void), void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on);
+Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, void (*host_log)(void),
+                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on);
 void core_free(Instance *inst);
 
 /* ST_ERROR (with the message "<fn>: not allowed in <mode>") unless inst is not NULL and its mode is in mask */

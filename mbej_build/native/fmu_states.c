@@ -94,7 +94,7 @@ Status core_free_state(Instance *inst, void **state)
     return ST_OK;
 }
 
-/* the bytes of a state, little-endian:
+/* the bytes of a state, in the host's byte order (a marker refuses the other):
  *   "MBEJNATV"  u32 format version  u32 0x01020304 (byte order)  64 bytes model identifier
  *   64 bytes build id  u32 FMI version  u32 MODEL_SIZE  u32 N_PUBLISHED  u32 N_PARAMETERS
  *   the saved instance (Saved without its magic)  u64 FNV-1a checksum of all the bytes before it */
@@ -208,27 +208,35 @@ Status core_deserialize(Instance *inst, const unsigned char *bytes, size_t size,
         core_log(inst, ST_ERROR, "%s refused the state: %s", fn, why);
         return ST_ERROR;
     }
-    Saved *s = *state;
-    if (s && memcmp(s->magic, MAGIC, 8) != 0)
-        s = NULL;
+    /* checked in a copy of its own: a refused state leaves the host's state object as it was */
+    Saved *s = inst->alloc(1, sizeof(Saved));
     if (!s) {
-        s = inst->alloc(1, sizeof(Saved));
-        if (!s) {
-            core_log(inst, ST_ERROR, "%s: out of memory", fn);
-            return ST_ERROR;
-        }
+        core_log(inst, ST_ERROR, "%s: out of memory", fn);
+        return ST_ERROR;
     }
     memcpy(s->magic, MAGIC, 8);
     memcpy((char *)s + 8, bytes + HEAD, BODY);
-    int mode = s->mode;
+    int mode = s->mode, bad = 0;
+    char msg[256] = "its model array is not one this model can step";
     if (mode & ~(MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR) ||
         !mode) {
-        if (s != *state)
-            inst->dealloc(s);
-        core_log(inst, ST_ERROR, "%s refused the state: its mode %d is not one of this FMU's", fn, mode);
+        snprintf(msg, sizeof msg, "its mode %d is not one of this FMU's", mode);
+        bad = 1;
+    } else {
+        bad = MODEL_STATE_CHECK(s->values, msg, sizeof msg) != 0;
+    }
+    if (bad) {  /* the checksum tells accidents, not edits: the model's structure is checked too */
+        inst->dealloc(s);
+        core_log(inst, ST_ERROR, "%s refused the state: %s", fn, msg);
         return ST_ERROR;
     }
     s->reason[sizeof s->reason - 1] = 0;
+    Saved *old = *state;
+    if (old && memcmp(old->magic, MAGIC, 8) == 0) {  /* a live state of this FMU: overwritten in place */
+        memcpy(old, s, sizeof *s);
+        inst->dealloc(s);
+        s = old;
+    }
     *state = s;
     return ST_OK;
 }

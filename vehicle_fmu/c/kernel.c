@@ -92,11 +92,6 @@ EXPORT long mbej_vehicle_reset(double *V, char *msg, long n)
     return vehicle_reset(V, msg, (size_t)n);
 }
 
-EXPORT void mbej_vehicle_beams_set(double *V)
-{
-    vehicle_beams_set(V);
-}
-
 EXPORT long mbej_vehicle_contact(double *V, double t)
 {
     return vehicle_contact(V, t);
@@ -115,11 +110,6 @@ EXPORT long mbej_vehicle_advance(double *V, long n, char *msg, long len)
 EXPORT long mbej_vehicle_advance_span(double *V, long n, double last, char *msg, long len)
 {
     return vehicle_advance_span(V, n, last, msg, (size_t)len);
-}
-
-EXPORT double mbej_vehicle_time(const double *V)
-{
-    return vehicle_time(V);
 }
 
 EXPORT void mbej_vehicle_error_text(const double *V, long rc, char *msg, long n)

@@ -96,8 +96,11 @@ static int param_error(const double *V, int k, const char *rule, int *bad, char 
     char value[64];
     if (PARAM_INFO[k].boolean)
         snprintf(value, sizeof value, "%s", V[V_PARAMS + k] != 0.0 ? "True" : "False");
-    else
+    else {
         vehicle_repr(V[V_PARAMS + k], value, sizeof value);
+        if (strlen(value) > 12) /* mbej_common.parameters._shown: 12 digits, no float noise */
+            snprintf(value, sizeof value, "%.12g", V[V_PARAMS + k]);
+    }
     snprintf(msg, n, "parameter %s = %s is out of range: it must be %s", PARAM_INFO[k].name, value, rule);
     if (bad)
         *bad = k;

@@ -24,8 +24,8 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
     }
     double kb = tire[T_KB];
     double lo = 0.0;
-    double top = segs[2];
-    for (int k = 1; k < nseg; k++)
+    double top = -INFINITY; /* no segment under the tire (a gap wider than it): the gap edges only */
+    for (int k = 0; k < nseg; k++)
         if (segs[4 * k + 2] > top)
             top = segs[4 * k + 2];
     for (int k = 0; k < ngap; k++) {
@@ -95,12 +95,6 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
     res[1] = hi;
     res[2] = x;
     return TIRE_ENOROOT;
-}
-
-
-double tire_half_chord(double r0, double e)
-{
-    return chord_half(r0, e);
 }
 
 /* ---------------------------------------------------------------------------- calibration */

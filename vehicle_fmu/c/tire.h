@@ -31,7 +31,4 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
 int tire_calibrate(double *tire, double F_static, double K_T, double C_T, double r0, double a_s, int belt,
                    int patch_variable, double bridging, int patch_supported, int *bad_param, char *msg, size_t n);
 
-/* half_chord: half-length of the chord at depth e below the top of a circle of radius r0 */
-double tire_half_chord(double r0, double e);
-
 #endif

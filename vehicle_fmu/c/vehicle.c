@@ -1,5 +1,5 @@
-/* The 7-DOF vehicle at run time: the contact of the four tires (Vehicle._contact, _tire, surface),
- * the accelerations and Zhai steps of any length (Vehicle.advance, advance_span; mbej_common/zhai.py,
+/* The 7-DOF vehicle at run time: the contact of the four tires (PythonBackend.contact, tire, surface),
+ * the accelerations and Zhai steps of any length (PythonBackend.advance, advance_span; mbej_common/zhai.py,
  * clock.py), in C, operation for operation (see vehicle.h; the setup is setup.c).  The one exception
  * to bit-identity with the Python reference: the 7 x 7 products of the accelerations, which numpy
  * hands to BLAS (its own summation order): round-off, ~1e-16 relative. */
@@ -15,7 +15,7 @@
 static const char *const WHEEL_NAMES[4] = MBEJ_WHEELS;
 
 /* ---------------------------------------------------------------------------- model.py */
-/* Vehicle.surface and Vehicle._gaps: the segments and gaps under a tire at zk */
+/* PythonBackend.surface and _gaps: the segments and gaps under a tire at zk */
 void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
                     double *segs, int *tags, int *ngap, double *gaps, int *gtags)
 {
@@ -83,7 +83,7 @@ void vehicle_surface(const double *V, double zk, const double *by, const double 
     *ngap = m;
 }
 
-/* Vehicle._tire: res = (F, f_b, a); row (5) receives the force on each centre beam */
+/* PythonBackend.tire: res = (F, f_b, a); row (5) receives the force on each centre beam */
 int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by,
                         const double *bv, double tau, double f_b_guess, double res[3], double *row)
 {
@@ -107,7 +107,7 @@ int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const d
     return 0;
 }
 
-/* Vehicle._contact(t): contact of the four tires and the accelerations */
+/* PythonBackend.contact(t): contact of the four tires and the accelerations */
 int vehicle_contact(double *V, double t)
 {
     double zf = V[V_ZSTART] + V[V_SPEED] * t;
@@ -170,6 +170,27 @@ double vehicle_step(const double *V)
     return V[V_DT];
 }
 
+int vehicle_state_check(const double *V, char *msg, size_t n)
+{
+    double ns = V[V_NSEG];
+    if (!(ns >= 0.0 && ns <= NSEG_MAX && ns == floor(ns))) {
+        snprintf(msg, n, "its surface has %g segments (this model: 0 to %d)", ns, NSEG_MAX);
+        return 1;
+    }
+    for (int s = 0; s < (int)ns; s++) {
+        double i = V[V_SEGS + 4 * s + 2];
+        if (!(i >= -1.0 && i < N_CB && i == floor(i))) {
+            snprintf(msg, n, "its segment %d lies on beam %g (this model: -1 for a deck, 0 to %d)", s, i, N_CB - 1);
+            return 1;
+        }
+    }
+    if (!(V[V_DT] > 0.0 && isfinite(V[V_DT]))) {
+        snprintf(msg, n, "its internal step is %g s", V[V_DT]);
+        return 1;
+    }
+    return 0;
+}
+
 void vehicle_error_text(const double *V, int rc, char *msg, size_t n)
 {
     int w = (int)V[V_ERR_TIRE];
@@ -223,7 +244,7 @@ int vehicle_reset(double *V, char *msg, size_t n)
     return vehicle_evaluate(V, msg, n);
 }
 
-/* Vehicle.advance(n): evaluate, Zhai step (mbej_common/zhai.py zhai_update), n times */
+/* PythonBackend.advance(n): evaluate, Zhai step (mbej_common/zhai.py zhai_update), n times */
 int vehicle_advance(double *V, long n, char *msg, size_t len)
 {
     double dt = V[V_DT];
@@ -267,7 +288,7 @@ static void clock_add(double *part, double h)
     part[1] = c;
 }
 
-/* Vehicle._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
+/* PythonBackend._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
  * (mbej_common/zhai.py zhai_update_ratio) */
 static int step_of(double *V, double h, char *msg, size_t len)
 {

@@ -33,20 +33,23 @@ void vehicle_beams_set(double *V);
 int vehicle_evaluate(double *V, char *msg, size_t n);
 /* n internal steps of dt */
 int vehicle_advance(double *V, long n, char *msg, size_t len);
-/* n steps of dt, then one of last (0 <= last <= dt), Zhai with the step ratio (Vehicle.advance_span) */
+/* n steps of dt, then one of last (0 <= last <= dt), Zhai with the step ratio (PythonBackend.advance_span) */
 int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len);
 /* time since reset: n_steps dt + the compensated sum of the other steps [s] */
 double vehicle_time(const double *V);
 /* internal step [s] */
 double vehicle_step(const double *V);
+/* Whether an array restored from bytes (a deserialised FMU state) is one this model can step: its
+ * structure (segments, beam indices, step) within the model's bounds; 1 and a message if not. */
+int vehicle_state_check(const double *V, char *msg, size_t n);
 /* the contact of the four tires and the accelerations at time t */
 int vehicle_contact(double *V, double t);
 /* the message of a contact error code (after vehicle_contact, _evaluate, _advance) */
 void vehicle_error_text(const double *V, int rc, char *msg, size_t n);
-/* one tire: res = (F, f_b, a), row (5) its force on each centre beam (Vehicle._tire) */
+/* one tire: res = (F, f_b, a), row (5) its force on each centre beam (PythonBackend.tire) */
 int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by, const double *bv,
                  double tau, double f_b_guess, double res[3], double *row);
-/* the segments and gaps under a tire at zk (Vehicle.surface) */
+/* the segments and gaps under a tire at zk (PythonBackend.surface) */
 void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
                      double *segs, int *tags, int *ngap, double *gaps, int *gtags);
 /* a double as Python's repr() writes it (for messages identical to the Python checks') */
