@@ -1,10 +1,14 @@
-"""Wall time of a basic-condition crossing: monolithic, its 10 km/h reference, and co-simulated.
+"""Wall time of a basic-condition crossing's time loop: monolithic (with the default far steps and
+without), its 10 km/h reference, and co-simulated as `mbej-cosim run` does it (the native vehicle,
+the PythonFMU joint; default options, then without far steps), and with the PythonFMU vehicle.
 
     python benchmarks/bench_crossing.py [--repeats 5] [--skip-reference]
 
-Prints medians of the repeats (wall time [s]) and, for the co-simulation, the master's own
-overhead per communication step: total wall time minus the time spent inside the FMU calls
-(doStep, setReal, getReal, state calls), divided by the number of steps.
+Prints medians of the repeats (wall time [s], steps taken, per internal step [us]) and, for the
+co-simulation, the master's own overhead per communication step: the loop's wall time minus the
+time spent inside the FMU calls (doStep, setReal, getReal, state calls), divided by the steps.
+A fixed numpy workload measured between the repeats is printed as the reference (this machine's
+speed drifts 2x between moments).
 """
 from __future__ import annotations
 
@@ -16,8 +20,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mbej_build import build_fmus  # noqa: E402
+import numpy as np  # noqa: E402
+
+from master.cli.options import fmu_paths  # noqa: E402
 from master.cosim import CoSimulation, CosimOptions  # noqa: E402
+from mbej_build import build_fmus  # noqa: E402
 from master.monolithic import Monolithic, joint_stepper  # noqa: E402
 from master.scenario import build_scenario  # noqa: E402
 from master.simulator import FMUSimulator as Simulator  # noqa: E402
@@ -60,35 +67,57 @@ class _Timed:
         Simulator.instantiate = instantiate
 
 
+REFS = []
+
+
+def workload():
+    a = np.random.default_rng(0).random((300, 300))
+    t = time.perf_counter()
+    for _ in range(200):
+        a @ a
+    REFS.append(time.perf_counter() - t)
+
+
 def median_time(fn, repeats):
-    times = []
+    """(median loop wall time, all of them, the last result) of ``fn()`` (a History)."""
+    times, h = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+        workload()
+        h = fn()
+        assert h.error is None, h.error
+        times.append(h.wall_time)
+    return statistics.median(times), times, h
 
 
 def main():
+    from threadpoolctl import threadpool_limits
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--skip-reference", action="store_true")
     args = ap.parse_args()
+    threadpool_limits(1)
     sc = build_scenario()
     joint_stepper(sc)  # build the modal basis once (cached), as any repeated use would
-    paths = build_fmus("fmus")
     print(f"basic crossing: {sc.n_steps} internal steps of {sc.internal_step:g} s over {sc.stop_time:.4f} s")
-    m, mt = median_time(lambda: Monolithic().run(sc), args.repeats)
-    print(f"monolithic crossing            median {m:7.3f} s   runs {[round(t, 3) for t in mt]}")
+    m = None
+    for label, eng in (("monolithic (far steps)", Monolithic()), ("monolithic, no far steps", Monolithic(step_far=0))):
+        w, ws, h = median_time(lambda e=eng: e.run(sc), args.repeats)
+        m = m or w
+        print(f"{label:<34}median {w:7.3f} s   {h.steps:6d} steps   {w / sc.n_steps * 1e6:5.1f} us per internal step")
     if not args.skip_reference:
         ref = sc.at_reference_speed()
         joint_stepper(ref)
-        r, rt = median_time(lambda: Monolithic().run(ref), args.repeats)
-        print(f"monolithic 10 km/h reference   median {r:7.3f} s   runs {[round(t, 3) for t in rt]}")
+        w, _, h = median_time(lambda: Monolithic(tire_peaks=False).run(ref), args.repeats)
+        print(f"{'monolithic 10 km/h reference':<34}median {w:7.3f} s   {h.steps:6d} steps")
     _Timed.install()
-    for opts in (CosimOptions(), CosimOptions(step=1e-4), CosimOptions(step_far=1e-3)):
+    native = fmu_paths("fmus")
+    python = dict(native, vehicle=build_fmus("fmus", only=["vehicle"])["vehicle"])
+    for label, opts, paths in (("co-sim (run's defaults)", CosimOptions(), native),
+                               ("co-sim, no far steps", CosimOptions(step_far=0), native),
+                               ("co-sim, PythonFMU vehicle", CosimOptions(), python)):
         walls, overheads, inits, steps = [], [], [], 0
         for _ in range(args.repeats):
+            workload()
             run = CoSimulation(opts, paths).run(sc)
             assert run.error is None, run.error
             walls.append(run.wall_time)
@@ -96,10 +125,11 @@ def main():
             overheads.append((run.wall_time - _Timed.total) / run.steps)
             steps = run.steps
         w = statistics.median(walls)
-        label = f"co-sim jacobi h={opts.step:g}" + (f" far={opts.step_far:g}" if opts.step_far else "")
-        print(f"{label:<31}median {w:7.3f} s   {w / m:5.2f} x monolithic   {steps} steps   master overhead "
-              f"{statistics.median(overheads) * 1e6:6.1f} us/step   (+{statistics.median(inits):.2f} s to "
-              f"load and initialise the FMUs)")
+        print(f"{label:<34}median {w:7.3f} s   {steps:6d} steps   {w / m:5.2f} x monolithic   master overhead "
+              f"{statistics.median(overheads) * 1e6:5.1f} us/step   (+{statistics.median(inits):.2f} s to load and "
+              f"initialise the FMUs)")
+    print(f"reference: numpy workload (200 products of 300 x 300, one thread) median {statistics.median(REFS):.3f} s "
+          f"(min {min(REFS):.3f}, max {max(REFS):.3f})")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """``run --dry-run``'s estimates against what the runs then take (issue 17.5: within 1.5x).
 
-For each case (the basic crossing, a long run-out, a slow crossing; co-simulated and monolithic)
+For each case (the basic crossing, a 500 m run-out, a 5 km/h crossing against the static
+reference, as no reference run may be faster than the crossing; co-simulated and monolithic)
 it asks the dry run for its plan (``--dry-run --json``: expected wall time of the runs and peak
 memory), then runs the command itself (``run --json --out``) in a fresh process while sampling
 every 10 ms the resident memory of its whole process tree (the command, its reference-run and plot
@@ -9,7 +10,7 @@ the runs' (crossing, static reference, reference run: what the plan estimates), 
 start-up or the outputs.  A reference measured in the same run (``python -c "import numpy"``) is
 printed beside it: this machine's speed drifts 2x between moments.
 
-    python benchmarks/bench_estimates.py [--cases basic long slow] [--engines cosim monolithic]
+    python benchmarks/bench_estimates.py [--cases basic long slow] [--engines cosim monolithic] [--fmu-dir DIR]
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-CASES = {"basic": [], "long": ["--scenario", "{long}"], "slow": ["--speed", "5"]}
+CASES = {"basic": [], "long": ["--scenario", "{long}"], "slow": ["--speed", "5", "--reference", "static"]}
 LONG = "[run]\nd_out = 500.0\n"
 
 

@@ -12,8 +12,9 @@ basic crossing in ecos (its executable and its Python API) against our master.
    in DIR (e.g. built at an earlier commit), in the same run.
 2. The basic crossing exported as SSP, run by ecos's executable (``run-ssp --tool ecos-cli``:
    stepping time from ecos's own log), by ecos's Python API and by libcosim in this process,
-   against our master's co-simulation (``mbej-cosim run`` defaults: jacobi, extrapolation 1;
-   the loop's wall time), interleaved.
+   against our master's co-simulation of the same FMUs (the PythonFMU vehicle and joint; jacobi,
+   extrapolation 1, every step exchanged as the other hosts do: ``--step-far 0``; the loop's
+   wall time), interleaved.
 
 Every figure is the median over the repeats, printed beside the master's (or fmpy's) median of
 the same run: the machine's load drifts (2 cores shared), so compare within one run only.
@@ -110,7 +111,7 @@ def _ecos_vs_master(fmus, out, repeats):
     _, n = ssp.run._grid(ssp.check_ssp(archive), None, None)
     times = {"master (jacobi, extrapolation 1)": [], "ecos executable": [], "ecos Python API": [], "libcosim": []}
     for _ in range(repeats):
-        h = CoSimulation(CosimOptions(), fmus).run(sc)
+        h = CoSimulation(CosimOptions(step_far=0), fmus).run(sc)  # every step exchanged, as the other hosts do
         times["master (jacobi, extrapolation 1)"].append(h.wall_time)
         times["ecos executable"].append(ssp.run_ecos_cli(archive).timings["steps_s"])
         times["ecos Python API"].append(ssp.run_ecos(archive).timings["steps_s"])

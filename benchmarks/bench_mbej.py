@@ -171,10 +171,27 @@ def monolithic(repeats=7):
     from master.scenario import build_scenario
 
     class Free:
-        """A joint that costs nothing (its outputs stay 0): what the rest of the loop costs."""
+        """A joint that costs nothing (its outputs stay 0): what the rest of the loop costs.  It has
+        what `master.inprocess.JointSimulator` uses of a stepper (the wheel paths, steps of one or
+        many internal steps)."""
         y, ydot, y_monitor = np.zeros((4, N_CB)), np.zeros((4, N_CB)), np.zeros(N_CB)
 
+        def __init__(self, sc):
+            self.dt, self.x_wheels = sc.internal_step, np.asarray(sc.x_wheels, float)
+
+        def set_wheel_paths(self, x):
+            self.x_wheels = x
+
+        def reset(self):
+            pass
+
         def step(self, F):
+            pass
+
+        def step_n(self, F, n):
+            pass
+
+        def step_h(self, F, h):
             pass
 
     sc = build_scenario()
@@ -183,13 +200,13 @@ def monolithic(repeats=7):
 
     def run(label):
         mono._STEPPER_CACHE.clear()
-        mono.joint_stepper = (lambda _: Free()) if label == "free" else stepper
+        mono.joint_stepper = (lambda sc_: Free(sc_)) if label == "free" else stepper
         kernel.set_default(None if label == "free" else label)
         if label != "free":
             stepper(sc)   # built outside the timing (the basis is cached anyway)
         try:
             t0 = time.perf_counter()
-            mono.Monolithic().run(sc)
+            mono.Monolithic(step_far=0).run(sc)  # every internal step a point: per internal step
             return (time.perf_counter() - t0) / sc.n_steps * 1e6
         finally:
             mono.joint_stepper = stepper

@@ -104,7 +104,9 @@ def crossing_times(repeats):
 
 
 def cli_times(repeats):
-    """{label: [(total wall time, crossing time loop, reference time loop)]} of the run commands."""
+    """{label: [(total wall time, crossing part, reference-run part)]} of the run commands, the parts
+    as the command counts them (`job.timings` ``total_s``: the reference run's is the wait for it
+    where it ran in a second process beside the crossing)."""
     commands = {"monolithic": ["--monolithic"],
                 "native FMI 2.0 vehicle": ["--vehicle-fmu", str(ROOT / "fmus" / "vehicle-native.fmu")],
                 "pythonfmu vehicle": ["--vehicle-fmu", str(ROOT / "fmus" / "vehicle.fmu")]}

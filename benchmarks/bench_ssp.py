@@ -1,5 +1,6 @@
-"""Wall time of one crossing: our master (jacobi, no extrapolation) against the exported SSP in
-libcosim and in fmpy's SSP runner, same FMUs, same 2e-4 s communication step.
+"""Wall time of one crossing: our master (jacobi, no extrapolation, every step exchanged: no far
+steps) against the exported SSP in libcosim and in fmpy's SSP runner, same FMUs, same 2e-4 s
+communication step.
 
     python benchmarks/bench_ssp.py [--repeat N] [--out DIR]
 
@@ -37,7 +38,7 @@ def main():
 
     def ours():
         t0 = time.perf_counter()
-        h = CoSimulation(CosimOptions(algorithm="jacobi", step=STEP, extrapolation=0), fmus).run(sc)
+        h = CoSimulation(CosimOptions(algorithm="jacobi", step=STEP, extrapolation=0, step_far=0), fmus).run(sc)
         wall = time.perf_counter() - t0
         return wall, {"F_tire_max": h.F_tire.max(0), "deflection_max": (-h.y_mon).max(0)}
 
