@@ -311,11 +311,11 @@ class RunResult:
 
 def reference_beside(sc: Scenario, parallel=None):
     """Whether `run_job` runs the reference run in a second process beside the crossing
-    (``parallel``: default where this process may use two CPUs or more, `side_process.cores`)."""
+    (``parallel``: default where a CPU is free for it, `side_process.spare_core`)."""
     from . import side_process
 
     if parallel is None:
-        parallel = side_process.cores() >= 2
+        parallel = side_process.spare_core()
     return bool(parallel) and sc.reference == "run"
 
 

@@ -109,14 +109,14 @@ class PlotWorker:
     plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
     the command (`side_process.start`: its interpreter and matplotlib load while the crossing
     runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
-    a process cannot be started (or on one CPU) the plots are drawn here, at `result`."""
+    a process cannot be started (or no CPU is free for it) the plots are drawn here, at `result`."""
 
     def __init__(self):
         from . import side_process
 
         self._future = self._args = None
-        # on one CPU a second process would only slow the crossing down
-        self._pool = side_process.start(_plot_worker_init)[0] if side_process.cores() >= 2 else None
+        # without a free CPU a second process would only slow the crossing down
+        self._pool = side_process.start(_plot_worker_init)[0] if side_process.spare_core() else None
 
     def submit(self, out_dir, history, scenario, fatigue):
         """Draw the plots of ``history`` (the crossing) into ``out_dir``."""

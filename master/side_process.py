@@ -66,6 +66,21 @@ def cores():
         return os.cpu_count() or 1
 
 
+def spare_core():
+    """Whether a second process would find a CPU of its own: at least two CPUs, and the load
+    (the last minute's average of runnable processes, this one's included) leaves one idle.  On
+    a machine busy with other work a second process only takes turns with this one and costs its
+    start-up (measured on 2 cores under a load of 2: a run 3.9 s in one process, 5.7 s in three)."""
+    n = cores()
+    if n < 2:
+        return False
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return True
+    return load <= n - 1
+
+
 def pool(workers, then=None, args=()):
     """A pool of ``workers`` spawned processes (`worker_init`, then ``then(*args)``), all started
     now with SIGINT ignored meanwhile, so that it is ignored in each worker from its first
