@@ -6,7 +6,8 @@ SIGINT from their first instruction (a terminal's Ctrl-C reaches the whole proce
 command decides what Ctrl-C does, and a worker stopped in its imports would print a traceback),
 run BLAS on one thread (their products are small; threads would fight over the cores) and end
 when their parent ends, however it ends (`die_with_parent`: SIGKILL too).  They inherit this
-command's temporary root (`master.tempdirs`) and the basis cache.  `start` is a one-worker pool
+command's temporary root (`master.tempdirs`), the basis cache and its compiled kernels
+(`kernel_choices`: a worker computing with another kernel than its parent gives other last bits).  `start` is a one-worker pool
 with its first task; `stop` ends a pool without waiting for it.
 """
 from __future__ import annotations
@@ -44,8 +45,46 @@ def die_with_parent(parent_pid):
     threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
 
 
-def worker_init(parent_pid=None, then=None, args=()):
-    """A worker process: SIGINT ignored, its parent's life, one BLAS thread, then ``then(*args)``."""
+KERNEL_MODULES = ("vehicle_fmu.kernel", "mbej_fmu.kernel")  # the physics' compiled kernels
+
+
+def kernel_choices():
+    """What this process's compiled kernels are, for a worker to compute the same to the bit: per
+    kernel module imported here, (module, the library it loaded or None, the implementation
+    asked for).  A library loaded from elsewhere (``kernel.load``: the tests' build for a source
+    tree, which has none beside its sources) and the module switch (``set_default``) are this
+    process's only; a spawned worker would search for itself and could fall back to numpy."""
+    import importlib
+
+    out = []
+    for name in KERNEL_MODULES:
+        if name not in sys.modules:
+            continue
+        mod = importlib.import_module(name)
+        try:
+            st, want = mod.status(), mod.requested()
+        except (ValueError, OSError):  # a bad environment variable: the worker says so itself
+            continue
+        out.append((name, st["path"] if st["available"] else None, want))
+    return tuple(out)
+
+
+def _use_kernels(choices):
+    import importlib
+
+    for name, path, want in choices:
+        mod = importlib.import_module(name)
+        if path is not None:
+            try:
+                mod.load(path)
+            except (OSError, RuntimeError, AttributeError, ValueError):
+                pass  # gone or changed since: the worker's own search decides
+        mod.set_default(want)
+
+
+def worker_init(parent_pid=None, then=None, args=(), kernels=()):
+    """A worker process: SIGINT ignored, its parent's life, one BLAS thread, its parent's compiled
+    kernels (`kernel_choices`), then ``then(*args)``."""
     import signal
 
     from threadpoolctl import threadpool_limits
@@ -54,6 +93,7 @@ def worker_init(parent_pid=None, then=None, args=()):
     if parent_pid is not None:
         die_with_parent(parent_pid)
     threadpool_limits(limits=1)
+    _use_kernels(kernels)
     if then is not None:
         then(*args)
 
@@ -98,7 +138,7 @@ def pool(workers, then=None, args=()):
     executor = None
     try:
         executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=worker_init, initargs=(os.getpid(), then, args))
+                                       initializer=worker_init, initargs=(os.getpid(), then, args, kernel_choices()))
         for _ in range(workers):  # each submit spawns a worker while none is idle yet
             executor.submit(int)
         return executor

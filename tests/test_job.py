@@ -103,3 +103,32 @@ def test_the_plan_expects_the_points_the_far_steps_leave(overrides):
         h = Monolithic(tire_peaks=tire_peaks).run(s)
         expected = expected_steps(s, s.internal_step, far_multiple(None, s.internal_step), tire_peaks)
         assert expected == pytest.approx(h.steps, rel=0.03), (overrides, tire_peaks, expected, h.steps)
+
+
+def _kernels_here():
+    from mbej_fmu import kernel as joint_kernel
+    from vehicle_fmu import kernel
+    return [(k.status()["path"], k.requested()) for k in (kernel, joint_kernel)]
+
+
+def test_a_worker_computes_on_its_parents_kernels():
+    # a fresh clone's tests load kernels built into a temporary folder (conftest), which a spawned
+    # worker would not find: its reference run fell back to numpy and differed in the last bits
+    from master import side_process
+    from vehicle_fmu import kernel
+
+    parent = _kernels_here()
+    pool = side_process.pool(1)
+    try:
+        assert pool.submit(_kernels_here).result(timeout=60) == parent
+    finally:
+        side_process.stop(pool)
+    kernel.set_default("python")
+    try:
+        pool = side_process.pool(1)
+        try:
+            assert pool.submit(_kernels_here).result(timeout=60)[0][1] == "python"
+        finally:
+            side_process.stop(pool)
+    finally:
+        kernel.set_default(None)
