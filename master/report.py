@@ -52,8 +52,31 @@ def format_run_table(summary):
             lines.append(f"CB{i + 1:<4}{ev:<7}{_f(summary['static_beam_deflection'][ev][i], '>10.3f', 1e3)}"
                          f"{_f(summary['peak_beam_deflection'][ev][i], '>12.3f', 1e3)}{_f(im, '>8.3f')}   "
                          f"{_vs(im, 0.3):>7}   {_vs(im, 0.75):>7}{st}")
+    amp = format_amplification(summary)
+    if amp:
+        lines += ["", amp]
     if "fatigue" in summary:
         lines += ["", format_fatigue(summary["fatigue"])]
+    return "\n".join(lines)
+
+
+def format_amplification(summary):
+    """The per-beam amplification part of the table (master.impact, docs/calibration.md; "" if the run
+    has none): per CB and axle the peak contact force P, its pulse duration T, the static deflection y_st
+    under the contact forces, the amplification A = y_max / y_st and the load factor L = y_st / y_s
+    (1 + IM = A L)."""
+    ba = summary.get("beam_amplification")
+    if not ba or all(x is None for ev in EVENTS for x in ba["factor"][ev]):
+        return ""
+    lines = ["Per-beam amplification (A = y_max / y_st: the beam's response to the load it received; "
+             "L = y_st / y_s: that load's static effect; 1 + IM = A L)",
+             f"{'beam':<6}{'axle':<7}{'P [kN]':>9}{'T [ms]':>8}{'y_st [mm]':>11}{'A':>8}{'L':>8}"]
+    for ev in EVENTS:
+        for i in range(N_CB):
+            lines.append(f"CB{i + 1:<4}{ev:<7}{_f(ba['peak_force'][ev][i], '>9.2f', 1e-3)}"
+                         f"{_f(ba['pulse_duration'][ev][i], '>8.1f', 1e3)}"
+                         f"{_f(ba['static_deflection'][ev][i], '>11.3f', 1e3)}{_f(ba['factor'][ev][i], '>8.3f')}"
+                         f"{_f(ba['load_factor'][ev][i], '>8.3f')}")
     return "\n".join(lines)
 
 

@@ -77,8 +77,9 @@ def crossing_summary(c):
     cut = c.interruption
     ok = c.error is None and cut is None  # a part cut by Ctrl-C gives no impact factors
     h, ref = c.history, c.reference_history
-    summary = run_summary(c.scenario, c.engine.label, peaks(h, W) if ok else None,
-                          peaks(ref, W) if ok and ref is not None else None, h.steps, h.wall_time, h.info,
+    sc = c.scenario
+    summary = run_summary(sc, c.engine.label, peaks(h, W, sc) if ok else None,
+                          peaks(ref, W, sc) if ok and ref is not None else None, h.steps, h.wall_time, h.info,
                           c.error, c.static,
                           fatigue_of(h, c.scenario) if cut is None or cut.part != "crossing" else None)
     if c.static is None and c.static_error is not None:
