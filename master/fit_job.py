@@ -12,9 +12,9 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .summary import json_safe
-
 from . import fit
+from .study.plan import point_input
+from .summary import json_safe
 
 
 @dataclass
@@ -36,34 +36,52 @@ class FitJob:
         return 1 if self.failed else 0
 
 
-def cosim_check(sc, targets, best, engine):
-    """The optimum ``sc`` run with the co-simulation ``engine``: its target values beside the
-    monolithic ones of ``best``."""
+def cosim_check(base, best, targets, conditions, engine):
+    """The optimum of ``best`` run with the co-simulation ``engine`` at each of its conditions that
+    is a single crossing (a condition over a study is not checked: its crossings are of the same
+    kind): its target values beside the monolithic ones.  Stops at the first error or Ctrl-C."""
     from .job import run_crossing
     from .summary import crossing_summary
 
-    summary = crossing_summary(run_crossing(sc, engine))
-    mono = {t["name"]: t["model"] for t in best.targets}
-    if summary.get("interrupted"):
-        summary["error"] = f"interrupted (Ctrl-C) in the {summary['interrupted_part']}"
-    return {"engine": engine.label, "error": summary.get("error"), "interrupted": bool(summary.get("interrupted")),
-            "targets": {t.name: {"cosim": fit.target_value(summary, t.name) if "error" not in summary else None,
-                                 "monolithic": mono.get(t.name)} for t in targets}}
+    conditions = conditions or {fit.BASE: fit.Condition(fit.BASE)}
+    mono = {t["label"]: t["model"] for t in best.targets}
+    report = {"engine": engine.label, "error": None, "interrupted": False, "targets": {}}
+    for c in conditions.values():
+        if c.largest_over or not any(t.condition == c.name for t in targets):
+            continue
+        sc = point_input(base, fit._no_conflict(best.params, c.points()[0])).build()
+        summary = crossing_summary(run_crossing(sc, engine))
+        if summary.get("interrupted"):
+            summary["error"] = f"interrupted (Ctrl-C) in the {summary['interrupted_part']}"
+        for t in targets:
+            if t.condition == c.name:
+                report["targets"][t.label] = {
+                    "cosim": fit.target_value(summary, t.name) if "error" not in summary else None,
+                    "monolithic": mono.get(t.label)}
+        if "error" in summary:
+            report.update(error=f"condition {c.name}: {summary['error']}", interrupted=bool(summary.get("interrupted")))
+            break
+    return report
 
 
 def fit_job(targets, frees, base, engine, fmus, executor, store, *, command, out=None, check_engine=None,
-            **fit_options) -> FitJob:
-    """Fit ``frees`` to ``targets`` (`fit.run_fit` with ``fit_options``: progress, max_nfev, log,
-    scan), check the optimum with ``check_engine`` (a co-simulation engine, or None) and, with
-    ``out``, write fit.json, optimum.toml (its header names ``command``) and fit.png there."""
+            conditions=None, **fit_options) -> FitJob:
+    """Fit ``frees`` to ``targets`` at their ``conditions`` (`fit.run_fit` with ``fit_options``:
+    progress, max_nfev, log, scan, sample, starts), check the optimum with ``check_engine`` (a
+    co-simulation engine, or None) and, with ``out``, write fit.json, optimum.toml (the base
+    condition's scenario; its header names ``command``) and fit.png there."""
     try:
-        results, info = fit.run_fit(targets, frees, base, engine, fmus, executor, store, **fit_options)
+        results, info = fit.run_fit(targets, frees, base, engine, fmus, executor, store, conditions=conditions,
+                                    **fit_options)
     except KeyboardInterrupt:
         return FitJob(interrupted="fit")
     best = results[0]
     optimum = fit.optimum_scenario(base, best)
-    check = cosim_check(optimum, targets, best, check_engine) if check_engine is not None else None
-    report = {"targets_file": command.get("targets_file"), "results": [r.to_json() for r in results], **info,
+    check = cosim_check(base, best, targets, conditions, check_engine) if check_engine is not None else None
+    report = {"targets_file": command.get("targets_file"), "command": command.get("line"),
+              "conditions": {c.name: {"params": dict(c.params), "largest_over": c.largest_over, "values": list(c.values),
+                                      "describe": c.describe()} for c in (conditions or {}).values()},
+              "results": [r.to_json() for r in results], **info,
               "optimum_scenario": dataclasses.asdict(optimum), "cosim_check": check}
     job = FitJob(results, info, report, check, interrupted="check" if check and check.get("interrupted") else None)
     if out:

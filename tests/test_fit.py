@@ -29,24 +29,29 @@ def _truth(base, params):
     return crossing_summary(run_crossing(sc, Monolithic()))
 
 
-def _targets(summary, names, tol):
-    return [fit.Target(n, fit.target_value(summary, n), tol) for n in names]
+def _targets(summary, names, tol, condition=fit.BASE):
+    return [fit.Target(n, fit.target_value(summary, n), tol, condition) for n in names]
 
 
-def _fit(targets, frees, base):
+def _fit(targets, frees, base, conditions=None):
     engine, fmus = study.engine_spec(True)
     store = study.Store(None, False)
     results, info = fit.run_fit(targets, frees, base, engine, fmus, study.SerialExecutor(), store,
-                                progress=False, log=lambda m: None)
+                                progress=False, log=lambda m: None, conditions=conditions)
     return results[0], info
 
 
-def test_two_known_parameters_are_fitted_back_from_other_start_values():
-    base = ScenarioInput(CHEAP, {})
+def test_two_known_parameters_are_fitted_back_from_targets_at_three_conditions():
+    # a resolution of 5 mm (196 exchanges while a patch is on the joint): a smooth model is what is tested
+    base = ScenarioInput({"run": {**CHEAP["run"], "dz": 5e-3}}, {})
     true = {"bridging": 0.4, "dh_1": 1.5}                     # [-], [mm]
-    targets = _targets(_truth(base, true), NAMES, 0.01)
+    conditions = {fit.BASE: fit.Condition(fit.BASE), "fast": fit.Condition("fast", (("speed", 90),)),
+                  "wide": fit.Condition("wide", (("gap", 40),))}
+    targets = []
+    for c in conditions.values():  # the synthetic targets: the model's values at the truth, at each condition
+        targets += _targets(_truth(base, {**true, **dict(c.params)}), NAMES, 0.01, c.name)
     frees = [fit.parse_free("bridging=0:1", base), fit.parse_free("dh_1=-3:3", base)]
-    r, info = _fit(targets, frees, base)                       # starts from the base: 0 and 0 mm
+    r, info = _fit(targets, frees, base, conditions)          # starts from the base: 0 and 0 mm
     print(f"\nfitted {r.x} +- {r.standard_error}, cost {r.cost:.2e}, {r.evaluations} points, "
           f"{info['crossings_computed']} crossings")
     for name, value in true.items():
@@ -56,6 +61,9 @@ def test_two_known_parameters_are_fitted_back_from_other_start_values():
         assert r.standard_error[name] > 0 and math.isfinite(r.standard_error[name])
     assert r.cost < 1e-2 and all(t["met"] and t["movable"] for t in r.targets)
     assert -1.0 <= r.correlation[0][1] <= 1.0 and r.correlation[0][0] == pytest.approx(1.0)
+    assert set(r.cost_by_condition) == set(conditions) and sum(r.cost_by_condition.values()) == pytest.approx(r.cost)
+    # one crossing per condition per parameter point (the static reference: no reference runs)
+    assert info["crossings_computed"] == len(conditions) * r.evaluations
 
 
 def test_bounds_hold_and_a_target_no_parameter_can_move_is_reported():

@@ -20,8 +20,10 @@ def add_parser(sub):
                     "speed km/h, gap mm, dh_1..dh_5 mm, ...; vehicle.<field>, joint.<field> in SI); a discrete "
                     "parameter (patch_length, belt, patch, reference) is fitted per value.")
     f.add_argument("--targets", required=True, metavar="FILE",
-                   help="TOML: [targets] NAME = {value, tol} (mu_FL..mu_RR, IM_front_CB1..IM_rear_CB5) and optional "
-                        "[scenario.run|vehicle|joint] tables")
+                   help="TOML: [targets] NAME = {value, tol} (mu_FL..mu_RR, IM_front_CB1..IM_rear_CB5) at the base "
+                        "scenario, [targets.COND] NAME = {...} at the conditions [conditions.COND] (study parameters, "
+                        "largest_over = STUDY, values), optional [scenario.run|vehicle|joint] tables "
+                        "(docs/calibration.md)")
     f.add_argument("--free", action="append", metavar="NAME[=LO:HI|=V1,V2]",
                    help="a free parameter with its bounds (default: its natural range, else 0.5x..2x); repeatable")
     f.add_argument("--engine", choices=["monolithic", "cosim"], default="monolithic",
@@ -32,6 +34,11 @@ def add_parser(sub):
     f.add_argument("--scan", type=int, default=3, metavar="LEVELS",
                    help="start each fit from the best point of a grid of LEVELS values per free parameter "
                         "(default 3; 0: from the base scenario; skipped beyond 4 continuous parameters)")
+    f.add_argument("--sample", type=int, default=None, metavar="N",
+                   help="add N quasi-random points (scrambled Sobol, seed 0) to the scan, for any number of "
+                        "parameters (default 0 up to 4 continuous parameters, 64 beyond)")
+    f.add_argument("--starts", type=int, default=1, metavar="K",
+                   help="run the local fit from each of the K best distinct scanned points, keep the best (default 1)")
     add_pool_options(f, "evaluations", "evaluations", "evaluations")
     f.add_argument("--out", metavar="DIR", help="store the evaluations, fit.json and optimum.toml here")
     f.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -48,7 +55,7 @@ def cmd_fit(args):
     from ..fit_job import fit_job
     from ..scenario import ScenarioError, ScenarioInput, load_scenario_file
 
-    targets, tables = fit.read_targets(args.targets)
+    targets, tables, conditions = fit.read_targets(args.targets)
     if args.scenario:  # a scenario file on top of the targets file's [scenario] tables
         for name, table in load_scenario_file(args.scenario).items():
             tables = {**tables, name: {**tables.get(name, {}), **table}} if isinstance(table, dict) else tables
@@ -62,8 +69,17 @@ def cmd_fit(args):
         raise ScenarioError(f"parameter freed twice: {names}")
     integer("max_nfev", args.max_nfev, 1)
     integer("scan", args.scan, 0)
+    n_cont = len([f for f in frees if not f.discrete])
+    sample = (64 if n_cont > 4 else 0) if args.sample is None else integer("sample", args.sample, 0)
+    integer("starts", args.starts, 1)
+    fit.check_conditions(conditions, base)  # every condition's scenario builds, before the pool starts
     cosim_options(args).check(base_sc)  # the co-simulated check of the optimum uses them too
     engine, executor, fmus, resume = pool_engine(args, base_sc, args.engine == "monolithic", what="fit")
+    try:  # the reference speed and the size limits of every condition's crossings
+        fit.check_conditions(conditions, base, engine)
+    except BaseException:
+        executor.close()
+        raise
     check_engine = None
     if args.check and args.engine == "monolithic":
         from ..cosim import CoSimulation
@@ -76,9 +92,9 @@ def cmd_fit(args):
                "line": f"mbej-cosim fit --targets {args.targets} " + " ".join(f"--free {f}" for f in args.free)}
     try:
         job = fit_job(targets, frees, base, engine, fmus, executor, store, command=command, out=args.out,
-                      check_engine=check_engine, progress=not args.no_progress, max_nfev=args.max_nfev,
-                      log=(lambda m: None) if args.no_progress else None,
-                      scan=args.scan if len([f for f in frees if not f.discrete]) <= 4 else 0)
+                      check_engine=check_engine, conditions=conditions, progress=not args.no_progress,
+                      max_nfev=args.max_nfev, log=(lambda m: None) if args.no_progress else None,
+                      scan=args.scan if n_cont <= 4 else 0, sample=sample, starts=args.starts)
     finally:
         executor.close()
         store.close()
