@@ -587,7 +587,7 @@ class Fitter:
         rows = []
         by_condition = {c.name: 0.0 for c in self.conditions}
         for k, t in enumerate(self.targets):
-            movable = bool(n and np.abs(J[k]).max() >= INSENSITIVE)
+            movable = bool(np.abs(J[k]).max() >= INSENSITIVE) if n else None  # None: nothing was free to move it
             by_condition[t.condition] += float(r[k]) ** 2
             rows.append({"name": t.name, "condition": t.condition, "label": t.label, "target": t.value, "tol": t.tol,
                          "model": values[k], "residual": float(r[k]), "met": bool(abs(r[k]) <= 1.0),
@@ -722,9 +722,10 @@ def format_picture(pic):
             z = "n/a" if lt["z"] is None else f"{lt['z']:.3f} m ({lt['where']})"
             out.append(f"    largest tire load {lt['wheel']} (mu {lt['mu']:.3f}) at z = {z}")
         for ev in ("front", "rear"):
-            out.append(f"    {ev:<5} y_max [mm] {_fmt_list(c['peak_deflection'][ev], 1e3)}   IM {_fmt_list(c['IM'][ev])}"
-                       + (f"   A {_fmt_list(c['amplification'][ev])}   L {_fmt_list(c['load_factor'][ev])}"
-                          if c.get("amplification") else ""))
+            line = f"    {ev:<5} y_max [mm] {_fmt_list(c['peak_deflection'][ev], 1e3)}   IM {_fmt_list(c['IM'][ev])}"
+            if c.get("amplification"):
+                line += f"   A {_fmt_list(c['amplification'][ev])}   L {_fmt_list(c['load_factor'][ev])}"
+            out.append(line)
     return out
 
 
@@ -742,7 +743,8 @@ def format_fit(results, targets):
                        + f" (cost {r.start['cost']:.4g}, the best of {r.start.get('starts', 1)} start(s))")
         for f in r.free:
             se = r.standard_error[f.name]
-            bound = " (at a bound)" if min(abs(r.x[f.name] - f.lo), abs(r.x[f.name] - f.hi)) < 1e-6 * (f.hi - f.lo) else ""
+            at_bound = min(abs(r.x[f.name] - f.lo), abs(r.x[f.name] - f.hi)) < 1e-6 * (f.hi - f.lo)
+            bound = " (at a bound)" if at_bound else ""
             out.append(f"  {f.name:<18} = {r.x[f.name]:>12.6g}  +- {se:.3g}   [{f.lo:g}, {f.hi:g}]{bound}")
         if len(r.free) > 1:
             out.append("  correlation: " + "; ".join(
@@ -757,6 +759,8 @@ def format_fit(results, targets):
             note = "" if t["met"] else ("   cannot meet" if t["movable"] else "   no parameter can move it")
             if t["met"] and not t["movable"]:
                 note = "   (no parameter moves it)"
+            if t["movable"] is None:  # no continuous parameter: a single evaluation
+                note = "" if t["met"] else "   not met"
             out.append(f"  {t['label']:<{width}}{t['target']:>9.4f}{t['tol']:>8.3f}{model:>9}{t['residual']:>10.2f}"
                        f"{note}")
         met = sum(t["met"] for t in r.targets)

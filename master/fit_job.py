@@ -79,8 +79,9 @@ def fit_job(targets, frees, base, engine, fmus, executor, store, *, command, out
     optimum = fit.optimum_scenario(base, best)
     check = cosim_check(base, best, targets, conditions, check_engine) if check_engine is not None else None
     report = {"targets_file": command.get("targets_file"), "command": command.get("line"),
-              "conditions": {c.name: {"params": dict(c.params), "largest_over": c.largest_over, "values": list(c.values),
-                                      "describe": c.describe()} for c in (conditions or {}).values()},
+              "conditions": {c.name: {"params": dict(c.params), "largest_over": c.largest_over,
+                                      "values": list(c.values), "describe": c.describe()}
+                             for c in (conditions or {}).values()},
               "results": [r.to_json() for r in results], **info,
               "optimum_scenario": dataclasses.asdict(optimum), "cosim_check": check}
     job = FitJob(results, info, report, check, interrupted="check" if check and check.get("interrupted") else None)

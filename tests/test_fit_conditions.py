@@ -77,7 +77,7 @@ def test_the_shipped_table_is_16_figures_at_4_conditions():
     (GOOD.replace('values = [30, 50]', 'values = ["fast"]'), "'fast' is not a number"),
     (GOOD.replace("[conditions.fast]", "[conditions.mu_FL]"), "may not be named 'mu_FL'"),
     (GOOD.replace("IM_front_CB1 = {", "IM_front_CB9 = {"), "unknown target 'IM_front_CB9' in [targets.fast]"),
-    (GOOD + "[conditions.both]\nspeed = 30\nlargest_over = \"speed\"\n[targets.both]\nmu_FL = {value = 0.2, tol = 0.1}\n",
+    (GOOD + '[conditions.both]\nspeed = 30\nlargest_over = "speed"\n[targets.both]\nmu_FL = {value = 0.2, tol = 0.1}\n',
      "speed is both set and swept"),
 ])
 def test_a_bad_condition_is_refused_naming_it_before_anything_runs(tmp_path, capsys, content, word):
