@@ -40,6 +40,8 @@ from vehicle_fmu.model import Vehicle, wheel_paths
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
 
 _MM = 1e-3  # unknowns are solved in mm [m]
+_STEP_MAX = 5e-3  # longest Newton step in any unknown [m, rad]: half a static tread deflection (~11 mm)
+_RESIDUAL_MAX = 1e-6  # largest residual of an equilibrium accepted (forces relative, displacements in m) [-]
 _JOINTS = {}  # MBEJParams -> (MBEJModel, Omega^2 (m,), Phi (ndof, m))
 _CACHE_MAX = 8
 
@@ -142,7 +144,10 @@ def parked_state(vp: VehicleParams, sp: SurfaceParams, rp: RunParams, joint_para
     Newton's method on (X, y under the wheels whose patch reaches the joint), the Jacobian by
     forward differences wheel by wheel (each tire's contact depends on its own wheel and beams
     only), until the update is below ``tol`` [m]; if it does not converge in ``max_iter``
-    iterations, ``scipy.optimize.root`` (hybr) takes over from the last iterate."""
+    iterations, ``scipy.optimize.root`` (hybr) takes over from the last iterate, and from the start
+    if an iterate went so far off that the Jacobian is singular or the update not finite (seen at a
+    30 mm gap with CB1 proud, the supported patch and no bridging, from the previous axle
+    position's state)."""
     veh = _vehicle(vp, sp, rp)
     x_monitor = rp.x_LR if x_monitor is None else float(x_monitor)
     flex = None
@@ -216,10 +221,20 @@ def parked_state(vp: VehicleParams, sp: SurfaceParams, rp: RunParams, joint_para
             u[7 + N_CB * k:7 + N_CB * (k + 1)] = guess.y_beam[w]
     nfev = 0
     converged = False
+    u_start = u.copy()
     for _ in range(max_iter):
         r, F, Fb = residual(u)
-        du = np.linalg.solve(jacobian(u, F, Fb), -r)
+        try:
+            du = np.linalg.solve(jacobian(u, F, Fb), -r)
+        except np.linalg.LinAlgError:  # an iterate thrown far off (a tire lifted or sunk): the fallback, afresh
+            du = None
         nfev += 1 + (7 + n_y)
+        if du is None or not np.isfinite(du).all():
+            u = u_start
+            break
+        big = np.abs(du).max()
+        if big > _STEP_MAX:  # a step longer than the tread's deflection leaves the contact's basin: shortened
+            du = du * (_STEP_MAX / big)
         u = u + du
         if np.abs(du).max() < tol:
             converged = True
@@ -234,6 +249,9 @@ def parked_state(vp: VehicleParams, sp: SurfaceParams, rp: RunParams, joint_para
     if flex is not None:
         y = -(flex.G @ Fb.ravel()).reshape(4, N_CB)  # also under the wheels off the joint
     res = float(max(np.abs(r[:7]).max() / F_s.max(), np.abs(r[7:]).max() if n_y else 0.0))
+    if not res <= _RESIDUAL_MAX:  # neither method found it: say so, rather than return a state that is none
+        raise ArithmeticError(f"no static equilibrium found with the front axle at z = {z_front:.4g} m (largest "
+                              f"residual {res:.3g} after {nfev} contact evaluations)")
     y_mon = y_full = None
     if flex is not None:
         y_mon = -flex.G_mon @ Fb.ravel()
