@@ -139,7 +139,7 @@ def peaks(h: History, W, sc=None) -> Peaks:
     """Peak tire forces and peak downward CB deflections of each axle event, where each tire's
     peak acted and, given the scenario ``sc``, the per-beam loads (`beam_loads`, with the static
     flexibility of ``sc``'s joint at its wheel paths and monitor point; None if it cannot be had:
-    a foreign FMU without the contact forces, a joint model that fails).
+    an FMU that lacks outputs or parameters of ours, a joint model that fails).
 
     The front-axle event ends and the rear event begins when z_F + z_R = W (axles symmetric
     about the joint centre)."""
@@ -154,9 +154,11 @@ def peaks(h: History, W, sc=None) -> Peaks:
     z_tire = None
     if len(h.t):
         k = np.argmax(h.F_tire, axis=0)
-        z_tire = np.array([(h.z_front if w < 2 else h.z_rear)[k[w]] for w in range(4)], float)
+        z_tire = np.array([(h.z_front if w < 2 else h.z_rear)[k[w]] if np.isfinite(h.F_tire[:, w]).all()
+                           else np.nan for w in range(4)], float)
     beam = None
-    if sc is not None and len(h.t) and "F_beam" not in h.missing and np.isfinite(h.F_beam).all():
+    ours = not h.missing and not h.info.get("missing")  # a foreign FMU: our joint's flexibility does not describe it
+    if sc is not None and len(h.t) and ours and np.isfinite(h.F_beam).all():
         from .static_reference import flexibility
 
         try:
