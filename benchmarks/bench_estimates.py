@@ -80,12 +80,13 @@ def main():
             for engine in args.engines:
                 extra = [a.format(long=long) for a in CASES[case]] + (["--monolithic"] if engine == "monolithic"
                                                                       else ["--fmu-dir", args.fmu_dir])
-                plan = json.loads(subprocess.run([*cli, *extra, "--dry-run", "--json"], env=ENV, capture_output=True,
-                                                 text=True, check=True).stdout)["plan"]
+                out = str(Path(tmp) / f"{case}-{engine}")  # the dry run too: the plot worker is a process of the plan
+                plan = json.loads(subprocess.run([*cli, *extra, "--dry-run", "--json", "--out", out], env=ENV,
+                                                 capture_output=True, text=True, check=True).stdout)["plan"]
                 t0 = time.perf_counter()
                 subprocess.run([sys.executable, "-c", "import numpy"], env=ENV, check=True)
                 ref = time.perf_counter() - t0
-                wall, summary, peak = measured([*cli, *extra, "--json", "--out", str(Path(tmp) / f"{case}-{engine}")])
+                wall, summary, peak = measured([*cli, *extra, "--json", "--out", out])
                 runs = sum(summary["timings"][k]["total_s"] for k in ("crossing", "static_reference", "reference")
                            if k in summary["timings"])
                 est_t, est_m = plan["expected_wall_time_s"], plan["expected_peak_memory_bytes"]

@@ -78,7 +78,7 @@ def main():
         print(f"  {c_p * 1e6:.1f} us per point (in use {COSTS[key] * 1e6:.1f}), {c_i * 1e6:.2f} us per internal step "
               f"(in use {COSTS['monolithic_internal'] * 1e6:.2f})")
     fmus = fmu_paths(args.fmu_dir)
-    first = CoSimulation(CosimOptions(), fmus).run(build_scenario(d_out=0.1))
+    first = CoSimulation(CosimOptions(), fmus).run(build_scenario(d_out=0.6))
     print(f"co-simulation start-up, the first in a process (loading, instantiating, initialising both FMUs): "
           f"{first.info['init_time_s']:.3f} s (in use {COSTS['cosim_setup']} s)")
     for fatigue, key in ((False, "cosim_exchange"), (True, "cosim_exchange_fatigue")):

@@ -320,8 +320,13 @@ def reference_beside(sc: Scenario, parallel=None):
 
 
 def run_processes(sc: Scenario, out=None, parallel=None):
-    """The processes `run_job` uses: its own, the reference run's beside it, the plot worker's (``out``)."""
-    return 1 + reference_beside(sc, parallel) + (out is not None)
+    """The processes `run_job` uses: its own and, where a CPU is free for them (``parallel``: default
+    `side_process.spare_core`), the reference run's beside it and the plot worker's (``out``)."""
+    from . import side_process
+
+    if parallel is None:
+        parallel = side_process.spare_core()
+    return 1 + reference_beside(sc, parallel) + (bool(parallel) and out is not None)
 
 
 def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None) -> RunResult:

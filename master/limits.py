@@ -31,18 +31,22 @@ ANNOUNCE_S = 20.0  # say the expected time before a run expected to take longer 
 MAX_STUDY_POINTS = 2000  # points of a study (or grid) run without --force: `study all` has 35, a 2-D grid of 40 x 50
 
 # Wall time per step [s], measured with `python benchmarks/bench_limits.py` on this project's 2-core
-# machine (see there for the figures and the load): a recorded point (monolithic: the joint's modal
-# transition, the coupling, the recording; co-simulated: an exchange with both FMUs, set, doStep,
-# get), more with the weld stresses read and recorded at every point (fatigue), plus each internal
-# step of the vehicle (dt; inside doStep co-simulated); the set-up of a run (monolithic: the joint
-# model and its basis from the cache, the vehicle; co-simulated: loading, instantiating and
-# initialising both FMUs).  Without the compiled vehicle kernel add `python_vehicle_step` per
-# internal step.  Another machine or load scales them all.
+# machine, quiet (its numpy reference workload 0.176 s): a recorded point (monolithic: the joint's
+# modal transition, the coupling, the recording; co-simulated: an exchange with both FMUs, set,
+# doStep, get), more with the weld stresses read and recorded at every point (fatigue), plus each
+# internal step of the vehicle (dt; inside doStep co-simulated); the set-up of a run (monolithic:
+# the joint model and its basis from the cache, the vehicle; co-simulated: loading, instantiating
+# and initialising both FMUs in a fresh process, as `run`'s timings give it, 0.59 s: the bench's
+# process has the libraries imported already).  Without the compiled vehicle kernel add
+# `python_vehicle_step` per internal step.  Another machine or load scales them all (under a load
+# of 2-3, with the reference workload at 0.30 s, they measured 0.9-2.3x these).
 COSTS = {
-    "monolithic_point": 22e-6, "monolithic_point_fatigue": 38e-6, "monolithic_internal": 1.5e-6,
+    "monolithic_point": 26e-6, "monolithic_point_fatigue": 33e-6, "monolithic_internal": 1.1e-6,
     "monolithic_setup": 0.3,
-    "cosim_exchange": 131e-6, "cosim_exchange_fatigue": 193e-6, "cosim_internal": 0.8e-6, "cosim_setup": 0.85,
+    "cosim_exchange": 57e-6, "cosim_exchange_fatigue": 98e-6, "cosim_internal": 1.2e-6, "cosim_setup": 0.6,
     "python_vehicle_step": 70e-6,
+    "static_reference": 0.15,  # the parked vehicle's equilibrium, one process alone
+    "worker_start": 0.6,       # a spawned worker's interpreter and imports before the reference run begins
 }
 
 # The far steps' timeline (`engine.FarSteps`), estimated: a point every base step while an axle's
@@ -96,6 +100,8 @@ class Plan:
     kernel: bool = True
     processes: int = 1      # processes the run uses (the command, a reference-run worker, a plot worker)
     beside: bool = False    # the reference run in a second process, beside the crossing (`job.ReferenceRun`)
+    cores: int = 1          # CPUs the processes share
+    static: bool = True     # the static reference computed after the crossing
 
     @property
     def bytes(self):
@@ -107,11 +113,15 @@ class Plan:
 
     @property
     def seconds(self):
-        """Expected wall time of the runs [s]: their sum, or the longer of the two when they run side
-        by side."""
-        if self.beside and len(self.parts) == 2:
-            return max(p.seconds for p in self.parts)
-        return sum(p.seconds for p in self.parts)
+        """Expected wall time of the runs [s]: the crossing and the static reference, then the
+        reference run, or the longer of the two chains when the reference runs side by side (its
+        worker's start first); processes busy at once on fewer CPUs share them (3 processes on 2
+        CPUs: 1.5x each, as measured with ``python benchmarks/bench_estimates.py``)."""
+        chain = [p.seconds for p in self.parts]
+        chain[0] += COSTS["static_reference"] if self.static else 0.0
+        if self.beside and len(chain) == 2:
+            return max(chain[0], COSTS["worker_start"] + chain[1]) * max(1.0, self.processes / max(1, self.cores))
+        return sum(chain)
 
     @property
     def memory_bytes(self):
@@ -233,16 +243,19 @@ def expected_steps(sc: Scenario, step, far, tire_peaks=True):
 
 
 def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, reference=True, step_far=None,
-             processes=1, beside=False):
+             processes=1, beside=False, cores=None):
     """The `Plan` of a run of ``sc`` (and its reference run when ``sc.reference == "run"`` and
     ``reference``): monolithic (far steps of ``step_far``: None the default, 0 none), or
     co-simulated with `cosim.CosimOptions` ``options``; ``processes``: how many the run uses;
-    ``beside``: the reference run in a second process beside the crossing."""
+    ``beside``: the reference run in a second process beside the crossing; ``cores``: the CPUs they
+    share (default: this process's, `side_process.cores`)."""
     from .engine import far_multiple
+    from .side_process import cores as cpus
 
     kernel = _kernel_available() if monolithic else True
     plan = Plan("monolithic" if monolithic else f"co-simulation ({options.algorithm})", kernel=kernel,
-                processes=processes, beside=beside)
+                processes=processes, beside=beside, cores=cpus() if cores is None else cores,
+                static=reference)
     runs = [("crossing", sc)]
     if reference and sc.reference == "run":
         runs.append(("reference run", sc.at_reference_speed()))
