@@ -91,6 +91,7 @@ class FarSteps:
     def __init__(self, sc: Scenario, step, far, n_total, F_static, recording=None, tire_peaks=True):
         self.sc, self.h, self.far, self.n_total = sc, step, int(far), n_total
         self.reach = 1.5 * sc.vehicle.a_s + 0.05  # bound of a patch's half-length [m]
+        self.v, self.W = sc.v, sc.W  # (sc.W builds the surface: 70 us, at every point)
         self.axles = kinematics(sc)
         self.F_static = np.asarray(F_static, float)
         self.F_tol = self.F_TOL * np.abs(self.F_static) if tire_peaks else None
@@ -128,7 +129,7 @@ class FarSteps:
             zf, zr = float(c.vehicle_out["z_front"]), float(c.vehicle_out["z_rear"])
         else:
             zf, zr = self.axles(t)
-        travel, reach, W = self.sc.v * self.far * self.h, self.reach, self.sc.W
+        travel, reach, W = self.v * self.far * self.h, self.reach, self.W
         for z in (zf, zr):
             if z + travel + reach > 0.0 and z - reach < W:
                 return 1

@@ -13,6 +13,7 @@ that returns error or fatal raises `FMUError` with the FMU's own logged messages
 """
 from __future__ import annotations
 
+import os
 import shutil
 from typing import Protocol
 
@@ -81,6 +82,27 @@ def _release_pythonfmu_state(dll):
     release()
 
 
+_PARSED = {}  # (file identity) -> fmpy ModelDescription: `model_description`
+_PARSED_MAX = 16
+
+
+def model_description(path):
+    """fmpy's ``read_model_description(path, validate=False)``, parsed once per file: a study's
+    worker opens the same two FMUs for every crossing, and each was parsed twice per crossing
+    (its FMI version, then its variables: 16 ms of the 0.9 s of a study point).  Keyed by the
+    file's identity (device, inode, size, modification time), so a rebuilt FMU is parsed again.
+    The object is shared: the master only reads it."""
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    md = _PARSED.get(key)
+    if md is None:
+        md = read_model_description(str(path), validate=False)
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.clear()
+        _PARSED[key] = md
+    return md
+
+
 def read_archive(path, label):
     """(``what``, member names, model description) of an FMU file, after the checks every FMI
     version shares: a zip archive, a modelDescription.xml that parses, no member outside the
@@ -107,7 +129,7 @@ def read_archive(path, label):
         raise InterfaceError(f"{what}: the archive has members with absolute or parent paths "
                              f"({', '.join(unsafe[:3])}): refused (an unpacker may write outside its folder)")
     try:
-        md = read_model_description(path, validate=False)
+        md = model_description(path)
     except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike
         raise InterfaceError(f"{what}: its modelDescription.xml cannot be read: {type(exc).__name__}: {exc}") from None
     return what, names, md

@@ -17,12 +17,12 @@ from __future__ import annotations
 import copy
 import ctypes
 
-from fmpy import extract, read_model_description
+from fmpy import extract
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
 from .contract import Layout, SignalBuffer
 from .simulator import (FMUError, FMUInstance, FMUSimulator, InterfaceError, _RealBuffer, check_interface,
-                        check_runnable, read_archive)
+                        check_runnable, model_description, read_archive)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal"]
 
@@ -166,7 +166,7 @@ def open_simulator(path, name, expected):
     3.0, `master.simulator.FMUSimulator` otherwise (which refuses what is not 2.0).  The arguments
     are those of both classes (a drop-in for ``FMUSimulator(path, name, expected)``)."""
     try:
-        version = read_model_description(str(path), validate=False).fmiVersion
+        version = model_description(path).fmiVersion
     except Exception:  # noqa: BLE001 - FMUSimulator says what is wrong with the file
         version = None
     if version == "3.0":
@@ -181,7 +181,7 @@ def check_fmu(path, label, expected):
     from .simulator import read_fmu
 
     try:
-        version = read_model_description(str(path), validate=False).fmiVersion
+        version = model_description(path).fmiVersion
     except Exception:  # noqa: BLE001 - read_fmu says what is wrong with the file
         version = None
     if version == "3.0":
