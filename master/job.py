@@ -342,11 +342,15 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     from .outputs import PlotWorker, write_json_file, write_run_files
     from .summary import crossing_fatigue, crossing_summary, json_safe
 
+    from . import side_process
+
     started = time.perf_counter() if started is None else started
+    if parallel is None:  # decided once: the reference's worker, once started, is a runnable process too
+        parallel = side_process.spare_core()
     beside = ReferenceRun(sc, engine) if reference_beside(sc, parallel) else None
     if beside is not None and not beside.started:
         beside = None
-    plots = PlotWorker() if out is not None else None  # draws the crossing's plots while the references run
+    plots = PlotWorker(parallel) if out is not None else None  # draws the crossing's plots while the references run
 
     fatigue = {}  # the crossing's, evaluated once: for its plots and its summary
 

@@ -111,12 +111,15 @@ class PlotWorker:
     runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
     a process cannot be started (or no CPU is free for it) the plots are drawn here, at `result`."""
 
-    def __init__(self):
+    def __init__(self, parallel=None):
+        """``parallel``: draw in a second process (default: where a CPU is free for it,
+        `side_process.spare_core`; without one a second process would only slow the crossing down)."""
         from . import side_process
 
         self._future = self._args = None
-        # without a free CPU a second process would only slow the crossing down
-        self._pool = side_process.start(_plot_worker_init)[0] if side_process.spare_core() else None
+        if parallel is None:
+            parallel = side_process.spare_core()
+        self._pool = side_process.start(_plot_worker_init)[0] if parallel else None
 
     def submit(self, out_dir, history, scenario, fatigue):
         """Draw the plots of ``history`` (the crossing) into ``out_dir``."""

@@ -106,14 +106,35 @@ def cores():
         return os.cpu_count() or 1
 
 
+def runnable():
+    """Threads runnable now on this machine, this one's included (Linux: the fourth field of
+    /proc/loadavg, the least of five samples 2 ms apart: a process that only passes through is not
+    counted); None where it cannot be read."""
+    counts = []
+    try:
+        for k in range(5):
+            if k:
+                time.sleep(0.002)
+            with open("/proc/loadavg") as fh:
+                counts.append(int(fh.read().split()[3].split("/")[0]))
+    except (OSError, ValueError, IndexError):
+        return None
+    return min(counts)
+
+
 def spare_core():
-    """Whether a second process would find a CPU of its own: at least two CPUs, and the load
-    (the last minute's average of runnable processes, this one's included) leaves one idle.  On
-    a machine busy with other work a second process only takes turns with this one and costs its
-    start-up (measured on 2 cores under a load of 2: a run 3.9 s in one process, 5.7 s in three)."""
+    """Whether a second process would find a CPU of its own: at least two CPUs, and no more threads
+    runnable now than leave one idle (`runnable`; elsewhere the last minute's load average).  On a
+    machine busy with other work a second process only takes turns with this one and costs its
+    start-up (measured on 2 cores under a load of 2: a run 3.9 s in one process, 5.7 s in three).
+    Not the load average where the instant count is known: it still counts, for a minute, the
+    command run just before (a second ``run`` in a row ran in one process, 5.0 s against 3.9 s)."""
     n = cores()
     if n < 2:
         return False
+    now = runnable()
+    if now is not None:
+        return now <= n - 1
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):

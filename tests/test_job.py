@@ -132,3 +132,21 @@ def test_a_worker_computes_on_its_parents_kernels():
             side_process.stop(pool)
     finally:
         kernel.set_default(None)
+
+
+def test_a_second_process_only_where_a_cpu_is_idle_now(monkeypatch):
+    from master import side_process
+
+    if side_process.runnable() is not None:  # Linux: this thread is runnable while it asks
+        assert side_process.runnable() >= 1
+    monkeypatch.setattr(side_process, "cores", lambda: 2)
+    monkeypatch.setattr(side_process, "runnable", lambda: 1)  # this process alone
+    assert side_process.spare_core()
+    monkeypatch.setattr(side_process, "runnable", lambda: 2)  # another one busy
+    assert not side_process.spare_core()
+    monkeypatch.setattr(side_process, "runnable", lambda: None)  # unknown: the last minute's load
+    monkeypatch.setattr(side_process.os, "getloadavg", lambda: (1.9, 0.0, 0.0))
+    assert not side_process.spare_core()
+    monkeypatch.setattr(side_process, "cores", lambda: 1)
+    monkeypatch.setattr(side_process, "runnable", lambda: 1)
+    assert not side_process.spare_core()

@@ -175,7 +175,7 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
         assert len(rows) >= 2  # header and at least the first instant
         if summary["interrupted_part"] == "reference run" and summary["interrupted_at_s"] is not None:
             assert (out / "reference.csv").is_file()
-    print(f"\nexit codes of 5 interrupted runs: {codes}")
+    print(f"\nexit codes of {len(plan)} interrupted runs: {codes}")
 
 
 def test_ctrl_c_during_a_monolithic_run_too(tmp_path):
@@ -388,7 +388,7 @@ def test_an_interrupted_fit_stores_nothing_half_done_and_resumes(tmp_path):
                        f"mu_RL = {{value = {truth['mu']['RL']!r}, tol = 0.002}}\n")
     out = tmp_path / "out"
     argv = ["fit", "--targets", targets, "--free", "bridging", "--free", "dh_1=-2:2", "--out", out, "--workers", "0",
-            "--no-check", "--no-progress"]
+            "--no-check", "--no-progress", "--max-nfev", "4"]  # the resume, not the fit's end, is under test
     proc = spawn(*argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     assert _wait_for_lines(out / "runs.jsonl", 2, proc)
     os.killpg(proc.pid, signal.SIGINT)

@@ -54,6 +54,7 @@ def timings_line(parts):
 def cmd_run(args):
     from .. import progress
     from ..job import reference_beside, run_job, run_processes
+    from ..side_process import spare_core
     from ..limits import ANNOUNCE_S, duration, plan_run
     from ..outputs import check_output_dir
     from ..report import format_run_table
@@ -65,8 +66,9 @@ def cmd_run(args):
     opts = None if args.monolithic else opts.check(sc)
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
-    plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out),
-                    beside=reference_beside(sc),
+    parallel = spare_core()  # decided once, for the plan and the run
+    plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out, parallel),
+                    beside=reference_beside(sc, parallel),
                     step_far=monolithic_step_far(args.step_far) if args.monolithic else None).check(args.force)
     stale = [] if args.monolithic else check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
     if sc.reference == "run" and sc.ref_speed_kmh == sc.speed_kmh:
@@ -83,7 +85,7 @@ def cmd_run(args):
     if plan.seconds > ANNOUNCE_S:
         log(f"expected wall time about {duration(plan.seconds)} ({', '.join(f'{p.name} {duration(p.seconds)}' for p in plan.parts)}; "
             f"estimate of master/limits.py); Ctrl-C stops it between two steps and keeps what is done")
-    res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0])
+    res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0], parallel=parallel)
     c, summary = res.crossing, res.summary
     if args.json:
         print(json.dumps(summary, allow_nan=False))
