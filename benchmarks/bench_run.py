@@ -2,7 +2,9 @@
 files) and ``study all``, end to end in fresh processes, warm and cold.
 
 * warm: the FMUs built and the joint's modal basis in the cache (a second run of the same joint);
-* cold: the FMUs built, the basis cache empty ($MBEJ_BASIS_CACHE pointing at an empty folder).
+* cold: the FMUs built, the basis cache empty ($MBEJ_BASIS_CACHE pointing at an empty folder);
+* warm, one process: as warm, with no second process (`side_process.spare_core` answering no, as
+  on a busy machine): the A/B of the reference run and the plots beside the crossing.
 
 Each figure is a median over ``--repeats`` runs, printed beside a reference measured in the same
 run, interleaved with them (this machine's speed drifts 2x between moments): ``python -c
@@ -38,8 +40,13 @@ def timed(argv, env=ENV):
     return time.perf_counter() - t0, run.stdout
 
 
-def run_once(fmu_dir, out, env):
-    wall, _ = timed([sys.executable, "-m", "master.cli", "run", "--fmu-dir", fmu_dir, "--out", out], env)
+ONE_PROCESS = ("import sys; import master.side_process as s; s.spare_core = lambda: False; "
+               "from master.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+def run_once(fmu_dir, out, env, one_process=False):
+    command = [sys.executable, "-c", ONE_PROCESS] if one_process else [sys.executable, "-m", "master.cli"]
+    wall, _ = timed([*command, "run", "--fmu-dir", fmu_dir, "--out", out], env)
     summary = json.loads((Path(out) / "summary.json").read_text())
     return wall, {k: v["total_s"] for k, v in summary["timings"].items()}
 
@@ -52,8 +59,9 @@ def main():
     args = ap.parse_args()
     timed([sys.executable, "-m", "master.cli", "build", "--fmu-dir", args.fmu_dir])
     timed([sys.executable, "-m", "master.cli", "run", "--fmu-dir", args.fmu_dir])  # the default cache filled
-    rows = {"python -c 'import numpy'": [], "numpy workload": [], "run, warm": [], "run, cold": []}
-    parts = {"run, warm": [], "run, cold": []}
+    rows = {"python -c 'import numpy'": [], "numpy workload": [], "run, warm": [], "run, cold": [],
+            "run, warm, one process": []}
+    parts = {"run, warm": [], "run, cold": [], "run, warm, one process": []}
     studies = {"study all (co-simulated)": [], "study all --monolithic": []}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):
@@ -67,6 +75,9 @@ def main():
             wall, p = run_once(args.fmu_dir, Path(tmp) / f"c{k}", dict(ENV, MBEJ_BASIS_CACHE=str(cold)))
             rows["run, cold"].append(wall)
             parts["run, cold"].append(p)
+            wall, p = run_once(args.fmu_dir, Path(tmp) / f"s{k}", ENV, one_process=True)
+            rows["run, warm, one process"].append(wall)
+            parts["run, warm, one process"].append(p)
             if args.study:
                 for name, extra in (("study all (co-simulated)", []), ("study all --monolithic", ["--monolithic"])):
                     studies[name].append(timed([sys.executable, "-m", "master.cli", "study", "all", "--workers", "2",
