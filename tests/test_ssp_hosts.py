@@ -373,7 +373,7 @@ def test_a_step_ecos_did_not_report_is_found_by_where_the_vehicle_is(scenario80,
     t = np.arange(1, 11) * STEP
     z = -sc.d_in + sc.v * t
     good = ssp.SspResult("ecos", t, {"vehicle.z_front": z}, 0.0)
-    ssp.run._check_the_vehicle_moved(system, good, sc)
+    ssp.ecos._check_the_vehicle_moved(system, good, sc)
     stuck = ssp.SspResult("ecos", t, {"vehicle.z_front": np.where(t > 5 * STEP, z[4], z)}, 0.0)
     with pytest.raises(ssp.SspRunError, match=r"front axle is at z = .* at t = 0\.0012 s.*a step failed there"):
-        ssp.run._check_the_vehicle_moved(system, stuck, sc)
+        ssp.ecos._check_the_vehicle_moved(system, stuck, sc)

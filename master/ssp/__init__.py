@@ -34,7 +34,10 @@ from .common import (JOINT, MODEL_NAMES, PARAMETER_SET, SHARED, SSV_PATHS, VEHIC
                      component_parameters, coupling_connections, scenario_parameters)
 from .export import export_ssp
 from .read import SspComponent, SspSystem, read_ssp
-from .run import RUNNERS, SspResult, fmpy_parameter_set, joint_window, run_ecos, run_ecos_cli, run_fmpy, run_libcosim
+from .ecos import run_ecos, run_ecos_cli
+from .run import SspResult, fmpy_parameter_set, joint_window, run_fmpy, run_libcosim
+
+RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos, "ecos-cli": run_ecos_cli, "fmpy": run_fmpy}
 
 __all__ = ["check_ssp", "scenario_from_ssp", "JOINT", "MODEL_NAMES", "PARAMETER_SET", "SHARED", "SSV_PATHS", "VEHICLE",
            "SspError", "SspRunError", "component_parameters", "coupling_connections", "scenario_parameters",
