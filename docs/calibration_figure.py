@@ -139,5 +139,7 @@ def trends(study_json):
 
 
 if __name__ == "__main__":
-    mode, *rest = sys.argv[1:]
-    {"figure": figure, "trends": trends}[mode](*rest)
+    modes = {"figure": figure, "trends": trends}
+    if len(sys.argv) < 3 or sys.argv[1] not in modes:
+        sys.exit(__doc__)
+    modes[sys.argv[1]](*sys.argv[2:])
