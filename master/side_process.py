@@ -7,8 +7,9 @@ command decides what Ctrl-C does, and a worker stopped in its imports would prin
 run BLAS on one thread (their products are small; threads would fight over the cores) and end
 when their parent ends, however it ends (`die_with_parent`: SIGKILL too).  They inherit this
 command's temporary root (`master.tempdirs`), the basis cache and its compiled kernels
-(`kernel_choices`: a worker computing with another kernel than its parent gives other last bits).  `start` is a one-worker pool
-with its first task; `stop` ends a pool without waiting for it.
+(`kernel_choices`: a worker computing with another kernel than its parent gives other last
+bits).  `start` is a one-worker pool with its first task; `stop` ends a pool without waiting for
+it.
 """
 from __future__ import annotations
 
@@ -128,7 +129,8 @@ def spare_core():
     machine busy with other work a second process only takes turns with this one and costs its
     start-up (measured on 2 cores under a load of 2: a run 3.9 s in one process, 5.7 s in three).
     Not the load average where the instant count is known: it still counts, for a minute, the
-    command run just before (a second ``run`` in a row ran in one process, 5.0 s against 3.9 s)."""
+    command run just before (runs one after another then went serial: 4.93 s, against 3.32 s
+    deciding on the instant count; medians of 5 interleaved runs on a quiet machine)."""
     n = cores()
     if n < 2:
         return False

@@ -89,7 +89,7 @@ _PARSED_MAX = 16
 def model_description(path):
     """fmpy's ``read_model_description(path, validate=False)``, parsed once per file: a study's
     worker opens the same two FMUs for every crossing, and each was parsed twice per crossing
-    (its FMI version, then its variables: 16 ms of the 0.9 s of a study point).  Keyed by the
+    (its FMI version, then its variables: 16 ms a parse under the profiler).  Keyed by the
     file's identity (device, inode, size, modification time), so a rebuilt FMU is parsed again.
     The object is shared: the master only reads it."""
     st = os.stat(path)
