@@ -191,8 +191,8 @@ class ReferenceRun:
                     pass
                 except BrokenProcessPool:
                     return History.failed("its process ended without a result (it crashed or was killed)"), 0.0
-        finally:
-            side_process.stop(self._pool)
+        finally:  # (an exception while it still runs: its result is not wanted)
+            side_process.stop(self._pool, terminate=not self._future.done())
             self._pool = None
 
     def cancel(self):

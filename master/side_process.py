@@ -190,12 +190,16 @@ def start(then=None, args=(), first=None, first_args=()):
         return None, None
 
 
-def stop(pool, terminate=False):
-    """Shut ``pool`` down without waiting for it; with ``terminate`` its worker is ended too (its
-    running task is not wanted)."""
+def stop(pool, terminate=False, wait_s=5.0):
+    """Shut ``pool`` down without waiting for a task; with ``terminate`` its workers are ended too
+    (their running task is not wanted).  Then its manager thread is given up to ``wait_s`` to end:
+    a command that exits while it still closes its wake-up pipe had concurrent.futures' exit hook
+    write into the pipe as it closed ("Exception ignored ... OSError: [Errno 9] Bad file
+    descriptor" on stderr after a Ctrl-C in the reference run; CPython 3.11)."""
     if pool is None:
         return
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     if terminate:
         for p in processes:
@@ -203,3 +207,5 @@ def stop(pool, terminate=False):
                 p.terminate()
         for p in processes:
             p.join(timeout=5)
+    if manager is not None and manager is not threading.current_thread():
+        manager.join(timeout=wait_s)

@@ -150,3 +150,16 @@ def test_a_second_process_only_where_a_cpu_is_idle_now(monkeypatch):
     monkeypatch.setattr(side_process, "cores", lambda: 1)
     monkeypatch.setattr(side_process, "runnable", lambda: 1)
     assert not side_process.spare_core()
+
+
+def test_a_stopped_pool_has_ended_its_manager_thread_before_the_command_goes_on():
+    # a command exiting while the pool's manager thread still closed its wake-up pipe printed
+    # "Exception ignored ... Bad file descriptor" from concurrent.futures' exit hook after Ctrl-C
+    from master import side_process
+
+    for terminate in (False, True):
+        pool = side_process.pool(1)
+        assert pool.submit(int, "7").result(timeout=60) == 7
+        manager = pool._executor_manager_thread
+        side_process.stop(pool, terminate=terminate)
+        assert manager is not None and not manager.is_alive()
