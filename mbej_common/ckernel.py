@@ -54,6 +54,30 @@ def compiler_command(cc=None):
 
 
 @functools.lru_cache(maxsize=None)
+def required_compiler(cc=None):
+    """`compiler_command`, or RuntimeError saying there is none."""
+    cmd = compiler_command(cc)
+    if cmd is None:
+        raise RuntimeError("no C compiler found (set CC, or install cc/gcc)")
+    return cmd
+
+
+def compile_library(command, dest, what):
+    """Run the compiler command ``command(tmp)`` (a list; it writes the library ``tmp``) and put its
+    library at ``dest`` atomically (a process loading the old library keeps its copy); RuntimeError
+    naming ``what``, the command and its output if it fails.  Returns ``dest`` as a Path."""
+    dest = Path(dest)
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+    cmd = command(tmp)
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0 or not tmp.exists():
+        tmp.unlink(missing_ok=True)
+        raise RuntimeError(f"compiling the {what} failed ({run.returncode}): {' '.join(cmd)}\n"
+                           f"{run.stdout}\n{run.stderr}")
+    os.replace(tmp, dest)
+    return dest
+
+
 def tool_version(cmd):
     """The first line a compiler prints of its version (``cmd`` a tuple, e.g. ``("gcc", "--version")``),
     once per process (every staleness check digests it; starting zig costs ~30 ms); None if it cannot
@@ -89,20 +113,10 @@ class KernelBuild:
 
         ``cc``: the compiler (default :func:`find_compiler`); raises ``RuntimeError`` if there is
         none or it fails."""
-        cc = compiler_command(cc)
-        if cc is None:
-            raise RuntimeError("no C compiler found (set CC, or install cc/gcc)")
-        dest = Path(dest)
-        tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-        cmd = [*cc, *self.cflags, f'-DMBEJ_KERNEL_HASH="{self.source_hash()}"',
-               f'-DMBEJ_KERNEL_FLAGS="{self.flags_text()}"', "-o", str(tmp), str(self.source), *self.ldflags]
-        run = subprocess.run(cmd, capture_output=True, text=True)
-        if run.returncode != 0 or not tmp.exists():
-            tmp.unlink(missing_ok=True)
-            raise RuntimeError(f"compiling the {self.what} failed ({run.returncode}): {' '.join(cmd)}\n"
-                               f"{run.stdout}\n{run.stderr}")
-        os.replace(tmp, dest)  # atomic: a process loading the old library keeps its copy
-        return dest
+        cc = required_compiler(cc)
+        return compile_library(lambda tmp: [*cc, *self.cflags, f'-DMBEJ_KERNEL_HASH="{self.source_hash()}"',
+                                            f'-DMBEJ_KERNEL_FLAGS="{self.flags_text()}"', "-o", str(tmp),
+                                            str(self.source), *self.ldflags], dest, self.what)
 
 
 class Kernel:

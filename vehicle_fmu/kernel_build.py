@@ -29,13 +29,12 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from mbej_common.ckernel import compiler_command, find_compiler  # noqa: F401  (find_compiler: this package's too)
+from mbej_common.ckernel import (compile_library, compiler_command, find_compiler,  # noqa: F401  (this package's too)
+                                 required_compiler)
 
 from . import layout
 from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
@@ -146,23 +145,12 @@ def compile_kernel(dest, cc=None):
 
     ``cc``: the compiler (default :func:`find_compiler`); raises ``RuntimeError`` if there is
     none or it fails."""
-    cc = compiler_command(cc)
-    if cc is None:
-        raise RuntimeError("no C compiler found (set CC, or install cc/gcc)")
-    dest = Path(dest)
-    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+    cc = required_compiler(cc)
     with tempfile.TemporaryDirectory(prefix="mbej_kernel_") as inc:
         write_generated_header(inc)
-        cmd = compile_command(cc, inc, (*PHYSICS_SOURCES, KERNEL_SOURCE), tmp,
-                              [f'-DMBEJ_KERNEL_HASH="{source_hash()}"', f'-DMBEJ_KERNEL_FLAGS="{flags_text()}"'])
-        run = subprocess.run(cmd, capture_output=True, text=True)
-    if run.returncode != 0 or not tmp.exists():
-        tmp.unlink(missing_ok=True)
-        raise RuntimeError(f"compiling the vehicle kernel failed ({run.returncode}): {' '.join(cmd)}\n"
-                           f"{run.stdout}\n{run.stderr}")
-    os.replace(tmp, dest)  # atomic: a process loading the old library keeps its copy
-    return dest
-
+        defines = [f'-DMBEJ_KERNEL_HASH="{source_hash()}"', f'-DMBEJ_KERNEL_FLAGS="{flags_text()}"']
+        return compile_library(lambda tmp: compile_command(cc, inc, (*PHYSICS_SOURCES, KERNEL_SOURCE), tmp, defines),
+                               dest, "vehicle kernel")
 
 if __name__ == "__main__":
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else HERE / LIBRARY
