@@ -202,3 +202,26 @@ def test_a_grid_over_vehicle_and_joint_fields_in_si(scenario_file, tmp_path, cap
     a, b = res["points"]
     assert a["scenario"]["vehicle"]["m_C"] == 12000 and b["scenario"]["vehicle"]["m_C"] == 15600
     assert a["static_tire_force"]["RL"] < b["static_tire_force"]["RL"]
+
+
+def test_ctrl_c_after_a_crossings_last_step_ends_a_serial_study():
+    # --workers 0: a Ctrl-C while the engine frees its FMUs, after the loop's last step, set the stop
+    # request and was dropped with it: the study went on and ended with exit 0 (CI, once)
+    from master.monolithic import Monolithic
+    from master.scenario import build_scenario
+    from master.study.execute import CrossingInterrupted, compute_crossing
+
+    class CtrlCAfterTheLastStep:
+        label = "monolithic, Ctrl-C after its last step"
+
+        def make(self, fmus=None):
+            return self
+
+        def run(self, sc, observers=()):
+            h = Monolithic().run(sc, observers=observers)
+            os.kill(os.getpid(), signal.SIGINT)  # deferred: it only sets the request
+            time.sleep(0.01)
+            return h
+
+    with pytest.raises(CrossingInterrupted):
+        compute_crossing(build_scenario(d_out=0.6, dt=5e-4), CtrlCAfterTheLastStep())

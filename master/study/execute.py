@@ -152,6 +152,8 @@ def compute_crossing(sc, engine: EngineSpec, fmus=None):
         h = eng.run(sc, observers=[StopOnRequest(stop)])
     if h.interrupted:  # a KeyboardInterrupt: no executor records it as the crossing's failure
         raise CrossingInterrupted(f"crossing interrupted at t = {h.t[-1] if len(h.t) else 0.0:g} s")
+    if stop.requested:  # Ctrl-C after the loop's last step (the FMUs being freed): the study ends all the same
+        raise CrossingInterrupted("crossing interrupted after its last step")
     rec = {"mode": eng.label, "stop_time": sc.stop_time, "steps": h.steps, "wall_time_s": h.wall_time,
            "extra": h.info, "error": h.error, "F_static": [float(x) for x in h.F_static]}
     if h.error is None:
