@@ -44,7 +44,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 {
     (void)nCategories;
     (void)categories;
-    if (!c)
+    if (!core_live(c))
         return fmi2Error;
     INST->logging_on = loggingOn != fmi2False;
     return fmi2OK;
@@ -54,7 +54,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)fmuResourceLocation;
     (void)visible;
     if (!functions || !functions->logger)
         return NULL; /* FMI 2.0 requires the logger: nothing to report the refusal with */
@@ -63,9 +62,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                           "logStatusError", "fmi2Instantiate: this FMU implements co-simulation only");
         return NULL;
     }
+    char resources[4096];
+    core_uri_to_path(fmuResourceLocation, resources, sizeof resources);
     return core_new(instanceName, fmuGUID, 2, functions->componentEnvironment, to_host,
                     (void (*)(void))functions->logger, functions->allocateMemory, functions->freeMemory,
-                    loggingOn != fmi2False);
+                    loggingOn != fmi2False, resources);
 }
 
 void fmi2FreeInstance(fmi2Component c)
@@ -80,46 +81,46 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    if (!c)
+    if (!core_live(c))
         return fmi2Error;
     return (fmi2Status)core_setup_experiment(INST, "fmi2SetupExperiment", startTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    return c ? (fmi2Status)core_enter_init(INST, "fmi2EnterInitializationMode") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_enter_init(INST, "fmi2EnterInitializationMode") : fmi2Error;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    return c ? (fmi2Status)core_exit_init(INST, "fmi2ExitInitializationMode") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_exit_init(INST, "fmi2ExitInitializationMode") : fmi2Error;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    return c ? (fmi2Status)core_terminate(INST, "fmi2Terminate") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_terminate(INST, "fmi2Terminate") : fmi2Error;
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    return c ? (fmi2Status)core_reset(INST, "fmi2Reset") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_reset(INST, "fmi2Reset") : fmi2Error;
 }
 
 /* ---------------------------------------------------------------------------- values */
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
-    return c ? (fmi2Status)core_get(INST, "fmi2GetReal", 'R', vr, nvr, value) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_get(INST, "fmi2GetReal", 'R', vr, nvr, value) : fmi2Error;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
-    return c ? (fmi2Status)core_set(INST, "fmi2SetReal", 'R', vr, nvr, value) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_set(INST, "fmi2SetReal", 'R', vr, nvr, value) : fmi2Error;
 }
 
 static fmi2Status get_as(fmi2Component c, const char *fn, char type, const fmi2ValueReference vr[], size_t nvr,
                          void *values, int kind)
 {
-    if (!c)
+    if (!core_live(c))
         return fmi2Error;
     if (nvr && (!vr || !values)) {
         core_log(INST, ST_ERROR, "%s: NULL value references or values", fn);
@@ -148,7 +149,7 @@ static fmi2Status get_as(fmi2Component c, const char *fn, char type, const fmi2V
 static fmi2Status set_as(fmi2Component c, const char *fn, char type, const fmi2ValueReference vr[], size_t nvr,
                          const void *values, int kind)
 {
-    if (!c)
+    if (!core_live(c))
         return fmi2Error;
     if (nvr && (!vr || !values)) {
         core_log(INST, ST_ERROR, "%s: NULL value references or values", fn);
@@ -203,17 +204,17 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---------------------------------------------------------------------------- FMU states */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    return c ? (fmi2Status)core_get_state(INST, (void **)FMUstate) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_get_state(INST, (void **)FMUstate) : fmi2Error;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    return c ? (fmi2Status)core_set_state(INST, FMUstate) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_set_state(INST, FMUstate) : fmi2Error;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    return c ? (fmi2Status)core_free_state(INST, (void **)FMUstate) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_free_state(INST, (void **)FMUstate) : fmi2Error;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
@@ -227,13 +228,13 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
-    return c ? (fmi2Status)core_serialize(INST, FMUstate, (unsigned char *)serializedState, size) : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_serialize(INST, FMUstate, (unsigned char *)serializedState, size) : fmi2Error;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate)
 {
-    return c ? (fmi2Status)core_deserialize(INST, (const unsigned char *)serializedState, size, (void **)FMUstate)
+    return core_live(c) ? (fmi2Status)core_deserialize(INST, (const unsigned char *)serializedState, size, (void **)FMUstate)
              : fmi2Error;
 }
 
@@ -243,26 +244,26 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
-    return c ? (fmi2Status)core_unsupported(INST, "fmi2GetDirectionalDerivative") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_unsupported(INST, "fmi2GetDirectionalDerivative") : fmi2Error;
 }
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr, (void)nvr, (void)order, (void)value;
-    return c ? (fmi2Status)core_unsupported(INST, "fmi2SetRealInputDerivatives") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_unsupported(INST, "fmi2SetRealInputDerivatives") : fmi2Error;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr, (void)nvr, (void)order, (void)value;
-    return c ? (fmi2Status)core_unsupported(INST, "fmi2GetRealOutputDerivatives") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_unsupported(INST, "fmi2GetRealOutputDerivatives") : fmi2Error;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    return c ? (fmi2Status)core_unsupported(INST, "fmi2CancelStep (steps are synchronous)") : fmi2Error;
+    return core_live(c) ? (fmi2Status)core_unsupported(INST, "fmi2CancelStep (steps are synchronous)") : fmi2Error;
 }
 
 /* ---------------------------------------------------------------------------- the step */
@@ -270,13 +271,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    return c ? (fmi2Status)core_do_step(INST, "fmi2DoStep", currentCommunicationPoint, communicationStepSize)
+    return core_live(c) ? (fmi2Status)core_do_step(INST, "fmi2DoStep", currentCommunicationPoint, communicationStepSize)
              : fmi2Error;
 }
 
 static fmi2Status no_status(fmi2Component c, const char *fn)
 {
-    if (!c)
+    if (!core_live(c))
         return fmi2Error;
     core_log(INST, ST_DISCARD, "%s: no such status: steps are synchronous (never fmi2Pending)", fn);
     return fmi2Discard;
@@ -324,7 +325,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     fmi2Status name args                                                             \
     {                                                                                \
         (void)0, __VA_ARGS__;                                                        \
-        return c ? (fmi2Status)core_unsupported(INST, #name " (co-simulation only)") : fmi2Error; \
+        return core_live(c) ? (fmi2Status)core_unsupported(INST, #name " (co-simulation only)") : fmi2Error; \
     }
 
 ME_ONLY(fmi2EnterEventMode, (fmi2Component c), (void)0)

@@ -21,7 +21,7 @@ static void to_host(Instance *inst, Status status, const char *category, const c
 
 #define INST ((Instance *)instance)
 #define CHECK_INSTANCE \
-    if (!instance)     \
+    if (!core_live(instance)) \
         return fmi3Error;
 
 const char *fmi3GetVersion(void)
@@ -52,7 +52,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    (void)resourcePath, (void)visible, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
+    (void)visible, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)intermediateUpdate;
     if (eventModeUsed || nRequiredIntermediateVariables) {
         if (logMessage)
@@ -62,7 +62,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         return NULL;
     }
     return core_new(instanceName, instantiationToken, 3, instanceEnvironment, to_host, (void (*)(void))logMessage,
-                    calloc_, free, loggingOn);
+                    calloc_, free, loggingOn, resourcePath);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,

@@ -6,6 +6,7 @@
  * mutable data outside an instance: instances share nothing. */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,6 +15,103 @@
 #include "fmu_core.h"
 
 #define STEP_TOL 1e-9 /* relative tolerance on h = n dt and on the communication time (fmi_slave.py _STEP_TOL) */
+
+/* the model's optional hooks (fmu_core.h) */
+#ifndef MODEL_STARTS
+#define MODEL_STARTS(v, d) ((void)0)
+#endif
+#ifndef MODEL_CLOSE
+#define MODEL_CLOSE(d) ((void)0)
+#endif
+
+/* ---------------------------------------------------------------------------- live instances */
+/* Open addressing over LIVE_SLOTS addresses, each slot NULL (never used), TOMB (freed) or a live
+ * instance; every change is one atomic compare-and-swap, every read an atomic load, so instances
+ * made and freed in several threads at once need no lock.  A live instance is found by probing from
+ * its hash to the first NULL slot. */
+#define LIVE_SLOTS 4096 /* instances alive at once in a process, at most [-] */
+static void *live_slots[LIVE_SLOTS];
+static char tomb_mark;
+#define TOMB ((void *)&tomb_mark)
+
+static size_t live_hash(const void *p)
+{
+    uint64_t h = (uint64_t)(uintptr_t)p;
+    h ^= h >> 33;
+    h *= 0xff51afd7ed558ccdULL;
+    h ^= h >> 33;
+    return (size_t)(h & (LIVE_SLOTS - 1));
+}
+
+static int live_add(void *p)
+{
+    size_t s = live_hash(p);
+    for (size_t k = 0; k < LIVE_SLOTS; k++) {
+        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
+        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
+        if ((seen == NULL || seen == TOMB) &&
+            __atomic_compare_exchange_n(slot, &seen, p, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+            return 1;
+    }
+    return 0;
+}
+
+static void **live_find(const void *p)
+{
+    size_t s = live_hash(p);
+    for (size_t k = 0; k < LIVE_SLOTS; k++) {
+        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
+        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
+        if (seen == p)
+            return slot;
+        if (seen == NULL)
+            return NULL;
+    }
+    return NULL;
+}
+
+int core_live(const void *p)
+{
+    return p != NULL && p != TOMB && live_find(p) != NULL;
+}
+
+/* ---------------------------------------------------------------------------- resources */
+static int hex_digit(char c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                                                                                        : -1;
+}
+
+void core_uri_to_path(const char *uri, char *out, size_t n)
+{
+    if (!out || !n)
+        return;
+    out[0] = 0;
+    if (!uri)
+        return;
+    const char *p = uri;
+    int is_uri = 0;
+    if (strncmp(p, "file://localhost/", 17) == 0)
+        p += 16, is_uri = 1;
+    else if (strncmp(p, "file:///", 8) == 0)
+        p += 7, is_uri = 1;
+    else if (strncmp(p, "file:/", 6) == 0)
+        p += 5, is_uri = 1;
+    /* file:///C:/x -> C:/x (a drive letter after the slash) */
+    if (is_uri && p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':')
+        p++;
+    size_t k = 0;
+    for (; *p && k + 1 < n; p++) {
+        int a, b;
+        if (is_uri && p[0] == '%' && (a = hex_digit(p[1])) >= 0 && (b = hex_digit(p[2])) >= 0) {
+            out[k++] = (char)(a * 16 + b);
+            p += 2;
+        } else {
+            out[k++] = *p;
+        }
+    }
+    out[k] = 0;
+}
 
 /* ---------------------------------------------------------------------------- messages */
 const char *core_mode_name(Mode m)
@@ -66,21 +164,23 @@ static const char *num(char *buf, size_t n, double x)
 /* ---------------------------------------------------------------------------- life cycle */
 static void start_values(Instance *inst)
 {
-    MODEL_INIT(inst->values);
+    MODEL_INIT(inst->values, inst->model);
     for (int k = 0; k < N_VARIABLES; k++) {
         const Variable *v = &VARIABLES[k];
         if (v->causality == 'p' || v->causality == 'i')
             inst->values[v->offset] = v->start;
     }
+    MODEL_STARTS(inst->values, inst->model); /* start values of the model's own (an FMU made for a design) */
     memset(inst->published, 0, sizeof inst->published);
     inst->built = inst->dirty = inst->failed = 0;
+    inst->lazy_stale = 1;
     inst->reason[0] = 0;
     inst->t0 = 0.0;
     inst->mode = MODE_INSTANTIATED;
 }
 
 Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, void (*host_log)(void),
-                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on)
+                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on, const char *resources)
 {
     /* a stand-in, to log before there is an instance */
     static const Instance blank;
@@ -95,12 +195,14 @@ Instance *core_new(const char *name, const char *token, int fmi_version, void *e
         core_log(&tmp, ST_ERROR, "%s: the instance name is NULL or empty", fn);
         return NULL;
     }
+#ifndef MODEL_OWN_TOKEN
     if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
         core_log(&tmp, ST_ERROR, "%s: the %s '%s' is not this FMU's ('%s'): the model description and the binary "
                  "do not belong together", fn, fmi_version == 2 ? "GUID" : "instantiation token",
                  token ? token : "(NULL)", INSTANTIATION_TOKEN);
         return NULL;
     }
+#endif
     if (!alloc || !dealloc) {
         core_log(&tmp, ST_ERROR, "%s: allocateMemory or freeMemory of the callback functions is NULL", fn);
         return NULL;
@@ -114,19 +216,44 @@ Instance *core_new(const char *name, const char *token, int fmi_version, void *e
     inst->alloc = alloc;
     inst->dealloc = dealloc;
     inst->logging_on = logging_on;
+    inst->model = NULL;
+#ifdef MODEL_OPEN
+    {
+        char msg[1024] = "";
+        if (MODEL_OPEN(&inst->model, resources ? resources : "", token ? token : "", msg, sizeof msg)) {
+            core_log(&tmp, ST_ERROR, "%s: %s", fn, msg);
+            dealloc(inst);
+            return NULL;
+        }
+    }
+#else
+    (void)resources;
+#endif
     start_values(inst);
+    if (!live_add(inst)) {
+        core_log(&tmp, ST_ERROR, "%s: more than %d instances of this FMU alive in one process", fn, LIVE_SLOTS);
+        MODEL_CLOSE(inst->model);
+        dealloc(inst);
+        return NULL;
+    }
     return inst;
 }
 
 void core_free(Instance *inst)
 {
-    if (inst)
-        inst->dealloc(inst);
+    void **slot = live_find(inst);
+    void *seen = inst;
+    /* only the caller that takes the instance out of the table frees it: freed twice, or not ours, nothing */
+    if (!inst || !slot || !__atomic_compare_exchange_n(slot, &seen, TOMB, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+        return;
+    MODEL_CLOSE(inst->model);
+    inst->model = NULL;
+    inst->dealloc(inst);
 }
 
 Status core_allowed(Instance *inst, const char *fn, int mask)
 {
-    if (!inst)
+    if (!core_live(inst))
         return ST_ERROR; /* nothing to log with: the wrapper says so where it can */
     if (!(inst->mode & mask)) {
         core_log(inst, ST_ERROR, "%s: not allowed in %s", fn, core_mode_name(inst->mode));
@@ -183,6 +310,17 @@ static int params_changed(const Instance *inst)
     return 0;
 }
 
+/* every (non-lazy) output finite */
+static int outputs_finite(const Instance *inst)
+{
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'o' && !v->lazy && !isfinite(inst->values[v->offset]))
+            return 0;
+    }
+    return 1;
+}
+
 /* the outputs (and calculated parameters) into published, if every output is finite */
 static int publish(Instance *inst, const char *fn, const char *when)
 {
@@ -190,7 +328,7 @@ static int publish(Instance *inst, const char *fn, const char *when)
     char names[256] = "";
     for (int k = 0; k < N_VARIABLES; k++) {
         const Variable *v = &VARIABLES[k];
-        if (v->causality == 'o' && !isfinite(inst->values[v->offset])) {
+        if (v->causality == 'o' && !v->lazy && !isfinite(inst->values[v->offset])) {
             if (bad++ < 5)
                 snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s", bad > 1 ? ", " : "", v->name);
         }
@@ -202,10 +340,47 @@ static int publish(Instance *inst, const char *fn, const char *when)
     }
     for (int k = 0; k < N_VARIABLES; k++) {
         const Variable *v = &VARIABLES[k];
-        if (v->published >= 0)
+        if (v->published >= 0 && !v->lazy)
             inst->published[v->published] = inst->values[v->offset];
     }
+    inst->lazy_stale = 1;
     return 1;
+}
+
+/* the lazy outputs of the current state into published (MODEL_LAZY), if one of vr[] is lazy and they
+ * are stale; 0, or 1 with the reason logged (the last finite values are kept) */
+static int lazy_outputs(Instance *inst, const char *fn, const unsigned vr[], size_t n)
+{
+#ifdef MODEL_LAZY
+    if (!inst->lazy_stale || !inst->built)
+        return 0;
+    int wants = 0;
+    for (size_t k = 0; k < n && !wants; k++)
+        wants = vr[k] < N_VARIABLES && VARIABLES[vr[k]].lazy;
+    if (!wants)
+        return 0;
+    char msg[1024] = "";
+    if (MODEL_LAZY(inst->values, inst->model, msg, sizeof msg)) {
+        core_log(inst, ST_ERROR, "%s: %s; the last finite values are kept", fn, msg);
+        return 1;
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->lazy && !isfinite(inst->values[v->offset])) {
+            core_log(inst, ST_ERROR, "%s: %s is not finite; the last finite values are kept", fn, v->name);
+            return 1;
+        }
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->lazy && v->published >= 0)
+            inst->published[v->published] = inst->values[v->offset];
+    }
+    inst->lazy_stale = 0;
+#else
+    (void)inst, (void)fn, (void)vr, (void)n;
+#endif
+    return 0;
 }
 
 /* a failure: logged, remembered (later steps are refused with it) */
@@ -226,7 +401,7 @@ static Status initialise(Instance *inst, const char *fn)
     inst->reason[0] = 0;
     if (!inst->built || params_changed(inst)) {
         inst->built = 0;
-        if (MODEL_SETUP(inst->values, msg, sizeof msg)) {
+        if (MODEL_SETUP(inst->values, inst->model, msg, sizeof msg)) {
             fail(inst, fn, "initialisation", msg, 0);
             return ST_ERROR;
         }
@@ -238,7 +413,7 @@ static Status initialise(Instance *inst, const char *fn)
     for (int k = 0; k < N_VARIABLES; k++)
         if (VARIABLES[k].causality == 'i')
             inputs[k] = inst->values[VARIABLES[k].offset];
-    int rc = MODEL_RESET(inst->values, msg, sizeof msg);
+    int rc = MODEL_RESET(inst->values, inst->model, msg, sizeof msg);
     for (int k = 0; k < N_VARIABLES; k++)
         if (VARIABLES[k].causality == 'i')
             inst->values[VARIABLES[k].offset] = inputs[k];
@@ -271,8 +446,8 @@ static Status refresh(Instance *inst, const char *fn)
 {
     char msg[1024] = "", t[32], what[96];
     inst->dirty = 0;
-    MODEL_INPUTS_SET(inst->values);
-    if (MODEL_EVALUATE(inst->values, msg, sizeof msg)) {
+    MODEL_INPUTS_SET(inst->values, inst->model);
+    if (MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg)) {
         snprintf(what, sizeof what, "evaluating the new inputs at t = %s s",
                  num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
         fail(inst, fn, what, msg, 1);
@@ -334,6 +509,8 @@ Status core_get(Instance *inst, const char *fn, char type, const unsigned vr[], 
     if (type == 'R' && inst->dirty && inst->built && !inst->failed && (inst->mode & (MODE_INIT | MODE_STEP))
         && refresh(inst, fn))
         status = ST_ERROR;
+    if (type == 'R' && inst->mode != MODE_INSTANTIATED && !inst->failed && lazy_outputs(inst, fn, vr, n))
+        status = ST_ERROR;
     for (size_t k = 0; k < n; k++) {
         if (!check_vr(inst, fn, type, vr[k])) {
             out[k] = 0.0;
@@ -375,6 +552,15 @@ Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], 
             inst->values[v->offset] = x;
             inst->dirty = 1;
         } else if (v->causality == 'p') {
+#ifdef MODEL_SET_CHECK
+            char why[1024] = "";
+            if ((inst->mode & (MODE_INSTANTIATED | MODE_INIT)) &&
+                MODEL_SET_CHECK(inst->values, inst->model, vr[k], x, why, sizeof why)) {
+                core_log(inst, ST_ERROR, "%s: %s", fn, why);
+                status = ST_ERROR;
+                continue;
+            }
+#endif
             if (inst->mode & (MODE_INSTANTIATED | MODE_INIT)) {
                 inst->values[v->offset] = x;
             } else {
@@ -454,8 +640,16 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
                  num(b, sizeof b, own));
         return ST_ERROR;
     }
-    if (!(h / MODEL_STEP(inst->values) < 1e15)) { /* (the step count is a long) */
-        core_log(inst, ST_ERROR, "%s: communication step %s s refused: more than 1e15 internal steps of %s s", fn,
+    if (!(h >= STEP_TOL * MODEL_STEP(inst->values)) || own + h == own) {
+        /* shorter than the tolerance the communication times are matched with: it cannot advance the
+         * clock the host keeps (and a step ratio of 1e-300 would break the next integration step) */
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: too short to advance the FMU from t = %s s "
+                 "(at least %g of the internal step %s s)", fn, num(a, sizeof a, h), num(b, sizeof b, own), STEP_TOL,
+                 num(what, sizeof what, MODEL_STEP(inst->values)));
+        return ST_ERROR;
+    }
+    if (!(h / MODEL_STEP(inst->values) < 1e9)) { /* (the step count is a long: 32 bits on Windows) */
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: more than 1e9 internal steps of %s s", fn,
                  num(a, sizeof a, h), num(b, sizeof b, MODEL_STEP(inst->values)));
         return ST_ERROR;
     }
@@ -463,12 +657,14 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
     double last;
     split(h, MODEL_STEP(inst->values), &n, &last);
     if (inst->dirty)
-        MODEL_INPUTS_SET(inst->values);
+        MODEL_INPUTS_SET(inst->values, inst->model);
     inst->dirty = 0;
-    int rc = MODEL_ADVANCE(inst->values, n, last, msg, sizeof msg);
+    int rc = MODEL_ADVANCE(inst->values, inst->model, n, last, msg, sizeof msg);
     if (!rc)
-        rc = MODEL_EVALUATE(inst->values, msg, sizeof msg);
-    snprintf(what, sizeof what, "the step from t = %s s, h = %s s", num(a, sizeof a, t), num(b, sizeof b, h));
+        rc = MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg);
+    what[0] = 0;
+    if (rc || !outputs_finite(inst)) /* the text only where a message says it (num() costs ~20 us) */
+        snprintf(what, sizeof what, "the step from t = %s s, h = %s s", num(a, sizeof a, t), num(b, sizeof b, h));
     if (rc) {
         fail(inst, fn, what, msg, 1);
         inst->mode = MODE_STEP_FAILED;

@@ -5,7 +5,13 @@
  *
  * A model is one array of MODEL_SIZE doubles holding its parameters, inputs, outputs and state; the
  * generated config.h (mbej_build/native.py, from the model's interface table) names the model's
- * functions (MODEL_SETUP, MODEL_RESET, ...) and where each variable lives in the array. */
+ * functions (MODEL_SETUP, MODEL_RESET, ...) and where each variable lives in the array.  A model may
+ * also keep data of its own beside the array (`model`: read-only data from the FMU's resources and
+ * what it derives from the array; never part of an FMU state): it says so with the optional hooks
+ * MODEL_OPEN (at instantiation, given the resources folder and the instantiation token: then the
+ * model checks the token, MODEL_OWN_TOKEN) and MODEL_CLOSE.  Optional too: MODEL_LAZY (outputs
+ * computed only when a get asks for one of them, the variables marked lazy) and MODEL_SET_CHECK (a
+ * parameter value refused when it is set). */
 #ifndef MBEJ_FMU_CORE_H
 #define MBEJ_FMU_CORE_H
 
@@ -33,6 +39,7 @@ typedef struct {
     int published;   /* index in the published values (outputs, calculated parameters), else -1 */
     int parameter;   /* index among the parameters, else -1 */
     double start;    /* start value (parameters, inputs) */
+    int lazy;        /* an output computed only when a get asks for it (MODEL_LAZY) */
 } Variable;
 
 #include "config.h" /* generated: MODEL_*, VARIABLES, N_VARIABLES, N_PUBLISHED, N_PARAMETERS, BUILD_ID */
@@ -54,6 +61,8 @@ struct Instance {
     int built;                /* the model was set up for built_params */
     int dirty;                /* an input was written since the outputs were computed */
     int failed;               /* a step failed: steps refused until a state is set */
+    int lazy_stale;           /* the lazy outputs are not those of the current state */
+    void *model;              /* the model's own data (MODEL_OPEN), or NULL */
     char reason[1024];        /* why (for the refusals) */
     double built_params[N_PARAMETERS];
     double published[N_PUBLISHED]; /* last finite outputs, calculated parameters */
@@ -72,8 +81,18 @@ void core_log(Instance *inst, Status status, const char *fmt, ...)
 
 /* a new instance (NULL with a message through log if the arguments are wrong) */
 Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, void (*host_log)(void),
-                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on);
+                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on, const char *resources);
+/* free a live instance (anything else: nothing) */
 void core_free(Instance *inst);
+
+/* 1 if p is an instance of this FMU that was made and not yet freed, else 0: every entry point asks
+ * before it touches an instance, so that a freed, foreign or NULL pointer gets an error status, not
+ * a crash (a process-wide table of the live instances' addresses, lock-free) */
+int core_live(const void *p);
+
+/* the local path of the folder a resource location names: an FMI 2.0 URI (file:///C:/x/, file:/x,
+ * file://localhost/x, %-escapes) or a plain path (FMI 3.0), written to out (n bytes; "" for NULL) */
+void core_uri_to_path(const char *uri, char *out, size_t n);
 
 /* ST_ERROR (with the message "<fn>: not allowed in <mode>") unless inst is not NULL and its mode is in mask */
 Status core_allowed(Instance *inst, const char *fn, int mask);

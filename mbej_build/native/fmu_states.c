@@ -80,6 +80,7 @@ Status core_set_state(Instance *inst, const void *state)
     memcpy(inst->built_params, s->built_params, sizeof s->built_params);
     memcpy(inst->published, s->published, sizeof s->published);
     memcpy(inst->values, s->values, sizeof s->values);
+    inst->lazy_stale = 1;
     return ST_OK;
 }
 
@@ -223,7 +224,7 @@ Status core_deserialize(Instance *inst, const unsigned char *bytes, size_t size,
         snprintf(msg, sizeof msg, "its mode %d is not one of this FMU's", mode);
         bad = 1;
     } else {
-        bad = MODEL_STATE_CHECK(s->values, msg, sizeof msg) != 0;
+        bad = MODEL_STATE_CHECK(s->values, inst->model, msg, sizeof msg) != 0;
     }
     if (bad) {  /* the checksum tells accidents, not edits: the model's structure is checked too */
         inst->dealloc(s);
