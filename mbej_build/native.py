@@ -84,17 +84,38 @@ class NativeModel:
     build: str                # module with the model's sources, CFLAGS, generated header (kernel_build)
     header: str               # the model's C header
     hooks: dict = field(default_factory=dict)  # MODEL_<HOOK>(...) -> the model's call
+    # module:function writing the model's resources for the default design into a folder, given the
+    # instantiation token ({archive name under resources/: path}); None: no resources
+    resources: str | None = None
+    flags: tuple = ()         # further MODEL_ flags for config.h (e.g. "OWN_TOKEN")
 
 
 VEHICLE = NativeModel(
     "vehicle-native", "MbejVehicleNative", "MbejVehicleNative", "vehicle_fmu.interface", "vehicle_fmu.layout",
     "vehicle_fmu.kernel_build", "vehicle.h",
-    hooks={"INIT(v)": "vehicle_init(v)", "SETUP(v, msg, n)": "vehicle_setup(v, NULL, msg, n)",
-           "RESET(v, msg, n)": "vehicle_reset(v, msg, n)", "INPUTS_SET(v)": "vehicle_beams_set(v)",
-           "EVALUATE(v, msg, n)": "vehicle_evaluate(v, msg, n)",
-           "ADVANCE(v, n, last, msg, len)": "vehicle_advance_span(v, n, last, msg, len)",
+    hooks={"INIT(v, d)": "vehicle_init(v)", "SETUP(v, d, msg, n)": "vehicle_setup(v, NULL, msg, n)",
+           "RESET(v, d, msg, n)": "vehicle_reset(v, msg, n)", "INPUTS_SET(v, d)": "vehicle_beams_set(v)",
+           "EVALUATE(v, d, msg, n)": "vehicle_evaluate(v, msg, n)",
+           "ADVANCE(v, d, n, last, msg, len)": "vehicle_advance_span(v, n, last, msg, len)",
            "TIME(v)": "vehicle_time(v)", "STEP(v)": "vehicle_step(v)",
-           "STATE_CHECK(v, msg, n)": "vehicle_state_check(v, msg, n)"})
+           "STATE_CHECK(v, d, msg, n)": "vehicle_state_check(v, msg, n)"})
+
+# The joint for one design (issue 25): its modal basis in resources/ (mbej_fmu/basis_file.py), read by
+# the model at instantiation, which also checks the instantiation token against the file's; the
+# binaries are the same for every design (mbej_build/native_joint.py makes an FMU for another one).
+JOINT = NativeModel(
+    "mbej-native", "MbejJointNative", "MbejJointNative", "mbej_fmu.interface", "mbej_fmu.layout",
+    "mbej_fmu.native_build", "joint.h",
+    hooks={"OPEN(d, res, token, msg, n)": "joint_open(d, res, token, msg, n)", "CLOSE(d)": "joint_close(d)",
+           "INIT(v, d)": "joint_init(v, d)", "STARTS(v, d)": "joint_starts(v, d)",
+           "SET_CHECK(v, d, vr, x, msg, n)": "joint_set_check(v, d, vr, x, msg, n)",
+           "SETUP(v, d, msg, n)": "joint_setup(v, d, msg, n)", "RESET(v, d, msg, n)": "joint_reset(v, d, msg, n)",
+           "INPUTS_SET(v, d)": "joint_inputs_set(v, d)", "EVALUATE(v, d, msg, n)": "joint_evaluate(v, d, msg, n)",
+           "ADVANCE(v, d, n, last, msg, len)": "joint_advance(v, d, n, last, msg, len)",
+           "LAZY(v, d, msg, n)": "joint_lazy(v, d, msg, n)", "TIME(v)": "joint_time(v)", "STEP(v)": "joint_step(v)",
+           "STATE_CHECK(v, d, msg, n)": "joint_state_check(v, d, msg, n)"},
+    resources="mbej_build.native_joint:default_resources", flags=("OWN_TOKEN",))
+MODELS = (VEHICLE, JOINT)
 
 
 def fmi_headers():
@@ -125,6 +146,8 @@ def config_header(model: NativeModel, token, build_id):
              f"#define INSTANTIATION_TOKEN {_c_string(token)}", f"#define BUILD_ID {_c_string(build_id)}",
              f"#define MODEL_SIZE {lay.SIZE}"]
     lines += [f"#define MODEL_{k} {v}" for k, v in model.hooks.items()]
+    lines += [f"#define MODEL_{flag} 1" for flag in model.flags]
+    is_lazy = getattr(lay, "is_lazy", lambda source: False)
     published = parameters = 0
     rows = []
     for r in iface.rows:
@@ -135,7 +158,7 @@ def config_header(model: NativeModel, token, build_id):
             par, parameters = parameters, parameters + 1
         start = 0.0 if r.start is None else float(r.start)
         rows.append(f"    {{{_c_string(r.name)}, '{_TYPE[r.type]}', '{_CAUSALITY[r.causality]}', "
-                    f"{lay.offset_of(r.source)}, {pub}, {par}, {start!r}}},")
+                    f"{lay.offset_of(r.source)}, {pub}, {par}, {start!r}, {int(is_lazy(r.source))}}},")
     lines += [f"#define N_VARIABLES {len(iface.rows)}", f"#define N_PUBLISHED {published}",
               f"#define N_PARAMETERS {parameters}", "", "#ifdef FMU_CORE_VARIABLES",
               "static const Variable VARIABLES[N_VARIABLES] = {", *rows, "};", "#endif", "", "#endif", ""]
@@ -205,6 +228,10 @@ def _compilers_text(built):
 
 
 # ------------------------------------------------------------------------------------------ digest
+def _resources_module(model):
+    return importlib.import_module(model.resources.split(":")[0])
+
+
 def inputs_digest(model: NativeModel, built):
     """SHA-256 over everything the FMUs are made of: the model's C sources and generated header, the
     FMI layer and fmpy's FMI headers, this builder and the model-description generator, the interface
@@ -217,6 +244,8 @@ def inputs_digest(model: NativeModel, built):
     parts = [(p.name, p.read_bytes()) for p in (*CORE_SOURCES, *CORE_HEADERS, *BUILD_MODULES)]
     parts += [(f"fmpy/{p.name}", p.read_bytes()) for p in sorted(fmi_headers().glob("fmi[23]*.h"))]
     parts += kb.physics_inputs()
+    if model.resources:
+        parts += _resources_module(model).resource_inputs()
     parts.append(("config.h", config_header(model, "TOKEN", "BUILD").encode()))
     for v in (2, 3):
         parts.append((f"fmi{v}.xml", native_model_description(iface, v, model.model_name, model.model_identifier,
@@ -377,6 +406,13 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
         work = Path(tmp)
         binaries = _compile_all(model, built, work, token, build_id, log)
         fmi2_files, fmi3_files = {}, {}
+        if model.resources:
+            module, function = model.resources.split(":")
+            if log is not None:
+                log(f"{model.name}: its resources (the default design's modal basis)")
+            made = getattr(importlib.import_module(module), function)(work / "resources", token)
+            for name, src in made.items():
+                fmi2_files[f"resources/{name}"] = fmi3_files[f"resources/{name}"] = src
         darwin = [binaries[p.tuple] for p in PLATFORMS if p.fmi2 == "darwin64" and p.tuple in binaries]
         for p in PLATFORMS:
             if p.tuple not in binaries:
@@ -400,7 +436,8 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
         for key, tmp_fmu in temps.items():
             os.replace(tmp_fmu, dests[key])
             stamp = {"sha256": digest, "format": FORMAT, "build_id": build_id, "token": token,
-                     "platforms": sorted(f.split("/")[1] for f in (fmi2_files if key == model.name else fmi3_files)),
+                     "platforms": sorted({f.split("/")[1] for f in (fmi2_files if key == model.name else fmi3_files)
+                                          if f.startswith("binaries/")}),
                      "left_out": left, "compilers": _compilers_text(built)}
             path = dests[key].with_name(dests[key].name + ".sha256")
             tmp_stamp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # whole or not at all

@@ -35,7 +35,9 @@
 #include <stdio.h>
 #include <string.h>
 
+#ifndef EXPORT /* the native joint FMU (mbej_fmu/c/joint.c) includes this file with its functions hidden */
 #define EXPORT __attribute__((visibility("default")))
+#endif
 
 #define LAYOUT_VERSION 2
 #define LANES 8   /* partial sums of a dot product (fixed: it defines the summation order) */
