@@ -132,7 +132,13 @@ class CoSimulation:
         opts = self.options.check(sc)
         # both model descriptions are checked before either FMU is instantiated
         vehicle = open_simulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))  # FMI 2.0 or 3.0
-        joint = open_simulator(self.fmus["mbej"], "mbej", expected_variables("mbej"))
+        joint_file = self.fmus["mbej"]
+        if hasattr(joint_file, "for_design"):  # the native joint: the FMU of this crossing's design
+            try:
+                joint_file = joint_file.for_design(sc.joint)
+            except (OSError, ValueError, RuntimeError) as exc:
+                raise SimulatorError(f"no native joint FMU for the scenario's joint design: {exc}") from None
+        joint = open_simulator(joint_file, "mbej", expected_variables("mbej"))
         dt = sc.internal_step_within(opts.step)
         t_init = time.perf_counter()
         try:

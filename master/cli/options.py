@@ -163,18 +163,40 @@ def monolithic_step_far(value):
     return value
 
 
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class JointForDesigns:
+    """The native joint FMU for each crossing's joint design (issue 25): ``source``, a native joint
+    FMU (the default design's, built in --fmu-dir), for its own design, else an FMU made from it for
+    the crossing's (`mbej_build.native_joint.design_fmu`: exported once into ``designs/`` beside it,
+    reused by every later crossing of that design, no compiler needed).  The engine asks
+    `for_design` before it opens the joint (`master.cosim.CoSimulation`); everything that only reads
+    the file (its digest, its model description) reads ``source`` (``os.fspath``).  Picklable: a
+    study's workers receive it."""
+
+    source: str
+
+    def __fspath__(self):
+        return self.source
+
+    def for_design(self, p):
+        from mbej_build.native_joint import design_fmu
+        return design_fmu(p, self.source)
+
+
 def check_fmus(fmu_dir, vehicle_fmu=None, joint_fmu=None):
     """The FMUs a co-simulated command will use, checked without loading or building anything:
     the given files (--vehicle-fmu, --joint-fmu: FMUs for this platform with our interface) and,
     if any FMU must be built, a writable --fmu-dir.  Returns the names that would be built."""
-    from mbej_build import stale_fmus
-    from mbej_build.native import native_stale
+    from mbej_build.native import JOINT, native_stale
 
     from ..cosim import check_fmu_files
     from ..outputs import check_output_dir
 
     check_fmu_files(vehicle_fmu, joint_fmu)
-    stale = stale_fmus(fmu_dir, only=["mbej"]) if not joint_fmu else []
+    stale = ["mbej-native"] if not joint_fmu and native_stale(fmu_dir, host_only=True, model=JOINT) else []
     if not vehicle_fmu and native_stale(fmu_dir, host_only=True):
         stale.append("vehicle-native")
     if stale:
@@ -186,19 +208,28 @@ def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None, all_platforms=Fa
     """The FMU files of a co-simulated command: the given ones, else built (only if stale) in
     ``fmu_dir`` (each build step said on stderr): the native vehicle (FMI 2.0, this platform's
     binary; docs/other-tools.md: the same results as the PythonFMU vehicle, to the bit, in half the
-    time, needing no Python) and the PythonFMU joint.  Where the native vehicle cannot be built (no
-    C compiler) the PythonFMU vehicle stands in, said on stderr.  ``all_platforms``: the native
-    vehicle with every platform's binary zig can build (an archive for other machines), else this
-    machine's (a run here)."""
+    time, needing no Python) and the native joint (FMI 2.0, `JointForDesigns`: an FMU per joint
+    design, the PythonFMU joint's results to round-off, no Python or scipy at its start).  Where a
+    native FMU cannot be built (no C compiler) its PythonFMU twin stands in, said on stderr.
+    ``all_platforms``: the native FMUs with every platform's binary zig can build (an archive for
+    other machines), else this machine's (a run here)."""
     from pathlib import Path
 
     from mbej_build import build_fmus
-    from mbej_build.native import build_native_fmus
+    from mbej_build.native import JOINT, build_native_fmus
 
     from ..cosim import check_fmu_files
 
     check_fmu_files(vehicle_fmu, joint_fmu)
-    paths = build_fmus(fmu_dir, only=["mbej"], log=log) if not joint_fmu else {}
+    paths = {}
+    if not joint_fmu:
+        try:
+            paths["mbej"] = JointForDesigns(str(build_native_fmus(fmu_dir, log=log, model=JOINT,
+                                                                  host_only=not all_platforms)[JOINT.name]))
+        except RuntimeError as exc:
+            log(f"the native joint FMU cannot be built here ({str(exc).splitlines()[0]}): using the PythonFMU "
+                f"joint, which needs this Python with numpy and scipy at run time")
+            paths["mbej"] = build_fmus(fmu_dir, only=["mbej"], log=log)["mbej"]
     if vehicle_fmu:
         paths["vehicle"] = Path(vehicle_fmu)
     else:

@@ -120,10 +120,13 @@ def _dry_run(args, sc, opts, plan, stale):
     fmus = {}
     if not args.monolithic:
         for role, path in (("vehicle", args.vehicle_fmu), ("mbej", args.joint_fmu)):
-            built = f"{args.fmu_dir}/{'vehicle-native' if role == 'vehicle' else role}.fmu"
-            if path is None and (role in stale or (role == "vehicle" and "vehicle-native" in stale)):
+            built = f"{args.fmu_dir}/{'vehicle-native' if role == 'vehicle' else 'mbej-native'}.fmu"
+            if path is None and f"{role if role == 'vehicle' else 'mbej'}-native" in stale:
                 fmus[role] = {"path": built, "status": "would be built", "loaded": False}
                 continue
+            if path is None and role == "mbej":  # the native joint of the scenario's design
+                from mbej_build.native_joint import design_fmu
+                built = str(design_fmu(sc.joint, built))
             fmus[role] = {"path": path or built, "status": "given" if path else "up to date",
                           "loaded": _try_fmu(role, path or built, sc, opts)}
     if args.json:

@@ -57,8 +57,10 @@ def cmd_export_ssp(args):
     stale = check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
     if stale:
         log(f"building {', '.join(stale)} in {args.fmu_dir}")
-    out = export_ssp(sc, args.out, step=args.step,
-                     fmu_paths=fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu, all_platforms=True))
+    paths = fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu, all_platforms=True)
+    if hasattr(paths["mbej"], "for_design"):  # the native joint: the FMU of the scenario's joint design
+        paths["mbej"] = paths["mbej"].for_design(sc.joint)
+    out = export_ssp(sc, args.out, step=args.step, fmu_paths=paths)
     print(f"wrote {out}: vehicle + mbej, {len(coupling_connections())} connections, parameter sets "
           f"{', '.join(SSV_PATHS.values())}, stop time {sc.stop_time:.6g} s, communication step {args.step:g} s")
     return 0

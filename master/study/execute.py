@@ -108,6 +108,7 @@ class FmuBlobs:
 
     vehicle: bytes
     mbej: bytes
+    mbej_designs: type | None = None  # the joint file wrapped for each design (the cli's JointForDesigns), or None
 
     def paths(self):
         out = []
@@ -120,6 +121,8 @@ class FmuBlobs:
                 tmp.write_bytes(blob)
                 os.replace(tmp, path)  # atomic: worker processes of one host may race
             out.append(str(path))
+        if self.mbej_designs is not None:
+            out[1] = self.mbej_designs(out[1])
         return tuple(out)
 
 
@@ -131,9 +134,12 @@ def engine_spec(monolithic, options=None, fmu_paths=None, scheduler=False, fatig
     blobs = {n: Path(fmu_paths[n]).read_bytes() for n in ("vehicle", "mbej")}
     digests = tuple((n, hashlib.sha256(b).hexdigest()) for n, b in blobs.items())
     spec = EngineSpec(False, options, digests, fatigue, force)
+    joint = fmu_paths["mbej"]
+    designs = type(joint) if hasattr(joint, "for_design") else None  # a native joint made per design
     if scheduler:
-        return spec, FmuBlobs(blobs["vehicle"], blobs["mbej"])
-    return spec, FmuFiles(str(Path(fmu_paths["vehicle"]).resolve()), str(Path(fmu_paths["mbej"]).resolve()))
+        return spec, FmuBlobs(blobs["vehicle"], blobs["mbej"], designs)
+    mbej = str(Path(joint).resolve())
+    return spec, FmuFiles(str(Path(fmu_paths["vehicle"]).resolve()), designs(mbej) if designs else mbej)
 
 
 class CrossingInterrupted(KeyboardInterrupt):
