@@ -8,7 +8,8 @@ from .options import STARTED, log, seconds
 
 def add_parser(sub):
     build = sub.add_parser("build", help="build the FMUs into fmus/ (only when stale): vehicle.fmu and mbej.fmu "
-                                         "(PythonFMU), vehicle-native.fmu (FMI 2.0) and vehicle-native-fmi3.fmu")
+                                         "(PythonFMU), vehicle-native.fmu and mbej-native.fmu (FMI 2.0, no Python), "
+                                         "vehicle-native-fmi3.fmu and mbej-native-fmi3.fmu (FMI 3.0)")
     build.add_argument("--fmu-dir", default="fmus", metavar="DIR")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(handler=cmd_build)
@@ -32,13 +33,14 @@ def cmd_build(args):
         log(line)
 
     paths = build_fmus(args.fmu_dir, force=args.force, log=step)
-    from mbej_build.native import build_native_fmus, native_stale
-    if args.force or native_stale(args.fmu_dir):
-        todo += ["vehicle-native", "vehicle-native-fmi3"]
-    try:  # every platform zig can reach (without it: this machine's, the others named)
-        paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step))
-    except RuntimeError as exc:
-        log(f"the native vehicle FMUs were not built: {exc}")
+    from mbej_build.native import MODELS, build_native_fmus, native_stale
+    for model in MODELS:  # the native vehicle, the native joint of the default design
+        if args.force or native_stale(args.fmu_dir, model=model):
+            todo += [model.name, f"{model.name}-fmi3"]
+        try:  # every platform zig can reach (without it: this machine's, the others named)
+            paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step, model=model))
+        except RuntimeError as exc:
+            log(f"the {model.name} FMUs were not built: {exc}")
     if last[1] is not None:
         times[last[1]] = time.perf_counter() - last[0]
     for name, path in paths.items():

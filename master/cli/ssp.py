@@ -1,4 +1,5 @@
-"""``mbej-cosim export-ssp | check-ssp | run-ssp``: the FMUs as an SSP 1.0 system."""
+"""``mbej-cosim export-fmu | export-ssp | check-ssp | run-ssp``: the native joint FMU of a joint
+design, and the FMUs as an SSP 1.0 system."""
 from __future__ import annotations
 
 import json
@@ -12,6 +13,15 @@ from .options import STARTED, add_scenario_options, check_fmus, fmu_paths, log, 
 
 def add_parser(sub):
     from ..ssp import RUNNERS
+
+    x = sub.add_parser("export-fmu", help="write the native joint FMU (no Python needed) of the scenario's joint "
+                                          "design, FMI 2.0 or 3.0, with every platform's binary zig builds")
+    add_scenario_options(x)
+    x.add_argument("--out", required=True, metavar="FILE", help="the .fmu file to write")
+    x.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    x.add_argument("--fmu-dir", dest="fmu_dir", default="fmus", metavar="DIR",
+                   help="where the default native joint (whose binaries it takes) is built")
+    x.set_defaults(handler=cmd_export_fmu)
 
     e = sub.add_parser("export-ssp", help="write the two FMUs and the scenario as an SSP 1.0 archive")
     add_scenario_options(e)
@@ -39,6 +49,32 @@ def add_parser(sub):
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.add_argument("--force", action="store_true", help="run even if larger than the size limit (1 GiB recorded)")
     r.set_defaults(handler=cmd_run_ssp)
+
+
+def cmd_export_fmu(args):
+    from mbej_build.native import JOINT, build_native_fmus
+    from mbej_build.native_joint import export_joint_fmu
+
+    from ..outputs import check_output_dir, check_output_file
+    from ..scenario import ScenarioError
+    import zipfile
+
+    sc = scenario_input(args).build()
+    check_output_file(args.out, kind=zipfile.is_zipfile)  # an existing file replaced only if an archive
+    check_output_dir(args.fmu_dir, "--fmu-dir")
+    built = build_native_fmus(args.fmu_dir, log=log, model=JOINT)  # every platform zig reaches
+    source = built[JOINT.name if args.fmi == 2 else f"{JOINT.name}-fmi3"]
+    try:
+        out = export_joint_fmu(sc.joint, args.out, source, x_monitor=sc.monitor, dt=sc.internal_step)
+    except ValueError as exc:
+        raise ScenarioError(f"no native joint FMU for this joint design: {exc} (the PythonFMU joint, "
+                            f"fmus/mbej.fmu, runs it)") from None
+    with zipfile.ZipFile(out) as z:
+        platforms = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/") and n.count("/") > 1})
+    print(f"wrote {out}: the native joint (FMI {args.fmi}.0, {JOINT.model_identifier}) of the joint with gap B = "
+          f"{sc.joint.B * 1e3:g} mm, k1 = {sc.joint.k1 / 1e6:g} kN/mm (every [joint] parameter but HZ, W_Z, A_weld "
+          f"fixed: its modal basis is inside); binaries: {', '.join(platforms)}")
+    return 0
 
 
 def cmd_export_ssp(args):
