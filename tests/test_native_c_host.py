@@ -142,8 +142,9 @@ def test_macos_binaries_export_every_fmi_function(unzipped, native_fmus):
         assert b.libraries[0].name.startswith("@rpath/"), b.libraries[0].name   # its own id, not a build folder
 
 
-def _wine():
-    return shutil.which("wine") or shutil.which("wine64")
+def _wine():  # Debian's wine64 installs its binary off PATH
+    return shutil.which("wine") or shutil.which("wine64") or next(
+        (p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
 
 
 @pytest.mark.slow  # wine starts a Windows environment (~1 s, 10 s the first time)

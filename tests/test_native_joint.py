@@ -345,3 +345,156 @@ def test_export_fmu_writes_a_design_that_validates(native_joint, tmp_path):
     assert starts["B"] == 0.07 and md.fmiVersion == "3.0"
     with zipfile.ZipFile(out) as z:
         assert f"resources/{basis_file.FILE_NAME}" in z.namelist()
+
+
+# ------------------------------------------------------------------------------------------ no Python
+@pytest.fixture(scope="module")
+def native_archive(native_joint, tmp_path_factory):
+    """``export-ssp`` of the short crossing of tests/test_ssp_hosts.py (gap 80 mm, 90 km/h, d_in 0.6 m,
+    d_out 0.8 m: both axles cross, 1 396 steps), both FMUs native (the default), unpacked:
+    (archive, scenario, {role: (model description, unpacked folder)})."""
+    from master.cli import main, make_parser, scenario_input
+    work = tmp_path_factory.mktemp("native_ssp")
+    toml = work / "run.toml"
+    toml.write_text("[run]\nd_in = 0.6\nd_out = 0.8\n")
+    args = ["--scenario", str(toml), "--gap", "80", "--speed", "90"]
+    sc = scenario_input(make_parser().parse_args(["run", *args])).build()
+    archive = work / "native.ssp"
+    assert main(["export-ssp", "--out", str(archive), *args, "--fmu-dir", str(native_joint["fmi2"].parent)]) == 0
+    fmus = {}
+    with zipfile.ZipFile(archive) as z:
+        for name in z.namelist():
+            if name.endswith(".fmu"):
+                path = work / Path(name).name
+                path.write_bytes(z.read(name))
+                md = read_model_description(str(path))
+                role = "vehicle" if md.coSimulation.modelIdentifier == "MbejVehicleNative" else "mbej"
+                fmus[role] = (md, Path(extract(str(path), str(work / path.stem))))
+    assert set(fmus) == {"vehicle", "mbej"} and fmus["mbej"][0].coSimulation.modelIdentifier == "MbejJointNative"
+    return archive, sc, fmus
+
+
+def _setup_file(sc, fmus, path):
+    """The C master's SETUP file (tests/c_host/pair_host.c): the scenario's parameters, the couplings, the
+    recorded F_RL and y_mon_1; returns the value references recorded."""
+    from master.ssp.common import component_parameters, coupling_connections
+    index = {"vehicle": 0, "mbej": 1}
+    vr = {c: {v.name: v for v in md.modelVariables} for c, (md, _) in fmus.items()}
+    lines = []
+    for c, params in component_parameters(sc, dt=sc.internal_step_within(2e-4)).items():
+        for name, value in params.items():
+            v = vr[c][name]
+            lines.append(f"{ {'Real': 'p', 'Integer': 'i', 'Boolean': 'b'}[v.type]} {index[c]} {v.valueReference} "
+                         f"{float(value)!r}")
+    for a, na, b, nb in coupling_connections():
+        lines.append(f"c {index[a]} {vr[a][na].valueReference} {index[b]} {vr[b][nb].valueReference}")
+    rec = vr["vehicle"]["F_RL"].valueReference, vr["mbej"]["y_mon_1"].valueReference
+    lines += [f"r 0 {rec[0]}", f"r 1 {rec[1]}"]
+    path.write_text("\n".join(lines) + "\n")
+    return rec
+
+
+def _host_args(fmus, platform, ext, uri):
+    out = []
+    for role in ("vehicle", "mbej"):
+        md, folder = fmus[role]
+        out += [str(folder / "binaries" / platform / f"{md.coSimulation.modelIdentifier}{ext}"), md.guid,
+                uri(folder / "resources")]
+    return out
+
+
+def _values(stdout):
+    return {k: float(v) for k, v in (line.split() for line in stdout.splitlines() if line.strip())}
+
+
+@pytest.fixture(scope="module")
+def libcosim_native(native_archive):
+    from master import ssp
+    return ssp.run_libcosim(native_archive[0])
+
+
+@pytest.mark.slow  # compiles a C master, runs libcosim
+def test_the_whole_crossing_runs_with_no_python_in_the_process(native_archive, libcosim_native, tmp_path):
+    """Both native FMUs of the exported archive coupled by a small C master under ``env -i``: no
+    libpython mapped, and the peak tire force and CB1 deflection of libcosim's run of the same archive
+    (the same scheme: fixed step, plain Jacobi) to 1e-9 (measured: 6e-15)."""
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path / "pair_host"
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+                    str(HERE / "c_host" / "pair_host.c"), "-ldl"], check=True, capture_output=True, text=True)
+    archive, sc, fmus = native_archive
+    rec = _setup_file(sc, fmus, tmp_path / "setup.txt")
+    run = subprocess.run(["env", "-i", str(exe), *_host_args(fmus, "linux64", ".so", lambda p: p.as_uri()),
+                          str(tmp_path / "setup.txt"), repr(sc.stop_time), "0.0002"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    out = _values(run.stdout)
+    assert out["libpython_mapped"] == 0 and out["steps"] == len(libcosim_native.t)
+    F, y = libcosim_native.values["vehicle.F_RL"], libcosim_native.values["mbej.y_mon_1"]
+    assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
+    assert abs(out[f"min_1_{rec[1]}"] / y.min() - 1) <= 1e-9
+    print(f"\nC master, no Python: peak F_RL {out[f'max_0_{rec[0]}']:.9g} N (libcosim {F.max():.9g}), CB1 "
+          f"{-out[f'min_1_{rec[1]}'] * 1e3:.6f} mm; the joint's part of a step over the joint "
+          f"{out['joint_exchange_us']:.1f} us (one value per call)")
+
+
+def _wine():
+    return shutil.which("wine") or shutil.which("wine64") or next(
+        (p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
+
+
+@pytest.mark.slow  # wine starts a Windows environment (~1 s, 10 s the first time)
+@pytest.mark.skipif(_wine() is None, reason="wine is not installed (apt-get install wine64)")
+def test_the_windows_dlls_run_the_crossing_in_a_windows_c_master_under_wine(native_archive, libcosim_native,
+                                                                           tmp_path):
+    """The same C master cross-compiled for Windows with zig, on the archive's win64 DLLs: libcosim's
+    peaks to 1e-9 (the Windows C library's elementary functions round differently from glibc's:
+    measured 1e-15 on these peaks)."""
+    zig = [sys.executable, "-m", "ziglang"]
+    exe = tmp_path / "pair_host.exe"
+    subprocess.run([*zig, "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(exe),
+                    str(HERE / "c_host" / "pair_host.c")], check=True, capture_output=True, text=True, timeout=600)
+    archive, sc, fmus = native_archive
+    rec = _setup_file(sc, fmus, tmp_path / "setup.txt")
+    uri = lambda p: "file:///Z:" + p.resolve().as_posix()  # noqa: E731  (wine's Z: is /)
+    env = {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wine")}
+    run = subprocess.run([_wine(), str(exe), *_host_args(fmus, "win64", ".dll", uri), str(tmp_path / "setup.txt"),
+                          repr(sc.stop_time), "0.0002"], capture_output=True, text=True, timeout=600, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = _values(run.stdout)
+    F, y = libcosim_native.values["vehicle.F_RL"], libcosim_native.values["mbej.y_mon_1"]
+    assert out["steps"] == len(libcosim_native.t)
+    assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
+    assert abs(out[f"min_1_{rec[1]}"] / y.min() - 1) <= 1e-9
+
+
+@pytest.mark.slow  # four tools, two archives
+def test_every_tool_gives_the_all_native_archive_the_peaks_of_the_pythonfmu_joints(native_archive, fmus_built,
+                                                                                  libcosim_native, tmp_path):
+    """run-ssp's tools on the all-native archive and on today's (the PythonFMU joint inside): the same
+    peaks to 1e-9 (libcosim against libcosim; ecos, fmpy and ecos's executable against libcosim on the
+    native archive, the executable's deflections to the 6 decimals of its CSV)."""
+    from master import ssp
+    from master.cli import main
+    archive, sc, fmus = native_archive
+    old = tmp_path / "pythonfmu.ssp"
+    toml = tmp_path / "run.toml"
+    toml.write_text("[run]\nd_in = 0.6\nd_out = 0.8\n")
+    assert main(["export-ssp", "--out", str(old), "--scenario", str(toml), "--gap", "80", "--speed", "90",
+                 "--fmu-dir", str(fmus["vehicle"][1].parent), "--joint-fmu", str(fmus_built["mbej"]),
+                 "--vehicle-fmu", str(next(archive.parent.glob("vehicle-native.fmu")))]) == 0
+    ref = libcosim_native.peak_values()
+    rel = lambda a, b: float(np.max(np.abs(a / b - 1)))  # noqa: E731
+    old_peaks = ssp.run_libcosim(old).peak_values()
+    assert rel(old_peaks["F_tire_max"], ref["F_tire_max"]) <= 1e-9
+    assert rel(old_peaks["deflection_max"], ref["deflection_max"]) <= 1e-9
+    for tool in (ssp.run_ecos, ssp.run_fmpy, ssp.run_ecos_cli):
+        res = tool(archive)
+        peaks = res.peak_values()
+        assert rel(peaks["F_tire_max"], ref["F_tire_max"]) <= 1e-9, tool
+        # ecos's executable writes 6 decimals (SspResult.resolution): 5e-7 m on a deflection of 2e-3 m
+        shown = np.array([(res.resolution or {}).get(f"mbej.y_mon_{i}", 0.0) for i in range(1, 6)])
+        assert np.all(np.abs(peaks["deflection_max"] - ref["deflection_max"])
+                      <= 1e-9 * ref["deflection_max"] + shown), tool
