@@ -108,3 +108,21 @@ def native_fmus(request, tmp_path_factory):
     fmus = build_native_fmus(out)
     return {"fmi2": fmus["vehicle-native"], "fmi3": fmus["vehicle-native-fmi3"],
             "stamp": json.loads(fmus["vehicle-native-fmi3"].with_name("vehicle-native-fmi3.fmu.sha256").read_text())}
+
+
+@pytest.fixture(scope="session")
+def native_joint(request, tmp_path_factory):
+    """The native joint FMUs of the default design (mbej_build.native, model JOINT), every platform zig
+    builds, kept between sessions in pytest's cache folder like the native vehicle's: {"fmi2": Path,
+    "fmi3": Path, "stamp": dict of the FMI 3.0 one}.  Skips without a C compiler."""
+    import json
+
+    from mbej_build.native import JOINT, build_native_fmus
+    from vehicle_fmu import kernel_build
+    if kernel_build.find_compiler() is None:
+        pytest.skip("no C compiler: no native FMU")
+    cache = getattr(request.config, "cache", None)
+    out = cache.mkdir("mbej_native_fmus") if cache is not None else tmp_path_factory.mktemp("native_fmus")
+    fmus = build_native_fmus(out, model=JOINT)
+    return {"fmi2": fmus["mbej-native"], "fmi3": fmus["mbej-native-fmi3"],
+            "stamp": json.loads(fmus["mbej-native-fmi3"].with_name("mbej-native-fmi3.fmu.sha256").read_text())}

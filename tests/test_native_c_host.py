@@ -37,15 +37,25 @@ def _required(header):
     return set(re.findall(r"^\s*FMI[23]_Export\s+\w+\s+(fmi[23]\w+)\s*;", text, re.M))
 
 
-@pytest.fixture(scope="module")
-def unzipped(native_fmus, tmp_path_factory):
-    out = tmp_path_factory.mktemp("native_bin")
+def _unzip(fmus, out):
     dirs = {}
     for key in ("fmi2", "fmi3"):
-        with zipfile.ZipFile(native_fmus[key]) as z:
+        with zipfile.ZipFile(fmus[key]) as z:
             z.extractall(out / key)
         dirs[key] = out / key
     return dirs
+
+
+@pytest.fixture(scope="module")
+def unzipped(native_fmus, tmp_path_factory):
+    return _unzip(native_fmus, tmp_path_factory.mktemp("native_bin"))
+
+
+@pytest.fixture(scope="module", params=["vehicle", "joint"])
+def binaries(request, tmp_path_factory):
+    """Either native model's FMUs unzipped, with their stamp: (folders, fmus)."""
+    fmus = request.getfixturevalue("native_fmus" if request.param == "vehicle" else "native_joint")
+    return _unzip(fmus, tmp_path_factory.mktemp(f"native_bin_{request.param}")), fmus
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +106,8 @@ def test_c_host_without_python_runs_the_vehicle_as_fmpy_does(host, native_fmus, 
     print(f"\nC host, env -i, no libpython: {len(c)} points equal to fmpy's; peak F_RL {c[:, 1].max():.6f} N")
 
 
-def test_linux_binaries_link_only_libc_and_libm(unzipped):
+def test_linux_binaries_link_only_libc_and_libm(binaries):
+    unzipped, _ = binaries
     elftools = pytest.importorskip("lief")
     for folder in ("x86_64-linux", "aarch64-linux"):
         lib = next((unzipped["fmi3"] / "binaries" / folder).glob("*.so"), None)
@@ -108,7 +119,8 @@ def test_linux_binaries_link_only_libc_and_libm(unzipped):
         assert _required("fmi2Functions.h") | _required("fmi3Functions.h") <= exported, folder
 
 
-def test_windows_binary_exports_every_fmi_function(unzipped, native_fmus):
+def test_windows_binary_exports_every_fmi_function(binaries):
+    unzipped, native_fmus = binaries
     pefile = pytest.importorskip("pefile")
     if "x86_64-windows" not in native_fmus["stamp"]["platforms"]:
         pytest.skip(f"no Windows binary: {native_fmus['stamp']['left_out']}")
@@ -123,7 +135,8 @@ def test_windows_binary_exports_every_fmi_function(unzipped, native_fmus):
         assert all(d.startswith("api-ms-win-crt-") or d == "kernel32.dll" for d in imports), imports
 
 
-def test_macos_binaries_export_every_fmi_function(unzipped, native_fmus):
+def test_macos_binaries_export_every_fmi_function(binaries):
+    unzipped, native_fmus = binaries
     lief = pytest.importorskip("lief")
     lief.logging.disable()
     if "aarch64-darwin" not in native_fmus["stamp"]["platforms"]:

@@ -48,19 +48,6 @@ VEHICLE_TOL = 5e-11
 WHEELS = ("FL", "FR", "RL", "RR")
 
 
-@pytest.fixture(scope="session")
-def native_joint(request, tmp_path_factory):
-    """The native joint FMUs of the default design, every platform zig builds (kept between sessions in
-    pytest's cache folder like the native vehicle's): {"fmi2": Path, "fmi3": Path}."""
-    from vehicle_fmu import kernel_build
-    if kernel_build.find_compiler() is None:
-        pytest.skip("no C compiler: no native FMU")
-    cache = getattr(request.config, "cache", None)
-    out = cache.mkdir("mbej_native_fmus") if cache is not None else tmp_path_factory.mktemp("native_fmus")
-    fmus = build_native_fmus(out, model=JOINT)
-    return {"fmi2": fmus["mbej-native"], "fmi3": fmus["mbej-native-fmi3"]}
-
-
 def _scenario():
     from master.cli import make_parser, scenario_input
     return scenario_input(make_parser().parse_args(["run"])).build()
