@@ -371,7 +371,7 @@ def _setup_file(sc, fmus, path):
     for c, params in component_parameters(sc, dt=sc.internal_step_within(2e-4)).items():
         for name, value in params.items():
             v = vr[c][name]
-            lines.append(f"{ {'Real': 'p', 'Integer': 'i', 'Boolean': 'b'}[v.type]} {index[c]} {v.valueReference} "
+            lines.append(f"{ {'Real': 'p', 'Float64': 'p', 'Integer': 'i', 'Int32': 'i', 'Boolean': 'b'}[v.type]} {index[c]} {v.valueReference} "
                          f"{float(value)!r}")
     for a, na, b, nb in coupling_connections():
         lines.append(f"c {index[a]} {vr[a][na].valueReference} {index[b]} {vr[b][nb].valueReference}")
@@ -485,3 +485,52 @@ def test_every_tool_gives_the_all_native_archive_the_peaks_of_the_pythonfmu_join
         shown = np.array([(res.resolution or {}).get(f"mbej.y_mon_{i}", 0.0) for i in range(1, 6)])
         assert np.all(np.abs(peaks["deflection_max"] - ref["deflection_max"])
                       <= 1e-9 * ref["deflection_max"] + shown), tool
+
+
+@pytest.mark.slow  # qemu emulates an arm64 CPU (about 20 times slower)
+@pytest.mark.skipif(shutil.which("qemu-aarch64") is None or not Path("/usr/aarch64-linux-gnu").is_dir(),
+                    reason="qemu-user and libc6-arm64-cross are not installed")
+def test_the_aarch64_binaries_run_the_crossing_under_qemu(native_archive, native_fmus, native_joint, libcosim_native,
+                                                          tmp_path):
+    """The aarch64-linux binaries (in the FMI 3.0 FMUs; one library exports the fmi2 functions too) in the
+    C master cross-compiled for aarch64 with zig, under qemu-user: libcosim's peaks to 1e-9."""
+    archive, sc, fmus = native_archive
+    exe = tmp_path / "pair_host_arm64"
+    subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "aarch64-linux-gnu.2.17", "-O2", "-o", str(exe),
+                    str(HERE / "c_host" / "pair_host.c")], check=True, capture_output=True, text=True, timeout=600)
+    arm = {}
+    for role, src in (("vehicle", native_fmus["fmi3"]), ("mbej", design_fmu(sc.joint, native_joint["fmi3"]))):
+        md = read_model_description(str(src))
+        arm[role] = (md, Path(extract(str(src), str(tmp_path / role))))
+    rec = _setup_file(sc, arm, tmp_path / "setup.txt")
+    args = []
+    for role in ("vehicle", "mbej"):
+        md, folder = arm[role]
+        args += [str(folder / "binaries" / "aarch64-linux" / f"{md.coSimulation.modelIdentifier}.so"),
+                 md.instantiationToken, (folder / "resources").as_uri()]
+    run = subprocess.run(["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu", str(exe), *args, str(tmp_path / "setup.txt"),
+                          repr(sc.stop_time), "0.0002"], capture_output=True, text=True, timeout=1200)
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = _values(run.stdout)
+    F, y = libcosim_native.values["vehicle.F_RL"], libcosim_native.values["mbej.y_mon_1"]
+    assert out["steps"] == len(libcosim_native.t)
+    assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
+    assert abs(out[f"min_1_{rec[1]}"] / y.min() - 1) <= 1e-9
+    print(f"\naarch64 under qemu: peak F_RL {out[f'max_0_{rec[0]}']!r} N, libcosim (x86_64) {F.max()!r} N")
+
+
+def test_outputs_are_valid_in_initialization_mode(native_joint):
+    """As the PythonFMU joint: in Initialization Mode every output (the lazy ones too) reads the state at
+    rest, zeros, with the parameters set so far; a wheel path out of the beam is refused there."""
+    j = Joint(native_joint["fmi2"])
+    j.fmu.instantiate(loggingOn=True)
+    j.fmu.setupExperiment(startTime=0.0)
+    j.fmu.enterInitializationMode()
+    out = j.outputs()
+    assert out.shape == (len(INTERFACE.outputs),) and np.all(out == 0.0)
+    j.fmu.setReal([j.vr["x_FL"]], [13.0])
+    with pytest.raises(Exception, match="status 3"):
+        j.fmu.getReal([j.vr["y_beam_FL_1"]])
+    j.fmu.setReal([j.vr["x_FL"]], [5.0])
+    j.fmu.exitInitializationMode()
+    j.close()

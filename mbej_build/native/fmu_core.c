@@ -549,8 +549,13 @@ Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], 
         const Variable *v = &VARIABLES[vr[k]];
         double x = type == 'B' ? (in[k] != 0.0 ? 1.0 : 0.0) : in[k];
         if (v->causality == 'i') {
-            inst->values[v->offset] = x;
-            inst->dirty = 1;
+            /* only a new value is news: a step depends on the inputs' values, not on how often a host
+             * sets them (the vehicle holds a beam input from the time it changed, issue 29: a host
+             * setting unchanged values every step moved its trajectory by 7.7e-12) */
+            if (memcmp(&inst->values[v->offset], &x, sizeof x) != 0) {
+                inst->values[v->offset] = x;
+                inst->dirty = 1;
+            }
         } else if (v->causality == 'p') {
 #ifdef MODEL_SET_CHECK
             char why[1024] = "";
