@@ -52,6 +52,11 @@ def format_run_table(summary):
             lines.append(f"CB{i + 1:<4}{ev:<7}{_f(summary['static_beam_deflection'][ev][i], '>10.3f', 1e3)}"
                          f"{_f(summary['peak_beam_deflection'][ev][i], '>12.3f', 1e3)}{_f(im, '>8.3f')}   "
                          f"{_vs(im, 0.3):>7}   {_vs(im, 0.75):>7}{st}")
+    ims = [x for ev in EVENTS for x in summary["IM"][ev] if x is not None]
+    if any(x < 0 for x in ims):   # a negative IM is not an error: say why where it is printed (issue 29)
+        lines.append("IM < 0: the beam deflected less than under y_s: over each gap the tire's tread loses its support "
+                     "and the tire sinks (about 7 mm), so the wheel bears less on the beam"
+                     + (", and the slow reference run is itself dynamic" if ref == "run" else ""))
     amp = format_amplification(summary)
     if amp:
         lines += ["", amp]
@@ -86,7 +91,8 @@ def format_fatigue(fat):
     lines = [f"Fatigue of the CB/XB welds per crossing (EN 1993-1-9 category {o['detail_category']:g}, "
              f"cut-off {fat['delta_sigma_L'] / 1e6:.1f} MPa; AASHTO category {o['aashto_category']}, "
              f"threshold {fat['aashto_threshold'] / 1e6:.1f} MPa)",
-             f"{'beam':<6}{'worst XB':>9}{'range [MPa]':>13}{'cycles':>8}{'damage':>11}{'crossings':>12}   AASHTO"]
+             f"{'beam':<6}{'worst XB':>9}{'range [MPa]':>13}{'cycles':>8}{'damage':>11}{'to failure':>12}   AASHTO",
+             f"{'':<6}{'':>9}{'':>13}{'':>8}{'':>11}{'[crossings]':>12}"]
     rng = np.array(fat["max_stress_range"])
     dmg = np.array(fat["damage"])
     for i in range(rng.shape[1]):
@@ -138,6 +144,11 @@ def write_json(path, summary):
         tmp.unlink(missing_ok=True)
 
 
+# the left and right wheels of an axle carry (nearly) the same load: their curves lie on each other,
+# so the right one is dashed and drawn over the left (issue 29: FL was hidden under FR)
+WHEEL_STYLE = {"FL": "-", "FR": (0, (4, 3)), "RL": "-", "RR": (0, (4, 3))}
+
+
 def plot_crossing(out_dir, h: History, W, title=""):
     """Plots against vehicle position: tire loads with the joint marked, wheel displacements and
     accelerations, centre-beam displacements, contact force on each centre beam.  Returns paths."""
@@ -155,7 +166,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     joint(ax)
     for k, w in enumerate(WHEELS):
-        ax.plot(z_of[k], h.F_tire[:, k] / 1e3, label=w, lw=1)
+        ax.plot(z_of[k], h.F_tire[:, k] / 1e3, label=w, lw=1, ls=WHEEL_STYLE[w])
     ax.set_xlabel("wheel position z [m] (joint from 0 to W)")
     ax.set_ylabel("tire force [kN]")
     ax.set_title(f"Tire loads {title}")
@@ -166,8 +177,8 @@ def plot_crossing(out_dir, h: History, W, title=""):
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for k, w in enumerate(WHEELS):
-        axes[0].plot(z_of[k], h.y_w[:, k] * 1e3, label=w, lw=1)
-        axes[1].plot(z_of[k], h.acc_w[:, k], label=w, lw=1)
+        axes[0].plot(z_of[k], h.y_w[:, k] * 1e3, label=w, lw=1, ls=WHEEL_STYLE[w])
+        axes[1].plot(z_of[k], h.acc_w[:, k], label=w, lw=1, ls=WHEEL_STYLE[w])
     for ax in axes:
         joint(ax)
     axes[0].set_ylabel("wheel displacement [mm]")
@@ -190,7 +201,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     fig, axes = plt.subplots(N_CB, 1, figsize=(8, 9), sharex=True)
     for i in range(N_CB):
         for k, w in enumerate(WHEELS):
-            axes[i].plot(h.t, h.F_beam[:, k, i] / 1e3, label=w, lw=1)
+            axes[i].plot(h.t, h.F_beam[:, k, i] / 1e3, label=w, lw=1, ls=WHEEL_STYLE[w])
         axes[i].set_ylabel(f"CB{i + 1} [kN]")
     axes[0].legend(ncol=4, fontsize="small")
     axes[-1].set_xlabel("time [s]")
@@ -207,15 +218,21 @@ def plot_fatigue(out_dir, h: History, fat, title=""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
+    from matplotlib.patches import Patch
 
     out_dir = Path(out_dir)
     dmg = np.array(fat["damage"])                     # (n_xb, 5)
     fig, ax = plt.subplots(figsize=(8, 3.8))
     positive = dmg[dmg > 0]
     if positive.size:
-        im = ax.imshow(dmg.T, aspect="auto", origin="lower", cmap="magma_r",
+        cmap = plt.get_cmap("magma_r").copy()
+        cmap.set_bad("0.85")   # a weld with no damage (a log scale has no 0): grey, and said in the legend
+        im = ax.imshow(np.ma.masked_less_equal(dmg.T, 0.0), aspect="auto", origin="lower", cmap=cmap,
                        norm=LogNorm(vmin=max(positive.min(), positive.max() * 1e-6), vmax=positive.max()))
         fig.colorbar(im, ax=ax, label="damage per crossing [-]")
+        if (dmg <= 0).any():
+            ax.legend(handles=[Patch(color="0.85", label="0: every range below the cut-off")], loc="lower right",
+                      fontsize="small", framealpha=0.9)
     else:
         ax.imshow(np.zeros_like(dmg.T), aspect="auto", origin="lower", cmap="Greys", vmin=0, vmax=1)
         ax.text(0.5, 0.5, "no damage: every range below the cut-off", transform=ax.transAxes, ha="center")
