@@ -318,7 +318,7 @@ def test_fmutool_finds_no_error(native_joint):
     fmutool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
     if not Path(fmutool).exists():
         pytest.skip("fmu-manipulation-toolbox is not installed")
-    for path in native_joint.values():
+    for path in (native_joint["fmi2"], native_joint["fmi3"]):
         run = subprocess.run([fmutool, "-input", str(path), "-check"], capture_output=True, text=True, timeout=600)
         assert run.returncode == 0 and "Error" not in run.stdout + run.stderr, run.stdout + run.stderr
 
@@ -391,7 +391,9 @@ def _host_args(fmus, platform, ext, uri):
 
 
 def _values(stdout):
-    return {k: float(v) for k, v in (line.split() for line in stdout.splitlines() if line.strip())}
+    """The C master's lines as {key: number} ("bits_*" hashes as their text)."""
+    return {k: v if k.startswith("bits_") else float(v)
+            for k, v in (line.split() for line in stdout.splitlines() if line.strip())}
 
 
 @pytest.fixture(scope="module")

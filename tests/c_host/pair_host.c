@@ -18,7 +18,9 @@
  * STEP to STOP; an output is recorded after each step, before the inputs are passed (libcosim's order).
  *
  * stdout: "libpython_mapped 0|1" (from /proc/self/maps on Linux; -1 elsewhere), "steps N", per recorded
- * output "max_<fmu>_<vr> V" and "min_<fmu>_<vr> V" (%.17g), and "joint_exchange_us M": the median time of
+ * output "max_<fmu>_<vr> V" and "min_<fmu>_<vr> V" (%.17g) and "bits_<fmu>_<vr> H" (a 64-bit FNV-1a hash of
+ * the bytes of every value recorded: equal hashes, the same history to the bit), and "joint_exchange_us M":
+ * the median time of
  * the joint's part of a step where a wheel force is non-zero (its inputs set, fmi2DoStep, its recorded
  * and connected outputs read).  Exit status 0, 2 if a call failed (messages on stderr), 1 usage.
  */
@@ -210,6 +212,7 @@ int main(int argc, char **argv)
         }
     }
     static double buf[MAX_ITEMS], lo[MAX_ITEMS], hi[MAX_ITEMS];
+    static unsigned long long bits[MAX_ITEMS];
     /* the connections once in Initialization Mode: every output read, then every input set */
     for (int k = 0; k < n; k++)
         if (items[k].kind == 'c')
@@ -220,7 +223,7 @@ int main(int argc, char **argv)
     for (int k = 0; k < 2; k++)
         CHECK(fmu[k].exit_init(fmu[k].c))
     for (int k = 0; k < n; k++)
-        lo[k] = 1e300, hi[k] = -1e300;
+        lo[k] = 1e300, hi[k] = -1e300, bits[k] = 1469598103934665603ULL;
     long steps = (long)(stop / h + 0.5), timed = 0;
     double *joint_us = malloc(sizeof(double) * (size_t)(steps + 1)), joint_in = 0.0;
     if (!joint_us)
@@ -237,6 +240,9 @@ int main(int argc, char **argv)
                     if (it->kind == 'r') {
                         lo[k] = buf[k] < lo[k] ? buf[k] : lo[k];
                         hi[k] = buf[k] > hi[k] ? buf[k] : hi[k];
+                        const unsigned char *b = (const unsigned char *)&buf[k];
+                        for (int q = 0; q < 8; q++)
+                            bits[k] = (bits[k] ^ b[q]) * 1099511628211ULL;
                     }
                 }
             }
@@ -268,6 +274,7 @@ int main(int argc, char **argv)
         if (items[k].kind == 'r') {
             printf("max_%d_%u %.17g\n", items[k].fmu, items[k].vr, hi[k]);
             printf("min_%d_%u %.17g\n", items[k].fmu, items[k].vr, lo[k]);
+            printf("bits_%d_%u %016llx\n", items[k].fmu, items[k].vr, bits[k]);
         }
     if (timed) {
         qsort(joint_us, (size_t)timed, sizeof *joint_us, cmp);
