@@ -130,16 +130,21 @@ class CoSimulation:
 
     def _run(self, sc: Scenario, observers) -> History:
         opts = self.options.check(sc)
-        # both model descriptions are checked before either FMU is instantiated
-        vehicle = open_simulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))  # FMI 2.0 or 3.0
+        dt = sc.internal_step_within(opts.step)
         joint_file = self.fmus["mbej"]
         if hasattr(joint_file, "for_design"):  # the native joint: the FMU of this crossing's design
             try:
                 joint_file = joint_file.for_design(sc.joint)
-            except (OSError, ValueError, RuntimeError) as exc:
-                raise SimulatorError(f"no native joint FMU for the scenario's joint design: {exc}") from None
+            except (OSError, ValueError, RuntimeError) as exc:  # a design it cannot step: the crossing fails
+                history = History.failed(f"no native joint FMU for the scenario's joint design: {exc} "
+                                         f"(--joint-fmu fmus/mbej.fmu runs the PythonFMU joint, any design)")
+                history.info.update(options_info(opts), iterations={"total": 0, "mean": 0.0, "max": 0,
+                                                                     "not_converged": 0},
+                                    init_time_s=0.0, internal_step=dt)
+                return history
+        # both model descriptions are checked before either FMU is instantiated
+        vehicle = open_simulator(self.fmus["vehicle"], "vehicle", expected_variables("vehicle"))  # FMI 2.0 or 3.0
         joint = open_simulator(joint_file, "mbej", expected_variables("mbej"))
-        dt = sc.internal_step_within(opts.step)
         t_init = time.perf_counter()
         try:
             try:

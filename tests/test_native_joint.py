@@ -536,3 +536,17 @@ def test_outputs_are_valid_in_initialization_mode(native_joint):
     j.fmu.setReal([j.vr["x_FL"]], [5.0])
     j.fmu.exitInitializationMode()
     j.close()
+
+
+def test_a_design_without_a_native_fmu_fails_its_crossing_with_the_reason(native_fmus, monkeypatch):
+    """Where no native FMU can be made for a crossing's design (a basis the diagonal form cannot take),
+    the crossing fails with the reason and the way out; nothing raises (a study goes on)."""
+    from master.cli.options import JointForDesigns
+    from master.cosim import CoSimulation, CosimOptions
+
+    def refuse(self, p):
+        raise ValueError("the joint design's reduced state matrix is not diagonalisable well enough")
+    monkeypatch.setattr(JointForDesigns, "for_design", refuse)
+    h = CoSimulation(CosimOptions(), {"vehicle": native_fmus["fmi2"], "mbej": JointForDesigns("unused.fmu")}).run(
+        _scenario())
+    assert "not diagonalisable" in h.error and "--joint-fmu fmus/mbej.fmu" in h.error and len(h.t) == 0

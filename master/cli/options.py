@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 SCENARIO_OPTIONS = {  # CLI dest -> ScenarioInput option
     "speed": "speed_kmh", "gap": "gap_mm", "k1": "k1_kN_per_mm", "position": "position", "wheel_x": "wheel_x",
@@ -161,9 +162,6 @@ def monolithic_step_far(value):
     if value is not None and value != 0:
         require(isinstance(value, float) and 0 < value < 1e3, "step_far", value, "> 0 (or 0: none)", "s")
     return value
-
-
-from dataclasses import dataclass
 
 
 @dataclass(frozen=True)

@@ -121,7 +121,7 @@ def _dry_run(args, sc, opts, plan, stale):
     if not args.monolithic:
         for role, path in (("vehicle", args.vehicle_fmu), ("mbej", args.joint_fmu)):
             built = f"{args.fmu_dir}/{'vehicle-native' if role == 'vehicle' else 'mbej-native'}.fmu"
-            if path is None and f"{role if role == 'vehicle' else 'mbej'}-native" in stale:
+            if path is None and f"{role}-native" in stale:
                 fmus[role] = {"path": built, "status": "would be built", "loaded": False}
                 continue
             if path is None and role == "mbej":  # the native joint of the scenario's design
