@@ -116,7 +116,7 @@ def test_check_ssp_warns_about_a_set_naming_variables_its_component_lacks(archiv
     warned = {re.match(r"component '(\w+)'", w)[1]: w for w in system.warnings}
     assert set(warned) == {"vehicle", "mbej"}, system.warnings
     assert re.search(r"names \d+ variable\(s\) its FMU MbejVehicle(Native)? lacks \(.*\bE\b", warned["vehicle"])
-    assert re.search(r"its FMU MbejJoint lacks \(C_T1, ", warned["mbej"])   # a vehicle parameter
+    assert re.search(r"its FMU MbejJoint(Native)? lacks \(C_T1, ", warned["mbej"])   # a vehicle parameter
     assert main(["check-ssp", str(old)]) == 0
     err = capsys.readouterr().err
     assert err.count("mbej-cosim: warning: component") == 2 and "OMSimulator stops applying" in err
