@@ -14,13 +14,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from mbej_common.ckernel import CFLAGS as _KERNEL_CFLAGS
+from mbej_common.ckernel import PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES
 
 from . import layout
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = (C_DIR / "joint.c",)
-HEADERS = (C_DIR / "joint.h", HERE / "_kernel.c")  # the kernel is included by joint.c
+PHYSICS_SOURCES = (C_DIR / "joint.c", *PMATH_SOURCES)
+HEADERS = (C_DIR / "joint.h", HERE / "_kernel.c", *PMATH_HEADERS)  # the kernel is included by joint.c
 GENERATED = "joint_generated.h"
 CFLAGS = ["-std=c99", *_KERNEL_CFLAGS]
 LDFLAGS = ["-shared", "-lm"]
@@ -101,5 +102,6 @@ def compile_command(cc, include, sources, output, defines=(), cflags=(), ldflags
     """The command line that compiles ``sources`` with `CFLAGS` (+ ``cflags``, e.g. a zig target) and the
     generated header's folder ``include`` into the shared library ``output``."""
     ld = LDFLAGS if ldflags is None else ldflags
-    return [*cc, *CFLAGS, *cflags, f"-I{include}", f"-I{C_DIR}", f"-I{HERE}", *defines, "-o", str(output),
+    return [*cc, *CFLAGS, *cflags, f"-I{include}", f"-I{C_DIR}", f"-I{HERE}", f"-I{PMATH_DIR}", *defines,
+            "-o", str(output),
             *map(str, sources), *ld]

@@ -550,3 +550,52 @@ def test_a_design_without_a_native_fmu_fails_its_crossing_with_the_reason(native
     h = CoSimulation(CosimOptions(), {"vehicle": native_fmus["fmi2"], "mbej": JointForDesigns("unused.fmu")}).run(
         _scenario())
     assert "not diagonalisable" in h.error and "--joint-fmu fmus/mbej.fmu" in h.error and len(h.t) == 0
+
+
+@pytest.mark.slow  # three platforms: this one, arm64 under qemu, Windows under wine
+def test_the_joint_gives_the_same_bits_on_linux_arm64_and_windows(native_archive, native_joint, tmp_path):
+    """The joint alone, driven by the C master with exact forces (no library function), every 7th step
+    of another length (its transitions are made with exp, expm1, sin, cos: ours, mbej_common/c/pmath.c):
+    every recorded output (the monitor, under a wheel, a weld moment and stress, a bearing force) has
+    the same bits on x86_64 Linux, aarch64 Linux (qemu) and x86_64 Windows (wine)."""
+    if shutil.which("qemu-aarch64") is None or _wine() is None:
+        pytest.skip("needs qemu-user (with libc6-arm64-cross) and wine64")
+    archive, sc, _ = native_archive
+    src = design_fmu(sc.joint, native_joint["fmi3"])
+    md = read_model_description(str(src))
+    folder = Path(extract(str(src), str(tmp_path / "joint")))
+    vr = {v.name: v for v in md.modelVariables}
+    from master.ssp.common import component_parameters
+    lines = [f"{'i' if vr[n].type == 'Int32' else 'p'} 1 {vr[n].valueReference} {float(v)!r}"
+             for n, v in component_parameters(sc, dt=sc.internal_step_within(2e-4))["mbej"].items()]
+    lines += [f"f 1 {vr[f'F_{W}_{i}'].valueReference}" for W in WHEELS for i in range(1, 6)]
+    recorded = [f"y_mon_{i}" for i in range(1, 6)] + ["y_beam_RL_3", "v_beam_FR_2", "M_6_1", "sigma_6_5", "F_H_6_1",
+                                                      "F_box_3_2"]
+    lines += [f"r 1 {vr[n].valueReference}" for n in recorded]
+    (tmp_path / "setup.txt").write_text("\n".join(lines) + "\n")
+    tail = [str(tmp_path / "setup.txt"), "0.05", "0.0002"]
+    joint = lambda plat, ext, uri: ["-", "-", "-", str(folder / "binaries" / plat / f"{md.coSimulation.modelIdentifier}{ext}"),  # noqa: E731
+                                    md.instantiationToken, uri(folder / "resources")]
+    zig = [sys.executable, "-m", "ziglang", "cc", "-O2"]
+    exe = {"linux": tmp_path / "host", "arm": tmp_path / "host_arm", "win": tmp_path / "host.exe"}
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    subprocess.run([cc, "-std=c99", "-O2", "-o", str(exe["linux"]), str(HERE / "c_host" / "pair_host.c"), "-ldl"],
+                   check=True, capture_output=True, timeout=600)
+    for key, target in (("arm", "aarch64-linux-gnu.2.17"), ("win", "x86_64-windows-gnu")):
+        subprocess.run([*zig, "-target", target, "-o", str(exe[key]), str(HERE / "c_host" / "pair_host.c")], check=True,
+                       capture_output=True, timeout=600)
+    env = {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wine")}
+    runs = {"linux": [str(exe["linux"]), *joint("x86_64-linux", ".so", lambda p: p.as_uri()), *tail],
+            "arm": ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu", str(exe["arm"]),
+                    *joint("aarch64-linux", ".so", lambda p: p.as_uri()), *tail],
+            "win": [_wine(), str(exe["win"]), *joint("x86_64-windows", ".dll",
+                                                     lambda p: "file:///Z:" + p.resolve().as_posix()), *tail]}
+    bits = {}
+    for key, cmd in runs.items():
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+        assert run.returncode == 0, (key, run.stderr[-2000:])
+        out = _values(run.stdout)
+        bits[key] = {k: v for k, v in out.items() if k.startswith("bits_")}
+        assert len(bits[key]) == len(recorded) and out["steps"] == 250, key
+        assert out[f"max_1_{vr['M_6_1'].valueReference}"] != 0.0     # a loaded joint, not zeros
+    assert bits["arm"] == bits["linux"] and bits["win"] == bits["linux"], bits

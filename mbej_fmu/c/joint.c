@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "joint.h"
+#include "pmath.h" /* exp, expm1, sin, cos of our own: the same bits on every platform (mbej_common/c) */
 
 #define EXPORT /* the kernel's functions stay inside this library (hidden, as every other symbol) */
 #include "_kernel.c"
@@ -52,16 +53,16 @@ static Cplx cdiv(Cplx a, Cplx b)
 
 static Cplx cexp_(Cplx z)
 {
-    double e = exp(z.re);
-    Cplx r = {e * cos(z.im), e * sin(z.im)};
+    double e = pm_exp(z.re);
+    Cplx r = {e * pm_cos(z.im), e * pm_sin(z.im)};
     return r;
 }
 
 /* exp(z) - 1 without cancellation (numpy's nc_expm1) */
 static Cplx cexpm1_(Cplx z)
 {
-    double a = sin(z.im / 2);
-    Cplx r = {expm1(z.re) * cos(z.im) - 2 * a * a, exp(z.re) * sin(z.im)};
+    double a = pm_sin(z.im / 2);
+    Cplx r = {pm_expm1(z.re) * pm_cos(z.im) - 2 * a * a, pm_exp(z.re) * pm_sin(z.im)};
     return r;
 }
 
@@ -531,7 +532,7 @@ static void hermite_row(const Joint *J, double x, int *e_out, double c[4])
         e = J->nn - 2;
     double h = xn[e + 1] - xn[e], xi = (x - xn[e]) / h;
     xi = xi < 0 ? 0 : xi > 1 ? 1 : xi;
-    double xi2 = xi * xi, xi3 = pow(xi, 3.0);
+    double xi2 = xi * xi, xi3 = xi2 * xi;
     c[0] = 1 - 3 * xi2 + 2 * xi3;
     c[1] = h * (xi - 2 * xi2 + xi3);
     c[2] = 3 * xi2 - 2 * xi3;

@@ -14,6 +14,10 @@
  *   b FMU VR VALUE        a Boolean parameter (0 / 1)
  *   c FMU VR FMU2 VR2     a connection: the Real output VR of FMU to the input VR2 of FMU2
  *   r FMU VR              a Real output recorded (its min and max are printed)
+ *   f FMU VR              a Real input driven by the host: at step j the k-th such input is
+ *                         4e4 ((7 j + 3 k) mod 50) / 50 N (exact in every C: no library function)
+ * VLIB "-": the joint alone (no vehicle; its driven inputs only, and every 7th step 0.6 STEP long, so
+ * that the transitions of other lengths run too).
  * Initialisation: parameters set, the connections passed once in Initialization Mode, then steps of
  * STEP to STOP; an output is recorded after each step, before the inputs are passed (libcosim's order).
  *
@@ -176,7 +180,7 @@ int main(int argc, char **argv)
         if (kind == 'c') {
             if (fscanf(s, "%d %u %d %u", &it->fmu, &it->vr, &it->fmu2, &it->vr2) != 4)
                 return 1;
-        } else if (kind == 'r') {
+        } else if (kind == 'r' || kind == 'f') {
             if (fscanf(s, "%d %u", &it->fmu, &it->vr) != 2)
                 return 1;
         } else if (fscanf(s, "%d %u %lf", &it->fmu, &it->vr, &it->value) != 3) {
@@ -188,7 +192,8 @@ int main(int argc, char **argv)
     Fmu fmu[2];
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     const char *libs[2] = {argv[1], argv[4]}, *guids[2] = {argv[2], argv[5]}, *res[2] = {argv[3], argv[6]};
-    for (int k = 0; k < 2; k++) {
+    int alone = strcmp(argv[1], "-") == 0, first = alone ? 1 : 0;
+    for (int k = first; k < 2; k++) {
         if (!load(&fmu[k], libs[k]))
             return 2;
         fmu[k].c = fmu[k].instantiate(k ? "joint" : "vehicle", fmi2CoSimulation, guids[k], res[k], &cb, 0, 0);
@@ -201,6 +206,8 @@ int main(int argc, char **argv)
     }
     for (int k = 0; k < n; k++) {
         Item *it = &items[k];
+        if (it->fmu < first)
+            continue;
         if (it->kind == 'p') {
             CHECK(fmu[it->fmu].set_real(fmu[it->fmu].c, &it->vr, 1, &it->value))
         } else if (it->kind == 'i') {
@@ -214,13 +221,13 @@ int main(int argc, char **argv)
     static double buf[MAX_ITEMS], lo[MAX_ITEMS], hi[MAX_ITEMS];
     static unsigned long long bits[MAX_ITEMS];
     /* the connections once in Initialization Mode: every output read, then every input set */
-    for (int k = 0; k < n; k++)
+    for (int k = 0; k < n && !alone; k++)
         if (items[k].kind == 'c')
             CHECK(fmu[items[k].fmu].get_real(fmu[items[k].fmu].c, &items[k].vr, 1, &buf[k]))
-    for (int k = 0; k < n; k++)
+    for (int k = 0; k < n && !alone; k++)
         if (items[k].kind == 'c')
             CHECK(fmu[items[k].fmu2].set_real(fmu[items[k].fmu2].c, &items[k].vr2, 1, &buf[k]))
-    for (int k = 0; k < 2; k++)
+    for (int k = first; k < 2; k++)
         CHECK(fmu[k].exit_init(fmu[k].c))
     for (int k = 0; k < n; k++)
         lo[k] = 1e300, hi[k] = -1e300, bits[k] = 1469598103934665603ULL;
@@ -228,11 +235,21 @@ int main(int argc, char **argv)
     double *joint_us = malloc(sizeof(double) * (size_t)(steps + 1)), joint_in = 0.0;
     if (!joint_us)
         return 2;
+    double t_alone = 0.0;
     for (long j = 0; j < steps; j++) {
-        double t = j * h, tj = 0.0;
-        for (int f = 1; f >= 0; f--) { /* the joint, then the vehicle: its step, then its outputs read */
+        double t = alone ? t_alone : j * h, tj = 0.0, hj = alone && j % 7 == 6 ? 0.6 * h : h;
+        if (alone) { /* the driven inputs of step j */
+            int q = 0;
+            for (int k = 0; k < n; k++)
+                if (items[k].kind == 'f') {
+                    double v = 4e4 * (double)((7 * j + 3 * q++) % 50) / 50.0;
+                    CHECK(fmu[1].set_real(fmu[1].c, &items[k].vr, 1, &v))
+                }
+            t_alone += hj;
+        }
+        for (int f = 1; f >= first; f--) { /* the joint, then the vehicle: its step, then its outputs read */
             double t0 = now();
-            CHECK(fmu[f].do_step(fmu[f].c, t, h, 1))
+            CHECK(fmu[f].do_step(fmu[f].c, t, hj, 1))
             for (int k = 0; k < n; k++) {
                 Item *it = &items[k];
                 if ((it->kind == 'c' || it->kind == 'r') && it->fmu == f) {
@@ -250,7 +267,7 @@ int main(int argc, char **argv)
                 tj += now() - t0;
         }
         joint_in = 0.0;
-        for (int f = 1; f >= 0; f--) { /* every input from the outputs read */
+        for (int f = 1; f >= first && !alone; f--) { /* every input from the outputs read */
             double t0 = now();
             for (int k = 0; k < n; k++)
                 if (items[k].kind == 'c' && items[k].fmu2 == f) {
@@ -264,7 +281,7 @@ int main(int argc, char **argv)
         if (joint_in != 0.0) /* a wheel force on the joint: its inputs set, its step and its outputs read */
             joint_us[timed++] = 1e6 * tj;
     }
-    for (int k = 0; k < 2; k++) {
+    for (int k = first; k < 2; k++) {
         CHECK(fmu[k].terminate(fmu[k].c))
         fmu[k].free_instance(fmu[k].c);
     }
