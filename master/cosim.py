@@ -27,6 +27,7 @@ from mbej_common.parameters import ParameterError, in_range, integer, one_of, po
 from .algorithms import ALGORITHMS
 from .contract import expected_variables, joint_parameters, vehicle_parameters
 from .engine import far_multiple, read_static_loads, simulate
+from .input_files import MAX_ARCHIVE_BYTES, check_input_file
 from .recorder import History
 from .scenario import Scenario, check_exchanges, steps_per
 from .simulator import InterfaceError, SimulatorError
@@ -88,6 +89,8 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
             continue
         if not Path(path).exists():
             raise ParameterError(option, str(path), "an existing FMU file")
+        # a FIFO, a device (/dev/zero: read until memory runs out), a folder: refused naming the option
+        check_input_file(path, f"--{option.replace('_', '-')}", MAX_ARCHIVE_BYTES, "an FMU file")
         check_fmu(path, role, expected_variables(role))
 
 

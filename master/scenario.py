@@ -25,7 +25,6 @@ import copy
 import math
 import sys
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
 
 from mbej_common.parameters import ParameterError, in_range, one_of, parameter, positive, require, same_as
 from mbej_fmu.params import MBEJParams
@@ -33,6 +32,7 @@ from vehicle_fmu import validity
 from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, VehicleParams
 
 from .fatigue_options import FatigueOptions
+from .input_files import MAX_INPUT_BYTES, read_input_file  # noqa: F401 (re-exported)
 from .scenario_checks import (MIN_EXCHANGES, ScenarioError, check_exchanges, check_joint,  # noqa: F401 (re-exported)
                               check_surface, check_tires, check_zhai, exchanges_on_joint, steps_per)
 
@@ -381,47 +381,10 @@ def build_scenario(data=None, **overrides):
     return Scenario(vehicle=vehicle, joint=joint, fatigue=fatigue, **kwargs)
 
 
-MAX_INPUT_BYTES = 1 << 20  # largest scenario or targets file read [bytes] (ours are < 2 kB)
-
-
-def read_input_file(path, label="scenario file", limit=MAX_INPUT_BYTES):
-    """The bytes of an input file the user named: a regular file (not a folder, a FIFO or a device,
-    which would block or never end), at most ``limit`` bytes; ScenarioError naming it otherwise."""
-    import os
-    import stat
-
-    if not str(path):
-        raise ScenarioError(f"{label}: an empty path was given (name a file)")
-    path = Path(path)
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        raise ScenarioError(f"{label} {str(path)!r} does not exist") from None
-    except OSError as exc:
-        raise ScenarioError(f"{label} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ScenarioError(f"{label} {str(path)!r} is a directory, not a TOML file")
-    if not stat.S_ISREG(st.st_mode):
-        raise ScenarioError(f"{label} {str(path)!r} is not a regular file (a FIFO, a device or a socket): "
-                            f"give a TOML file")
-    if st.st_size > limit:
-        raise ScenarioError(f"{label} {str(path)!r} is {st.st_size:,} bytes, more than the {limit:,} a TOML input "
-                            f"file may have")
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        with os.fdopen(fd, "rb") as fh:
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise ScenarioError(f"{label} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    if len(data) > limit:
-        raise ScenarioError(f"{label} {str(path)!r} is larger than the {limit:,} bytes a TOML input file may have")
-    return data
-
-
 def load_scenario_file(path, label="scenario file"):
     """The tables of a TOML scenario (or targets) file (not yet checked); ``label`` names the file in
     messages."""
-    data = read_input_file(path, label)
+    data = read_input_file(path, label, MAX_INPUT_BYTES, "a TOML file")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

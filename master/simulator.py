@@ -105,29 +105,26 @@ def model_description(path):
 
 def read_archive(path, label):
     """(``what``, member names, model description) of an FMU file, after the checks every FMI
-    version shares: a zip archive, a modelDescription.xml that parses, no member outside the
-    archive's folder.  InterfaceError naming the file (``what``: "<label> FMU '<path>'") and what is
+    version shares: a regular file of bounded size, a zip archive, a modelDescription.xml that
+    parses, no member an unpacker could write outside its folder or onto a device
+    (`master.input_files.check_members`: InputFileError, exit 2, naming it).  InterfaceError naming the file (``what``: "<label> FMU '<path>'") and what is
     wrong otherwise; reads the archive's directory and the model description only."""
     import zipfile
 
+    from .input_files import MAX_ARCHIVE_BYTES, check_input_file, check_members
+
     path = str(path)
     what = f"{label} FMU {path!r}"
+    check_input_file(path, f"{label} FMU", MAX_ARCHIVE_BYTES, "an FMU file")  # no FIFO, device, folder
     try:
         with zipfile.ZipFile(path) as zf:
-            names = set(zf.namelist())
-    except IsADirectoryError:
-        raise InterfaceError(f"{what} is a directory, not an FMU file") from None
+            names = set(check_members(zf, what))  # no member outside the folder it is unpacked into
     except (zipfile.BadZipFile, EOFError):
         raise InterfaceError(f"{what} is not an FMU: not a zip archive (or a truncated one)") from None
     except OSError as exc:
         raise InterfaceError(f"{what} cannot be read: {exc.strerror or exc}") from None
     if "modelDescription.xml" not in names:
         raise InterfaceError(f"{what} is not an FMU: the archive has no modelDescription.xml")
-    unsafe = sorted(n for n in names if n.startswith(("/", "\\")) or ".." in n.replace("\\", "/").split("/")
-                    or (len(n) > 1 and n[1] == ":"))
-    if unsafe:
-        raise InterfaceError(f"{what}: the archive has members with absolute or parent paths "
-                             f"({', '.join(unsafe[:3])}): refused (an unpacker may write outside its folder)")
     try:
         md = model_description(path)
     except Exception as exc:  # noqa: BLE001 - fmpy raises zip, XML and plain errors alike

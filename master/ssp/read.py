@@ -9,6 +9,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .. import tempdirs
+from ..input_files import MAX_ARCHIVE_BYTES, InputFileError, check_input_file, check_members
 from .common import NS, OMS_ANNOTATION, SspError, _parse_value, _q
 
 
@@ -122,21 +123,24 @@ def read_ssp(path):
 
     Raises `SspError` if the file is not an SSP archive, the SSD is missing or malformed, a
     referenced FMU or parameter file is not in the archive, or an FMU has no readable model
-    description.
+    description, the path is no regular file of bounded size, or the archive or an FMU in it has a
+    member an unpacker could write outside its folder (`master.input_files`).
     """
     from fmpy import read_model_description
 
     path = Path(path)
-    if not path.is_file():
-        what = ("is a directory, not an .ssp archive" if path.is_dir() else
-                "is not a regular file (a FIFO, a device or a socket)" if path.exists() else "does not exist")
-        raise SspError(f"SSP file {str(path)!r} {what}")
+    # a regular file of bounded size (a FIFO would block, /dev/zero never end), no member a runner's
+    # unpacker could write outside its folder: checked here, before any tool sees the archive
+    try:
+        check_input_file(path, "SSP file", MAX_ARCHIVE_BYTES, "an .ssp archive")
+    except InputFileError as exc:
+        raise SspError(str(exc)) from None
     if not zipfile.is_zipfile(path):
         raise SspError(f"{path} is not an SSP archive (not a ZIP file)")
     tmp = Path(tempdirs.mkdtemp(prefix="mbej-ssp-"))
     try:
         with zipfile.ZipFile(path) as zf:
-            names = set(zf.namelist())
+            names = set(check_members(zf, f"SSP file {str(path)!r}"))
             root = _read_xml(zf, "SystemStructure.ssd", "system structure")
             if root.tag != _q("ssd", "SystemStructureDescription"):
                 raise SspError(f"{path}: SystemStructure.ssd has root {root.tag!r}, not ssd:SystemStructureDescription")
@@ -173,6 +177,11 @@ def read_ssp(path):
                 fmu_file = tmp / f"{cname}.fmu"
                 with zf.open(member) as src_fh, fmu_file.open("wb") as dst:
                     shutil.copyfileobj(src_fh, dst)
+                try:  # the tools unpack the FMUs inside too
+                    with zipfile.ZipFile(fmu_file) as inner:
+                        check_members(inner, f"SSP file {str(path)!r}: component {cname!r}: FMU {source!r}")
+                except zipfile.BadZipFile:
+                    raise SspError(f"component {cname!r}: {source!r} is not a readable FMU: not a zip archive") from None
                 try:
                     comp.md = read_model_description(str(fmu_file), validate=False)
                 except Exception as exc:  # noqa: BLE001 - fmpy raises plain exceptions for bad FMUs
@@ -195,5 +204,7 @@ def read_ssp(path):
             return system
     except zipfile.BadZipFile as exc:
         raise SspError(f"{path} is not a valid SSP archive: {exc}") from None
+    except InputFileError as exc:  # an unsafe member (check_members)
+        raise SspError(str(exc)) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
