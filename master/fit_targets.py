@@ -191,7 +191,7 @@ def read_targets(path):
     scenario by `check_conditions`).
     """
     where = f"targets file {str(path)!r}"
-    data = load_scenario_file(path, "targets file")
+    data = load_scenario_file(path, "--targets file")
     for key in data:
         if key not in ("targets", "scenario", "conditions", "description"):
             raise ScenarioError(f"{where}: unknown table [{key}]; allowed: [targets], [conditions], [scenario], "

@@ -58,7 +58,9 @@ def check_input_file(path, label, limit, what="file"):
     try:
         st = os.stat(text)
     except FileNotFoundError:
-        raise InputFileError(f"{label} {str(text)!r} does not exist") from None
+        dangling = os.path.islink(text)
+        raise InputFileError(f"{label} {str(text)!r} "
+                             f"{'is a dangling symbolic link' if dangling else 'does not exist'}") from None
     except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
         raise InputFileError(f"{label} {str(text)!r} cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
     if not stat.S_ISREG(st.st_mode):

@@ -15,9 +15,16 @@ from pathlib import Path
 from .scenario import ScenarioError
 
 
-def _existing_ancestor(path: Path):
+def _existing_ancestor(path: Path, option="--out", given=None):
+    """The nearest folder of ``path`` (itself included) that exists; a dangling symbolic link on the
+    way is refused (ScenarioError naming ``option``): the folders could not be made through it, and
+    that was found only after the whole run, as "File exists"."""
     p = path.absolute()
     while not p.exists() and p != p.parent:
+        if p.is_symlink():
+            raise ScenarioError(f"{option} {given if given is not None else repr(str(path))}: {str(p)!r} is a "
+                                f"dangling symbolic link (to {os.readlink(p)!r}, which does not exist); "
+                                f"remove it or give another folder")
         p = p.parent
     return p
 
@@ -39,7 +46,7 @@ def check_output_dir(path, option="--out"):
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ScenarioError(f"{option} {str(path)!r}: exists and is not a directory")
-    base = _existing_ancestor(p)
+    base = _existing_ancestor(p, option, repr(str(path)))
     if not base.is_dir():
         raise ScenarioError(f"{option} {str(path)!r}: {str(base)!r} is not a directory")
     _probe(base, option, repr(str(path)))
@@ -64,7 +71,7 @@ def check_output_file(path, option="--out", kind=None):
     if p.exists() and kind is not None and not kind(p):
         raise ScenarioError(f"{option} {str(path)!r}: exists and is not an archive of this kind; not overwritten "
                             f"(remove it first if it should be)")
-    base = _existing_ancestor(p.parent)
+    base = _existing_ancestor(p.parent, option, repr(str(path)))
     if not base.is_dir():
         raise ScenarioError(f"{option} {str(path)!r}: {str(base)!r} is not a directory")
     _probe(base, option, repr(str(path)))

@@ -381,7 +381,7 @@ def build_scenario(data=None, **overrides):
     return Scenario(vehicle=vehicle, joint=joint, fatigue=fatigue, **kwargs)
 
 
-def load_scenario_file(path, label="scenario file"):
+def load_scenario_file(path, label="--scenario file"):
     """The tables of a TOML scenario (or targets) file (not yet checked); ``label`` names the file in
     messages."""
     data = read_input_file(path, label, MAX_INPUT_BYTES, "a TOML file")

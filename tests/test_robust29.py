@@ -136,3 +136,84 @@ def test_an_fmu_inside_an_ssp_with_an_unsafe_member_is_refused(member, ssp_file,
         rc, out, err = call(*argv)
         shown = m.filename if isinstance(m, zipfile.ZipInfo) else m
         assert rc == 2 and repr(shown) in err and "resources/mbej.fmu" in err, err
+
+
+# --------------------------------------------------------------------------- B. every path read
+@pytest.fixture
+def special(tmp_path):
+    """Paths that are no regular file: {kind: path}."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "folder").mkdir()
+    return {"zero": "/dev/zero", "urandom": "/dev/urandom", "fifo": str(fifo), "folder": str(tmp_path / "folder")}
+
+
+class _Hang(Exception):
+    pass
+
+
+def _guarded(*argv):
+    """`call` with a guard against a hang (the FIFO cases blocked for ever): 300 s, far beyond a refusal."""
+    import signal
+
+    def alarm(*_):
+        raise _Hang(f"mbej-cosim {' '.join(map(str, argv))} hung")
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(300)
+    try:
+        return call(*argv)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+KINDS = {"zero": "character device", "urandom": "character device", "fifo": "FIFO", "folder": "directory"}
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+@pytest.mark.parametrize("argv, label", [
+    (["run", "--dry-run", "--vehicle-fmu", "{path}"], "--vehicle-fmu"),
+    (["run", "--dry-run", "--joint-fmu", "{path}"], "--joint-fmu"),
+    (["export-ssp", "--out", "{tmp}/x.ssp", "--joint-fmu", "{path}"], "--joint-fmu"),
+    (["run", "--dry-run", "--scenario", "{path}"], "--scenario file"),
+    (["fit", "--targets", "{path}", "--free", "k1"], "--targets file"),
+    (["check-ssp", "{path}"], "SSP file"),
+    (["run-ssp", "{path}"], "SSP file"),
+])
+def test_a_special_file_where_a_file_is_read_is_refused_naming_the_option(argv, label, kind, special, tmp_path):
+    path = special[kind]
+    argv = [a.format(path=path, tmp=tmp_path) for a in argv]
+    rc, out, err = _guarded(*argv, *(["--fmu-dir", tmp_path / "fmus"] if argv[0] in ("run", "export-ssp") else []))
+    assert rc == 2 and f"{label} {path!r} is a {KINDS[kind]}, not a regular file" in err, err
+    assert "Traceback" not in err and not (tmp_path / "fmus").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "zero", "folder", "dangling"])
+@pytest.mark.parametrize("store", ["runs.jsonl", "points.jsonl"])
+@pytest.mark.parametrize("mode", [["--resume"], ["--overwrite"], []])
+def test_a_study_store_that_is_no_regular_file_is_refused_before_anything_runs(store, kind, mode, special, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    if kind == "fifo":
+        os.mkfifo(out / store)
+    elif kind == "folder":
+        (out / store).mkdir()
+    else:
+        os.symlink("/dev/zero" if kind == "zero" else tmp_path / "gone", out / store)
+    rc, stdout, err = _guarded("study", "speed", "--values", "30", "--monolithic", "--workers", "0", "--out", out,
+                               *mode)
+    words = {"fifo": "is a FIFO", "zero": "is a character device", "folder": "is a directory",
+             "dangling": "is a dangling symbolic link"}[kind]
+    assert rc == 2 and f"--out store {str(out / store)!r} {words}" in err, err
+    assert sorted(p.name for p in out.iterdir()) == [store]
+
+
+def test_a_dangling_symbolic_link_as_out_is_refused_before_the_run(tmp_path):
+    link = tmp_path / "out"
+    os.symlink(tmp_path / "gone" / "deeper", link)
+    for argv in (["run", "--monolithic", "--out", link], ["run", "--monolithic", "--out", link / "sub"],
+                 ["study", "speed", "--values", "30", "--monolithic", "--out", link]):
+        rc, out, err = _guarded(*argv)
+        assert rc == 2 and f"{str(link)!r} is a dangling symbolic link" in err, err
+    assert not (tmp_path / "gone").exists()

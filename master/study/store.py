@@ -8,6 +8,8 @@ import json
 import os
 from pathlib import Path
 
+from ..input_files import MAX_STORE_BYTES, check_input_file, read_input_file
+
 
 def _number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
@@ -47,14 +49,27 @@ def valid_point(rec):
     return ok
 
 
+STORE_KIND = "a JSON-lines file (what mbej-cosim stores)"
+
+
+def store_file(path):
+    """Whether a store file exists; one that is no regular file (a FIFO: its reader and writer would
+    block for ever; a device, a folder, a dangling link) or larger than `MAX_STORE_BYTES` is refused
+    (InputFileError naming it) before it is opened."""
+    if not os.path.lexists(path):
+        return False
+    check_input_file(path, "--out store", MAX_STORE_BYTES, STORE_KIND)
+    return True
+
+
 def _read_jsonl(path, valid):
     """Records of a JSON-lines file; a line that is not a JSON object with a "key" and the fields
     ``valid`` asks for (cut by an interruption, damaged, edited, not UTF-8) is skipped, so its
     crossing or point is computed again.  Returns (records, lines skipped)."""
     out, skipped = [], 0
-    if not path.is_file():
+    if not store_file(path):
         return out, skipped
-    for line in path.read_bytes().splitlines():
+    for line in read_input_file(path, "--out store", MAX_STORE_BYTES, STORE_KIND).splitlines():
         if not line.strip():
             continue
         try:
@@ -80,12 +95,22 @@ def check_store(out, resume, overwrite, what="study"):
     never silently: ScenarioError naming the folder and what it holds otherwise."""
     from ..scenario import ScenarioError
 
-    if out is None or resume or overwrite:
+    if out is None:
+        return
+    for name in ("runs.jsonl", "points.jsonl"):  # refused before anything runs, whatever the mode
+        store_file(Path(out) / name)
+    if resume or overwrite:
         return
     points, runs = stored_counts(out)
     if points or runs:
         raise ScenarioError(f"--out {str(out)!r} holds a {what} already ({points} points and {runs} crossings "
                             f"stored): give --resume to continue it, or --overwrite to discard it and start over")
+
+
+def _last_byte(path):
+    with path.open("rb") as fh:
+        fh.seek(-1, os.SEEK_END)
+        return fh.read(1)
 
 
 class Store:
@@ -101,12 +126,13 @@ class Store:
         self.out.mkdir(parents=True, exist_ok=True)
         for name, valid in (("runs", valid_run), ("points", valid_point)):
             path = self.out / f"{name}.jsonl"
+            exists = store_file(path)  # a FIFO would block the open below
             if resume:
                 records, skipped = _read_jsonl(path, valid)
                 self.skipped += skipped
                 for rec in records:
                     getattr(self, name)[rec["key"]] = rec
-                if path.is_file() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
+                if exists and path.stat().st_size and not _last_byte(path) == b"\n":
                     with path.open("ab") as fh:  # end a line cut by an interruption
                         fh.write(b"\n")
             self._fh[name] = path.open("a" if resume else "w")
