@@ -34,6 +34,8 @@ from .simulator import InterfaceError, SimulatorError
 from .simulator_fmi3 import check_fmu, open_simulator
 
 MAX_ITER = 100  # most iterations per step of the iterative coupling
+STEP_MIN = 1e-9  # shortest communication step [s]: whole nanoseconds, as libcosim counts (run-ssp's rule too);
+                 # --step 1e-300 divided by zero
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class CosimOptions:
     def __post_init__(self):
         one_of("algorithm", self.algorithm, tuple(ALGORITHMS))
         positive("step", self.step, "s")
+        require(self.step >= STEP_MIN, "step", self.step, f">= {STEP_MIN:g} s (whole nanoseconds, as libcosim counts)")
         one_of("extrapolation", self.extrapolation, (0, 1, 2))
         # a tolerance above 1 (of normalised values) accepts anything; 100 iterations of a step that
         # has not converged in 10 (the default) only cost time

@@ -34,10 +34,15 @@ from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, 
 from .fatigue_options import FatigueOptions
 from .input_files import MAX_INPUT_BYTES, read_input_file  # noqa: F401 (re-exported)
 from .scenario_checks import (MIN_EXCHANGES, ScenarioError, check_exchanges, check_joint,  # noqa: F401 (re-exported)
-                              check_surface, check_tires, check_zhai, exchanges_on_joint, steps_per)
+                              check_joint_ranges, check_surface, check_tires, check_vehicle, check_zhai,
+                              exchanges_on_joint, steps_per)
 
 DZ_DEFAULT = 5e-5 * 60.0 / 3.6  # resolution along the road of the 60 km/h crossing at 5e-5 s (0.83 mm) [m]
 DZ_MAX = 0.01  # coarsest resolution accepted [m]
+DZ_MIN = 1e-9  # finest resolution accepted [m] (1e-300 made the internal step 0)
+# shortest internal step [s]: a step must advance the clock, and at the longest run allowed (2 D_MAX at
+# 1 km/h, 7200 s) t + dt differs from t only for dt above its spacing of floats, 9.1e-13 s
+DT_MIN = 1e-12
 # Plausibility limits of the scenario's own values (the others: master.scenario_checks)
 SPEED_RANGE_KMH = (1.0, 200.0)  # a truck from walking pace to far above any road limit (studies: 10..120)
 D_MAX = 1000.0  # longest approach / run-out [m] (the size limit of master.limits bounds the run itself)
@@ -92,19 +97,29 @@ class Scenario:
         one_of("patch", self.patch, ("variable", "static"))
         one_of("patch_length", self.patch_length, ("geometric", "supported"))
         one_of("reference", self.reference, ("run", "static"))
-        in_range("dz", self.dz, 0.0, DZ_MAX, "m", lo_open=True)
+        in_range("dz", self.dz, DZ_MIN, DZ_MAX, "m")
         if self.dt is not None:
-            in_range("dt", self.dt, 0.0, DT_MAX, "s", lo_open=True)
+            in_range("dt", self.dt, DT_MIN, DT_MAX, "s")
+        check_joint_ranges(self.joint)  # magnitudes first: the checks below compute with them
         self.surface  # the height offsets and the joint's geometry, checked (ParameterError)
         vp, L = self.vehicle, self.joint.L_Z
         for name, hi in VEHICLE_GEOMETRY_MAX.items():
             in_range(name, getattr(vp, name), 0.0, hi, "m", lo_open=True)
+        check_vehicle(vp)
         lo = max(0.0, vp.b1 - vp.b2)
         hi = min(L - 2 * vp.b2, L - vp.b2 - vp.b1)
         require(isinstance(self.wheel_x, (int, float)) and lo <= self.wheel_x <= hi, "wheel_x", self.wheel_x,
                 f"such that all four wheel paths lie on the centre beams (0..L_Z = {L} m), so "
                 f"wheel_x must be in [{lo:.4g}, {hi:.4g}] m")
         in_range("x_monitor", self.monitor, 0.0, L, "m")
+        if self.x_monitor is not None:
+            # on the beam between its first and last crossbeam: beyond them the CB overhangs to a free end
+            # whose deflection under the slow reference is near zero (x_monitor = 0 gave IM 7.41)
+            x_1, x_n = self.joint.x_xb1, self.joint.x_xb1 + (self.joint.n_xb - 1) * self.joint.s_xb
+            require(x_1 - 1e-12 <= self.x_monitor <= x_n + 1e-12, "x_monitor", self.x_monitor,
+                    f"in [{x_1:.4g}, {x_n:.4g}] m: on the centre beams between the first and the last crossbeam "
+                    f"(x_xb1 + (n_xb - 1) s_xb), not on an overhang to a free end, where the reference deflection "
+                    f"is near zero and IM meaningless")
         r0 = vp.r0
         in_range("d_in", self.d_in, -D_MAX, D_MAX, "m")
         in_range("d_out", self.d_out, -D_MAX, D_MAX, "m")
@@ -188,7 +203,7 @@ class Scenario:
         if self.dt is not None:
             steps_per(step, self.dt, "step", "the internal step dt")
             return self.dt
-        return step / math.ceil(step / self.internal_step - 1e-9)
+        return step / max(1, math.ceil(step / self.internal_step - 1e-9))  # a step below dz / v: itself
 
     @property
     def n_steps(self):

@@ -21,6 +21,22 @@ GEOMETRY_MAX = 1.0  # largest gap B, CB top width BZ and CB height HZ [m] (an MB
 TIRE_LOAD_MAX = 1e6  # largest static tire load [N] (100 t; the heaviest mining-truck tires carry about 60 t)
 ZHAI_MARGIN = 2.0  # the vehicle must be stable at the internal step with twice its tires' lumped stiffness
 MAX_JOINT_DOF = 4000  # degrees of freedom of the joint model (dense eigen-solution; default 1070)
+GEOMETRY_MIN = 1e-3  # smallest B, BZ, HZ [m]: below the road's resolution (dz = 0.83 mm), never seen by a tire
+                     # (BZ = 1e-300 ran to the end with every IM null)
+# Physical ranges of the magnitudes a number check lets through but the model cannot take (issue 29:
+# k_s1 = 1e308 overflowed the vehicle's matrices, L_Z = 1e308 the mesh, rhoA_Z = 1e308 ran to IM -0.976)
+MASS_MAX = 1e6  # m_C, m_w1, m_w2 [kg]: the heaviest haul trucks weigh 6e5 kg in all
+STIFFNESS_MAX = 1e10  # k_s1, k_s2, K_T1, K_T2 [N/m]: 100 x the joint's stiffest bearing (k2 = 1e8), 5000 x a tire
+DAMPING_MAX = 2e8  # c_s1, c_s2, C_T1, C_T2 [N s/m]: the critical damping 2 sqrt(k m) of MASS_MAX on STIFFNESS_MAX
+E_RANGE = (1e8, 1.2e12)  # Young's modulus [Pa]: from structural polymers (0.1 GPa) to diamond (1.2 TPa)
+DENSITY_MAX = 22600.0  # [kg/m3]: osmium, the densest element; a beam's rho A is at most this over GEOMETRY_MAX^2
+DENSITY_MIN = 100.0  # [kg/m3]: the lightest structural materials (foams, balsa); rho A at least this over
+                     # GEOMETRY_MIN^2 (rhoA_Z = 1e-300 was refused as a damping c1 too large, naming c1)
+L_Z_MAX = 100.0  # CB length [m]: a centre beam spans the carriageway; the widest road decks are about 60 m
+C_BOX_MAX = 10.0  # box bearings outside the joint edges [m] (0.2 m by default): beside the joint, not beyond
+W_Z_DEPTH = (1.0, 100.0)  # W_Z in [I_Z / HZ, 100 I_Z / HZ]: the bottom fibre lies within the depth HZ of the
+                          # neutral axis (W_Z = I_Z / c, c <= HZ) and not closer than HZ / 100
+A_WELD_RANGE = (1e-6, 1.0)  # [m2]: from a square millimetre to GEOMETRY_MAX^2
 _RATIO_TOL = 1e-9  # relative tolerance of "a step is an integer multiple of another" [-]
 
 
@@ -75,12 +91,53 @@ def check_exchanges(sc, step, name, speed_kmh=None, value=None, minimum=MIN_EXCH
 
 
 def joint_dof(p: MBEJParams):
-    """Degrees of freedom of the assembled joint model (the mesh of mbej_fmu.model.MBEJModel)."""
+    """Degrees of freedom of the assembled joint model (the mesh of mbej_fmu.model.MBEJModel); an
+    interval of more elements than the whole mesh may have counts as MAX_JOINT_DOF + 1 elements
+    (a tiny s_xb gave an infinite count, which no integer holds)."""
     x_j = [p.x_xb1 + j * p.s_xb for j in range(p.n_xb)]
     bp = sorted(set([0.0, *x_j, p.L_Z]))
-    n_cb = 1 + sum(max(1, math.ceil(round((b - a) / p.s_xb * p.n_el_cb, 9))) for a, b in zip(bp[:-1], bp[1:]))
+    n_cb = 1
+    for a, b in zip(bp[:-1], bp[1:]):
+        r = (b - a) / p.s_xb * p.n_el_cb
+        n_cb += max(1, math.ceil(round(r, 9))) if math.isfinite(r) and r <= MAX_JOINT_DOF else MAX_JOINT_DOF + 1
     n_xb = 1 + (N_CB + 1) * p.n_el_xb
     return N_CB * 2 * n_cb + p.n_xb * 2 * n_xb
+
+
+def check_vehicle(vp: VehicleParams):
+    """The vehicle's masses, inertias, stiffnesses and dampings within physical ranges (the constants
+    above); the inertias at most those of a body whose whole mass lies a wheelbase (a track) from its
+    centre of gravity, m_C (l1 + l2)^2 and m_C (b1 + b2)^2 (the defaults are 25 % and 28 % of them)."""
+    for name in ("m_C", "m_w1", "m_w2"):
+        in_range(name, getattr(vp, name), 0.0, MASS_MAX, "kg", lo_open=True)
+    for name, reach, what in (("I_theta", vp.l1 + vp.l2, "(l1 + l2)"), ("I_phi", vp.b1 + vp.b2, "(b1 + b2)")):
+        hi = vp.m_C * reach ** 2
+        require(getattr(vp, name) <= hi, name, getattr(vp, name),
+                f"<= m_C {what}^2 = {hi:.4g} kg m2 (the whole sprung mass at that distance from its centre of "
+                f"gravity)")
+    for name in ("k_s1", "k_s2", "K_T1", "K_T2"):
+        in_range(name, getattr(vp, name), 0.0, STIFFNESS_MAX, "N/m", lo_open=True)
+    for name in ("c_s1", "c_s2", "C_T1", "C_T2"):
+        in_range(name, getattr(vp, name), 0.0, DAMPING_MAX, "N.s/m")
+
+
+def check_joint_ranges(p: MBEJParams):
+    """The joint's section, material and geometry within physical ranges (the constants above)."""
+    for name in ("B", "BZ", "HZ"):
+        in_range(name, getattr(p, name), GEOMETRY_MIN, GEOMETRY_MAX, "m")
+    in_range("E", p.E, *E_RANGE, "Pa")
+    in_range("L_Z", p.L_Z, 0.0, L_Z_MAX, "m", lo_open=True)
+    in_range("c_box", p.c_box, 0.0, C_BOX_MAX, "m")
+    for name in ("rhoA_Z", "rhoA_H"):  # between the lightest material in the smallest section and the densest in the largest
+        in_range(name, getattr(p, name), DENSITY_MIN * GEOMETRY_MIN ** 2, DENSITY_MAX * GEOMETRY_MAX ** 2, "kg/m")
+    for name in ("I_Z", "I_H"):  # a solid square section of side GEOMETRY_MAX
+        in_range(name, getattr(p, name), 0.0, GEOMETRY_MAX ** 4 / 12, "m4", lo_open=True)
+    if p.W_Z != 0:
+        lo, hi = (k * p.I_Z / p.HZ for k in W_Z_DEPTH)
+        require(lo <= p.W_Z <= hi, "W_Z", p.W_Z, f"0 (2 I_Z / HZ) or in [I_Z / HZ, 100 I_Z / HZ] = [{lo:.4g}, "
+                f"{hi:.4g}] m3: the weld's fibre lies within HZ = {p.HZ:g} m of the neutral axis, not closer than HZ/100")
+    if p.A_weld != 0:
+        in_range("A_weld", p.A_weld, *A_WELD_RANGE, "m2 (or 0: no bearing-force term)")
 
 
 def check_joint(p: MBEJParams):
@@ -91,8 +148,7 @@ def check_joint(p: MBEJParams):
     12 E I / l^3 for elements of length l: a ratio beyond 1e10 either way leaves fewer than 6 of
     the 16 digits of the smaller one (k1 = 1e30 N/m left none: the Cholesky factorisation failed
     in the FMU).  The defaults have k1 / (12 E I_Z / l^3) = 0.016, k2 / (12 E I_H / l^3) = 0.005."""
-    for name in ("B", "BZ", "HZ"):
-        in_range(name, getattr(p, name), 0.0, GEOMETRY_MAX, "m", lo_open=True)
+    check_joint_ranges(p)
     n = joint_dof(p)
     require(n <= MAX_JOINT_DOF, "joint mesh", f"{n:.3g} DOF", f"at most {MAX_JOINT_DOF} degrees of freedom (the dense "
             f"eigen-solution grows as DOF^3; from L_Z = {p.L_Z!r} m, s_xb = {p.s_xb!r} m, n_xb = {p.n_xb}, "

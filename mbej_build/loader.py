@@ -95,7 +95,7 @@ def _c_string(text):
 def compile_loader(out_dir, config):
     """Compile ``loader.c`` into ``out_dir/loader.so`` as ``config`` (:func:`loader_config`)
     says; returns its path, or None (with a ``NoCompilerWarning``) if ``config`` is None (no
-    compiler, or not Linux x86-64).  A compiler that fails raises ``RuntimeError``."""
+    compiler, or not Linux x86-64).  A compiler that fails raises ``mbej_common.ckernel.BuildError``."""
     if config is None:
         warnings.warn("no C compiler found (set CC, or install cc/gcc): the FMUs are built without "
                       "the loader for C hosts; they run in Python hosts (fmpy, libcosimpy) only, "
@@ -114,8 +114,8 @@ def compile_loader(out_dir, config):
            "-ldl", "-lpthread"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0 or not so.exists():
-        raise RuntimeError(f"compiling the FMU loader failed ({run.returncode}): {' '.join(cmd)}\n"
-                           f"{run.stdout}\n{run.stderr}")
+        from mbej_common.ckernel import _failed
+        raise _failed("FMU loader for C hosts", cmd, run)
     if not config["libpython"]:
         warnings.warn(f"this Python has no shared libpython: in a host without Python the FMUs need "
                       f"{LIBPYTHON_ENV}=/path/to/libpython3.X.so", RuntimeWarning, stacklevel=3)

@@ -35,6 +35,18 @@ LDFLAGS = ("-shared", "-lm")
 IMPLS = ("auto", "c", "python")
 
 
+class BuildError(RuntimeError):
+    """A compiler ran and failed (a broken ``$CC``, a missing header, too few file descriptors): the
+    message names what was compiled, the command and the compiler's last lines."""
+
+
+def _failed(what, cmd, run):
+    out = "\n".join((run.stdout + run.stderr).strip().splitlines()[-8:])
+    return BuildError(f"compiling the {what} failed (the compiler {cmd[0]!r} exited with {run.returncode}"
+                      f"{'; $CC = ' + repr(os.environ['CC']) if 'CC' in os.environ else ''}): {' '.join(cmd)}"
+                      + (f"\n{out}" if out else " (it printed nothing)"))
+
+
 def find_compiler():
     """The C compiler: ``$CC`` (its first word; None if not found), else ``cc`` or ``gcc``.  Every
     build of this project (the kernels, the FMU loader, the native FMUs) finds it here."""
@@ -64,7 +76,7 @@ def required_compiler(cc=None):
 
 def compile_library(command, dest, what):
     """Run the compiler command ``command(tmp)`` (a list; it writes the library ``tmp``) and put its
-    library at ``dest`` atomically (a process loading the old library keeps its copy); RuntimeError
+    library at ``dest`` atomically (a process loading the old library keeps its copy); BuildError
     naming ``what``, the command and its output if it fails.  Returns ``dest`` as a Path."""
     dest = Path(dest)
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
@@ -72,8 +84,7 @@ def compile_library(command, dest, what):
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0 or not tmp.exists():
         tmp.unlink(missing_ok=True)
-        raise RuntimeError(f"compiling the {what} failed ({run.returncode}): {' '.join(cmd)}\n"
-                           f"{run.stdout}\n{run.stderr}")
+        raise _failed(what, cmd, run)
     os.replace(tmp, dest)
     return dest
 

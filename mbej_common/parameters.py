@@ -109,11 +109,13 @@ def in_range(name, value, lo, hi, unit="", lo_open=False, hi_open=False):
     return require(ok, name, value, rule, unit)
 
 
-def integer(name, value, lowest):
-    """An integer (not a bool) >= lowest."""
+def integer(name, value, lowest, highest=None):
+    """An integer (not a bool) >= lowest (and <= highest if given)."""
     ok = (isinstance(value, numbers.Integral) and not isinstance(value, bool)) or (
         isinstance(value, float) and value.is_integer())
-    return require(ok and value >= lowest, name, value, f"an integer >= {lowest}")
+    if highest is None:
+        return require(ok and value >= lowest, name, value, f"an integer >= {lowest}")
+    return require(ok and lowest <= value <= highest, name, value, f"an integer in [{lowest}, {highest}]")
 
 
 def one_of(name, value, choices):

@@ -19,7 +19,12 @@ N_CB = 5  # number of centre beams of the joint [-]
 _POSITIVE = ("E", "I_Z", "rhoA_Z", "I_H", "rhoA_H", "L_Z", "s_xb", "BZ", "HZ", "B",
              "k1", "k2", "f_cut")
 _NON_NEGATIVE = ("x_xb1", "c_box", "c1", "c2")
-_INTEGERS = {"n_xb": 2, "n_el_cb": 1, "n_el_xb": 1}  # name -> smallest allowed value
+# name -> (smallest, largest) allowed value.  The largest bounds each count on its own, far beyond the
+# converged meshes (n_el_cb = 8, n_el_xb = 2: mbej_fmu/README.md) and the 10 crossbeams of a 12 m joint;
+# the whole mesh is bounded again by its DOF where a scenario is checked (master.scenario_checks).  An
+# unbounded count (n_el_cb = 1e308) overflowed the mesh arithmetic.
+MESH_COUNT_MAX = 1000
+_INTEGERS = {"n_xb": (2, MESH_COUNT_MAX), "n_el_cb": (1, MESH_COUNT_MAX), "n_el_xb": (1, MESH_COUNT_MAX)}
 
 
 @dataclass(frozen=True)
@@ -59,8 +64,8 @@ class MBEJParams:
 
     def __post_init__(self):
         check_fields(self, _POSITIVE, _NON_NEGATIVE)
-        for name, lowest in _INTEGERS.items():
-            integer(name, getattr(self, name), lowest)
+        for name, (lowest, highest) in _INTEGERS.items():
+            integer(name, getattr(self, name), lowest, highest)
         in_range("zeta_s", self.zeta_s, 0.0, 1.0, hi_open=True)
         for name, unit, zero in (("W_Z", "m3", "2 I_Z / HZ"), ("A_weld", "m2", "no bearing-force term")):
             value = finite(name, getattr(self, name), unit)

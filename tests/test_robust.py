@@ -610,17 +610,17 @@ def _scenario_keys():
 
 
 # (table, key) -> the values that are valid (exit 0); every other value of VALUES must exit 2 naming the key.
-# Huge values accepted: they do not break the physics, they give its limit (an immovable mass, every mode
-# kept, no weld stress).
+# Huge values accepted where they do not break the physics but give its limit (every mode kept).  Issue 29
+# bounds the rest physically (master.scenario_checks): an inertia beyond m_C (l1 + l2)^2, a beam heavier than
+# osmium filling 1 m^2, a section modulus or weld area beyond the section's, a monitor point on an overhang
+# (x_monitor = 0: IM 7.41) are refused.
 VALID = {
     **{("vehicle", k): {"0"} for k in ("c_s1", "c_s2", "C_T1", "C_T2")},      # no damping
-    ("vehicle", "I_theta"): {"1e30"}, ("vehicle", "I_phi"): {"1e30"},         # a body that does not pitch / roll
-    ("joint", "rhoA_Z"): {"1e30"}, ("joint", "rhoA_H"): {"1e30"},             # beams that do not move
     ("joint", "x_xb1"): {"0"}, ("joint", "c_box"): {"0"}, ("joint", "c1"): {"0"}, ("joint", "c2"): {"0"},
     ("joint", "zeta_s"): {"0"}, ("joint", "f_cut"): {"1e30"},                # every mode
-    ("joint", "W_Z"): {"0", "1e30"}, ("joint", "A_weld"): {"0", "1e30"},     # 0: the defaults; huge: no stress
+    ("joint", "W_Z"): {"0"}, ("joint", "A_weld"): {"0"},                     # 0: the defaults
     ("fatigue", "repeating"): {"true"},
-    ("run", "belt"): {"true"}, ("run", "x_monitor"): {"0"}, ("run", "bridging"): {"0"}, ("run", "dh_1"): {"0"},
+    ("run", "belt"): {"true"}, ("run", "bridging"): {"0"}, ("run", "dh_1"): {"0"},
     ("run", "exit_step"): {"0"},
 }
 FRAGMENT = {("run", "speed_kmh"): "speed", ("run", "ref_speed_kmh"): "ref_speed", ("run", "dh_1"): "dh_1"}

@@ -217,3 +217,121 @@ def test_a_dangling_symbolic_link_as_out_is_refused_before_the_run(tmp_path):
         rc, out, err = _guarded(*argv)
         assert rc == 2 and f"{str(link)!r} is a dangling symbolic link" in err, err
     assert not (tmp_path / "gone").exists()
+
+
+# --------------------------------------------------------------------------- C. physical ranges
+def _scenario_keys():
+    import dataclasses
+
+    from mbej_fmu.params import MBEJParams
+    from vehicle_fmu.params import VehicleParams
+    return ([("vehicle", f.name) for f in dataclasses.fields(VehicleParams)]
+            + [("joint", f.name) for f in dataclasses.fields(MBEJParams)]
+            + [("run", k) for k in ("speed_kmh", "wheel_x", "dz", "dt", "d_in", "d_out", "x_monitor", "ref_speed_kmh",
+                                    "bridging", "dh_1", "exit_step")])
+
+
+# values of magnitude 1e-300 that are a physical limit, not nonsense: no damping, no offset, XB 1 at the end
+TINY_VALID = {("vehicle", k) for k in ("k_s1", "k_s2", "c_s1", "c_s2", "C_T1", "C_T2")} | {
+    ("joint", k) for k in ("x_xb1", "c_box", "c1", "c2", "zeta_s", "f_cut")} | {
+    ("run", k) for k in ("bridging", "dh_1", "exit_step")}
+HUGE_VALID = {("joint", "f_cut")}  # every mode kept
+
+
+@pytest.mark.parametrize("table, key", _scenario_keys(), ids=[f"[{t}] {k}" for t, k in _scenario_keys()])
+@pytest.mark.parametrize("value", ["1e308", "-1e308", "1e-300"])
+def test_an_extreme_magnitude_of_any_key_is_refused_naming_it_or_is_a_valid_limit(table, key, value, tmp_path):
+    """k_s1 = 1e308 gave a LinAlgError, L_Z and n_el_cb = 1e308 an OverflowError, rhoA_Z = 1e308 exit 0
+    with IM -0.976, BZ = 1e-300 exit 0 with every IM null."""
+    path = tmp_path / "s.toml"
+    path.write_text(f"[{table}]\n{key} = {value}\n")
+    rc, out, err = call("run", "--dry-run", "--monolithic", "--scenario", path)
+    if (table, key) in (TINY_VALID if value == "1e-300" else HUGE_VALID if value == "1e308" else ()):
+        assert rc == 0, err
+    else:
+        assert rc == 2 and "Traceback" not in err, err
+        assert key.split("_kmh")[0] in err, err
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[vehicle]\nk_s1 = 1e308\n", ["k_s1", "(0, 1e+10] N/m"]),
+    ("[joint]\nL_Z = 1e308\n", ["L_Z", "(0, 100] m"]),
+    ("[joint]\nn_el_cb = 1e308\n", ["n_el_cb", "an integer in [1, 1000]"]),
+    ("[joint]\nrhoA_Z = 1e308\n", ["rhoA_Z", "kg/m"]),
+    ("[joint]\nBZ = 1e-300\n", ["BZ", "[0.001, 1] m"]),
+    ("[run]\nx_monitor = 0.0\n", ["x_monitor", "[0.6, 11.4] m", "free end"]),
+    ("[run]\nx_monitor = 11.9\n", ["x_monitor", "between the first and the last crossbeam"]),
+    ("[joint]\nW_Z = 1e-9\n", ["W_Z", "I_Z / HZ"]),
+])
+def test_the_issue_s_parameters_are_refused_with_their_physical_range(text, words, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    for argv in (["run", "--dry-run", "--monolithic"], ["run", "--dry-run", "--fmu-dir", tmp_path / "fmus"]):
+        rc, out, err = call(*argv, "--scenario", path)
+        assert rc == 2 and all(w in err for w in words), err
+    assert not (tmp_path / "fmus").exists()
+
+
+def test_a_monitor_point_between_the_crossbeams_is_accepted(tmp_path):
+    for x in (0.6, 3.0, 11.4):
+        path = tmp_path / "s.toml"
+        path.write_text(f"[run]\nx_monitor = {x}\n")
+        rc, out, err = call("run", "--dry-run", "--monolithic", "--scenario", path)
+        assert rc == 0, err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "--step", "1e-300"], ["step", ">= 1e-09 s"]),
+    (["run", "--dt", "1e-300"], ["dt", "[1e-12, 0.001] s"]),
+    (["run", "--dz", "1e-300"], ["dz", "[1e-09, 0.01] m"]),
+    (["export-ssp", "--out", "{tmp}/x.ssp", "--step", "1e-300"], ["step"]),
+    (["study", "--param", "vehicle.k_s1", "--values", "1e308", "--monolithic", "--workers", "0"], ["k_s1", "1e+10"]),
+    (["fit", "--targets", "scenarios/study_basic.toml", "--free", "vehicle.k_s1=1e300:1e308", "--engine", "monolithic"],
+     ["k_s1", "1e+10"]),
+])
+def test_steps_and_swept_or_freed_magnitudes_are_refused_without_a_traceback(argv, words, tmp_path):
+    rc, out, err = call(*[a.format(tmp=tmp_path) for a in argv], "--fmu-dir", tmp_path / "fmus")
+    assert "Traceback" not in err
+    if argv[0] == "study":  # a point out of range fails with its message (docs/studies.md), exit 1
+        assert rc == 1 and all(w in out for w in words) and "1 failed" in out, out
+    else:
+        assert rc == 2 and all(w in err for w in words), err
+    assert not (tmp_path / "fmus").exists()
+
+
+def _cli(*argv, env=None, **kw):
+    """``mbej-cosim ARGV`` in a subprocess with ``env`` added: (exit status, stdout, stderr)."""
+    import subprocess
+    import sys
+
+    from test_robust import ENV
+    p = subprocess.run([sys.executable, "-m", "master.cli", *map(str, argv)], capture_output=True, text=True,
+                       timeout=600, env={**ENV, **(env or {})}, stdin=subprocess.DEVNULL, **kw)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.mark.parametrize("variable", ["MBEJ_JOINT_KERNEL", "MBEJ_VEHICLE_KERNEL"])
+def test_a_bogus_kernel_variable_is_refused_naming_it_and_its_values(variable, monkeypatch, tmp_path):
+    """MBEJ_JOINT_KERNEL=bogus gave a traceback, MBEJ_VEHICLE_KERNEL=bogus 'the front tires cannot be
+    calibrated'."""
+    monkeypatch.setenv(variable, "bogus")
+    for argv in (["run", "--monolithic", "--dry-run"], ["run", "--dry-run", "--fmu-dir", tmp_path / "fmus"],
+                 ["build", "--fmu-dir", tmp_path / "fmus"]):
+        rc, out, err = call(*argv)
+        assert rc == 2 and f"{variable} = 'bogus'" in err and "auto, c, python" in err, err
+        assert "calibrated" not in err and not (tmp_path / "fmus").exists()
+
+
+def test_a_compiler_that_fails_is_a_clear_error_not_a_traceback(short, tmp_path):
+    for argv in (["build"], ["run", "--scenario", short]):  # run builds the FMUs it lacks
+        rc, out, err = _cli(*argv, "--fmu-dir", tmp_path / "fmus", env={"CC": "/bin/false"})
+        assert rc == 1 and "Traceback" not in err, err
+        assert "compiling the FMU loader for C hosts failed" in err and "$CC = '/bin/false'" in err, err
+
+
+def test_a_unicode_out_on_an_ascii_terminal_is_written_and_shown_escaped(short, tmp_path):
+    out = tmp_path / "r\u00e9sultats"
+    rc, stdout, err = _cli("run", "--monolithic", "--no-fatigue", "--scenario", short, "--out", out,
+                           env={"PYTHONIOENCODING": "ascii"})
+    assert rc == 0 and "Traceback" not in err, err
+    assert "r\\xe9sultats" in stdout and (out / "summary.json").is_file()

@@ -14,7 +14,7 @@ import sys
 import time
 
 from . import build, fit, run, ssp, study
-from .options import STARTED, scenario_input
+from .options import STARTED, check_environment, scenario_input
 
 __all__ = ["main", "make_parser", "scenario_input"]
 
@@ -45,11 +45,23 @@ def as_given(exc, args):
     return f" (given as {option} {text} {unit})"
 
 
+def _printable_streams():
+    """stdout and stderr never fail on a character their encoding lacks (PYTHONIOENCODING=ascii and a
+    unicode --out ended in a UnicodeEncodeError traceback after the run): it is shown escaped."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text file of the interpreter's (a test's StringIO)
+            pass
+
+
 def main(argv=None):
     STARTED[0] = time.perf_counter()
+    _printable_streams()
     try:
         from threadpoolctl import threadpool_limits
 
+        from mbej_common.ckernel import BuildError
         from mbej_common.parameters import ParameterError
 
         from ..simulator import InterfaceError
@@ -59,6 +71,7 @@ def main(argv=None):
         tempdirs.sweep()  # the temporary folders of commands that died without removing them (SIGKILL)
         args = make_parser().parse_args(argv)
         try:
+            check_environment()  # a bogus MBEJ_JOINT_KERNEL / MBEJ_VEHICLE_KERNEL, before anything is loaded
             # the products are small (tens to hundreds of rows): BLAS threads never pay and fight over
             # the cores with a process pool or with FMUs hosted in this process
             with threadpool_limits(limits=1):
@@ -66,6 +79,9 @@ def main(argv=None):
         except (ParameterError, InterfaceError) as exc:  # bad input or an FMU of another interface
             print(f"mbej-cosim: error: {exc}{as_given(exc, args)}", file=sys.stderr)
             return 2
+        except BuildError as exc:  # a compiler that runs and fails ($CC=/bin/false): not a traceback
+            print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+            return 1
         except MemoryError as exc:
             print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}); the size limits of "
                   f"master/limits.py refuse such runs unless --force is given", file=sys.stderr)

@@ -35,10 +35,15 @@ def cmd_build(args):
     from mbej_build.native import build_native_fmus, native_stale
     if args.force or native_stale(args.fmu_dir):
         todo += ["vehicle-native", "vehicle-native-fmi3"]
+    native_failed = None
     try:  # every platform zig can reach (without it: this machine's, the others named)
         paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step))
     except RuntimeError as exc:
-        log(f"the native vehicle FMUs were not built: {exc}")
+        from vehicle_fmu.kernel_build import find_compiler
+        if find_compiler() is None:  # documented: without a C compiler, the FMUs for Python hosts only
+            log(f"the native vehicle FMUs were not built: {exc}")
+        else:  # a compiler that failed (ulimit -n 20 exited 0 without the native vehicle): a failure
+            native_failed = exc
     if last[1] is not None:
         times[last[1]] = time.perf_counter() - last[0]
     for name, path in paths.items():
@@ -46,4 +51,7 @@ def cmd_build(args):
     total = time.perf_counter() - STARTED[0]
     print(f"wall time {seconds(total)}" + (": " + ", ".join(f"{k.split(' (')[0]} {seconds(v)}" for k, v in times.items())
                                            if times else " (nothing to build)"))
+    if native_failed is not None:
+        log(f"error: the native vehicle FMUs were not built: {native_failed}")
+        return 1
     return 0

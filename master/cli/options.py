@@ -28,6 +28,23 @@ def seconds(x):
     return f"{x:.2f} s" if x < 10 else f"{x:.1f} s"
 
 
+def check_environment():
+    """The environment variables the physics reads, checked before any command runs: a bogus
+    ``MBEJ_JOINT_KERNEL`` ended in a traceback, a bogus ``MBEJ_VEHICLE_KERNEL`` was reported as "the
+    front tires cannot be calibrated".  ScenarioError (exit 2) naming the variable and its values."""
+    from mbej_common.ckernel import IMPLS
+    from mbej_fmu import kernel as joint_kernel
+    from vehicle_fmu import kernel as vehicle_kernel
+
+    from ..scenario import ScenarioError
+
+    for env in (joint_kernel.ENV, vehicle_kernel.ENV):
+        value = os.environ.get(env)
+        if value and value.strip().lower() not in IMPLS:
+            raise ScenarioError(f"environment variable {env} = {value!r}: it must be one of {', '.join(IMPLS)} "
+                                f"(or unset: auto)")
+
+
 # ------------------------------------------------------------------------------------ declarations
 def add_scenario_options(p):
     """Scenario options shared by run, study and export-ssp (None = not given)."""

@@ -46,10 +46,13 @@ def cmd_export_ssp(args):
     from ..scenario import check_exchanges
     from ..ssp import SSV_PATHS, coupling_connections, export_ssp
 
-    from mbej_common.parameters import positive
+    from mbej_common.parameters import positive, require
+
+    from ..cosim import STEP_MIN
 
     sc = scenario_input(args).build()
     positive("step", args.step, "s")
+    require(args.step >= STEP_MIN, "step", args.step, f">= {STEP_MIN:g} s (whole nanoseconds, as libcosim counts)")
     sc.internal_step_within(args.step)
     for kmh in sc.speeds:  # the archive's step, as another tool will run it
         check_exchanges(sc, args.step, "step", kmh)
