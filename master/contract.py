@@ -15,8 +15,8 @@ descriptions):
     vehicle ``x_wheels`` (x_<W>)                                ->  joint ``x`` (once, after initialisation)
 
 The vehicle's contact outputs feed through from its beam inputs; the joint's outputs do not
-depend on its forces.  The signals the master only records (tire forces, wheel motion, axle
-positions, monitor deflections) and the vehicle's static tire loads ``F_static`` (calculated
+depend on its forces.  The signals the master only records (wheel motion, axle positions,
+monitor deflections) and the vehicle's static tire loads ``F_static`` (calculated
 parameters ``F_static_<W>``, read once after initialisation) are *optional*: a foreign FMU without
 them still couples, and the run reports them as missing (a vehicle without ``F_static_<W>`` is
 taken to start, as ours does, in static equilibrium on the flat approach deck: its tire forces at
@@ -136,7 +136,10 @@ JOINT_PATHS = _layout(JOINT_TABLE, "input", ("x",))
 JOINT_OUT = _layout(JOINT_TABLE, "output", ("y", "ydot", "y_mon"))
 JOINT_SIGMA = _layout(JOINT_TABLE, "output", ("sigma",))  # weld stresses, read for fatigue only
 
-REQUIRED = {"vehicle": {"y_beam", "v_beam", "F_beam", "x_wheels"}, "mbej": {"F", "x", "y", "ydot"}}
+# what the master cannot couple or judge without: the couplings, and the vehicle's tire forces, which mu
+# (the first result of every run) and the far steps' quiet-tire test read (issue 29: a vehicle without
+# F_FL ran to exit 0 with mu n/a and nothing said; now refused at open, naming it)
+REQUIRED = {"vehicle": {"y_beam", "v_beam", "F_beam", "x_wheels", "F_tire"}, "mbej": {"F", "x", "y", "ydot"}}
 
 # the couplings join equal names
 assert VEHICLE_IN["y_beam"].names == JOINT_OUT["y"].names

@@ -41,14 +41,13 @@ Modules
 -------
 The slave's lifecycle (instantiation, initialisation, steps) is here; getting and setting values
 is `slave_exchange.ExchangeMixin`, FMU states (copies, and serialised as numbers behind a checked
-header, never a pickle) are `slave_state.FmuStateMixin`.
+header, never a pickle) are `slave_state.FmuStateMixin`, the order of calls allowed and what follows
+an fmi2Fatal is `slave_calls`, the loader's status channel and the pythonfmu check `slave_host`.
 """
 from __future__ import annotations
 
 import math
-import sys
 import weakref
-from pathlib import Path
 
 import numpy as np
 from pythonfmu import Fmi2Slave
@@ -60,82 +59,16 @@ from . import clock
 from .blas_threads import single_blas_thread
 from .blas_threads import unavailable as blas_unavailable
 from .fmi_table import Interface
+from .slave_calls import INIT, INSTANTIATED, STEP, TERMINATED, guard, order_problem, refuse_out_of_order
 from .slave_exchange import ExchangeMixin
+from .slave_host import check_own_pythonfmu, status_channel as _status_channel  # noqa: F401 (re-exported)
 from .slave_state import BUILD, FmuStateMixin, RefusedState  # noqa: F401  (BUILD, RefusedState: re-exported)
-
-try:  # written into an FMU's copy of this package by mbej_build; absent in the source tree
-    from . import _fmu_build
-except ImportError:
-    _fmu_build = None
 
 _STEP_TOL = 1e-9  # relative tolerance on h = n dt and on the communication time [-]
 
-# FMI 2.0 co-simulation states of an instance (as far as the slave needs them)
-_INSTANTIATED, _INIT, _STEP, _TERMINATED = "instantiated", "initialization", "step", "terminated"
+# FMI 2.0 co-simulation states of an instance (as far as the slave needs them: `slave_calls`)
+_INSTANTIATED, _INIT, _STEP, _TERMINATED = INSTANTIATED, INIT, STEP, TERMINATED
 _SETTABLE_PARAMETERS = (_INSTANTIATED, _INIT)  # every parameter is fixed
-
-_CHANNELS = {}
-
-
-def _status_channel(model, resources=None):
-    """The loader's ``mbej_fmi2_report_status(int)`` (a ctypes function), or None.
-
-    The loader is ``binaries/linux64/<model>.so`` of the FMU the instance was unpacked from: its
-    ``resources`` folder's sibling (pythonfmu passes the instance its resources location).  Opening
-    the file again with ctypes returns the library the host loaded for this instance (the dynamic
-    linker knows the path).  Per unpacked location, not per model: two unpacked copies of one build
-    share this module (its names are the build's) but each host library has its own status.  None
-    in the source tree, off Linux, and in an FMU built without the loader (pythonfmu's own library
-    has no such function).
-    """
-    if _fmu_build is None or not sys.platform.startswith("linux") or not resources:
-        return None
-    lib = Path(resources).resolve().parent / "binaries" / "linux64" / f"{model}.so"
-    key = str(lib)
-    if key in _CHANNELS:
-        return _CHANNELS[key]
-    fn = None
-    if lib.is_file():
-        try:
-            import ctypes
-            fn = ctypes.CDLL(key).mbej_fmi2_report_status
-            fn.argtypes = [ctypes.c_int]
-            fn.restype = None
-        except (OSError, AttributeError):
-            fn = None
-    _CHANNELS[key] = fn
-    return fn
-
-
-def check_own_pythonfmu(model="this FMU"):
-    """In a built FMU, raise ``RuntimeError`` unless the code runs on the pythonfmu it ships.
-
-    The build ships every package of an FMU, pythonfmu's Python side included, under names
-    carrying the build's digest (``pythonfmu_3f2a9c1e``; ``_fmu_build`` records them), so
-    that no other FMU or host module can stand in for them.  This checks that the module
-    ``Fmi2Slave`` came from is that copy: the expected name, the pythonfmu version the FMU's
-    binary was built with, loaded from a folder of that name (an FMU's ``resources/``).  It
-    runs in ``__init__``, where an exception is safe for the host: pythonfmu then fails
-    ``fmi2Instantiate`` (NULL, the message logged as fmi2Fatal when logging is on) and keeps
-    no reference to the half-made instance.  From the source tree (no ``_fmu_build``) it does
-    nothing.
-    """
-    if _fmu_build is None:
-        return
-    expected, want = _fmu_build.PYTHONFMU_MODULE, _fmu_build.PYTHONFMU_VERSION
-    pkg = sys.modules.get(expected)
-    version = getattr(pkg, "__version__", None)
-    where = getattr(pkg, "__file__", None)
-    origin = Fmi2Slave.__module__
-    if (version == want and where and Path(where).parent.name == expected
-            and origin.split(".")[0] == expected and getattr(pkg, "Fmi2Slave", None) is Fmi2Slave):
-        return
-    raise RuntimeError(
-        f"{model} (build {_fmu_build.DIGEST}) refuses to run on a foreign pythonfmu: it ships pythonfmu "
-        f"{want} as package {expected!r} (resources/{expected}/), but the process has under that name "
-        f"pythonfmu version {version!r} loaded from {where!r}, and its Fmi2Slave comes from module "
-        f"{origin!r}; another FMU or the host put a different module under this FMU's name")
-
 
 _CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
          "output": Fmi2Causality.output, "calculatedParameter": Fmi2Causality.calculatedParameter}
@@ -198,6 +131,7 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
         self.failed = False   # a step went non-finite (or a state was refused): no further steps
         self.init_error = None  # message of a failed initialisation
         self.fail_reason = None  # message of a refused state (further steps are refused with it)
+        self.fatal_reason = None  # what raised out of an FMI call (pythonfmu: fmi2Fatal); all is refused since
         self._mode = _INSTANTIATED
         self._built_par = None
         self._tried = None    # (parameters, message) of the last failed initialisation
@@ -307,13 +241,24 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
         return {}
 
     # --- FMI calls ------------------------------------------------------------------------
+    def _out_of_order(self, call, *args):
+        """True (refused: logged, fmi2Error) if FMI call ``call`` is not allowed now (`slave_calls`)."""
+        why = order_problem(self, call, *args)
+        if why is not None:
+            refuse_out_of_order(self, call, why)
+        return why is not None
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.t0 = float(start_time)
+        if not self._out_of_order("setup_experiment", start_time):
+            self.t0 = float(start_time)
 
     def enter_initialization_mode(self):
-        self._mode = _INIT
+        if not self._out_of_order("enter_initialization_mode"):
+            self._mode = _INIT
 
     def exit_initialization_mode(self):
+        if self._out_of_order("exit_initialization_mode"):
+            return False
         # No exception may leave this call: pythonfmu 0.7 turns one into fmi2Fatal and, after
         # the host's fmi2FreeInstance, the interpreter crashes at a later garbage collection
         # (measured: 2 of 3 runs of four such initialisations segfaulted).  pythonfmu also
@@ -325,7 +270,8 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
         return True
 
     def terminate(self):
-        self._mode = _TERMINATED
+        if not self._out_of_order("terminate"):
+            self._mode = _TERMINATED
 
     def _in_initialization(self):
         return self._mode is _INIT
@@ -398,6 +344,8 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
         return n, max(last, 0.0)
 
     def do_step(self, current_time, step_size):
+        if self._out_of_order("do_step", current_time):  # before initialisation, after terminate, t = NaN
+            return False
         if self.physics is None or self.failed:
             reason = (self.init_error or self.fail_reason
                       or ("an earlier step failed" if self.failed else "not initialised"))
@@ -410,6 +358,13 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
                      f"positive finite number", Fmi2Status.error)
             return False
         t_own = self.own_time()
+        if t_own + h == t_own or (h < _STEP_TOL * self.dt and self._split(h)[0] == 0):
+            # too short to advance the clock or the physics (h = 1e-300 returned OK and broke the next
+            # step: a partial step of 1e-300 s is no step the integrators can take)
+            self.log(f"{self.instance_name}: communication step {step_size!r} s refused at t = {t_own!r} s: it is "
+                     f"too short to advance the model (it must be at least {_STEP_TOL:g} of the internal step "
+                     f"{self.dt!r} s, and t + h must differ from t); the instance is as it was", Fmi2Status.error)
+            return False
         if abs(current_time - t_own) > _STEP_TOL * max(abs(t_own), h):
             self.log(f"{self.instance_name}: doStep from t = {current_time!r} s, but the FMU is at "
                      f"t = {t_own!r} s (t0 + {self.n_done} dt + {clock.total(self.t_part)!r} s)",
@@ -457,3 +412,8 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
             return False
         self.y[:] = y
         return True
+
+
+# once, here: pythonfmu executes the slave module (a subclass) anew for every instance and keeps the
+# old classes, so wrapping per subclass cost ~20 kB per instance; the subclasses define no FMI call
+guard(TableSlave)

@@ -12,6 +12,7 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .blas_threads import single_blas_thread
+from .slave_calls import TERMINATED, refuse_out_of_order
 
 _CONVERT = {Real: float, Integer: int, Boolean: bool}
 
@@ -83,6 +84,9 @@ class ExchangeMixin:
         return out
 
     def _set(self, vrs, values, typ, kind):
+        if self._mode is TERMINATED:
+            return refuse_out_of_order(self, f"set_{kind.lower()}", "the instance was terminated (fmi2Terminate): "
+                                                                   "only fmi2FreeInstance may follow")
         vars_ = self.vars
         for vr, value in zip(vrs, values):
             var = vars_.get(vr)
@@ -102,6 +106,8 @@ class ExchangeMixin:
         return self._get(vrs, None, "String", "")
 
     def set_real(self, vrs, values):
+        if self._mode is TERMINATED:
+            return self._set(vrs, values, Real, "Real")  # refused
         plan = self._real_plans.get(tuple(vrs), None)
         if plan is None:
             plan = self._real_plan(vrs)

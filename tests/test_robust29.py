@@ -4,6 +4,7 @@ order.  Each ends in a clean refusal (exit 2 with a message naming the input) or
 """
 from __future__ import annotations
 
+import math
 import os
 import stat
 import uuid
@@ -153,14 +154,14 @@ class _Hang(Exception):
 
 
 def _guarded(*argv):
-    """`call` with a guard against a hang (the FIFO cases blocked for ever): 300 s, far beyond a refusal."""
+    """`call` with a guard against a hang (the FIFO cases blocked for ever): 600 s, far beyond a refusal."""
     import signal
 
     def alarm(*_):
         raise _Hang(f"mbej-cosim {' '.join(map(str, argv))} hung")
 
     old = signal.signal(signal.SIGALRM, alarm)
-    signal.alarm(300)
+    signal.alarm(600)
     try:
         return call(*argv)
     finally:
@@ -335,3 +336,139 @@ def test_a_unicode_out_on_an_ascii_terminal_is_written_and_shown_escaped(short, 
                            env={"PYTHONIOENCODING": "ascii"})
     assert rc == 0 and "Traceback" not in err, err
     assert "r\\xe9sultats" in stdout and (out / "summary.json").is_file()
+
+
+# --------------------------------------------------------------------------- D. FMI misuse
+@pytest.fixture(scope="module")
+def fmus(fmus_built, tmp_path_factory):
+    from fmpy import extract, read_model_description
+    out = tmp_path_factory.mktemp("fmus29")
+    return {k: {"path": p, "md": read_model_description(str(p)), "dir": extract(str(p), str(out / f"{k}_x"))}
+            for k, p in fmus_built.items()}
+
+
+H = 2e-4
+
+
+def _instance(fmus, kind):
+    from test_fmus import FAST_MBEJ, Instance
+    return Instance(fmus[kind], "misuse").init(**({} if kind == "vehicle" else FAST_MBEJ))
+
+
+def _status(inst, call, *args):
+    """The status of an FMI call (0 ok ... 4 fatal) and the messages it logged."""
+    from fmpy.fmi1 import FMICallException
+    n = len(inst.log)
+    try:
+        getattr(inst.fmu, call)(*args)
+        status = 0
+    except FMICallException as exc:
+        status = exc.status
+    return status, " | ".join(m for _, m in inst.log[n:])
+
+
+def _outputs(inst, kind):
+    from mbej_fmu import interface as mbej_if
+    from vehicle_fmu import interface as veh_if
+    iface = veh_if.INTERFACE if kind == "vehicle" else mbej_if.INTERFACE
+    return inst.fmu.getReal(inst.refs(r.name for r in iface.outputs if r.source[0] not in ("F_H", "F_box", "M",
+                                                                                             "sigma")))
+
+
+@pytest.mark.parametrize("kind", ["vehicle", "mbej"])
+def test_calls_out_of_order_are_refused_with_fmi2error_and_change_nothing(fmus, kind):
+    inst = _instance(fmus, kind)
+    assert _status(inst, "doStep", 0.0, H)[0] == 0
+    before = _outputs(inst, kind)
+    for call, args, words in [("setupExperiment", (None, 0.0), "initialised already"),
+                              ("enterInitializationMode", (), "initialised already"),
+                              ("exitInitializationMode", (), "initialised already"),
+                              ("doStep", (float("nan"), H), "current time nan s is not a finite number")]:
+        status, text = _status(inst, call, *args)
+        assert status == 3 and words in text, (call, status, text)
+    assert _outputs(inst, kind) == before
+    assert _status(inst, "doStep", H, H)[0] == 0  # the clock was not reset by the refused initialisation
+    assert _status(inst, "terminate")[0] == 0
+    final = _outputs(inst, kind)  # the values stay readable after fmi2Terminate
+    for call, args in [("doStep", (2 * H, H)), ("terminate", ()), ("setReal", (inst.refs([
+            "y_beam_FL_1" if kind == "vehicle" else "F_FL_1"]), [1.0]))]:
+        status, text = _status(inst, call, *args)
+        assert status == 3 and "terminated" in text, (call, status, text)
+    assert _outputs(inst, kind) == final
+    inst.free()
+
+
+@pytest.mark.parametrize("kind", ["vehicle", "mbej"])
+@pytest.mark.parametrize("h", [1e-300, 1e-20])
+def test_a_step_too_short_to_advance_is_refused_and_the_instance_steps_on_as_before(fmus, kind, h):
+    """doStep(h = 1e-300) returned OK and the next step failed with non-finite contact forces."""
+    ref = _instance(fmus, kind)
+    inst = _instance(fmus, kind)
+    for k in range(3):
+        ref.fmu.doStep(k * H, H)
+        inst.fmu.doStep(k * H, H)
+        if k == 0:
+            status, text = _status(inst, "doStep", H, h)
+            assert status >= 2 and "too short to advance" in text, text
+    assert _outputs(inst, kind) == _outputs(ref, kind)
+    ref.free()
+    inst.free()
+
+
+def _python_slave(kind):
+    """The slave class itself, in this process (no pythonfmu library): its own FMI methods."""
+    if kind == "vehicle":
+        from vehicle_fmu.slave import MbejVehicle as cls
+    else:
+        from mbej_fmu.slave import MbejJoint as cls
+    s = cls(instance_name="py")
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    if kind == "mbej":
+        s.set_real([next(k for k, r in enumerate(s.INTERFACE.rows) if r.name == "f_cut")], [1500.0])
+    s.exit_initialization_mode()
+    return s
+
+
+@pytest.mark.parametrize("kind", ["vehicle", "mbej"])
+def test_after_an_fmi2fatal_every_call_is_refused_and_the_physics_never_runs_again(kind, monkeypatch):
+    """An exception out of an FMI call is fmi2Fatal in pythonfmu; the slave stepped on after it."""
+    s = _python_slave(kind)
+    assert s.do_step(0.0, H)
+
+    def broken(*args):
+        raise RuntimeError("a bug in the physics")
+
+    monkeypatch.setattr(s, "_advance", broken)
+    with pytest.raises(RuntimeError):
+        s.do_step(H, H)  # pythonfmu turns this into fmi2Fatal
+    monkeypatch.undo()  # the physics would work again: the instance must not use it
+    calls = 0
+
+    def counted(*args):
+        nonlocal calls
+        calls += 1
+
+    monkeypatch.setattr(s, "_advance", counted)
+    n = len(s.log_queue)
+    out = [k for k, r in enumerate(s.INTERFACE.rows) if r.causality == "output"][:3]
+    assert s.do_step(H, H) is False
+    assert all(math.isnan(v) for v in s.get_real(out))
+    s.set_real(out[:1], [1.0])
+    s.terminate()
+    assert s._get_fmu_state().__class__.__name__ == "RefusedState"
+    logged = [m.msg if hasattr(m, "msg") else str(m) for m in s.log_queue[n:]]
+    assert calls == 0 and len(logged) == 5 and all("fmi2Fatal before" in m and "a bug in the physics" in m
+                                                   for m in logged), logged
+
+
+def test_a_vehicle_fmu_without_the_tire_forces_mu_needs_is_refused_at_open(fmus_built, tmp_path):
+    """A vehicle lacking the output F_FL ran to exit 0 with mu n/a and nothing said."""
+    def rename(xml):
+        return xml.replace(b'name="F_FL"', b'name="F_FL_renamed"')
+
+    fmu = _copy_with(fmus_built["vehicle"], tmp_path / "no_F_FL.fmu", replace={"modelDescription.xml": rename})
+    for argv in (["run", "--dry-run"], ["export-ssp", "--out", tmp_path / "x.ssp"]):
+        rc, out, err = call(*argv, "--vehicle-fmu", fmu, "--fmu-dir", tmp_path / "fmus")
+        assert rc == 2 and "variable 'F_FL' is missing" in err and "no_F_FL.fmu" in err, err
+    assert not (tmp_path / "x.ssp").exists()

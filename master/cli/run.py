@@ -97,6 +97,10 @@ def cmd_run(args):
             print(format_run_table(summary))
         if args.out and res.written:
             print(f"\nresults written to {args.out}" + (" (partial: interrupted)" if res.interruption else ""))
+    for role, names in (summary.get("missing") or {}).items():  # a foreign FMU: said, not only in the JSON
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+        log(f"warning: the {'joint' if role == 'mbej' else role} FMU lacks {shown}: what needs them is n/a "
+            f"(null in --json), parameters of ours it lacks keep its own values")
     for what, why in res.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if res.interrupted_after:
