@@ -96,10 +96,17 @@ def _host_runs(fmus, out, repeats, label, blas_threads=None):
             calls = [v for k, v in got.items() if k.startswith("bench_getreal_")]
             rows[name].append((statistics.median(calls), got["time_initialise"], got["time_loop"],
                                got["time_loop"] / got["steps"]))
+    medians = {}
     for name, vals in rows.items():
         call, init, loop, per = (statistics.median(v[i] for v in vals) for i in range(4))
+        medians[name] = call
         print(f"{label:10s} {name:7s} fmi2GetReal(20) {call * 1e6:6.2f} us   initialisation {init:6.2f} s   "
               f"crossing {loop:6.2f} s ({per * 1e3:.3f} ms/step)")
+    # issue 20's bound, measured here (tests/test_loader.py checks the calls work, not their cost: a
+    # duration compared in a test failed on a loaded machine)
+    over = (medians["C host"] - medians["fmpy"]) * 1e6
+    print(f"{label:10s} a call from the C host costs {over:+.2f} us against fmpy's (issue 20's bound: at most "
+          f"+3 us): {'within' if over <= 3.0 else 'ABOVE'} it")
 
 
 def _ecos_vs_master(fmus, out, repeats):

@@ -129,7 +129,7 @@ def test_a_later_process_reads_the_basis_instead_of_solving(cache):
     out = {}
     for run in ("cold", "warm"):
         r = subprocess.run([sys.executable, "-c", script, run], capture_output=True, text=True,
-                           env=dict(os.environ), timeout=120)
+                           env=dict(os.environ), timeout=900)
         assert r.returncode == 0, r.stderr
         out[run] = json.loads(r.stdout.splitlines()[-1])
     assert out["warm"]["bits"] == out["cold"]["bits"]
@@ -188,13 +188,13 @@ def test_two_processes_building_at_once_get_the_same_bits_and_leave_one_file(cac
     ready = [tmp_path / f"ready{k}" for k in range(2)]
     procs = [subprocess.Popen([sys.executable, "-c", script, str(r)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, env=dict(os.environ)) for r in ready]
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600
     while not all(r.exists() for r in ready) and time.monotonic() < deadline:   # both imported and waiting
         time.sleep(0.01)
     go.touch()
     results = []
     for p in procs:
-        out, err = p.communicate(timeout=120)
+        out, err = p.communicate(timeout=900)
         assert p.returncode == 0, err
         results.append(json.loads(out.splitlines()[-1]))
     assert [r["solved"] for r in results] == [1, 1], "the two did not build at the same time"

@@ -213,12 +213,12 @@ def test_coupled_crossing_in_a_c_host_equals_fmpy(host, fmus_built, unzipped, tm
     cfg = tmp_path / "crossing.cfg"
     names = write_config(cfg, fmus_built, unzipped)
     c = subprocess.run([str(host), str(cfg), str(tmp_path / "c.txt")], capture_output=True, text=True,
-                       env=_env(), timeout=300)
+                       env=_env(), timeout=900)
     assert c.returncode == 0, c.stderr[-3000:]
     assert "python_in_process_before 0" in c.stdout   # a C process: no Python until the loader
     assert "python_in_process_after 1" in c.stdout    # ... loaded it
     py = subprocess.run([sys.executable, __file__, str(cfg), str(tmp_path / "py.txt")], capture_output=True,
-                        text=True, env=_env(PYTHONPATH=str(ROOT)), timeout=300)
+                        text=True, env=_env(PYTHONPATH=str(ROOT)), timeout=900)
     assert py.returncode == 0, py.stderr[-3000:]
     a, b = np.loadtxt(tmp_path / "c.txt"), np.loadtxt(tmp_path / "py.txt")
     assert a.shape == b.shape == (round(STOP / STEP) + 1, 1 + len(names))
@@ -246,7 +246,7 @@ def test_c_host_without_libpython_gets_null_and_the_reason(host, fmus_built, unz
     write_config(cfg, fmus_built, unzipped)
     missing = tmp_path / "nowhere" / "libpython3.11.so"
     c = subprocess.run([str(host), str(cfg), str(tmp_path / "c.txt")], capture_output=True, text=True,
-                       env=_env(MBEJ_LIBPYTHON=str(missing)), timeout=60)
+                       env=_env(MBEJ_LIBPYTHON=str(missing)), timeout=900)
     assert c.returncode == 2
     assert "fmi2Instantiate returned NULL (FMU 0)" in c.stderr
     # on stderr and through the logger callback (the host prints those as "[log <status>]")
@@ -267,7 +267,7 @@ def test_the_loader_does_not_load_a_second_libpython_in_a_python_host(fmus_built
               "print('libpython maps', len(set(re.findall(r'\\S*/libpython3[^/\\s]*', maps))))\n")
     env = _env(MBEJ_LIBPYTHON=str(tmp_path / "no" / "libpython3.11.so"), PYTHONPATH=str(ROOT))
     run = subprocess.run([sys.executable, "-c", script, str(fmus_built["vehicle"])], capture_output=True,
-                         text=True, env=env, timeout=300)
+                         text=True, env=env, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     n = int(re.search(r"libpython maps (\d+)", run.stdout)[1])
     assert n <= 1   # the host's own libpython, or none (a statically linked python)

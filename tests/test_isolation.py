@@ -32,7 +32,7 @@ SOURCE_NAMES = ("pythonfmu", "vehicle_fmu", "mbej_fmu", "mbej_common", "mbej_cos
                 "mbej_cosim_joint_slave")
 
 
-def _python(script, *args, cwd=None, timeout=300):
+def _python(script, *args, cwd=None, timeout=900):
     """Run ``script`` in a fresh interpreter (repository on PYTHONPATH); returns its stdout.
     Fails on a non-zero exit status, a signal (a damaged interpreter) included."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
@@ -122,7 +122,7 @@ def test_two_builds_with_other_defaults_keep_their_own_results_in_one_process(fm
     env = dict(os.environ, PYTHONPATH=str(src))
     subprocess.run([sys.executable, "-c", "import sys; from mbej_build import build_fmus; "
                     "build_fmus(sys.argv[1], only=('vehicle',))", str(tmp_path / "other")],
-                   check=True, env=env, cwd=src, capture_output=True, text=True, timeout=300)  # cwd: sys.path[0]
+                   check=True, env=env, cwd=src, capture_output=True, text=True, timeout=900)  # cwd: sys.path[0]
     a, b = str(fmus_built["vehicle"]), str(tmp_path / "other" / "vehicle.fmu")
     assert _shipped(a).isdisjoint(_shipped(b))          # other sources, other names
     both = _last_json(_python(_STEP_FMUS, a, b))          # a loaded first, then b
@@ -242,7 +242,7 @@ def test_a_partner_loaded_after_ours_gets_its_own_pythonfmu(fmus_built, tmp_path
     loaded after ours in one process, runs on its own copy, not on ours."""
     (tmp_path / "iso_partner_slave.py").write_text(_PARTNER)
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", "iso_partner_slave.py", "-d", "out"],
-                   cwd=tmp_path, check=True, capture_output=True, text=True, timeout=300,
+                   cwd=tmp_path, check=True, capture_output=True, text=True, timeout=900,
                    env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"))
     built, partner = tmp_path / "out" / "IsoPartner.fmu", tmp_path / "partner.fmu"
     with zipfile.ZipFile(built) as zin, zipfile.ZipFile(partner, "w") as zout:

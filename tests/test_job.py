@@ -120,14 +120,14 @@ def test_a_worker_computes_on_its_parents_kernels():
     parent = _kernels_here()
     pool = side_process.pool(1)
     try:
-        assert pool.submit(_kernels_here).result(timeout=60) == parent
+        assert pool.submit(_kernels_here).result(timeout=900) == parent
     finally:
         side_process.stop(pool)
     kernel.set_default("python")
     try:
         pool = side_process.pool(1)
         try:
-            assert pool.submit(_kernels_here).result(timeout=60)[0][1] == "python"
+            assert pool.submit(_kernels_here).result(timeout=900)[0][1] == "python"
         finally:
             side_process.stop(pool)
     finally:
@@ -159,7 +159,7 @@ def test_a_stopped_pool_has_ended_its_manager_thread_before_the_command_goes_on(
 
     for terminate in (False, True):
         pool = side_process.pool(1)
-        assert pool.submit(int, "7").result(timeout=60) == 7
+        assert pool.submit(int, "7").result(timeout=900) == 7
         manager = pool._executor_manager_thread
         side_process.stop(pool, terminate=terminate)
         assert manager is not None and not manager.is_alive()

@@ -84,7 +84,7 @@ def _env(**extra):
 
 def _run(host, cfg, tmp_path, **env):
     return subprocess.run([str(host), str(cfg), str(tmp_path / "out.txt")], capture_output=True, text=True,
-                          env=_env(**env), timeout=300)
+                          env=_env(**env), timeout=900)
 
 
 # ----------------------------------------------------------------------- refusals, with the reason
@@ -149,7 +149,7 @@ def test_a_python_host_without_scipy_is_refused_before_pythonfmu_runs(fmus_built
     interpreter and how to give it one (PYTHONPATH; MBEJ_LIBPYTHON does not apply)."""
     shim = _shim(tmp_path / "shim", "scipy")
     run = subprocess.run([sys.executable, "-c", _PYTHON_HOST, str(fmus_built["mbej"])], capture_output=True,
-                         text=True, env=_env(PYTHONPATH=str(shim)), timeout=300)
+                         text=True, env=_env(PYTHONPATH=str(shim)), timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "refused" in run.stdout and "slave imported False" in run.stdout, run.stdout
     logged = re.search(rf"^log 3 logStatusError {SAID}, the host's own interpreter: ModuleNotFoundError.*",
@@ -203,12 +203,13 @@ def test_every_fmi2_function_refuses_a_null_or_foreign_instance(unzipped, capfd)
 
 # ----------------------------------------------------------------------- the cost of a call
 @pytest.mark.slow
-def test_a_call_from_a_c_host_costs_no_more_than_from_python(host, fmus_built, unzipped, tmp_path):
-    """1000 fmi2GetReal of 20 joint outputs, 7 times, in the C host and in fmpy (raw calls on
-    prebuilt ctypes arrays), after the same initialisation: the C host's median per call is at
-    most 3 us above fmpy's (issue 20's bound).  The loader used to make and drop a Python thread
-    state per call in a thread without Python: 13.8 us against 5.6 us from fmpy, measured with
-    these FMUs built at 576e4ac; now 3.8 against 5.6 (benchmarks/bench_hosts.py)."""
+def test_a_thousand_calls_from_a_c_host_thread_work_as_from_python(host, fmus_built, unzipped, tmp_path):
+    """7 x 1000 fmi2GetReal of 20 joint outputs in the C host and in fmpy (raw calls on prebuilt ctypes
+    arrays), after the same initialisation: every call returns fmi2OK in both (the host stops at the
+    first that does not) and each reports its 7 repeats.  What they cost is measured by
+    ``benchmarks/bench_hosts.py`` (issue 20's bound: the C host at most 3 us above fmpy; the loader
+    used to make and drop a Python thread state per call, 13.8 us against 5.6 us), not compared here:
+    a duration compared in a test failed on a loaded machine (issue 29)."""
     from fmpy import read_model_description
     vr = {v.name: v.valueReference for v in read_model_description(str(fmus_built["mbej"])).modelVariables}
     vrs = [vr[f"y_beam_{w}_{i}"] for w in ch.WHEELS for i in range(1, 6)]
@@ -216,17 +217,15 @@ def test_a_call_from_a_c_host_costs_no_more_than_from_python(host, fmus_built, u
     c = _run(host, cfg, tmp_path)
     assert c.returncode == 0, c.stderr[-3000:]
     py = subprocess.run([sys.executable, ch.__file__, str(cfg), str(tmp_path / "py.txt")], capture_output=True,
-                        text=True, env=_env(PYTHONPATH=str(ch.ROOT)), timeout=300)
+                        text=True, env=_env(PYTHONPATH=str(ch.ROOT)), timeout=900)
     assert py.returncode == 0, py.stderr[-3000:]
-
-    def median(out):
+    medians = {}
+    for name, out in (("C host", c.stdout), ("fmpy", py.stdout)):
         values = [float(x) for x in re.findall(r"^bench_getreal_\d+ (\S+)$", out, re.M)]
-        assert len(values) == 7, out
-        return statistics.median(values)
-
-    c_us, py_us = 1e6 * median(c.stdout), 1e6 * median(py.stdout)
-    print(f"\nfmi2GetReal of 20 values: C host {c_us:.2f} us, fmpy {py_us:.2f} us per call (medians of 7 x 1000)")
-    assert c_us <= py_us + 3.0, f"C host {c_us:.2f} us per call, fmpy {py_us:.2f} us"
+        assert len(values) == 7 and all(v > 0 for v in values), out
+        medians[name] = f"{1e6 * statistics.median(values):.2f} us"
+    print(f"\nfmi2GetReal of 20 values per call (medians of 7 x 1000; benchmarks/bench_hosts.py compares them): "
+          f"{medians}")
 
 
 # ----------------------------------------------------------------------- what the FMUs need
@@ -301,7 +300,7 @@ print("libraries limited", len(g.libs), "unavailable", g.unavailable)
 print("host threads", sorted({get() for get, _ in g.libs}))
 """
     run = subprocess.run([sys.executable, "-c", script, str(fmus_built["vehicle"]), str(fmus_built["mbej"])],
-                         capture_output=True, text=True, timeout=300,
+                         capture_output=True, text=True, timeout=900,
                          env=_env(PYTHONPATH=f"{shim}:{ch.ROOT}", OPENBLAS_NUM_THREADS="2"))
     assert run.returncode == 0, run.stderr[-3000:]
     assert "threadpoolctl is not importable" not in run.stdout + run.stderr

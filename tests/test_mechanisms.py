@@ -6,7 +6,6 @@ Each tolerance says where it comes from; where it is not obvious that a criterio
 test also shows a case where it does."""
 import importlib.util
 import math
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -412,7 +411,7 @@ def test_static_reference_on_a_rigid_flat_joint_is_the_flexibility_times_the_sta
     assert coupling < 0.05
 
 
-def test_static_reference_is_coupled_static_equilibrium_fast_and_modal():
+def test_static_reference_is_coupled_static_equilibrium_fast_and_modal(monkeypatch):
     """The ten solves: each in equilibrium to 1e-9 (Newton reaches ~1e-14), axle loads the static
     ones to 1e-9 (statics of the body: only the warp of the four wheels is indeterminate), y_s the
     modal flexibility times the solved forces, within the modal truncation (< 1.5e-3; ~1e-3 at
@@ -421,10 +420,15 @@ def test_static_reference_is_coupled_static_equilibrium_fast_and_modal():
     rp = RunParams(bridging=0.5)
     joint_modes(JP)
     static_reference(VP, SP, rp, JP)  # warm the vehicle cache
-    t0 = time.perf_counter()
+    import scipy.linalg
+
+    def no(*a, **k):  # fast because nothing is solved again: checked, not timed (issue 29: no durations)
+        raise AssertionError("the eigen-solver ran again")
+
+    monkeypatch.setattr(scipy.linalg, "eigh", no)
+    monkeypatch.setattr(scipy.linalg, "eig", no)
     ref = static_reference(VP, SP, rp, JP)
-    wall = time.perf_counter() - t0
-    assert wall < 1.0
+    monkeypatch.undo()
     for st in ref.states:
         assert st.residual < 1e-9
         assert st.F_tire[:2].sum() == pytest.approx(2 * F_S[0], rel=1e-9)
@@ -437,7 +441,7 @@ def test_static_reference_is_coupled_static_equilibrium_fast_and_modal():
     G_stepper = (rows / stepper._w2) @ rows.T
     np.testing.assert_allclose(flexibility(JP, wheel_paths(VP, rp.x_LR), rp.x_LR).G, G_stepper, rtol=1e-12,
                                atol=1e-12 * np.abs(G_stepper).max())
-    print(f"\nten static solves: {wall:.3f} s; modal vs full FE {ref.truncation:.1e}")
+    print(f"\nten static solves, no eigen-solve again; modal vs full FE {ref.truncation:.1e}")
 
 
 def test_slow_crossing_approaches_the_static_reference():

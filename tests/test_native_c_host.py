@@ -69,7 +69,7 @@ def _numbers(stdout):
 
 
 def _run(cmd, env=None):
-    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     return run
 

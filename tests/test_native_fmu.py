@@ -199,12 +199,12 @@ def test_fmu_manipulation_toolbox_finds_no_error(native_fmus, key, tmp_path):
     if not Path(fmutool).exists():
         pytest.skip("fmu-manipulation-toolbox is not installed (the test extra)")
     run = subprocess.run([fmutool, "-input", str(native_fmus[key]), "-check"], capture_output=True, text=True,
-                         timeout=120)
+                         timeout=900)
     text = run.stdout + run.stderr
     version = "2" if key == "fmi2" else "3"
     assert run.returncode == 0 and f"No semantic error against the FMI-{version} standard" in text, text
     bad = subprocess.run([fmutool, "-input", str(_broken_copy(native_fmus[key], tmp_path / "bad.fmu")), "-check"],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=900)
     assert bad.returncode != 0 and "cannot be combined" in bad.stdout + bad.stderr  # the check can fail
 
 

@@ -153,11 +153,11 @@ def test_a_study_stopped_by_ctrl_c_resumes_and_computes_only_what_had_not_finish
     proc = subprocess.Popen([sys.executable, "-m", "master.cli", *argv], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     points = tmp_path / "points.jsonl"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 600
     while not (points.is_file() and points.read_text().count("\n") >= 1) and time.monotonic() < deadline:
         time.sleep(0.02)
     os.kill(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=900)
     assert proc.returncode == 130, err
     assert "--resume" in err
     stored = len((tmp_path / "runs.jsonl").read_text().splitlines())
