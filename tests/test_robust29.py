@@ -472,3 +472,14 @@ def test_a_vehicle_fmu_without_the_tire_forces_mu_needs_is_refused_at_open(fmus_
         rc, out, err = call(*argv, "--vehicle-fmu", fmu, "--fmu-dir", tmp_path / "fmus")
         assert rc == 2 and "variable 'F_FL' is missing" in err and "no_F_FL.fmu" in err, err
     assert not (tmp_path / "x.ssp").exists()
+
+
+# --------------------------------------------------------------------------- F. leftovers, locks, signals
+@pytest.mark.parametrize("tool", ["ecos", "ecos-cli"])
+def test_ecos_leaves_no_unpacked_archive_behind(tool, ssp_file, tmp_path):
+    """ecos unpacks an archive into $TMPDIR/ecos_ssp_<uuid> and left it there, even on success."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    rc, out, err = _cli("run-ssp", ssp_file, "--tool", tool, env={"TMPDIR": str(tmp)}, cwd=tmp_path)
+    assert rc == 0 and "peak tire force" in out, err
+    assert list(tmp.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["tmp"]

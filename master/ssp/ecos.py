@@ -3,6 +3,7 @@ executable (`run_ecos_cli`), both on one CPU (docs/other-tools.md: the FMUs shar
 so ecos's worker threads would only wait on its lock)."""
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -99,10 +100,40 @@ def _run_ecos(ecospy, path, system, step_ns, n, progress, stop_request):
     ecospy.EcosLib.set_log_level("err")
     t_load = time.perf_counter()
     progress.phase("ecos: loading the FMUs")
+    with _ecos_unpacks_in_our_folder():
+        try:
+            sim = ecospy.EcosSimulation(step_size=h, ssp_path=str(Path(path).resolve()))
+        except Exception as exc:  # noqa: BLE001 - ecospy raises plain exceptions with ecos's message
+            raise SspRunError(f"ecos could not load {path}: {exc}") from None
+        return _step_ecos(ecospy, sim, path, system, idents, n, h, t_load, progress, stop_request)
+
+
+@contextlib.contextmanager
+def _ecos_unpacks_in_our_folder():
+    """ecos unpacks an archive into ``$TMPDIR/ecos_ssp_<uuid>`` and leaves it there (one per run, even
+    on success): while it runs, $TMPDIR is a folder of this command's temporary root (`tempdirs`),
+    removed after the run (and at exit, whatever happens).  Python's own `tempfile` has its folder
+    already and does not read $TMPDIR again."""
+    import os
+    import shutil
+
+    from .. import tempdirs
+
+    folder = tempdirs.mkdtemp(prefix="mbej-ecos-unpack-")
+    old = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = folder
     try:
-        sim = ecospy.EcosSimulation(step_size=h, ssp_path=str(Path(path).resolve()))
-    except Exception as exc:  # noqa: BLE001 - ecospy raises plain exceptions with ecos's message
-        raise SspRunError(f"ecos could not load {path}: {exc}") from None
+        yield folder
+    finally:
+        if old is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = old
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _step_ecos(ecospy, sim, path, system, idents, n, h, t_load, progress, stop_request):
+    recorded = _recorded(system)
     try:
         if not sim.init(0.0, PARAMETER_SET):
             raise SspRunError(f"ecos could not initialise {path}: {ecospy.EcosLib.get_last_error()}")
@@ -231,13 +262,16 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     h = step_ns * 1e-9
     lib = _tbb_library().parent
     progress = _Sink(progress)
-    with tempfile.TemporaryDirectory(prefix="mbej-ecos-") as tmp:
+    from .. import tempdirs
+
+    with tempfile.TemporaryDirectory(prefix="mbej-ecos-", dir=tempdirs.root()) as tmp:  # under the command's root
         exe = _ecos_executable(tmp)
         config = Path(tmp) / "csv_config.xml"
         shared = [(c.name, name) for c in system.components.values() for name in SHARED
                   if parameters and name in c.variables]
         _ecos_csv_config(config, system, shared)
-        env = dict(os.environ, LD_LIBRARY_PATH=os.pathsep.join(
+        # TMPDIR: ecos unpacks the archive into $TMPDIR/ecos_ssp_<uuid> and leaves it; here it goes with tmp
+        env = dict(os.environ, TMPDIR=tmp, LD_LIBRARY_PATH=os.pathsep.join(
             [str(lib)] + ([os.environ["LD_LIBRARY_PATH"]] if os.environ.get("LD_LIBRARY_PATH") else [])))
         # ecos runs while t + h <= stop, t a running sum: half a step more makes that exactly n steps
         cmd = [str(exe), "simulate", "--path", str(Path(path).resolve()), "--stepSize", repr(h),
