@@ -483,3 +483,38 @@ def test_ecos_leaves_no_unpacked_archive_behind(tool, ssp_file, tmp_path):
     rc, out, err = _cli("run-ssp", ssp_file, "--tool", tool, env={"TMPDIR": str(tmp)}, cwd=tmp_path)
     assert rc == 0 and "peak tire force" in out, err
     assert list(tmp.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["tmp"]
+
+
+def _holder(out):
+    """A process holding ``out``'s lock, as a running study does (started and waited for)."""
+    import subprocess
+    import sys
+
+    from test_robust import ENV
+    code = ("import sys, time; from master.study.lock import lock_out; lock_out(sys.argv[1], 'study'); "
+            "print('locked', flush=True); time.sleep(900)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], env=ENV, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "locked"
+    return proc
+
+
+def test_a_second_study_or_fit_on_one_out_is_refused_naming_the_first_and_a_dead_one_s_lock_taken_over(tmp_path):
+    """Two studies started 0.5 s apart on one --out both exited 0 and left unreadable lines."""
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _holder(out)
+    try:
+        for argv in (["study", "speed", "--values", "30", "--monolithic", "--workers", "0"],
+                     ["fit", "--targets", "scenarios/study_basic.toml", "--free", "bridging", "--engine",
+                      "monolithic", "--workers", "0"]):
+            for mode in ([], ["--resume"], ["--overwrite"]):
+                rc, stdout, err = call(*argv, *mode, "--out", out)
+                assert rc == 2 and f"is in use by another mbej-cosim study (pid {proc.pid}" in err, err
+        assert sorted(p.name for p in out.iterdir()) == [".mbej-cosim.lock"]  # nothing written by the refused
+    finally:
+        proc.kill()
+        proc.wait()
+    assert (out / ".mbej-cosim.lock").read_text().split() == [str(proc.pid), "study"]  # left by the killed one
+    rc, stdout, err = call("study", "speed", "--values", "30", "--monolithic", "--workers", "0", "--out", out)
+    assert rc == 0 and f"from pid {proc.pid}, which no longer runs" in err, err
+    assert not (out / ".mbej-cosim.lock").exists() and (out / "runs.jsonl").is_file()  # released at its end

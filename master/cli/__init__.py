@@ -93,3 +93,6 @@ def main(argv=None):
         print("\nmbej-cosim: interrupted", file=sys.stderr)
         from ..interrupt import EXIT_INTERRUPTED
         return EXIT_INTERRUPTED
+    finally:
+        if "master.study.lock" in sys.modules:  # the --out lock of a study or fit, dropped when it ends
+            sys.modules["master.study.lock"].release_all()
