@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import fit
+from . import fit, interrupt
 from .study.plan import point_input
 from .summary import json_safe
 
@@ -52,7 +52,7 @@ def cosim_check(base, best, targets, conditions, engine):
         sc = point_input(base, fit._no_conflict(best.params, c.points()[0])).build()
         summary = crossing_summary(run_crossing(sc, engine))
         if summary.get("interrupted"):
-            summary["error"] = f"interrupted (Ctrl-C) in the {summary['interrupted_part']}"
+            summary["error"] = f"interrupted ({interrupt.cause()}) in the {summary['interrupted_part']}"
         for t in targets:
             if t.condition == c.name:
                 report["targets"][t.label] = {

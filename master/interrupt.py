@@ -12,6 +12,11 @@ time loop, a job between its parts) ends what it does and reports the interrupti
 A second Ctrl-C while the first is pending stops the process at once (exit status 130, nothing
 more written): the way out of a step that does not end.
 
+SIGTERM and SIGHUP end a command as Ctrl-C does (issue 29: they left its temporary folders and its
+partial results unmarked): `install` (the command line's start) makes them raise KeyboardInterrupt
+outside the blocks and set the request inside, the exit status is 128 + the signal's number (143,
+129: `exit_status`) and the messages name it (`cause`).  Where one is ignored (``nohup``) it stays so.
+
 The signal handler is the process's, so the requests it sets are this module's one piece of state
 (`_active`); nothing else reads it.
 """
@@ -24,6 +29,35 @@ import threading
 from contextlib import contextmanager
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a process ended by Ctrl-C
+OTHER_STOPS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+_NAMES = {signal.SIGINT: "Ctrl-C", **{s: s.name for s in OTHER_STOPS}}
+_received = []  # the stop signals this command received, in order
+
+
+def cause():
+    """What stopped the command, as the messages say it: "Ctrl-C", "SIGTERM" or "SIGHUP"."""
+    return _NAMES.get(_received[-1], "Ctrl-C") if _received else "Ctrl-C"
+
+
+def exit_status():
+    """128 + the number of the signal that stopped the command (130 for Ctrl-C, 143, 129)."""
+    return 128 + int(_received[-1]) if _received else EXIT_INTERRUPTED
+
+
+def _outside(signum, frame):
+    """SIGTERM / SIGHUP outside a deferred block: what Ctrl-C does there (KeyboardInterrupt)."""
+    _received.append(signum)
+    raise KeyboardInterrupt
+
+
+def install():
+    """SIGTERM and SIGHUP end this process as Ctrl-C does (the main thread only; an ignored one stays
+    ignored, as ``nohup`` asks)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in OTHER_STOPS:
+        if signal.getsignal(sig) not in (signal.SIG_IGN, None):
+            signal.signal(sig, _outside)
 
 
 class StopRequest:
@@ -46,13 +80,14 @@ _active = []  # the StopRequests the SIGINT handler sets: the outermost deferred
 
 
 def _handler(signum, frame):
+    _received.append(signum)
     if not _active or _active[0].requested:
         try:
             os.write(2, b"\nmbej-cosim: interrupted again: stopping at once, nothing more is written\n")
             from . import tempdirs
             tempdirs.cleanup()  # os._exit runs no atexit handler
         finally:
-            os._exit(EXIT_INTERRUPTED)
+            os._exit(exit_status())
     for request in list(_active):
         request.set()
 
@@ -82,9 +117,12 @@ def deferred_sigint(request=None):
         return
     _active.append(request)  # before the handler: a Ctrl-C at once is a first one, not a second
     previous = signal.signal(signal.SIGINT, _handler)
+    others = {sig: signal.signal(sig, _handler) for sig in OTHER_STOPS if signal.getsignal(sig) is _outside}
     try:
         yield request
     finally:
         signal.signal(signal.SIGINT, previous)  # before the request goes: a late Ctrl-C is the previous handler's
+        for sig, handler in others.items():
+            signal.signal(sig, handler)
         _active.clear()
         sys.stderr.flush()

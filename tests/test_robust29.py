@@ -518,3 +518,78 @@ def test_a_second_study_or_fit_on_one_out_is_refused_naming_the_first_and_a_dead
     rc, stdout, err = call("study", "speed", "--values", "30", "--monolithic", "--workers", "0", "--out", out)
     assert rc == 0 and f"from pid {proc.pid}, which no longer runs" in err, err
     assert not (out / ".mbej-cosim.lock").exists() and (out / "runs.jsonl").is_file()  # released at its end
+
+
+@pytest.mark.parametrize("signame, status", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_sigterm_and_sighup_end_a_run_as_ctrl_c_does(signame, status, short, tmp_path, monkeypatch):
+    """SIGTERM or SIGHUP into run left its temporary folders and no marked partial results."""
+    import json
+    import signal
+
+    import test_robust
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setitem(test_robust.ENV, "TMPDIR", str(tmp))
+    slow_ref = tmp_path / "slow_ref.toml"
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
+    out = tmp_path / "out"
+    t = test_robust.Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0",
+                             "--out", out)
+    assert t.wait_for(rb"reference run \(5 km/h\): +[1-9][0-9]?%"), t.err.decode(errors="replace")
+    os.kill(t.proc.pid, getattr(signal, signame))  # the command only, as a service manager or a closed terminal
+    rc, _, stderr = t.finish()
+    assert rc == status and "Traceback" not in stderr and f"interrupted ({signame})" in stderr, (rc, stderr[-2000:])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["interrupted_part"] == "reference run"
+    assert (out / "crossing.csv").is_file() and list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("signame, status", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_sigterm_and_sighup_end_a_study_with_what_finished_stored(signame, status, short, tmp_path, monkeypatch):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import test_robust
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "master.cli", "study", "speed", "--values", "20", "30", "40", "50",
+                             "60", "--monolithic", "--workers", "0", "--scenario", short, "--out", out],
+                            env={**test_robust.ENV, "TMPDIR": str(tmp)}, start_new_session=True,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    runs = out / "runs.jsonl"
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and proc.poll() is None and not (runs.is_file() and runs.read_text().count("\n")):
+        time.sleep(0.05)  # a crossing stored: the study is under way
+    os.kill(proc.pid, getattr(signal, signame))
+    err = proc.communicate(timeout=900)[1].decode()
+    assert proc.returncode == status and "Traceback" not in err and "--resume" in err, (proc.returncode, err)
+    assert list(tmp.iterdir()) == [] and not (out / ".mbej-cosim.lock").exists()
+    rc, stdout, err = call("study", "speed", "--values", "20", "30", "40", "50", "60", "--monolithic", "--workers",
+                           "0", "--scenario", short, "--out", out, "--resume")
+    assert rc == 0 and "reused" in stdout, err
+
+
+def test_a_memory_limit_too_low_is_said_at_once_not_minutes_of_silence(tmp_path):
+    """ulimit -v 300000; mbej-cosim run printed nothing for 100-300 s (scipy's BLAS retrying)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (300000 * 1024, resource.getrlimit(resource.RLIMIT_AS)[1]))
+
+    rc, out, err = _cli("run", "--out", tmp_path / "o", "--fmu-dir", tmp_path / "fmus", preexec_fn=limit)
+    assert rc == 1 and "memory limit is too low" in err and "ulimit -v 300000" in err, err
+    assert "Traceback" not in err and not (tmp_path / "o").exists() and not (tmp_path / "fmus").exists()
+
+
+def test_out_of_memory_during_a_command_is_not_blamed_on_the_size_limits(monkeypatch):
+    import master.cli.run
+
+    def starved(args):
+        raise MemoryError
+
+    monkeypatch.setattr(master.cli.run, "cmd_run", starved)
+    rc, out, err = call("run", "--monolithic")
+    assert rc == 1 and "out of memory" in err and "ulimit -v" in err and "unless --force" not in err, err

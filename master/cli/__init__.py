@@ -5,7 +5,7 @@ library's plain objects (`ScenarioInput`, `CosimOptions`, an engine, study specs
 input before anything is computed or any FMU is loaded, calls the command's job
 (`master.job.run_job`, `master.study.study_job`, `master.fit_job.fit_job`, ...) and prints what it
 returns.  A bad value ends the command with a message naming the parameter and its range, and
-exit status 2; a failure during the work exit status 1; Ctrl-C 130.
+exit status 2; a failure during the work exit status 1; Ctrl-C 130 (SIGTERM 143, SIGHUP 129).
 """
 from __future__ import annotations
 
@@ -58,6 +58,18 @@ def _printable_streams():
 def main(argv=None):
     STARTED[0] = time.perf_counter()
     _printable_streams()
+    from .. import interrupt
+    interrupt.install()  # SIGTERM and SIGHUP end a command as Ctrl-C does (exit 143, 129)
+    rc = _main(argv)
+    return interrupt.exit_status() if rc == interrupt.EXIT_INTERRUPTED else rc
+
+
+def _main(argv):
+    from .options import check_memory_limit
+    too_low = check_memory_limit()  # before scipy loads: under a low ulimit -v its BLAS spins for minutes
+    if too_low:
+        print(f"mbej-cosim: error: {too_low}", file=sys.stderr)
+        return 1
     try:
         from threadpoolctl import threadpool_limits
 
@@ -82,15 +94,17 @@ def main(argv=None):
         except BuildError as exc:  # a compiler that runs and fails ($CC=/bin/false): not a traceback
             print(f"mbej-cosim: error: {exc}", file=sys.stderr)
             return 1
-        except MemoryError as exc:
-            print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}); the size limits of "
-                  f"master/limits.py refuse such runs unless --force is given", file=sys.stderr)
+        except MemoryError as exc:  # not the size limits' fault: the machine's memory, or a ulimit, ran out
+            print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}): this process could not get the memory "
+                  f"it asked for (the machine's, or a limit such as ulimit -v); --dry-run states a run's expected "
+                  f"peak memory", file=sys.stderr)
             return 1
         except OSError as exc:  # the environment (a disk full, a folder gone), not the input
             print(f"mbej-cosim: error: {exc}", file=sys.stderr)
             return 1
     except KeyboardInterrupt:  # outside any FMU call (there SIGINT only sets a flag): nothing half-done is kept
-        print("\nmbej-cosim: interrupted", file=sys.stderr)
+        from ..interrupt import cause
+        print(f"\nmbej-cosim: interrupted ({cause()})", file=sys.stderr)
         from ..interrupt import EXIT_INTERRUPTED
         return EXIT_INTERRUPTED
     finally:

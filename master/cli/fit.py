@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 
+from .. import interrupt
 from ..summary import json_safe
 
 from .options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, fmu_paths,
@@ -117,6 +118,6 @@ def cmd_fit(args):
     for what, why in job.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if job.interrupted == "check":
-        print("mbej-cosim: interrupted (Ctrl-C) in the co-simulated check of the optimum; the fit is complete"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) in the co-simulated check of the optimum; the fit is complete"
               + (f" and written to {args.out}" if args.out and not job.failed else ""), file=sys.stderr)
     return job.exit_status

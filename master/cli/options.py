@@ -28,6 +28,30 @@ def seconds(x):
     return f"{x:.2f} s" if x < 10 else f"{x:.1f} s"
 
 
+# The address space a command's process needs (ulimit -v): measured VmPeak of run's main process 0.51 GiB
+# monolithic, 0.59 GiB co-simulated (the basic crossing; numpy's and scipy's OpenBLAS each reserve their
+# buffers, the FMUs their interpreters' modules).  Below it scipy's OpenBLAS does not fail at start-up but
+# retries its allocation for ever (ulimit -v 300000: minutes without a word, issue 29).
+MIN_ADDRESS_SPACE = 1 << 30
+
+
+def check_memory_limit():
+    """A memory limit (``ulimit -v`` / ``-d``) below `MIN_ADDRESS_SPACE` is refused at once, naming it
+    (exit 1): the command could not start its numerics.  Checked before scipy is loaded."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    for name, what, option in (("RLIMIT_AS", "address space", "-v"), ("RLIMIT_DATA", "data segment", "-d")):
+        soft = resource.getrlimit(getattr(resource, name))[0] if hasattr(resource, name) else resource.RLIM_INFINITY
+        if soft != resource.RLIM_INFINITY and soft < MIN_ADDRESS_SPACE:
+            return (f"the process's memory limit is too low to start: {what} {soft / 2**20:.0f} MiB (ulimit {option} "
+                    f"{soft // 1024}), a run's process needs about 0.6 GiB of address space and this command asks "
+                    f"for at least {MIN_ADDRESS_SPACE / 2**30:g} GiB (below it scipy's BLAS retries its allocation for "
+                    f"ever instead of failing); raise it (ulimit {option} unlimited)")
+    return None
+
+
 def check_environment():
     """The environment variables the physics reads, checked before any command runs: a bogus
     ``MBEJ_JOINT_KERNEL`` ended in a traceback, a bogus ``MBEJ_VEHICLE_KERNEL`` was reported as "the

@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 
+from .. import interrupt
 from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
                       monolithic_step_far,
                       refuse_inert, scenario_input, seconds)
@@ -104,12 +105,12 @@ def cmd_run(args):
     for what, why in res.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if res.interrupted_after:
-        print("mbej-cosim: interrupted (Ctrl-C) after the run had finished: its results above are complete"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) after the run had finished: its results above are complete"
               + (f" and written to {args.out}" if args.out and not res.failed else ""), file=sys.stderr)
     elif res.interruption is not None:
         cut = res.interruption
         total = (sc.at_reference_speed() if cut.part == "reference run" else sc).stop_time
-        print(f"mbej-cosim: interrupted (Ctrl-C) in {cut.describe(total)}; "
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) in {cut.describe(total)}; "
               + (f"partial results written to {args.out}" if args.out and res.written else "nothing written (no --out)"),
               file=sys.stderr)
     elif c.error is not None:

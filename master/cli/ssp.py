@@ -143,7 +143,7 @@ def cmd_run_ssp(args):
         if note:
             print(f"note: {note}")
     if res.interrupted:
-        print(f"mbej-cosim: interrupted (Ctrl-C) after {summary['steps']} steps"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) after {summary['steps']} steps"
               + (" (the peaks so far above)" if len(res.t) else "; fmpy's runner keeps its rows: nothing recorded"),
               file=sys.stderr)
         return interrupt.EXIT_INTERRUPTED
