@@ -593,3 +593,11 @@ def test_out_of_memory_during_a_command_is_not_blamed_on_the_size_limits(monkeyp
     monkeypatch.setattr(master.cli.run, "cmd_run", starved)
     rc, out, err = call("run", "--monolithic")
     assert rc == 1 and "out of memory" in err and "ulimit -v" in err and "unless --force" not in err, err
+
+
+def test_a_study_refused_after_its_out_was_locked_leaves_no_folder(tmp_path):
+    out = tmp_path / "out"
+    rc, stdout, err = call("study", "speed", "--values", "30", "--monolithic", "--workers", "0", "--out", out,
+                           "--scheduler", "nonsense")
+    assert rc == 2 and "--scheduler" in err, err
+    assert not out.exists()

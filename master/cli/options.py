@@ -286,10 +286,7 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
         raise ScenarioError("--resume and --overwrite exclude each other: continue what --out holds, or discard it")
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
-        from pathlib import Path
-
         from ..study.lock import lock_out
-        Path(args.out).mkdir(parents=True, exist_ok=True)
         lock_out(args.out, what, log)  # one study or fit per folder: a second is refused naming the first's pid
         study.check_store(args.out, resume, args.overwrite, what)
     if args.workers is not None:

@@ -35,8 +35,9 @@ def _same_file(fd, path):
 
 
 def lock_out(out, what="study", log=None):
-    """Hold ``<out>/.mbej-cosim.lock`` for the rest of this process (``out`` must exist); the lock
-    path.  ScenarioError naming the holder's pid if another process holds it."""
+    """Hold ``<out>/.mbej-cosim.lock`` for the rest of this process (``out`` is made if missing, and
+    removed again at `release` if it is still empty: a command refused later leaves nothing); the
+    lock path.  ScenarioError naming the holder's pid if another process holds it."""
     import fcntl
 
     from ..scenario import ScenarioError
@@ -44,6 +45,8 @@ def lock_out(out, what="study", log=None):
     path = Path(out) / LOCK_NAME
     if str(path) in _HELD:
         return path
+    made = not Path(out).exists()
+    Path(out).mkdir(parents=True, exist_ok=True)
     for _ in range(20):
         fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
         try:
@@ -51,6 +54,8 @@ def lock_out(out, what="study", log=None):
         except BlockingIOError:
             holder = _read(fd)
             os.close(fd)
+            if made:
+                _remove_if_empty(out)
             pid, _, command = holder.partition(" ")
             raise ScenarioError(f"--out {str(out)!r} is in use by another mbej-cosim {command or 'command'} "
                                 f"(pid {pid or 'unknown'}, {path.name}): two on one folder would mix their "
@@ -67,7 +72,7 @@ def lock_out(out, what="study", log=None):
         os.ftruncate(fd, 0)
         os.lseek(fd, 0, os.SEEK_SET)
         os.write(fd, f"{os.getpid()} {what}\n".encode())
-        _HELD[str(path)] = fd
+        _HELD[str(path)] = (fd, made)
         atexit.register(release, path)
         return path
     raise ScenarioError(f"--out {str(out)!r}: could not take its lock {path.name} (it was removed and made "
@@ -76,7 +81,7 @@ def lock_out(out, what="study", log=None):
 
 def release(path):
     """Remove the lock file and drop the lock (at exit; a no-op if this process does not hold it)."""
-    fd = _HELD.pop(str(path), None)
+    fd, made = _HELD.pop(str(path), (None, False))
     if fd is None:
         return
     try:
@@ -86,6 +91,15 @@ def release(path):
         print(f"mbej-cosim: warning: could not remove the lock {path}: {exc}", file=sys.stderr)
     finally:
         os.close(fd)
+    if made:
+        _remove_if_empty(Path(path).parent)
+
+
+def _remove_if_empty(folder):
+    try:
+        os.rmdir(folder)
+    except OSError:  # not empty (the command wrote its results), or gone
+        pass
 
 
 def release_all():
