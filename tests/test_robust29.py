@@ -324,6 +324,13 @@ def test_a_bogus_kernel_variable_is_refused_naming_it_and_its_values(variable, m
         assert "calibrated" not in err and not (tmp_path / "fmus").exists()
 
 
+def test_the_kernel_variables_the_master_checks_are_the_ones_the_physics_reads():
+    from master.cli.options import KERNEL_VARIABLES
+    from mbej_fmu import kernel as joint_kernel
+    from vehicle_fmu import kernel as vehicle_kernel
+    assert KERNEL_VARIABLES == (joint_kernel.ENV, vehicle_kernel.ENV)
+
+
 def test_a_compiler_that_fails_is_a_clear_error_not_a_traceback(short, tmp_path):
     for argv in (["build"], ["run", "--scenario", short]):  # run builds the FMUs it lacks
         rc, out, err = _cli(*argv, "--fmu-dir", tmp_path / "fmus", env={"CC": "/bin/false"})

@@ -39,7 +39,7 @@ def cmd_build(args):
     try:  # every platform zig can reach (without it: this machine's, the others named)
         paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step))
     except RuntimeError as exc:
-        from vehicle_fmu.kernel_build import find_compiler
+        from mbej_common.ckernel import find_compiler
         if find_compiler() is None:  # documented: without a C compiler, the FMUs for Python hosts only
             log(f"the native vehicle FMUs were not built: {exc}")
         else:  # a compiler that failed (ulimit -n 20 exited 0 without the native vehicle): a failure

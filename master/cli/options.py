@@ -52,17 +52,20 @@ def check_memory_limit():
     return None
 
 
+# the variables mbej_fmu.kernel.ENV and vehicle_fmu.kernel.ENV name (the master imports no physics module:
+# tests/test_layers.py; tests/test_robust29.py checks the names agree)
+KERNEL_VARIABLES = ("MBEJ_JOINT_KERNEL", "MBEJ_VEHICLE_KERNEL")
+
+
 def check_environment():
     """The environment variables the physics reads, checked before any command runs: a bogus
     ``MBEJ_JOINT_KERNEL`` ended in a traceback, a bogus ``MBEJ_VEHICLE_KERNEL`` was reported as "the
     front tires cannot be calibrated".  ScenarioError (exit 2) naming the variable and its values."""
     from mbej_common.ckernel import IMPLS
-    from mbej_fmu import kernel as joint_kernel
-    from vehicle_fmu import kernel as vehicle_kernel
 
     from ..scenario import ScenarioError
 
-    for env in (joint_kernel.ENV, vehicle_kernel.ENV):
+    for env in KERNEL_VARIABLES:
         value = os.environ.get(env)
         if value and value.strip().lower() not in IMPLS:
             raise ScenarioError(f"environment variable {env} = {value!r}: it must be one of {', '.join(IMPLS)} "
