@@ -128,14 +128,15 @@ def check_joint_ranges(p: MBEJParams):
     in_range("E", p.E, *E_RANGE, "Pa")
     in_range("L_Z", p.L_Z, 0.0, L_Z_MAX, "m", lo_open=True)
     in_range("c_box", p.c_box, 0.0, C_BOX_MAX, "m")
-    for name in ("rhoA_Z", "rhoA_H"):  # between the lightest material in the smallest section and the densest in the largest
+    for name in ("rhoA_Z", "rhoA_H"):  # the lightest material in the smallest section .. the densest in the largest
         in_range(name, getattr(p, name), DENSITY_MIN * GEOMETRY_MIN ** 2, DENSITY_MAX * GEOMETRY_MAX ** 2, "kg/m")
     for name in ("I_Z", "I_H"):  # a solid square section of side GEOMETRY_MAX
         in_range(name, getattr(p, name), 0.0, GEOMETRY_MAX ** 4 / 12, "m4", lo_open=True)
     if p.W_Z != 0:
         lo, hi = (k * p.I_Z / p.HZ for k in W_Z_DEPTH)
         require(lo <= p.W_Z <= hi, "W_Z", p.W_Z, f"0 (2 I_Z / HZ) or in [I_Z / HZ, 100 I_Z / HZ] = [{lo:.4g}, "
-                f"{hi:.4g}] m3: the weld's fibre lies within HZ = {p.HZ:g} m of the neutral axis, not closer than HZ/100")
+                f"{hi:.4g}] m3: the weld's fibre lies within HZ = {p.HZ:g} m of the neutral axis, not closer "
+                f"than HZ/100")
     if p.A_weld != 0:
         in_range("A_weld", p.A_weld, *A_WELD_RANGE, "m2 (or 0: no bearing-force term)")
 

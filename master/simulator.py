@@ -107,8 +107,9 @@ def read_archive(path, label):
     """(``what``, member names, model description) of an FMU file, after the checks every FMI
     version shares: a regular file of bounded size, a zip archive, a modelDescription.xml that
     parses, no member an unpacker could write outside its folder or onto a device
-    (`master.input_files.check_members`: InputFileError, exit 2, naming it).  InterfaceError naming the file (``what``: "<label> FMU '<path>'") and what is
-    wrong otherwise; reads the archive's directory and the model description only."""
+    (`master.input_files.check_members`: InputFileError, exit 2, naming it).  InterfaceError naming
+    the file (``what``: "<label> FMU '<path>'") and what is wrong otherwise; reads the archive's
+    directory and the model description only."""
     import zipfile
 
     from .input_files import MAX_ARCHIVE_BYTES, check_input_file, check_members

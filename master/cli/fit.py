@@ -118,6 +118,7 @@ def cmd_fit(args):
     for what, why in job.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if job.interrupted == "check":
-        print(f"mbej-cosim: interrupted ({interrupt.cause()}) in the co-simulated check of the optimum; the fit is complete"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) in the co-simulated check of the optimum; "
+              f"the fit is complete"
               + (f" and written to {args.out}" if args.out and not job.failed else ""), file=sys.stderr)
     return job.exit_status

@@ -105,7 +105,8 @@ def cmd_run(args):
     for what, why in res.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if res.interrupted_after:
-        print(f"mbej-cosim: interrupted ({interrupt.cause()}) after the run had finished: its results above are complete"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) after the run had finished: its results above "
+              f"are complete"
               + (f" and written to {args.out}" if args.out and not res.failed else ""), file=sys.stderr)
     elif res.interruption is not None:
         cut = res.interruption

@@ -181,7 +181,8 @@ def read_ssp(path):
                     with zipfile.ZipFile(fmu_file) as inner:
                         check_members(inner, f"SSP file {str(path)!r}: component {cname!r}: FMU {source!r}")
                 except zipfile.BadZipFile:
-                    raise SspError(f"component {cname!r}: {source!r} is not a readable FMU: not a zip archive") from None
+                    raise SspError(f"component {cname!r}: {source!r} is not a readable FMU: "
+                                   f"not a zip archive") from None
                 try:
                     comp.md = read_model_description(str(fmu_file), validate=False)
                 except Exception as exc:  # noqa: BLE001 - fmpy raises plain exceptions for bad FMUs
