@@ -52,12 +52,23 @@ def _outside(signum, frame):
 
 def install():
     """SIGTERM and SIGHUP end this process as Ctrl-C does (the main thread only; an ignored one stays
-    ignored, as ``nohup`` asks)."""
+    ignored, as ``nohup`` asks); the signals received so far are forgotten (a command's start).
+    Returns the handlers replaced, for `restore`."""
+    _received.clear()
     if threading.current_thread() is not threading.main_thread():
-        return
+        return {}
+    previous = {}
     for sig in OTHER_STOPS:
-        if signal.getsignal(sig) not in (signal.SIG_IGN, None):
-            signal.signal(sig, _outside)
+        handler = signal.getsignal(sig)
+        if handler not in (signal.SIG_IGN, None):
+            previous[sig] = signal.signal(sig, _outside)
+    return previous
+
+
+def restore(previous):
+    """Put back the handlers `install` replaced (a command's end, for a caller in the same process)."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
 
 
 class StopRequest:

@@ -277,3 +277,11 @@ def test_a_study_refused_after_its_out_was_locked_leaves_no_folder(tmp_path):
                            "--scheduler", "nonsense")
     assert rc == 2 and "--scheduler" in err, err
     assert not out.exists()
+
+
+def test_a_command_run_in_process_gives_the_signal_handlers_back(monkeypatch):
+    import signal
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
+    rc, out, err = call("run", "--monolithic", "--dry-run")
+    assert rc == 0 and {s: signal.getsignal(s) for s in before} == before

@@ -59,9 +59,12 @@ def main(argv=None):
     STARTED[0] = time.perf_counter()
     _printable_streams()
     from .. import interrupt
-    interrupt.install()  # SIGTERM and SIGHUP end a command as Ctrl-C does (exit 143, 129)
-    rc = _main(argv)
-    return interrupt.exit_status() if rc == interrupt.EXIT_INTERRUPTED else rc
+    previous = interrupt.install()  # SIGTERM and SIGHUP end a command as Ctrl-C does (exit 143, 129)
+    try:
+        rc = _main(argv)
+        return interrupt.exit_status() if rc == interrupt.EXIT_INTERRUPTED else rc
+    finally:
+        interrupt.restore(previous)
 
 
 def _main(argv):
