@@ -27,12 +27,15 @@ from mbej_common.parameters import ParameterError, in_range, integer, one_of, po
 from .algorithms import ALGORITHMS
 from .contract import expected_variables, joint_parameters, vehicle_parameters
 from .engine import far_multiple, read_static_loads, simulate
+from .input_files import MAX_ARCHIVE_BYTES, check_input_file
 from .recorder import History
 from .scenario import Scenario, check_exchanges, steps_per
 from .simulator import InterfaceError, SimulatorError
 from .simulator_fmi3 import check_fmu, open_simulator
 
 MAX_ITER = 100  # most iterations per step of the iterative coupling
+STEP_MIN = 1e-9  # shortest communication step [s]: whole nanoseconds, as libcosim counts (run-ssp's rule too);
+                 # --step 1e-300 divided by zero
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,7 @@ class CosimOptions:
     def __post_init__(self):
         one_of("algorithm", self.algorithm, tuple(ALGORITHMS))
         positive("step", self.step, "s")
+        require(self.step >= STEP_MIN, "step", self.step, f">= {STEP_MIN:g} s (whole nanoseconds, as libcosim counts)")
         one_of("extrapolation", self.extrapolation, (0, 1, 2))
         # a tolerance above 1 (of normalised values) accepts anything; 100 iterations of a step that
         # has not converged in 10 (the default) only cost time
@@ -88,6 +92,8 @@ def check_fmu_files(vehicle_fmu=None, joint_fmu=None):
             continue
         if not Path(path).exists():
             raise ParameterError(option, str(path), "an existing FMU file")
+        # a FIFO, a device (/dev/zero: read until memory runs out), a folder: refused naming the option
+        check_input_file(path, f"--{option.replace('_', '-')}", MAX_ARCHIVE_BYTES, "an FMU file")
         check_fmu(path, role, expected_variables(role))
 
 

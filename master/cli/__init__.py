@@ -5,7 +5,7 @@ library's plain objects (`ScenarioInput`, `CosimOptions`, an engine, study specs
 input before anything is computed or any FMU is loaded, calls the command's job
 (`master.job.run_job`, `master.study.study_job`, `master.fit_job.fit_job`, ...) and prints what it
 returns.  A bad value ends the command with a message naming the parameter and its range, and
-exit status 2; a failure during the work exit status 1; Ctrl-C 130.
+exit status 2; a failure during the work exit status 1; Ctrl-C 130 (SIGTERM 143, SIGHUP 129).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import sys
 import time
 
 from . import build, fit, run, ssp, study
-from .options import STARTED, scenario_input
+from .options import STARTED, check_environment, scenario_input
 
 __all__ = ["main", "make_parser", "scenario_input"]
 
@@ -45,11 +45,38 @@ def as_given(exc, args):
     return f" (given as {option} {text} {unit})"
 
 
+def _printable_streams():
+    """stdout and stderr never fail on a character their encoding lacks (PYTHONIOENCODING=ascii and a
+    unicode --out ended in a UnicodeEncodeError traceback after the run): it is shown escaped."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text file of the interpreter's (a test's StringIO)
+            pass
+
+
 def main(argv=None):
     STARTED[0] = time.perf_counter()
+    _printable_streams()
+    from .. import interrupt
+    previous = interrupt.install()  # SIGTERM and SIGHUP end a command as Ctrl-C does (exit 143, 129)
+    try:
+        rc = _main(argv)
+        return interrupt.exit_status() if rc == interrupt.EXIT_INTERRUPTED else rc
+    finally:
+        interrupt.restore(previous)
+
+
+def _main(argv):
+    from .options import check_memory_limit
+    too_low = check_memory_limit()  # before scipy loads: under a low ulimit -v its BLAS spins for minutes
+    if too_low:
+        print(f"mbej-cosim: error: {too_low}", file=sys.stderr)
+        return 1
     try:
         from threadpoolctl import threadpool_limits
 
+        from mbej_common.ckernel import BuildError
         from mbej_common.parameters import ParameterError
 
         from ..simulator import InterfaceError
@@ -59,6 +86,7 @@ def main(argv=None):
         tempdirs.sweep()  # the temporary folders of commands that died without removing them (SIGKILL)
         args = make_parser().parse_args(argv)
         try:
+            check_environment()  # a bogus MBEJ_JOINT_KERNEL / MBEJ_VEHICLE_KERNEL, before anything is loaded
             # the products are small (tens to hundreds of rows): BLAS threads never pay and fight over
             # the cores with a process pool or with FMUs hosted in this process
             with threadpool_limits(limits=1):
@@ -66,14 +94,22 @@ def main(argv=None):
         except (ParameterError, InterfaceError) as exc:  # bad input or an FMU of another interface
             print(f"mbej-cosim: error: {exc}{as_given(exc, args)}", file=sys.stderr)
             return 2
-        except MemoryError as exc:
-            print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}); the size limits of "
-                  f"master/limits.py refuse such runs unless --force is given", file=sys.stderr)
+        except BuildError as exc:  # a compiler that runs and fails ($CC=/bin/false): not a traceback
+            print(f"mbej-cosim: error: {exc}", file=sys.stderr)
+            return 1
+        except MemoryError as exc:  # not the size limits' fault: the machine's memory, or a ulimit, ran out
+            print(f"mbej-cosim: error: out of memory ({exc or 'MemoryError'}): this process could not get the memory "
+                  f"it asked for (the machine's, or a limit such as ulimit -v); --dry-run states a run's expected "
+                  f"peak memory", file=sys.stderr)
             return 1
         except OSError as exc:  # the environment (a disk full, a folder gone), not the input
             print(f"mbej-cosim: error: {exc}", file=sys.stderr)
             return 1
     except KeyboardInterrupt:  # outside any FMU call (there SIGINT only sets a flag): nothing half-done is kept
-        print("\nmbej-cosim: interrupted", file=sys.stderr)
+        from ..interrupt import cause
+        print(f"\nmbej-cosim: interrupted ({cause()})", file=sys.stderr)
         from ..interrupt import EXIT_INTERRUPTED
         return EXIT_INTERRUPTED
+    finally:
+        if "master.study.lock" in sys.modules:  # the --out lock of a study or fit, dropped when it ends
+            sys.modules["master.study.lock"].release_all()

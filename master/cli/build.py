@@ -34,13 +34,18 @@ def cmd_build(args):
 
     paths = build_fmus(args.fmu_dir, force=args.force, log=step)
     from mbej_build.native import MODELS, build_native_fmus, native_stale
+    native_failed = None
     for model in MODELS:  # the native vehicle, the native joint of the default design
         if args.force or native_stale(args.fmu_dir, model=model):
             todo += [model.name, f"{model.name}-fmi3"]
         try:  # every platform zig can reach (without it: this machine's, the others named)
             paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step, model=model))
         except RuntimeError as exc:
-            log(f"the {model.name} FMUs were not built: {exc}")
+            from mbej_common.ckernel import find_compiler
+            if find_compiler() is None:  # documented: without a C compiler, the FMUs for Python hosts only
+                log(f"the {model.name} FMUs were not built: {exc}")
+            else:  # a compiler that failed (ulimit -n 20 exited 0 without the native vehicle): a failure
+                native_failed = native_failed or exc
     if last[1] is not None:
         times[last[1]] = time.perf_counter() - last[0]
     for name, path in paths.items():
@@ -48,4 +53,7 @@ def cmd_build(args):
     total = time.perf_counter() - STARTED[0]
     print(f"wall time {seconds(total)}" + (": " + ", ".join(f"{k.split(' (')[0]} {seconds(v)}" for k, v in times.items())
                                            if times else " (nothing to build)"))
+    if native_failed is not None:
+        log(f"error: native FMUs were not built: {native_failed}")
+        return 1
     return 0

@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 
+from .. import interrupt
 from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
                       monolithic_step_far,
                       refuse_inert, scenario_input, seconds)
@@ -97,15 +98,20 @@ def cmd_run(args):
             print(format_run_table(summary))
         if args.out and res.written:
             print(f"\nresults written to {args.out}" + (" (partial: interrupted)" if res.interruption else ""))
+    for role, names in (summary.get("missing") or {}).items():  # a foreign FMU: said, not only in the JSON
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+        log(f"warning: the {'joint' if role == 'mbej' else role} FMU lacks {shown}: what needs them is n/a "
+            f"(null in --json), parameters of ours it lacks keep its own values")
     for what, why in res.failed:
         print(f"mbej-cosim: error: could not write {what} to {args.out}: {why}", file=sys.stderr)
     if res.interrupted_after:
-        print("mbej-cosim: interrupted (Ctrl-C) after the run had finished: its results above are complete"
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) after the run had finished: its results above "
+              f"are complete"
               + (f" and written to {args.out}" if args.out and not res.failed else ""), file=sys.stderr)
     elif res.interruption is not None:
         cut = res.interruption
         total = (sc.at_reference_speed() if cut.part == "reference run" else sc).stop_time
-        print(f"mbej-cosim: interrupted (Ctrl-C) in {cut.describe(total)}; "
+        print(f"mbej-cosim: interrupted ({interrupt.cause()}) in {cut.describe(total)}; "
               + (f"partial results written to {args.out}" if args.out and res.written else "nothing written (no --out)"),
               file=sys.stderr)
     elif c.error is not None:
