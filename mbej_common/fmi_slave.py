@@ -181,8 +181,12 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
             getter = lambda: self.u[k]
 
             def setter(v):
-                self.u[k] = v
-                self.stale = True
+                # only a new value is news (as in the native FMUs): a step depends on the inputs' values,
+                # not on how often a host sets them (issue 29)
+                new = np.float64(v)
+                if new.view(np.uint64) != self.u[k:k + 1].view(np.uint64)[0]:
+                    self.u[k] = new
+                    self.stale = True
         elif r.causality == "calculatedParameter":
             k = self.INTERFACE.calculated.index(r)
             kw["initial"] = Fmi2Initial.calculated

@@ -112,8 +112,11 @@ class ExchangeMixin:
         if plan is None:
             plan = self._real_plan(vrs)
         if plan is not False and plan[0] is self.u:  # inputs only: the setters' work at once
-            self.u[plan[1]] = values
-            self.stale = True
+            new = np.asarray(values, dtype=np.float64)
+            if new.shape != self.u[plan[1]].shape or not np.array_equal(new.view(np.uint64),
+                                                                      self.u[plan[1]].view(np.uint64)):
+                self.u[plan[1]] = new   # only a new value is news (the setters' rule)
+                self.stale = True
             return
         self._set(vrs, values, Real, "Real")
 
