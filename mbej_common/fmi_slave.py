@@ -181,8 +181,8 @@ class TableSlave(ExchangeMixin, FmuStateMixin, Fmi2Slave):
             getter = lambda: self.u[k]
 
             def setter(v):
-                # only a new value is news (as in the native FMUs): a step depends on the inputs' values,
-                # not on how often a host sets them (issue 29)
+                # only a new value is news (as in the native FMUs): a result depends on the inputs'
+                # values, not on how often a host sets them (issue 29)
                 new = np.float64(v)
                 if new.view(np.uint64) != self.u[k:k + 1].view(np.uint64)[0]:
                     self.u[k] = new

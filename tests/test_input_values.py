@@ -1,10 +1,13 @@
 """A step depends on the inputs' values alone, not on how often a host sets them (issue 29).
 
-The vehicle holds its beam inputs (displacement and velocity under each wheel) from the time they
-were set and extrapolates them over a step; a host that set an unchanged value again at every step
-restarted that hold, and its trajectory moved by up to 7.7e-12 from a host that did not.  Now only a
-new value is news, in the native FMUs (``mbej_build/native/fmu_core.c``) and the PythonFMU ones
-(``mbej_common/fmi_slave.py``, ``slave_exchange.py``) alike: the two hosts get the same bits.
+The vehicle extrapolates its beam inputs (displacement and velocity under each wheel) over a step
+from the time they were applied, and re-evaluates its contact when they are; a host that set an
+unchanged value again at every step re-applied them, one that did not kept extrapolating from an
+older time, and their trajectories parted by up to 7.7e-12.  Now, in the native FMUs
+(``mbej_build/native/fmu_core.c``) and the PythonFMU ones (``mbej_common/fmi_slave.py``,
+``slave_exchange.py``, ``vehicle_fmu/slave.py``) alike, every step applies the inputs as they are at
+its start, and only a new value makes the outputs read next be evaluated again: the hosts get the
+same bits.
 """
 from __future__ import annotations
 

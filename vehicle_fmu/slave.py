@@ -47,8 +47,9 @@ class MbejVehicle(Fmi2Slave):
         self.physics.set_beam(inputs["y_beam"], inputs["v_beam"])
 
     def _advance(self, n, last, inputs):
-        if self.stale:
-            self._refresh(inputs)
+        # every step takes the beam inputs as they are at its start (set again or not: issue 29), as the
+        # native FMU's core does
+        self._refresh(inputs)
         if last:
             self.physics.advance_span(n, last)   # Zhai with the step ratio for the shorter last step
         else:

@@ -549,9 +549,9 @@ Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], 
         const Variable *v = &VARIABLES[vr[k]];
         double x = type == 'B' ? (in[k] != 0.0 ? 1.0 : 0.0) : in[k];
         if (v->causality == 'i') {
-            /* only a new value is news: a step depends on the inputs' values, not on how often a host
-             * sets them (the vehicle holds a beam input from the time it changed, issue 29: a host
-             * setting unchanged values every step moved its trajectory by 7.7e-12) */
+            /* only a new value is news (it makes the outputs read next be evaluated again): a result
+             * depends on the inputs' values, not on how often a host sets them (issue 29: a host
+             * setting unchanged values every step moved the vehicle's trajectory by 7.7e-12) */
             if (memcmp(&inst->values[v->offset], &x, sizeof x) != 0) {
                 inst->values[v->offset] = x;
                 inst->dirty = 1;
@@ -661,8 +661,10 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
     long n;
     double last;
     split(h, MODEL_STEP(inst->values), &n, &last);
-    if (inst->dirty)
-        MODEL_INPUTS_SET(inst->values, inst->model);
+    /* every step takes the inputs as they are at its start, set at this call or before: the result depends
+     * on their values, not on whether a host set them again (the vehicle extrapolates its beam inputs
+     * from the time they were applied, issue 29) */
+    MODEL_INPUTS_SET(inst->values, inst->model);
     inst->dirty = 0;
     int rc = MODEL_ADVANCE(inst->values, inst->model, n, last, msg, sizeof msg);
     if (!rc)
