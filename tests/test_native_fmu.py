@@ -160,8 +160,9 @@ def test_model_descriptions_declare_the_pythonfmu_vehicles_interface(native_fmus
 @pytest.mark.parametrize("member", ["/tmp/mbej-evil.txt", "resources/../../evil.txt"])
 @pytest.mark.parametrize("key", ["fmi2", "fmi3"])
 def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions(native_fmus, key, member, tmp_path):
-    """The archive checks are one function for FMI 2.0 and 3.0 (the 3.0 reader had none of them)."""
-    from master.simulator import InterfaceError
+    """The archive checks are one function for FMI 2.0 and 3.0 (the 3.0 reader had none of them):
+    `master.input_files.check_members`, a refusal of the file (exit 2) naming the member."""
+    from master.input_files import InputFileError
     from master.simulator_fmi3 import check_fmu
     from master.contract import expected_variables
 
@@ -170,7 +171,7 @@ def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions
         for info in src.infolist():
             out.writestr(info, src.read(info))
         out.writestr(member, "x")
-    with pytest.raises(InterfaceError, match="absolute or parent paths"):
+    with pytest.raises(InputFileError, match=r"archive member .* (an absolute path|a parent-folder component)"):
         check_fmu(bad, "vehicle", expected_variables("vehicle"))
 
 
