@@ -6,8 +6,8 @@ unchanged value again at every step re-applied them, one that did not kept extra
 older time, and their trajectories parted by up to 7.7e-12.  Now, in the native FMUs
 (``mbej_build/native/fmu_core.c``) and the PythonFMU ones (``mbej_common/fmi_slave.py``,
 ``slave_exchange.py``, ``vehicle_fmu/slave.py``) alike, every step applies the inputs as they are at
-its start, and only a new value makes the outputs read next be evaluated again: the hosts get the
-same bits.
+its start, applied once at that time (a read of the outputs in between applies them already), and
+only a new value makes the outputs read next be evaluated again: the hosts get the same bits.
 """
 from __future__ import annotations
 
@@ -22,10 +22,11 @@ WHEELS = ("FL", "FR", "RL", "RR")
 STEPS, H = 240, 2e-4
 
 
-def _run(path, every_step, bulk):
+def _run(path, every_step, bulk, read_first=False):
     """The vehicle alone from z = -0.2 m: beam inputs that change every 12th step and hold between;
     set at every step (``every_step``) or only when they change; one call for all (``bulk``) or one a
-    value.  Returns the outputs at every step."""
+    value; with ``read_first`` the outputs are also read between the set and the step (a feedthrough
+    host's order).  Returns the outputs at every step."""
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzip = extract(str(path))
@@ -50,6 +51,8 @@ def _run(path, every_step, bulk):
                 for r, v in zip(ins, values):
                     fmu.setReal([r], [v])
             last = values
+        if read_first:
+            fmu.getReal(outs)
         fmu.doStep(k * H, H)
         rows.append(fmu.getReal(outs))
     fmu.terminate()
@@ -64,5 +67,7 @@ def test_setting_an_unchanged_input_again_changes_nothing(which, native_fmus, fm
     once = _run(path, every_step=False, bulk=True)
     np.testing.assert_array_equal(_run(path, every_step=True, bulk=True), once)
     np.testing.assert_array_equal(_run(path, every_step=True, bulk=False), once)
+    np.testing.assert_array_equal(_run(path, every_step=True, bulk=True, read_first=True), once)
+    np.testing.assert_array_equal(_run(path, every_step=False, bulk=True, read_first=True), once)
     # the criterion can fail: inputs held longer do move the trajectory
     assert np.abs(once).max() > 0 and not np.array_equal(once[:, :4], np.repeat(once[:1, :4], STEPS, axis=0))

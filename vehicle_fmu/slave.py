@@ -47,9 +47,10 @@ class MbejVehicle(Fmi2Slave):
         self.physics.set_beam(inputs["y_beam"], inputs["v_beam"])
 
     def _advance(self, n, last, inputs):
-        # every step takes the beam inputs as they are at its start (set again or not: issue 29), as the
-        # native FMU's core does
-        self._refresh(inputs)
+        # every step takes the beam inputs as they are at its start, applied at this time once (set again or
+        # not, read in between or not: issue 29), as the native FMU's core does
+        if self.stale or self.physics.state.t_set != self.physics.t:
+            self._refresh(inputs)
         if last:
             self.physics.advance_span(n, last)   # Zhai with the step ratio for the shorter last step
         else:

@@ -174,6 +174,7 @@ static void start_values(Instance *inst)
     memset(inst->published, 0, sizeof inst->published);
     inst->built = inst->dirty = inst->failed = 0;
     inst->lazy_stale = 1;
+    inst->applied_at = NAN;
     inst->reason[0] = 0;
     inst->t0 = 0.0;
     inst->mode = MODE_INSTANTIATED;
@@ -447,6 +448,7 @@ static Status refresh(Instance *inst, const char *fn)
     char msg[1024] = "", t[32], what[96];
     inst->dirty = 0;
     MODEL_INPUTS_SET(inst->values, inst->model);
+    inst->applied_at = MODEL_TIME(inst->values);
     if (MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg)) {
         snprintf(what, sizeof what, "evaluating the new inputs at t = %s s",
                  num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
@@ -661,10 +663,13 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
     long n;
     double last;
     split(h, MODEL_STEP(inst->values), &n, &last);
-    /* every step takes the inputs as they are at its start, set at this call or before: the result depends
-     * on their values, not on whether a host set them again (the vehicle extrapolates its beam inputs
-     * from the time they were applied, issue 29) */
-    MODEL_INPUTS_SET(inst->values, inst->model);
+    /* every step takes the inputs as they are at its start, applied at this time once: the result depends
+     * on their values, not on whether a host set them again or read the outputs in between (the vehicle
+     * extrapolates its beam inputs from the time they were applied, issue 29) */
+    if (inst->dirty || !(inst->applied_at == MODEL_TIME(inst->values))) {
+        MODEL_INPUTS_SET(inst->values, inst->model);
+        inst->applied_at = MODEL_TIME(inst->values);
+    }
     inst->dirty = 0;
     int rc = MODEL_ADVANCE(inst->values, inst->model, n, last, msg, sizeof msg);
     if (!rc)

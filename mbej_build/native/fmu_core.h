@@ -62,6 +62,7 @@ struct Instance {
     int dirty;                /* an input was written since the outputs were computed */
     int failed;               /* a step failed: steps refused until a state is set */
     int lazy_stale;           /* the lazy outputs are not those of the current state */
+    double applied_at;        /* the model time the inputs were last applied at (MODEL_INPUTS_SET); NaN: never */
     void *model;              /* the model's own data (MODEL_OPEN), or NULL */
     char reason[1024];        /* why (for the refusals) */
     double built_params[N_PARAMETERS];

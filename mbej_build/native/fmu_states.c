@@ -10,7 +10,7 @@
 typedef struct {
     char magic[8];
     int mode, built, dirty, failed;
-    double t0;
+    double t0, applied_at;
     char reason[1024];
     double built_params[N_PARAMETERS];
     double published[N_PUBLISHED];
@@ -25,6 +25,7 @@ static void save(const Instance *inst, Saved *s)
     s->mode = inst->mode;
     s->built = inst->built;
     s->dirty = inst->dirty;
+    s->applied_at = inst->applied_at;
     s->failed = inst->failed;
     s->t0 = inst->t0;
     memcpy(s->reason, inst->reason, sizeof s->reason);
@@ -74,6 +75,7 @@ Status core_set_state(Instance *inst, const void *state)
     inst->mode = (Mode)s->mode;
     inst->built = s->built;
     inst->dirty = s->dirty;
+    inst->applied_at = s->applied_at;
     inst->failed = s->failed;
     inst->t0 = s->t0;
     memcpy(inst->reason, s->reason, sizeof inst->reason);
