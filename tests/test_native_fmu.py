@@ -568,7 +568,7 @@ def test_state_bytes_edited_with_a_valid_checksum_are_refused_by_the_models_chec
     blob = ser(live)
     head = 8 + 4 + 4 + 64 + 64 + 16
     n_par, n_pub = struct.unpack("<II", blob[152:160])[1], struct.unpack("<I", blob[152:156])[0]
-    values = head + (4 * 4 + 8 + 1024) + 8 * (n_par + n_pub)  # Saved after its magic: ints, t0, reason, arrays
+    values = head + (4 * 4 + 8 + 8 + 1024) + 8 * (n_par + n_pub)  # Saved after its magic: ints, t0, applied_at, reason, arrays
     at = values + 8 * layout.OFFSET[field]
     edited = bytearray(blob)
     edited[at:at + 8] = struct.pack("<d", value)
