@@ -107,19 +107,20 @@ def read_archive(path, label):
     """(``what``, member names, model description) of an FMU file, after the checks every FMI
     version shares: a regular file of bounded size, a zip archive, a modelDescription.xml that
     parses, no member an unpacker could write outside its folder or onto a device
-    (`master.input_files.check_members`: InputFileError, exit 2, naming it).  InterfaceError naming
-    the file (``what``: "<label> FMU '<path>'") and what is wrong otherwise; reads the archive's
-    directory and the model description only."""
+    (`master.input_files`).  InterfaceError naming the file (``what``: "<label> FMU '<path>'") and
+    what is wrong otherwise; reads the archive's directory and the model description only."""
     import zipfile
 
-    from .input_files import MAX_ARCHIVE_BYTES, check_input_file, check_members
+    from .input_files import MAX_ARCHIVE_BYTES, InputFileError, check_input_file, check_members
 
     path = str(path)
     what = f"{label} FMU {path!r}"
-    check_input_file(path, f"{label} FMU", MAX_ARCHIVE_BYTES, "an FMU file")  # no FIFO, device, folder
     try:
+        check_input_file(path, f"{label} FMU", MAX_ARCHIVE_BYTES, "an FMU file")  # no FIFO, device, folder
         with zipfile.ZipFile(path) as zf:
             names = set(check_members(zf, what))  # no member outside the folder it is unpacked into
+    except InputFileError as exc:
+        raise InterfaceError(str(exc)) from None
     except (zipfile.BadZipFile, EOFError):
         raise InterfaceError(f"{what} is not an FMU: not a zip archive (or a truncated one)") from None
     except OSError as exc:

@@ -178,10 +178,13 @@ def check_fmu(path, label, expected):
     """An FMU file's model description checked against the variables the master exchanges, FMI 2.0
     or 3.0 (`master.simulator.read_fmu` / `check_interface`, or their 3.0 forms); nothing is loaded.
     Returns the model description."""
-    from .input_files import MAX_ARCHIVE_BYTES, check_input_file
+    from .input_files import MAX_ARCHIVE_BYTES, InputFileError, check_input_file
     from .simulator import read_fmu
 
-    check_input_file(path, f"{label} FMU", MAX_ARCHIVE_BYTES, "an FMU file")  # before fmpy opens it
+    try:  # before fmpy opens it
+        check_input_file(path, f"{label} FMU", MAX_ARCHIVE_BYTES, "an FMU file")
+    except InputFileError as exc:
+        raise InterfaceError(str(exc)) from None
     try:
         version = model_description(path).fmiVersion
     except Exception:  # noqa: BLE001 - read_fmu says what is wrong with the file

@@ -170,7 +170,7 @@ def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions
         for info in src.infolist():
             out.writestr(info, src.read(info))
         out.writestr(member, "x")
-    with pytest.raises(InterfaceError, match="absolute or parent paths"):
+    with pytest.raises(InterfaceError, match="refused \\(an unpacker could write outside its folder"):
         check_fmu(bad, "vehicle", expected_variables("vehicle"))
 
 
