@@ -344,3 +344,23 @@ def test_a_unicode_out_on_an_ascii_terminal_is_written_and_shown_escaped(short, 
                            env={"PYTHONIOENCODING": "ascii"})
     assert rc == 0 and "Traceback" not in err, err
     assert "r\\xe9sultats" in stdout and (out / "summary.json").is_file()
+
+
+def test_a_build_that_cannot_make_the_native_vehicle_although_a_compiler_exists_fails(monkeypatch, tmp_path):
+    """ulimit -n 20; mbej-cosim build exited 0 without the native vehicle (zig could not spawn its
+    processes; how many it needs depends on its cache, so the failure is given here)."""
+    import mbej_build
+    import mbej_build.native
+    from mbej_common import ckernel
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("compiling MbejVehicleNative for x86_64-linux failed (1): ProcessFdQuotaExceeded")
+
+    monkeypatch.setattr(mbej_build, "build_fmus", lambda *a, **k: {})
+    monkeypatch.setattr(mbej_build.native, "build_native_fmus", fails)
+    monkeypatch.setattr(ckernel, "find_compiler", lambda: "/usr/bin/cc")
+    rc, out, err = call("build", "--fmu-dir", tmp_path / "fmus")
+    assert rc == 1 and "error: the native vehicle FMUs were not built" in err and "ProcessFdQuotaExceeded" in err, err
+    monkeypatch.setattr(ckernel, "find_compiler", lambda: None)  # without a compiler: the documented warning
+    rc, out, err = call("build", "--fmu-dir", tmp_path / "fmus")
+    assert rc == 0 and "error" not in err and "were not built" in err, err
