@@ -154,6 +154,19 @@ def check_joint(p: MBEJParams):
     require(n <= MAX_JOINT_DOF, "joint mesh", f"{n:.3g} DOF", f"at most {MAX_JOINT_DOF} degrees of freedom (the dense "
             f"eigen-solution grows as DOF^3; from L_Z = {p.L_Z!r} m, s_xb = {p.s_xb!r} m, n_xb = {p.n_xb}, "
             f"n_el_cb = {p.n_el_cb}, n_el_xb = {p.n_el_xb}; default 1070)")
+    # the crossbeams next to the CB ends: an interval between a beam end and XB 1 (or the last XB) makes its
+    # own elements, of its length when it is short (x_xb1 = 1e-300 gave a 1e-300 m element, 12 E I / l^3
+    # infinite and a NaN basis); at most 1e3 times shorter than the mesh's own elements, whose stiffness it
+    # then exceeds 1e9 times (9 of the 16 digits of the assembly left), or none (x_xb1 = 0)
+    l_el = p.s_xb / p.n_el_cb
+    x_last = p.x_xb1 + (p.n_xb - 1) * p.s_xb
+    for a, b, where in ((0.0, p.x_xb1, "between the CB end x = 0 and XB 1"),
+                        (x_last, p.L_Z, f"between XB {p.n_xb} at x = {x_last:.6g} m and the CB end x = L_Z")):
+        gap = b - a
+        n_el = max(1, math.ceil(round(gap / p.s_xb * p.n_el_cb, 9))) if gap > 0 else 0
+        require(gap <= 0.0 or gap / n_el >= 1e-3 * l_el, "x_xb1", p.x_xb1,
+                f"such that the stretch {where} is 0 or makes elements at least 1e-3 of the mesh's "
+                f"(s_xb / n_el_cb = {l_el:.4g} m): it is {gap:.4g} m")
     # the elements a bearing's node belongs to: (label, length, E I, rho A)
     cb = ("CB element (12 E I_Z / l^3, l = s_xb / n_el_cb", p.s_xb / p.n_el_cb, p.E * p.I_Z, p.rhoA_Z)
     xb_in = ("XB element (12 E I_H / l^3, l = (B + BZ) / n_el_xb", (p.B + p.BZ) / p.n_el_xb, p.E * p.I_H, p.rhoA_H)

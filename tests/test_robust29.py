@@ -364,3 +364,29 @@ def test_a_build_that_cannot_make_the_native_vehicle_although_a_compiler_exists_
     monkeypatch.setattr(ckernel, "find_compiler", lambda: None)  # without a compiler: the documented warning
     rc, out, err = call("build", "--fmu-dir", tmp_path / "fmus")
     assert rc == 0 and "error" not in err and "were not built" in err, err
+
+
+def test_a_crossbeam_next_to_a_beam_end_makes_no_element_too_short():
+    """[joint] x_xb1 = 1e-300 made a 1e-300 m element: a traceback from the eigen-solution (issue 29's
+    fault matrix, benchmarks/fault_matrix.py); now refused naming x_xb1, 0 (a crossbeam at the end)
+    still allowed."""
+    from master.scenario_checks import check_joint
+    from mbej_common.parameters import ParameterError
+    from mbej_fmu.params import MBEJParams
+    with pytest.raises(ParameterError, match="x_xb1 = 1e-300 .* stretch between the CB end x = 0 and XB 1"):
+        check_joint(MBEJParams(x_xb1=1e-300))
+    check_joint(MBEJParams(x_xb1=0.0))
+    check_joint(MBEJParams())
+
+
+@pytest.mark.slow  # about 25 fresh processes
+def test_a_sample_of_the_fault_matrix_ends_cleanly(tmp_path):
+    """benchmarks/fault_matrix.py --fast --sample 24: options, scenario keys and special files, each a
+    clean refusal, a valid run or a failure found while running; no traceback, crash or hang."""
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location(
+        "fault_matrix", Path(__file__).resolve().parents[1] / "benchmarks" / "fault_matrix.py")
+    fm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fm)
+    assert fm.main(["--fast", "--sample", "24", "--jobs", "2", "--fmu-dir", str(tmp_path / "fmus")]) == 0
