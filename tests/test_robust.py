@@ -147,11 +147,11 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
     codes = []
     # where: the phase's bar at 0 % (its FMUs starting: instantiate, initialise) or past it (the time loop);
     # the reference runs in its own process beside the crossing (its bar shown once the crossing is done):
-    # at 5 km/h and 2.5e-4 s steps (~20 000 exchanges, ~4 s with the native vehicle) it is still under
-    # way then, so that the Ctrl-C sent after its bar moved lands in its loop (the bar lags the loop by up
-    # to 0.25 s)
+    # at 2 km/h and 2.5e-4 s steps (~50 000 exchanges; at 5 km/h, ~20 000, ~4 s with the PythonFMU joint, it
+    # finished beside the crossing with the native one) it is still under way then, so that the Ctrl-C sent
+    # after its bar moved lands in its loop (the bar lags the loop by up to 0.25 s)
     slow_ref = tmp_path / "slow_ref.toml"
-    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 2.0"))
     plan = [("crossing", False), ("crossing", True), ("reference run", True), ("reference run", False),
             ("crossing", True)]
     for i, (part, in_loop) in enumerate(plan):

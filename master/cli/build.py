@@ -45,7 +45,7 @@ def cmd_build(args):
             if find_compiler() is None:  # documented: without a C compiler, the FMUs for Python hosts only
                 log(f"the {model.name} FMUs were not built: {exc}")
             else:  # a compiler that failed (ulimit -n 20 exited 0 without the native vehicle): a failure
-                native_failed = native_failed or exc
+                native_failed = native_failed or (model, exc)
     if last[1] is not None:
         times[last[1]] = time.perf_counter() - last[0]
     for name, path in paths.items():
@@ -54,6 +54,8 @@ def cmd_build(args):
     print(f"wall time {seconds(total)}" + (": " + ", ".join(f"{k.split(' (')[0]} {seconds(v)}" for k, v in times.items())
                                            if times else " (nothing to build)"))
     if native_failed is not None:
-        log(f"error: native FMUs were not built: {native_failed}")
+        model, exc = native_failed
+        log(f"error: the native {'vehicle' if model.name.startswith('vehicle') else 'joint'} FMUs were not built: "
+            f"{exc}")
         return 1
     return 0
