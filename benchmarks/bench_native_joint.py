@@ -53,7 +53,7 @@ def c_host(fmu_dir, work, repeats):
     from fmpy import extract, read_model_description
 
     from master.cli import main, make_parser, scenario_input
-    from test_native_joint import _host_args, _setup_file, _values
+    from test_native_joint_hosts import _host_args, _setup_file, _values
     cc = shutil.which("cc") or shutil.which("gcc")
     exe = work / "pair_host"
     subprocess.run([cc, "-std=c99", "-O2", "-o", str(exe), str(ROOT / "tests" / "c_host" / "pair_host.c"), "-ldl"],

@@ -233,9 +233,10 @@ def _scenario_keys():
                                     "bridging", "dh_1", "exit_step")])
 
 
-# values of magnitude 1e-300 that are a physical limit, not nonsense: no damping, no offset, XB 1 at the end
+# values of magnitude 1e-300 that are a physical limit, not nonsense: no damping, no offset (x_xb1 = 1e-300 is
+# not XB 1 at the end, 0 is: it made a 1e-300 m element, test_a_crossbeam_next_to_a_beam_end_makes_no_element_too_short)
 TINY_VALID = {("vehicle", k) for k in ("k_s1", "k_s2", "c_s1", "c_s2", "C_T1", "C_T2")} | {
-    ("joint", k) for k in ("x_xb1", "c_box", "c1", "c2", "zeta_s", "f_cut")} | {
+    ("joint", k) for k in ("c_box", "c1", "c2", "zeta_s", "f_cut")} | {
     ("run", k) for k in ("bridging", "dh_1", "exit_step")}
 HUGE_VALID = {("joint", "f_cut")}  # every mode kept
 
