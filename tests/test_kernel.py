@@ -26,7 +26,7 @@ from master.monolithic import Monolithic
 from master.scenario import build_scenario
 from vehicle_fmu import kernel
 from vehicle_fmu.model import Vehicle, static_tire_loads
-from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
+from vehicle_fmu.params import G, N_CB, RunParams, SurfaceParams, VehicleParams
 from vehicle_fmu.tire import FlexibleRollerTire
 
 RTOL = 1e-12  # the bound, relative to each quantity's scale
@@ -419,6 +419,11 @@ def test_deepcopy_and_pickle_keep_the_state():
 
 
 # --------------------------------------------------------------------------- in the FMU
+def _output_names(path):
+    from fmpy import read_model_description
+    return [v.name for v in read_model_description(str(path)).modelVariables if v.causality == "output"]
+
+
 def _vehicle_fmu_run(path, n_steps, logs):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -478,8 +483,12 @@ def test_vehicle_fmu_runs_on_the_compiled_kernel_and_equals_its_python_fallback(
     assert len(said) == 1 and "compiled kernel" in said[0] and "resources" in said[0] \
         and f"vehicle_fmu_{stamp['sha256'][:8]}" in said[0], said
     scale = np.maximum(np.abs(out_py).max(axis=0), 1e-300)
+    # an acceleration is the small rest of forces of the static load's size (a wheel at rest: ~1e-2
+    # m/s^2 out of terms of ~10 g): its round-off is that of g, not of its own largest value
+    acc = np.array([n.startswith("acc_") for n in _output_names(fmus_built["vehicle"])])
+    scale[acc] = np.maximum(scale[acc], G)
     worst = float(np.max(np.abs(out_c - out_py) / scale))
-    print(f"FMU compiled vs Python: worst difference / max |output| {worst:.1e}")
+    print(f"FMU compiled vs Python: worst difference / max(|output|, g for accelerations) {worst:.1e}")
     assert worst <= RTOL
 
 

@@ -180,7 +180,10 @@ def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipp
                          str(vr["F_RL"])]).stdout)
     key = f"peak_{vr['F_RL']}"
     assert win["steps"] == lin["steps"] == round(STOP / STEP)
-    assert win[key] == pytest.approx(lin[key], rel=1e-12, abs=0)
+    assert win[key] == lin[key]   # the same bits (issue 29.5: the model's asin is pmath's, not the C library's)
+    w, l_ = np.loadtxt(tmp_path / "w.txt", ndmin=2), np.loadtxt(tmp_path / "l.txt", ndmin=2)
+    assert w.shape == l_.shape and w.shape[0] > 100
+    np.testing.assert_array_equal(w, l_)   # every point of the history (%.17g: the double's exact value)
     print(f"\nwin64 DLL under wine: peak F_RL {win[key]!r} N, Linux {lin[key]!r} N "
           f"({abs(win[key] / lin[key] - 1):.1e} apart)")
 

@@ -3,9 +3,9 @@
 Tolerances.  The C master (``tests/c_host/pair_host.c``) couples the FMUs as libcosim couples them
 (fixed step, plain Jacobi, the same calls in the same order), so their peaks agree to round-off: 1e-9,
 the issue's bound (measured 6e-15).  The joint alone, driven by exact forces, gives the same bits on
-every platform (its elementary functions are ours, ``mbej_common/c/pmath.c``); the vehicle keeps the C
-libraries' asin (docs/decisions.md), so a coupled crossing on Windows agrees with Linux to round-off,
-not to the bit.
+every platform (its elementary functions are ours, ``mbej_common/c/pmath.c``), and so does the coupled
+crossing (the vehicle's asin is pmath's too): the histories of the tire force and the deflection recorded
+by the C master on x86_64 Windows (wine) and aarch64 Linux (qemu) have the bits of x86_64 Linux's.
 """
 from __future__ import annotations
 
@@ -93,24 +93,37 @@ def libcosim_native(native_archive):
     return ssp.run_libcosim(native_archive[0])
 
 
-@pytest.mark.slow  # compiles a C master, runs libcosim
-def test_the_whole_crossing_runs_with_no_python_in_the_process(native_archive, libcosim_native, tmp_path):
-    """Both native FMUs of the exported archive coupled by a small C master under ``env -i``: no
-    libpython mapped, and the peak tire force and CB1 deflection of libcosim's run of the same archive
-    (the same scheme: fixed step, plain Jacobi) to 1e-9 (measured: 6e-15)."""
+@pytest.fixture(scope="module")
+def linux_crossing(native_archive, tmp_path_factory):
+    """The C master (built here) on the archive's x86_64 Linux binaries under ``env -i``: (its output as
+    `_values`, the recorded value references)."""
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    exe = tmp_path / "pair_host"
+    tmp = tmp_path_factory.mktemp("pair_linux")
+    exe = tmp / "pair_host"
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
                     str(HERE / "c_host" / "pair_host.c"), "-ldl"], check=True, capture_output=True, text=True)
     archive, sc, fmus = native_archive
-    rec = _setup_file(sc, fmus, tmp_path / "setup.txt")
+    rec = _setup_file(sc, fmus, tmp / "setup.txt")
     run = subprocess.run(["env", "-i", str(exe), *_host_args(fmus, "linux64", ".so", lambda p: p.as_uri()),
-                          str(tmp_path / "setup.txt"), repr(sc.stop_time), "0.0002"],
+                          str(tmp / "setup.txt"), repr(sc.stop_time), "0.0002"],
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
-    out = _values(run.stdout)
+    return _values(run.stdout), rec
+
+
+def _bits(out):
+    """The history hashes in the order the master printed them (the recorded outputs' order)."""
+    return [v for k, v in out.items() if k.startswith("bits_")]
+
+
+@pytest.mark.slow  # compiles a C master, runs libcosim
+def test_the_whole_crossing_runs_with_no_python_in_the_process(linux_crossing, libcosim_native):
+    """Both native FMUs of the exported archive coupled by a small C master under ``env -i``: no
+    libpython mapped, and the peak tire force and CB1 deflection of libcosim's run of the same archive
+    (the same scheme: fixed step, plain Jacobi) to 1e-9 (measured: 6e-15)."""
+    out, rec = linux_crossing
     assert out["libpython_mapped"] == 0 and out["steps"] == len(libcosim_native.t)
     F, y = libcosim_native.values["vehicle.F_RL"], libcosim_native.values["mbej.y_mon_1"]
     assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
@@ -128,10 +141,10 @@ def _wine():
 @pytest.mark.slow  # wine starts a Windows environment (~1 s, 10 s the first time)
 @pytest.mark.skipif(_wine() is None, reason="wine is not installed (apt-get install wine64)")
 def test_the_windows_dlls_run_the_crossing_in_a_windows_c_master_under_wine(native_archive, libcosim_native,
-                                                                           tmp_path):
-    """The same C master cross-compiled for Windows with zig, on the archive's win64 DLLs: libcosim's
-    peaks to 1e-9 (the Windows C library's elementary functions round differently from glibc's:
-    measured 1e-15 on these peaks)."""
+                                                                           linux_crossing, tmp_path):
+    """The same C master cross-compiled for Windows with zig, on the archive's win64 DLLs: the histories
+    of F_RL and y_mon_1 with the bits of the Linux run (issue 29.5: no elementary function of the C
+    libraries in either model), and so libcosim's peaks."""
     zig = [sys.executable, "-m", "ziglang"]
     exe = tmp_path / "pair_host.exe"
     subprocess.run([*zig, "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(exe),
@@ -148,6 +161,7 @@ def test_the_windows_dlls_run_the_crossing_in_a_windows_c_master_under_wine(nati
     assert out["steps"] == len(libcosim_native.t)
     assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
     assert abs(out[f"min_1_{rec[1]}"] / y.min() - 1) <= 1e-9
+    assert len(_bits(out)) == 2 and _bits(out) == _bits(linux_crossing[0]), (out, linux_crossing[0])
 
 
 @pytest.mark.slow  # four tools, two archives
@@ -184,9 +198,10 @@ def test_every_tool_gives_the_all_native_archive_the_peaks_of_the_pythonfmu_join
 @pytest.mark.skipif(shutil.which("qemu-aarch64") is None or not Path("/usr/aarch64-linux-gnu").is_dir(),
                     reason="qemu-user and libc6-arm64-cross are not installed")
 def test_the_aarch64_binaries_run_the_crossing_under_qemu(native_archive, native_fmus, native_joint, libcosim_native,
-                                                          tmp_path):
+                                                          linux_crossing, tmp_path):
     """The aarch64-linux binaries (in the FMI 3.0 FMUs; one library exports the fmi2 functions too) in the
-    C master cross-compiled for aarch64 with zig, under qemu-user: libcosim's peaks to 1e-9."""
+    C master cross-compiled for aarch64 with zig, under qemu-user: the histories of F_RL and y_mon_1 with
+    the bits of the x86_64 Linux run (no fused multiply-add: -ffp-contract=off), and so libcosim's peaks."""
     archive, sc, fmus = native_archive
     exe = tmp_path / "pair_host_arm64"
     subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "aarch64-linux-gnu.2.17", "-O2", "-o", str(exe),
@@ -209,6 +224,7 @@ def test_the_aarch64_binaries_run_the_crossing_under_qemu(native_archive, native
     assert out["steps"] == len(libcosim_native.t)
     assert abs(out[f"max_0_{rec[0]}"] / F.max() - 1) <= 1e-9
     assert abs(out[f"min_1_{rec[1]}"] / y.min() - 1) <= 1e-9
+    assert len(_bits(out)) == 2 and _bits(out) == _bits(linux_crossing[0]), (out, linux_crossing[0])
     print(f"\naarch64 under qemu: peak F_RL {out[f'max_0_{rec[0]}']!r} N, libcosim (x86_64) {F.max()!r} N")
 
 

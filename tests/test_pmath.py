@@ -508,3 +508,20 @@ def test_macos_builds_compile_cleanly(target, tmp_path):
                     "-o", str(tmp_path / "pmath.o"), str(PMATH)], check=True, capture_output=True, text=True,
                    timeout=900)
 
+
+
+def test_the_python_twin_of_asin_gives_pm_asin_s_bits(pm):
+    """``mbej_common.pmath.asin`` (the vehicle's Python reference uses it, so that the reference and
+    the C model give the same bits): equal to pm_asin to the bit on the random inputs of every range
+    (a quarter of each, for time) and the special values, and it can differ from glibc's."""
+    from mbej_common.pmath import asin
+    special = np.array([0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 0.975, 2.0 ** -26, 2.0 ** -27, 5e-324,
+                        np.nextafter(1.0, 0.0), 1.0 + 2 ** -52, -3.0, np.inf, -np.inf, np.nan])
+    xs = [special] + [x[: N // 4] for x in _inputs("asin").values()]
+    x = np.concatenate(xs)
+    twin = np.array([asin(v) for v in x.tolist()], dtype=np.float64)
+    c = pm("asin", x)
+    differ = np.flatnonzero(_bits(twin) != _bits(c))
+    assert differ.size == 0, [(x[i], twin[i], c[i]) for i in differ[:5]]
+    finite = x[special.size:]
+    assert np.count_nonzero(_bits(twin[special.size:]) != _bits(_glibc("asin", finite))) > 0  # not math.asin

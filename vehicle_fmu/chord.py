@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+from mbej_common.pmath import asin  # the C model's own (pm_asin): the same bits
+
 
 def half_chord(r0, e):
     """Half-length [m] of the chord at depth e [m] below the top of a circle of radius r0 [m]."""
@@ -67,7 +69,7 @@ def line_interval(r0, A, g):
 
 def S_int(r2, r0, x):
     """Integral of sqrt(r0^2 - xi^2) from 0 to x."""
-    return 0.5 * (x * math.sqrt(r2 - x * x) + r2 * math.asin(x / r0))
+    return 0.5 * (x * math.sqrt(r2 - x * x) + r2 * asin(x / r0))
 
 
 def T_int(r2, x):
@@ -84,7 +86,7 @@ def flat_tread(r0, f):
     if a <= 0.0:
         return 0.0, 0.0
     # integral of Delta over |xi| < a:  G = a (f - r0) + r0^2 asin(a / r0)
-    G = a * (f - r0) + r0 * r0 * math.asin(a / r0)
+    G = a * (f - r0) + r0 * r0 * asin(a / r0)
     F = G / (2.0 * a)
     dF = 1.0 - F * (r0 - f) / (a * a)
     return F, dF

@@ -33,17 +33,18 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mbej_common.ckernel import (compile_library, compiler_command, find_compiler,  # noqa: F401  (this package's too)
-                                 required_compiler)
+from mbej_common.ckernel import (PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES, compile_library,  # noqa: F401
+                                 compiler_command, find_compiler, required_compiler)
 
 from . import layout
 from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = tuple(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c"))
+PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c")),
+                   *PMATH_SOURCES)  # asin: our own (mbej_common/c/pmath.c), the same bits on every platform
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
-HEADERS = tuple(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h"))
+HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h")), *PMATH_HEADERS)
 GENERATED = "vehicle_generated.h"
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno",
@@ -136,7 +137,7 @@ def compile_command(cc, include, sources, output, defines=(), cflags=(), ldflags
     """The command line that compiles ``sources`` with `CFLAGS` (+ ``cflags``, e.g. a zig target) and the
     generated header's folder ``include`` into the shared library ``output``."""
     ld = LDFLAGS if ldflags is None else ldflags
-    return [*cc, *CFLAGS, *cflags, f"-I{include}", f"-I{C_DIR}", *defines, "-o", str(output),
+    return [*cc, *CFLAGS, *cflags, f"-I{include}", f"-I{C_DIR}", f"-I{PMATH_DIR}", *defines, "-o", str(output),
             *map(str, sources), *ld]
 
 

@@ -71,6 +71,8 @@ from __future__ import annotations
 
 import math
 
+from mbej_common.pmath import asin  # the C model's own (pm_asin): the same bits
+
 from .chord import S_int, T_int, line_interval
 
 _INF = float("inf")
@@ -182,8 +184,8 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         if beta <= alpha:
             continue
         L = beta - alpha
-        Sb = 0.5 * (beta * math.sqrt(r2 - beta * beta) + r2 * math.asin(beta / r0))
-        Sa = 0.5 * (alpha * math.sqrt(r2 - alpha * alpha) + r2 * math.asin(alpha / r0))
+        Sb = 0.5 * (beta * math.sqrt(r2 - beta * beta) + r2 * asin(beta / r0))
+        Sa = 0.5 * (alpha * math.sqrt(r2 - alpha * alpha) + r2 * asin(alpha / r0))
         q = Ktr * ((d - r0) * L + Sb - Sa) + CT * dd * L
         if q < 0.0:  # round-off only: the integrand is >= 0 on the loaded interval
             q = 0.0

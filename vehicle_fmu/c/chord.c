@@ -1,6 +1,8 @@
 /* Circle geometry of the tread: vehicle_fmu/chord.py in C, operation for operation (see chord.h). */
 #include <math.h>
 
+#include "pmath.h"
+
 #include "chord.h"
 
 /* _line_interval: where the line A + g xi lies above the cap h(xi); returns 0 for None */
@@ -71,7 +73,7 @@ int chord_line_interval(double r0, double A, double g, double iv[4])
 
 double chord_S(double r2, double r0, double x)
 {
-    return 0.5 * (x * sqrt(r2 - x * x) + r2 * asin(x / r0));
+    return 0.5 * (x * sqrt(r2 - x * x) + r2 * pm_asin(x / r0));
 }
 
 double chord_T(double r2, double x)
@@ -97,8 +99,8 @@ void chord_flat_tread(double r0, double f, double *F, double *dF)
         *dF = 0.0;
         return;
     }
-    /* integral of Delta over |xi| < a:  G = a (f - r0) + r0^2 asin(a / r0) */
-    double G = a * (f - r0) + r0 * r0 * asin(a / r0);
+    /* integral of Delta over |xi| < a:  G = a (f - r0) + r0^2 pm_asin(a / r0) */
+    double G = a * (f - r0) + r0 * r0 * pm_asin(a / r0);
     *F = G / (2.0 * a);
     *dF = 1.0 - *F * (r0 - f) / (a * a);
 }

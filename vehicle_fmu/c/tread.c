@@ -2,6 +2,8 @@
  * for operation (same operations, comparisons and branches; see tire.h). */
 #include <math.h>
 
+#include "pmath.h"
+
 #include "chord.h"
 #include "tire.h"
 
@@ -206,8 +208,8 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         if (beta <= alpha)
             continue;
         double L = beta - alpha;
-        double Sb = 0.5 * (beta * sqrt(r2 - beta * beta) + r2 * asin(beta / r0));
-        double Sa = 0.5 * (alpha * sqrt(r2 - alpha * alpha) + r2 * asin(alpha / r0));
+        double Sb = 0.5 * (beta * sqrt(r2 - beta * beta) + r2 * pm_asin(beta / r0));
+        double Sa = 0.5 * (alpha * sqrt(r2 - alpha * alpha) + r2 * pm_asin(alpha / r0));
         double q = Ktr * ((d - r0) * L + Sb - Sa) + CT * dd * L;
         if (q < 0.0)
             q = 0.0;
