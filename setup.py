@@ -20,7 +20,7 @@ from setuptools.command.build_ext import build_ext
 from setuptools.errors import CompileError
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))  # the kernel_build modules import this tree's mbej_common.ckernel, vehicle_fmu.layout (no numpy)
+sys.path.insert(0, str(HERE))  # the kernel_build modules import this tree's cosim_common.ckernel, vehicle_fmu.layout (no numpy)
 
 
 # this source tree's packages (their __init__ import nothing: no numpy in a bare build environment)

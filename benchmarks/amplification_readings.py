@@ -4,7 +4,7 @@ a slow one (docs/calibration.md, "Per-beam amplification"): the amplification y_
 * the CB's own peak force alone, placed where it acted (G_mon restricted to that CB's columns);
 * every contact force at the instant of that CB's peak force;
 * the peak over the event of the static deflection under the contact forces as they acted (the
-  definition of master.impact.beam_loads).
+  definition of master.evaluation.impact.beam_loads).
 
 A crossing at 10 km/h is nearly quasi-static (its tire excitation aside), so a reading that measures
 the beam's response should give ~1 there.
@@ -18,10 +18,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from master.impact import EVENTS, event_masks  # noqa: E402
-from master.monolithic import Monolithic  # noqa: E402
-from master.scenario import build_scenario  # noqa: E402
-from master.static_reference import flexibility  # noqa: E402
+from master.evaluation.impact import EVENTS, event_masks  # noqa: E402
+from master.engines.monolithic import Monolithic  # noqa: E402
+from master.inputs.scenario import build_scenario  # noqa: E402
+from master.engines.static_reference import flexibility  # noqa: E402
 
 
 def readings(speed_kmh):

@@ -22,12 +22,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from master.cli.options import fmu_paths  # noqa: E402
-from master.cosim import CoSimulation, CosimOptions  # noqa: E402
-from mbej_build import build_fmus  # noqa: E402
-from master.monolithic import Monolithic, joint_stepper  # noqa: E402
-from master.scenario import build_scenario  # noqa: E402
-from master.simulator import FMUSimulator as Simulator  # noqa: E402
+from master.run.fmus import fmu_paths  # noqa: E402
+from master.engines.cosim import CoSimulation, CosimOptions  # noqa: E402
+from fmu_build import build_fmus  # noqa: E402
+from master.engines.monolithic import Monolithic, joint_stepper  # noqa: E402
+from master.inputs.scenario import build_scenario  # noqa: E402
+from master.coupling.simulator import FMUSimulator as Simulator  # noqa: E402
 
 
 class _Timed:

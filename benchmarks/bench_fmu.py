@@ -27,9 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from mbej_build import build_fmus  # noqa: E402
+from fmu_build import build_fmus  # noqa: E402
 from mbej_fmu import interface as mbej_if  # noqa: E402
-from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
+from mbej_fmu.model import MBEJModel, modal_stepper  # noqa: E402
 from mbej_fmu.params import MBEJParams  # noqa: E402
 from vehicle_fmu import interface as veh_if  # noqa: E402
 from vehicle_fmu.model import Vehicle  # noqa: E402
@@ -124,7 +124,7 @@ def bench_mbej(path, tmp, calls, repeats):
     outs = [vr[f"{q}_{w}_{i}"] for q in ("y_beam", "v_beam") for w in mbej_if.WHEELS
             for i in range(1, 6)]
     x = [mbej_if.X_WHEELS_START[w] for w in mbej_if.WHEELS]
-    st = ModalStepper(MBEJModel(MBEJParams()), 5e-5, x, 6.0)
+    st = modal_stepper(MBEJModel(MBEJParams()), 5e-5, x, 6.0)
     st.reset()
     F = np.full((4, 5), 1e4)
     values = list(F.ravel()) + x

@@ -111,8 +111,8 @@ def _host_runs(fmus, out, repeats, label, blas_threads=None):
 
 def _ecos_vs_master(fmus, out, repeats):
     from master import ssp
-    from master.cosim import CoSimulation, CosimOptions
-    from master.scenario import build_scenario
+    from master.engines.cosim import CoSimulation, CosimOptions
+    from master.inputs.scenario import build_scenario
     sc = build_scenario()
     archive = ssp.export_ssp(sc, out / "basic.ssp", step=STEP, fmu_paths=fmus)
     _, n = ssp.run._grid(ssp.check_ssp(archive), None, None)
@@ -146,7 +146,7 @@ def main():
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_hosts_"))
     out.mkdir(parents=True, exist_ok=True)
-    from mbej_build import build_fmus
+    from fmu_build import build_fmus
     fmus = build_fmus(out / "fmus")
     load = os.getloadavg()[0]
     t0 = time.perf_counter()

@@ -10,7 +10,7 @@ the gaps and beams, where the contact is costliest: ``--steps`` steps of 5e-5 s 
 The beams move (y = -1 mm + 0.5 mm sin, v = 0.03 m/s cos) so every segment is elastic and
 moving.  Two calling patterns:
 
-* ``monolithic``: what master/monolithic.py does per internal step: ``set_beam``, ``evaluate``,
+* ``monolithic``: what master/engines/monolithic.py does per internal step: ``set_beam``, ``evaluate``,
   read F_beam, F_tire, acc_w, a_patch, ``advance(1)`` (Python overhead of five calls included);
 * ``fmu``: what the FMU does per communication step of 2 internal steps: ``set_beam``,
   ``advance(2)`` (the internal steps loop inside the kernel).

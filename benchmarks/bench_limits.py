@@ -1,4 +1,4 @@
-"""The per-point and per-step costs behind master/limits.py's expected wall times (`COSTS`).
+"""The per-point and per-step costs behind master/run/plan.py's expected wall times (`COSTS`).
 
 Monolithic: the basic crossing without far steps (a point per internal step) and a crossing
 with a 50 m approach (far steps over most of it: few points, the same internal steps per second)
@@ -27,11 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from master.cli.options import fmu_paths  # noqa: E402
-from master.cosim import CoSimulation, CosimOptions  # noqa: E402
-from master.limits import COSTS  # noqa: E402
-from master.monolithic import Monolithic  # noqa: E402
-from master.scenario import build_scenario  # noqa: E402
+from master.run.fmus import fmu_paths  # noqa: E402
+from master.engines.cosim import CoSimulation, CosimOptions  # noqa: E402
+from master.run.plan import COSTS  # noqa: E402
+from master.engines.monolithic import Monolithic  # noqa: E402
+from master.inputs.scenario import build_scenario  # noqa: E402
 
 
 def workload():

@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mbej_fmu import kernel  # noqa: E402
-from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
+from mbej_fmu.model import MBEJModel, modal_stepper  # noqa: E402
 from mbej_fmu.params import N_CB, MBEJParams  # noqa: E402
 from mbej_fmu.testloads import RL, RR, run_patch_crossing  # noqa: E402
 
@@ -70,7 +70,7 @@ def timing(dt=5e-5, n_comm=20, repeats=15, n_calls=2000):
     F_two = np.zeros((4, N_CB))
     F_two[RL, 2], F_two[RR, 3] = 5e4, 4e4                                 # the rear axle on one CB each
     F_none = np.zeros((4, N_CB))                                         # the vehicle on a deck
-    steppers = {i: ModalStepper(model, dt, X_WHEELS, X_MON, impl=i) for i in impls}
+    steppers = {i: modal_stepper(model, dt, X_WHEELS, X_MON, impl=i) for i in impls}
     s0 = steppers["python"]
     print(f"f_cut = {s0.f_cut:g} Hz: {s0.n_modes} modes, method {s0.method}, cond(V) = {s0.cond_V:.1e}")
     fns = {"reference (45, 610) @ (610,)": _reference()}
@@ -104,10 +104,10 @@ sys.path.insert(0, {root!r})
 t0 = time.perf_counter()
 from threadpoolctl import threadpool_limits
 threadpool_limits(1)
-from mbej_fmu.model import MBEJModel, ModalStepper
+from mbej_fmu.model import MBEJModel, modal_stepper
 model = MBEJModel()
 t1 = time.perf_counter()
-ModalStepper(model, 5e-5, [5.93, 7.93, 6.0, 7.86], 6.0)
+modal_stepper(model, 5e-5, [5.93, 7.93, 6.0, 7.86], 6.0)
 t2 = time.perf_counter()
 print(json.dumps({{"import_and_model_s": t1 - t0, "stepper_s": t2 - t1}}))
 """
@@ -141,7 +141,7 @@ def startup(repeats=5):
     empty basis cache folder (cold), then with the folder it filled (warm)."""
     from fmpy import extract, read_model_description
 
-    from mbej_build import build_fmus
+    from fmu_build import build_fmus
     with tempfile.TemporaryDirectory(prefix="mbej_bench_") as tmp:
         fmu = build_fmus(Path(tmp) / "fmus", only=["mbej"])["mbej"]
         md = read_model_description(str(fmu))
@@ -157,7 +157,7 @@ def startup(repeats=5):
     med = {k: statistics.median(v) for k, v in res.items()}
     print(f"\nstart-up in a fresh process, median of {repeats} (cold: empty basis cache; warm: the file the cold "
           f"run wrote):")
-    print(f"  ModalStepper(...) construction: cold {med['stepper cold']:.3f} s, warm {med['stepper warm']:.3f} s "
+    print(f"  modal_stepper(...) construction: cold {med['stepper cold']:.3f} s, warm {med['stepper warm']:.3f} s "
           f"({med['stepper cold'] / med['stepper warm']:.0f}x)")
     print(f"  joint FMU instantiate .. exitInitializationMode: cold {med['FMU cold']:.3f} s, warm "
           f"{med['FMU warm']:.3f} s ({med['FMU cold'] / med['FMU warm']:.1f}x)")
@@ -167,12 +167,12 @@ def startup(repeats=5):
 def monolithic(repeats=7):
     """Per internal step of the basic crossing: the monolithic engine with the numpy joint, with the
     compiled joint, and with a joint that costs nothing (the rest of the loop), interleaved."""
-    import master.monolithic as mono
-    from master.scenario import build_scenario
+    import master.engines.monolithic as mono
+    from master.inputs.scenario import build_scenario
 
     class Free:
         """A joint that costs nothing (its outputs stay 0): what the rest of the loop costs.  It has
-        what `master.inprocess.JointSimulator` uses of a stepper (the wheel paths, steps of one or
+        what `master.engines.inprocess.JointSimulator` uses of a stepper (the wheel paths, steps of one or
         many internal steps)."""
         y, ydot, y_monitor = np.zeros((4, N_CB)), np.zeros((4, N_CB)), np.zeros(N_CB)
 
@@ -225,7 +225,7 @@ def monolithic(repeats=7):
 
 
 def _peaks(model, f_cut, dt=2e-5, static_correction=False):
-    s = ModalStepper(model, dt, X_WHEELS, X_MON, f_cut=f_cut, static_correction=static_correction)
+    s = modal_stepper(model, dt, X_WHEELS, X_MON, f_cut=f_cut, static_correction=static_correction)
     _, Y, Ym = run_patch_crossing(s, model.p)
     return s.n_modes, Y[:, [RL, RR]].min(axis=0), Ym.min(axis=0)
 

@@ -13,7 +13,7 @@ and the basic crossing in our master against the monolithic run.
 2. The basic crossing (``build_scenario()``, no reference run): monolithic (``Monolithic().run``),
    and co-simulated with the default options (Jacobi, 2e-4 s, the pythonfmu joint FMU) with the
    pythonfmu vehicle, the native FMI 2.0 vehicle and the native FMI 3.0 vehicle (through
-   ``master.simulator_fmi3.open_simulator``); wall time of the time loop (``History.wall_time``, the
+   ``master.coupling.fmi3_simulator.open_simulator``); wall time of the time loop (``History.wall_time``, the
    FMUs' start-up apart), median of the repeats, each repeat running all four in turn, so the
    ratios come from the same moments of a machine whose speed drifts.
 3. With ``--cli``: the commands themselves, ``python -m master.cli run --json --monolithic`` and
@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from fmpy import read_model_description  # noqa: E402
 
-from mbej_build import build_fmus, build_native_fmus  # noqa: E402
+from fmu_build import build_fmus, build_native_fmus  # noqa: E402
 from vehicle_fmu import interface as veh_if  # noqa: E402
 
 H = 2e-4        # communication step [s]
@@ -78,9 +78,9 @@ def host_step(exe, fmu, tmp, calls):
 
 
 def crossing_times(repeats):
-    from master.cosim import CoSimulation, CosimOptions
-    from master.monolithic import Monolithic, joint_stepper
-    from master.scenario import build_scenario
+    from master.engines.cosim import CoSimulation, CosimOptions
+    from master.engines.monolithic import Monolithic, joint_stepper
+    from master.inputs.scenario import build_scenario
 
     sc = build_scenario()
     joint_stepper(sc)  # the modal basis once (cached), as any repeated use would

@@ -106,7 +106,7 @@ def startup(path, repeats):
 
 def crossing(fmus, repeats):
     from master.cli import make_parser, scenario_input
-    from master.cosim import CoSimulation, CosimOptions
+    from master.engines.cosim import CoSimulation, CosimOptions
     sc = scenario_input(make_parser().parse_args(["run"])).build()
     rows = {k: [] for k in fmus}
     for _ in range(repeats):
@@ -122,8 +122,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--fmu-dir", default="fmus")
     args = ap.parse_args()
-    from mbej_build import build_fmus
-    from mbej_build.native import JOINT, build_native_fmus
+    from fmu_build import build_fmus
+    from fmu_build.native_models import JOINT, build_native_fmus
     print(f"reference workload: {workload():.3f} s")
     py_joint = build_fmus(args.fmu_dir, only=["mbej"])["mbej"]
     vehicle = build_native_fmus(args.fmu_dir, host_only=True)["vehicle-native"]

@@ -40,7 +40,7 @@ def timed(argv, env=ENV):
     return time.perf_counter() - t0, run.stdout
 
 
-ONE_PROCESS = ("import sys; import master.side_process as s; s.spare_core = lambda: False; "
+ONE_PROCESS = ("import sys; import master.process.side as s; s.spare_core = lambda: False; "
                "from master.cli import main; sys.exit(main(sys.argv[1:]))")
 
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from master import ssp
-from mbej_build import build_fmus
-from master.cosim import CoSimulation, CosimOptions
-from master.scenario import build_scenario
+from fmu_build import build_fmus
+from master.engines.cosim import CoSimulation, CosimOptions
+from master.inputs.scenario import build_scenario
 
 STEP = 2e-4  # communication step [s]
 

@@ -25,7 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from master.cli import main  # noqa: E402
-from master.cli.options import fmu_paths  # noqa: E402
+from master.run.fmus import fmu_paths  # noqa: E402
 
 
 def workload():

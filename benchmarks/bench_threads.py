@@ -11,7 +11,7 @@ default, one thread per core), in ``--repeat`` adjacent pairs (the load of a sha
 drifts between pairs more than within one); reported: the median cost per step of each, and
 the median of the pairs' ratios.  BLAS threads cost most when other processes load the cores
 (they then wait for each other): report the load average with the figures.
-The FMU limits its own BLAS threads inside its calls (``mbej_common/blas_threads.py``), so the
+The FMU limits its own BLAS threads inside its calls (``cosim_common/blas_threads.py``), so the
 two should agree; ``--fmu`` runs an older build for comparison.  Also the per-call cost of the
 limit itself and of the alternatives (``threadpool_limits`` as a context, a reused
 ``ThreadpoolController.limit``).
@@ -91,7 +91,7 @@ class Joint:
 
 def guard_costs():
     """Per-call cost [us] of the FMU's limit and of its alternatives, with the host unlimited."""
-    from mbej_common.blas_threads import single_blas_thread
+    from cosim_common.blas_threads import single_blas_thread
     out = {}
     g = single_blas_thread()
 
@@ -124,7 +124,7 @@ def main(argv=None):
         if os.environ.get(var):
             print(f"warning: {var}={os.environ[var]} is set: the host's BLAS is limited anyway")
     if args.fmu is None:
-        from mbej_build import build_fmus
+        from fmu_build import build_fmus
         path = build_fmus(Path(tempfile.mkdtemp()), only=("mbej",))["mbej"]
     else:
         path = args.fmu

@@ -50,8 +50,8 @@ def numeric_options():
 def scenario_keys():
     """(table, key) of every scenario key."""
     sys.path.insert(0, str(ROOT))
-    from master.fatigue_options import FatigueOptions
-    from master.scenario import RUN_KEYS
+    from master.inputs.fatigue_options import FatigueOptions
+    from master.inputs.scenario import RUN_KEYS
     from mbej_fmu.params import MBEJParams
     from vehicle_fmu.params import SurfaceParams, VehicleParams
     keys = [("vehicle", f.name) for cls in (VehicleParams, SurfaceParams) for f in dataclasses.fields(cls)]

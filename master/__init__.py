@@ -9,5 +9,5 @@ Layers, data flowing one way:
 ``job.run_job(scenario, engine, out) -> RunResult`` is the main job: the crossing and its
 references through either engine, the summary, the files.  ``study`` and ``ssp`` are packages of
 plain functions over the same objects; only ``cli`` knows argparse and only it builds FMUs
-(``mbej_build``): the engines take FMU files and know them by their model descriptions.
+(``fmu_build``): the engines take FMU files and know them by their model descriptions.
 """

@@ -65,22 +65,22 @@ enum {
     P_SIZE
 };
 
-#ifndef MBEJ_KERNEL_HASH
-#define MBEJ_KERNEL_HASH "" /* set by the build: hash of this file (mbej_common/ckernel.py source_hash) */
+#ifndef KERNEL_HASH
+#define KERNEL_HASH "" /* set by the build: hash of this file (cosim_common/ckernel.py source_hash) */
 #endif
 
-#ifndef MBEJ_KERNEL_FLAGS
-#define MBEJ_KERNEL_FLAGS "" /* set by the build: the compiler flags (mbej_common/ckernel.py flags_text) */
+#ifndef KERNEL_FLAGS
+#define KERNEL_FLAGS "" /* set by the build: the compiler flags (cosim_common/ckernel.py flags_text) */
 #endif
 
 EXPORT const char *mbej_joint_source_hash(void)
 {
-    return MBEJ_KERNEL_HASH;
+    return KERNEL_HASH;
 }
 
 EXPORT const char *mbej_joint_build_flags(void)
 {
-    return MBEJ_KERNEL_FLAGS;
+    return KERNEL_FLAGS;
 }
 
 EXPORT const char *mbej_joint_layout(void)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from mbej_common.blas_threads import single_blas_thread
-from mbej_common.parameters import one_of, require
+from cosim_common.blas_threads import single_blas_thread
+from cosim_common.parameters import one_of, require
 
 from . import basis_cache
 

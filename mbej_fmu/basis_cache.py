@@ -74,11 +74,11 @@ def folder():
 
 def _code_digest():
     """SHA-256 over the text of the `CODE` modules beside this file, with an FMU build's module
-    names (``mbej_common_<digest>``, `mbej_build.isolation`) put back to the source's.  Read at
+    names (``mbej_common_<digest>``, `fmu_build.isolation`) put back to the source's.  Read at
     import: an FMU's unpacked
     resources may be gone when a later instance of the same build asks for a basis."""
     try:
-        from mbej_common import _fmu_build   # written into an FMU's copy only
+        from cosim_common import _fmu_build   # written into an FMU's copy only
         renamed = sorted(_fmu_build.NAMES.items(), key=lambda kv: -len(kv[1]))
     except (ImportError, AttributeError):
         renamed = []

@@ -1,6 +1,6 @@
 """`ModalStepper` on the compiled kernel (``_kernel.c``, loaded by `mbej_fmu.kernel`).
 
-``CompiledModalStepper`` is what ``ModalStepper(...)`` returns when the kernel is selected
+``CompiledModalStepper`` is what `mbej_fmu.model.modal_stepper` makes when the kernel is selected
 (`kernel.select`).  It is a `ModalStepper`: the same constructor, basis, matrices, public API and
 state; the step (``z <- adv z + G f``, the force columns that are exactly 0 skipped, the flush of
 tiny coordinates), the n-step and any-length transitions of ``step_n``/``step_h``, and the output

@@ -1,4 +1,4 @@
-"""The FMI interface of the MBEJ FMU, declared once (see ``mbej_common.fmi_table``).
+"""The FMI interface of the MBEJ FMU, declared once (see ``cosim_common.fmi_table``).
 
 The same table registers the variables (``mbej_fmu/slave.py``), writes the
 "## FMI interface" section of ``mbej_fmu/README.md`` and drives the tests that every Real
@@ -7,7 +7,7 @@ are connected (``F_<W>_<i>``, ``x_<W>``, ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>``)
 """
 from __future__ import annotations
 
-from mbej_common.fmi_table import STATUS_NOTES, Interface, Var, dataclass_rows, family
+from cosim_common.fmi_table import STATUS_NOTES, Interface, Var, dataclass_rows, family
 
 from .params import N_CB, MBEJParams
 

@@ -2,17 +2,17 @@
 
 ``_kernel.c`` repeats the step and the output rows of ``stepper.ModalStepper`` in C (numpy stays the
 reference and the fallback); ``compiled.CompiledModalStepper`` runs a stepper on it.  Loading and
-selection are `mbej_common.ckernel.Kernel`'s: the library ``_kernel*.so`` beside this file (built
-by ``pip install .``, compiled into the joint FMU's resources by ``mbej_build``, or by
+selection are `cosim_common.ckernel.Kernel`'s: the library ``_kernel*.so`` beside this file (built
+by ``pip install .``, compiled into the joint FMU's resources by ``fmu_build``, or by
 ``python -m mbej_fmu.kernel_build``), used only if built from the source beside it with the
-build's flags; ``$MBEJ_JOINT_KERNEL`` (or ``ModalStepper(..., impl=)``, or `set_default`) picks
+build's flags; ``$MBEJ_JOINT_KERNEL`` (or ``modal_stepper(..., impl=)``, or `set_default`) picks
 ``auto`` (compiled if it loads, else numpy), ``c`` or ``python``.
 """
 from __future__ import annotations
 
 import ctypes
 
-from mbej_common.ckernel import Kernel
+from cosim_common.ckernel import Kernel
 
 from .kernel_build import BUILD
 

@@ -1,7 +1,7 @@
-"""How the joint's compiled kernel (``_kernel.c``) is built (`mbej_common.ckernel.KernelBuild`: one
+"""How the joint's compiled kernel (``_kernel.c``) is built (`cosim_common.ckernel.KernelBuild`: one
 set of flags for every build path, recorded in the library and checked on loading).
 
-Used by ``setup.py`` (``pip install .`` builds it as an optional extension), by ``mbej_build``
+Used by ``setup.py`` (``pip install .`` builds it as an optional extension), by ``fmu_build``
 (compiled into the joint FMU's resources), by the tests (a source tree has none) and by hand::
 
     python -m mbej_fmu.kernel_build          # writes mbej_fmu/_kernel.so beside the source
@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mbej_common import ckernel
+from cosim_common import ckernel
 
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
 find_compiler = ckernel.find_compiler  # (the tests ask each kernel's build for it)

@@ -1,6 +1,6 @@
 """The native joint's one array of doubles: parameters, inputs, outputs and state, by name.
 
-The native joint FMU (``mbej_fmu/c/joint.c`` behind the generic FMI layer of ``mbej_build/native/``)
+The native joint FMU (``mbej_fmu/c/joint.c`` behind the generic FMI layer of ``fmu_build/fmi/``)
 keeps everything an FMU state must hold in this array: its variables are offsets into it, and an
 FMU state is a copy of it.  What the model derives from it and from its basis (the output rows and
 force gains for the current wheel paths, the transitions) lives beside it and is remade when the
@@ -38,7 +38,7 @@ BLOCKS = (
     # state: an FMU state copies everything (the core copies the whole array); these are the model's
     ("BASIS_ID", 1, "the basis the state belongs to: the CRC-32 of its file"),
     ("NSTEPS", 1, "internal steps of dt since reset"),
-    ("TPART", 2, "compensated sum (s, c) of the steps not of length dt [s] (mbej_common/clock.py)"),
+    ("TPART", 2, "compensated sum (s, c) of the steps not of length dt [s] (cosim_common/clock.py)"),
     ("XAPP", N_WHEELS, "the wheel paths the state's loads and outputs are placed at [m]"),
     ("FLAST", N_F, "the wheel forces held over the last step [w, i] [N]"),
     ("NZ", 1, "doubles of the modal state"),

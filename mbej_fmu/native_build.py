@@ -1,20 +1,20 @@
 """How the native joint's C model (``mbej_fmu/c/``) is built: its sources, its generated header and the
-compiler flags, for ``mbej_build/native.py`` (the FMI layer and the FMUs; not for setup.py: this
+compiler flags, for ``fmu_build/native_models.py`` (the FMI layer and the FMUs; not for setup.py: this
 imports the physics, with numpy, to generate the header).
 
 The C model is ``c/joint.c`` with the compiled kernel ``_kernel.c`` inside it (the steps and output
 products the PythonFMU joint runs).  ``joint_generated.h`` is written at build time from
 ``mbej_fmu/layout.py`` (the array), the interface table (the parameters and inputs a basis file gives
 values of) and ``mbej_fmu/basis_file.py`` (the file's format and arrays), so the C reader and the
-Python writer share one description.  The flags are the kernels' (`mbej_common.ckernel.CFLAGS`:
+Python writer share one description.  The flags are the kernels' (`cosim_common.ckernel.CFLAGS`:
 ``-ffp-contract=off``, no fast math).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from mbej_common.ckernel import CFLAGS as _KERNEL_CFLAGS
-from mbej_common.ckernel import PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES
+from cosim_common.ckernel import CFLAGS as _KERNEL_CFLAGS
+from cosim_common.ckernel import PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES
 
 from . import layout
 

@@ -3,7 +3,7 @@
 Defaults are the estimates of docs/model.md §7 (they are replaceable); the mesh and modal
 cut-off defaults were chosen by the convergence studies reported in ``mbej_fmu/README.md``.
 The dataclass is frozen and checks its values when it is made: a value out of range raises
-``mbej_common.parameters.ParameterError`` naming the parameter and its allowed range.  Unit
+``cosim_common.parameters.ParameterError`` naming the parameter and its allowed range.  Unit
 and meaning of every field are in its metadata (they become the FMU's parameter table).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from mbej_common.parameters import check_fields, finite, in_range, integer, parameter, require
+from cosim_common.parameters import check_fields, finite, in_range, integer, parameter, require
 
 N_CB = 5  # number of centre beams of the joint [-]
 
@@ -21,7 +21,7 @@ _POSITIVE = ("E", "I_Z", "rhoA_Z", "I_H", "rhoA_H", "L_Z", "s_xb", "BZ", "HZ", "
 _NON_NEGATIVE = ("x_xb1", "c_box", "c1", "c2")
 # name -> (smallest, largest) allowed value.  The largest bounds each count on its own, far beyond the
 # converged meshes (n_el_cb = 8, n_el_xb = 2: mbej_fmu/README.md) and the 10 crossbeams of a 12 m joint;
-# the whole mesh is bounded again by its DOF where a scenario is checked (master.scenario_checks).  An
+# the whole mesh is bounded again by its DOF where a scenario is checked (master.inputs.checks).  An
 # unbounded count (n_el_cb = 1e308) overflowed the mesh arithmetic.
 MESH_COUNT_MAX = 1000
 _INTEGERS = {"n_xb": (2, MESH_COUNT_MAX), "n_el_cb": (1, MESH_COUNT_MAX), "n_el_xb": (1, MESH_COUNT_MAX)}

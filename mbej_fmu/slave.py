@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave of the MBEJ (thin: the physics is ``mbej_fmu.model``).
 
-Built by ``mbej_build`` into ``fmus/mbej.fmu``, where this file is renamed
+Built by ``fmu_build`` into ``fmus/mbej.fmu``, where this file is renamed
 ``mbej_cosim_joint_slave_<digest>.py`` and every absolute import is renamed to its build's names
 (module names are global in the host interpreter).
 Interface: ``mbej_fmu/interface.py``.  The steps run on the compiled kernel the build ships where
@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbej_common.parameters import in_range, positive, require
+from cosim_common.parameters import in_range, positive, require
 # pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
-from mbej_common.fmi_slave import TableSlave as Fmi2Slave
+from cosim_common.fmi_slave import TableSlave as Fmi2Slave
 from mbej_fmu import kernel
 from mbej_fmu.interface import INTERFACE, N_XB_OUT
-from mbej_fmu.model import MBEJModel, ModalStepper
+from mbej_fmu.model import MBEJModel, modal_stepper
 from mbej_fmu.params import MBEJParams
 from pythonfmu.enums import Fmi2Status
 
@@ -39,7 +39,7 @@ class MbejJoint(Fmi2Slave):
         x_mon = in_range("x_monitor", float(self.par["x_monitor"]), 0.0, p.L_Z, "m")
         x = INTERFACE.unpack_inputs(self.u)["x"]
         self._check_paths(x, p.L_Z)
-        self.physics = ModalStepper(MBEJModel(p), dt, x, x_mon)
+        self.physics = modal_stepper(MBEJModel(p), dt, x, x_mon)
         # which implementation runs the steps: the compiled kernel shipped in resources/ where it
         # loads (linux64), else numpy; $MBEJ_JOINT_KERNEL = python | c forces one
         self.log(f"{self.instance_name}: {kernel.describe(self.physics.impl)}", Fmi2Status.ok)

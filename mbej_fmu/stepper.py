@@ -10,11 +10,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from mbej_common import clock
-from mbej_common.parameters import positive, require
+from cosim_common import clock
+from cosim_common.parameters import positive, require
 
 from . import basis as _basis
-from . import kernel as _kernel
 from .assembly import MBEJModel
 from .params import N_CB
 from .welds import weld_stress
@@ -58,10 +57,10 @@ class ModalStepper:
         Modal cut-off [Hz]; default ``model.p.f_cut``.  ``np.inf`` keeps every mode.
     method : {"auto", "diag", "dense"}
     static_correction : bool
-    impl : {None, "auto", "c", "python"}
-        What runs the steps and outputs: a `compiled.CompiledModalStepper` (the compiled kernel,
-        ``_kernel.c``) where `kernel.select` says so (``impl``, else the module switch, else
-        ``$MBEJ_JOINT_KERNEL``, else "auto": compiled if it loads), else this numpy reference.
+
+    This is the numpy reference; `compiled.CompiledModalStepper` runs the same on the compiled
+    kernel.  `mbej_fmu.model.modal_stepper` picks one of the two, as `vehicle_fmu.model.Vehicle`
+    picks its backend: by `kernel.select`.
     """
 
     N_WHEELS = 4  # wheels FL, FR, RL, RR [-]
@@ -79,17 +78,8 @@ class ModalStepper:
     _BLOCKS = ((0, N_WHEELS * N_CB, (N_WHEELS, N_CB)), (N_WHEELS * N_CB, N_WHEELS * N_CB, (N_WHEELS, N_CB)),
                (2 * N_WHEELS * N_CB, N_CB, (N_CB,)))
 
-    def __new__(cls, *args, impl=None, **kwargs):
-        """``ModalStepper(..., impl=None)``: a `compiled.CompiledModalStepper` where
-        `kernel.select(impl)` is "c", else this numpy reference (a copy or unpickling, without
-        arguments, keeps its class)."""
-        if cls is ModalStepper and (args or kwargs) and _kernel.select(impl) == "c":
-            from .compiled import CompiledModalStepper
-            cls = CompiledModalStepper
-        return super().__new__(cls)
-
     def __init__(self, model: MBEJModel, dt, x_wheels, x_monitor, f_cut=None,
-                 method="auto", static_correction=False, *, impl=None):
+                 method="auto", static_correction=False):
         positive("dt", dt, "s")
         self.model = model
         self.dt = float(dt)

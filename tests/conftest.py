@@ -87,19 +87,19 @@ def _collect_garbage_after_fmu_tests():
 @pytest.fixture(scope="session")
 def fmus_built(tmp_path_factory):
     """Both FMUs, built once per test run: {"vehicle": Path, "mbej": Path}."""
-    from mbej_build import build_fmus
+    from fmu_build import build_fmus
     return build_fmus(tmp_path_factory.mktemp("fmus"))
 
 
 @pytest.fixture(scope="session")
 def native_fmus(request, tmp_path_factory):
-    """The native vehicle FMUs (mbej_build.native), built once and kept between sessions in pytest's
+    """The native vehicle FMUs (fmu_build.native_models), built once and kept between sessions in pytest's
     cache folder (rebuilt only when their inputs change: the build's own stamp; a temporary folder
     with ``-p no:cacheprovider``): {"fmi2": Path, "fmi3": Path, "stamp": dict of the FMI 3.0 one
     (platforms built, left out)}.  Skips without a C compiler."""
     import json
 
-    from mbej_build.native import build_native_fmus
+    from fmu_build.native_models import build_native_fmus
     from vehicle_fmu import kernel_build
     if kernel_build.find_compiler() is None:
         pytest.skip("no C compiler: no native FMU")
@@ -112,12 +112,12 @@ def native_fmus(request, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def native_joint(request, tmp_path_factory):
-    """The native joint FMUs of the default design (mbej_build.native, model JOINT), every platform zig
+    """The native joint FMUs of the default design (fmu_build.native_models, model JOINT), every platform zig
     builds, kept between sessions in pytest's cache folder like the native vehicle's: {"fmi2": Path,
     "fmi3": Path, "stamp": dict of the FMI 3.0 one}.  Skips without a C compiler."""
     import json
 
-    from mbej_build.native import JOINT, build_native_fmus
+    from fmu_build.native_models import JOINT, build_native_fmus
     from vehicle_fmu import kernel_build
     if kernel_build.find_compiler() is None:
         pytest.skip("no C compiler: no native FMU")

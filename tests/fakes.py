@@ -1,6 +1,6 @@
 """Fake simulators for the coupling and execution tests (no FMU is built).
 
-The fakes implement the `master.simulator.Simulator` protocol over dicts of named values and log
+The fakes implement the `master.coupling.simulator.Simulator` protocol over dicts of named values and log
 every call.  The fake system is linear: the vehicle's force on each beam is
 F = F0 (1 + t) - k y_beam(t) (with y_beam extrapolated over a step by its velocity, as the vehicle
 FMU does); the joint is first order, dy/dt = -F / c, integrated exactly for a force held over the
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from master.contract import SignalBuffer
+from master.coupling.contract import SignalBuffer
 
 F0, K, C = 1000.0, 2e5, 5e3  # fake force scale [N], contact stiffness [N/m], joint damping [N s/m]
 
@@ -123,7 +123,7 @@ class DiesInAnotherProcess:
     def __init__(self):
         import os
 
-        from master.monolithic import Monolithic
+        from master.engines.monolithic import Monolithic
         self.pid, self.inner = os.getpid(), Monolithic(step_far=0)
 
     @property

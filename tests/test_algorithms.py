@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from master.algorithms import EXTRAPOLATION_WEIGHTS, Coupling, GaussSeidel, Iterative, Jacobi
-from master.contract import JOINT_OUT, VEHICLE_OUT
-from master.cosim import CosimOptions
-from master.engine import simulate
-from master.scenario import build_scenario
+from master.coupling.algorithms import EXTRAPOLATION_WEIGHTS, Coupling, GaussSeidel, Iterative, Jacobi
+from master.coupling.contract import JOINT_OUT, VEHICLE_OUT
+from master.engines.cosim import CosimOptions
+from master.coupling.crossing import simulate
+from master.inputs.scenario import build_scenario
 
 from fakes import C, F0, K, FakeJoint, FakeVehicle  # noqa: E402  (tests/ is on the path)
 

@@ -112,7 +112,7 @@ def test_a_later_process_reads_the_basis_instead_of_solving(cache):
         sys.path.insert(0, {str(ROOT)!r})
         import scipy.linalg
         from mbej_fmu import basis, basis_cache
-        from mbej_fmu.model import MBEJModel, ModalStepper
+        from mbej_fmu.model import MBEJModel, modal_stepper
         from mbej_fmu.params import MBEJParams
         if sys.argv[1] == "warm":
             def no(*a, **k):
@@ -120,7 +120,7 @@ def test_a_later_process_reads_the_basis_instead_of_solving(cache):
             scipy.linalg.eigh = scipy.linalg.eig = no
         model = MBEJModel(MBEJParams(n_el_cb=4, n_el_xb=1))
         t0 = time.perf_counter()
-        s = ModalStepper(model, 5e-5, [5.93, 7.93, 6.0, 7.86], 6.0, f_cut={F_CUT!r})
+        s = modal_stepper(model, 5e-5, [5.93, 7.93, 6.0, 7.86], 6.0, f_cut={F_CUT!r})
         t = time.perf_counter() - t0
         b = basis.modal_basis(model, {F_CUT!r})
         print(json.dumps({{"bits": basis_cache._checksum({{k: v for k, v in b.items() if hasattr(v, "dtype")}}),

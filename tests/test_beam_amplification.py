@@ -1,4 +1,4 @@
-"""The per-beam amplification (master.impact.beam_loads, docs/calibration.md): 1 under a load applied
+"""The per-beam amplification (master.evaluation.impact.beam_loads, docs/calibration.md): 1 under a load applied
 slowly to the joint, the closed-form shock spectrum of an undamped single mode under a half-sine
 pulse, and 1 + IM = A L in a run's summary, with null where it cannot be computed.
 """
@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.signal import lsim
 
-from master.impact import EVENTS, Peaks, beam_amplification, beam_loads, impact_factors
-from master.job import run_crossing
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
-from master.static_reference import flexibility
-from master.summary import crossing_summary, json_safe
-from mbej_fmu.model import MBEJModel, ModalStepper
+from master.evaluation.impact import EVENTS, Peaks, beam_amplification, beam_loads, impact_factors
+from master.run.job import run_crossing
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
+from master.engines.static_reference import flexibility
+from master.evaluation.summary import crossing_summary, json_safe
+from mbej_fmu.model import MBEJModel, modal_stepper
 
 RL, CB1 = 2, 0  # wheel index of the left rear wheel (the monitor path), index of CB 1
 
@@ -35,7 +35,7 @@ def _amplification(t, F_beam, y_down, G_mon):
 def _joint_response(sc, force_of_t, t_end, dt, where):
     """The modal joint of ``sc`` (the runs' model) under downward forces force_of_t(t) [N] held over
     each step, applied at (wheel, CB) pairs ``where``: (t, F_beam (n, 4, 5), y_mon down + (n, 5))."""
-    st = ModalStepper(MBEJModel(sc.joint), dt, sc.x_wheels, sc.monitor)
+    st = modal_stepper(MBEJModel(sc.joint), dt, sc.x_wheels, sc.monitor)
     n = int(round(t_end / dt))
     t = np.arange(n + 1) * dt
     F = np.zeros((n + 1, 4, 5))

@@ -1,7 +1,7 @@
 """The FMUs in a plain C host (no Python in the process), against the same coupling in fmpy.
 
 ``tests/c_host/host.c`` is compiled here and dlopens both FMUs' ``binaries/linux64/*.so`` (the
-loader ``mbej_build/fmi_loader/loader.c``, which loads libpython and pythonfmu's library).  The
+loader ``fmu_build/fmi_loader/loader.c``, which loads libpython and pythonfmu's library).  The
 scenario is short: the front axle starts past the joint (``z_start`` = 4.1 m, so the rear axle
 starts 0.6 m before it: wheelbase 4.7 m, tire radius 0.54 m) and the run stops at 0.12 s, when
 the rear tires have just left the joint (0.76 m wide, 16.67 m/s): 600 Jacobi steps of 2e-4 s.
@@ -276,7 +276,7 @@ def test_the_loader_does_not_load_a_second_libpython_in_a_python_host(fmus_built
 def test_without_a_c_compiler_the_build_still_makes_an_fmu_for_python_hosts(tmp_path, monkeypatch):
     from fmpy import simulate_fmu
 
-    from mbej_build import NoCompilerWarning, build_fmus
+    from fmu_build import NoCompilerWarning, build_fmus
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.warns(NoCompilerWarning, match="no C compiler found"):
         path = build_fmus(tmp_path / "fmus", only=("vehicle",))["vehicle"]

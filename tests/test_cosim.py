@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from master.cli import main
-from master.contract import expected_variables
-from master.cosim import CoSimulation, CosimOptions
-from master.impact import history_impact_factors
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
-from master.simulator import FMUSimulator, InterfaceError
+from master.coupling.contract import expected_variables
+from master.engines.cosim import CoSimulation, CosimOptions
+from master.evaluation.impact import history_impact_factors
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
+from master.coupling.simulator import FMUSimulator, InterfaceError
 
 STEPS = (8e-4, 4e-4, 2e-4, 1e-4)  # H, H/2, H/4, H/8 (H/8 = 2 internal steps)
 
@@ -199,7 +199,7 @@ def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fm
               "        if self.n_done * self.dt > 0.1:\n"
               "            raise FloatingPointError('injected failure for the test')\n")
     with zipfile.ZipFile(fmus["mbej"]) as z:
-        # the slave module's name carries the build's digest (mbej_build)
+        # the slave module's name carries the build's digest (fmu_build)
         slave = f"resources/{z.read('resources/slavemodule.txt').decode().strip()}.py"
         src = z.read(slave).decode()
     assert "    def _advance(self, n, last, inputs):\n" in src

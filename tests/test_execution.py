@@ -1,8 +1,8 @@
-"""The one time loop (`master.execution`) and its observers over fake simulators (``tests/fakes.py``).
+"""The one time loop (`master.coupling.execution`) and its observers over fake simulators (``tests/fakes.py``).
 
 The loop owns the grid t_n = n h and calls its observers at every point; recording, progress and
 the stop request are observers the caller passes, so each is tested here on its own, and Ctrl-C's
-path is tested through the stop request the SIGINT handler sets (`master.interrupt`).
+path is tested through the stop request the SIGINT handler sets (`master.process.interrupt`).
 """
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ import signal
 import numpy as np
 import pytest
 
-from master import interrupt
-from master.algorithms import Coupling, Jacobi
-from master.engine import kinematics
-from master.execution import Execution
-from master.observers import ProgressReport, Recording, StopOnRequest
-from master.scenario import build_scenario
-from master.simulator import SimulatorError
+from master.process import interrupt
+from master.coupling.algorithms import Coupling, Jacobi
+from master.coupling.crossing import kinematics
+from master.coupling.execution import Execution
+from master.coupling.observers import ProgressReport, Recording, StopOnRequest
+from master.inputs.scenario import build_scenario
+from master.coupling.simulator import SimulatorError
 
 from fakes import F0, FakeJoint, FakeVehicle  # noqa: E402  (tests/ is on the path)
 

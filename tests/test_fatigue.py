@@ -1,5 +1,5 @@
 """Fatigue of the centre-beam welds (issue 13): weld moments and stresses of the joint
-(mbej_fmu.model, docs/model.md §8) and cycles and damage (master.fatigue).
+(mbej_fmu.model, docs/model.md §8) and cycles and damage (master.evaluation.fatigue).
 
 Each tolerance is justified in a one-line comment next to it.
 """
@@ -10,10 +10,10 @@ import json
 import numpy as np
 import pytest
 
-from master.fatigue import (AASHTO_THRESHOLD_KSI, KSI, FatigueOptions, cycles_to_failure, assess,
+from master.evaluation.fatigue import (AASHTO_THRESHOLD_KSI, KSI, FatigueOptions, cycles_to_failure, assess,
                             miner_damage, rainflow_cycles)
-from mbej_common.parameters import ParameterError
-from mbej_fmu.model import MBEJModel, ModalStepper, weld_stress
+from cosim_common.parameters import ParameterError
+from mbej_fmu.model import MBEJModel, modal_stepper, weld_stress
 from mbej_fmu.params import N_CB, MBEJParams
 from mbej_fmu.testloads import RL, RR, patch_crossing_window, patch_forces
 
@@ -29,7 +29,7 @@ def default_model():
 
 @pytest.fixture(scope="module")
 def default_stepper(default_model):
-    return ModalStepper(default_model, 5e-5, X_WHEELS, 6.0)
+    return modal_stepper(default_model, 5e-5, X_WHEELS, 6.0)
 
 
 def _point(i=2, F=P):
@@ -179,7 +179,7 @@ def test_weld_moment_mesh_convergence_over_a_crossing(default_stepper):
     ranges = {}
     for n_el, stepper in ((4, None), (8, default_stepper), (16, None)):
         if stepper is None:
-            stepper = ModalStepper(MBEJModel(MBEJParams(n_el_cb=n_el, n_el_xb=max(2, n_el // 4))),
+            stepper = modal_stepper(MBEJModel(MBEJParams(n_el_cb=n_el, n_el_xb=max(2, n_el // 4))),
                                    5e-5, X_WHEELS, 6.0)
         M, _ = _patch_crossing(stepper, 60 / 3.6)
         ranges[n_el] = M.max(0) - M.min(0)
@@ -299,7 +299,7 @@ def test_fmu_weld_outputs_equal_the_physics(fmus_built, tmp_path):
     names_M = [f"M_{j}_{i}" for j in range(1, 11) for i in range(1, 6)]
     names_s = [f"sigma_{j}_{i}" for j in range(1, 11) for i in range(1, 6)]
     x0 = [mbej_if.X_WHEELS_START[w] for w in mbej_if.WHEELS]
-    st = ModalStepper(MBEJModel(MBEJParams(**params)), 5e-5, x0, 6.0)
+    st = modal_stepper(MBEJModel(MBEJParams(**params)), 5e-5, x0, 6.0)
     h, n_steps = 1e-4, 400
     got, ref = np.empty((n_steps, 100)), np.empty((n_steps, 100))
     for n in range(n_steps):

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from master.cli import main
-from master.cosim import CoSimulation, CosimOptions
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
+from master.engines.cosim import CoSimulation, CosimOptions
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
 
 SHORT = ["--scenario", "tests/data/golden_0dec72c/short.toml"]
 

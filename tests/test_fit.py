@@ -12,12 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from master import fit, study
+from master import fit
+from master import study
 from master.cli import main
-from master.summary import crossing_summary
-from master.monolithic import Monolithic
-from master.job import run_crossing
-from master.scenario import ScenarioInput
+from master.evaluation.summary import crossing_summary
+from master.engines.monolithic import Monolithic
+from master.run.job import run_crossing
+from master.inputs.scenario import ScenarioInput
 from master.study.plan import point_input
 
 CHEAP = {"run": {"d_out": 0.6, "dz": 2e-3, "reference": "static"}}

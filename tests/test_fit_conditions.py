@@ -1,4 +1,4 @@
-"""Targets at their own conditions (master.fit: Condition, read_targets, Fitter): a targets file with
+"""Targets at their own conditions (master.fit.fitter: Condition, read_targets, Fitter): a targets file with
 conditions is read and checked (bad ones refused with exit 2, naming them, before anything runs), and
 a parameter point is evaluated with one crossing per condition point, counted on a fake engine.
 
@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from master import fit, study
+from master import fit
+from master import study
 from master.cli import main
-from master.recorder import History
-from master.scenario import ScenarioInput
+from master.coupling.history import History
+from master.inputs.scenario import ScenarioInput
 from master.study import EngineSpec
 from master.study.plan import STUDIES
 

@@ -23,11 +23,11 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,  # no
                        fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from mbej_build import build_fmus, source_hash, SPECS  # noqa: E402
-from mbej_build.model_description import SYSTEM_STEP, default_experiment, extract_section, readme_section  # noqa: E402
-from mbej_common.fmi_table import UNITS  # noqa: E402
+from fmu_build import build_fmus, source_hash, SPECS  # noqa: E402
+from fmu_build.model_description import SYSTEM_STEP, default_experiment, extract_section, readme_section  # noqa: E402
+from cosim_common.fmi_table import UNITS  # noqa: E402
 from mbej_fmu import interface as mbej_if  # noqa: E402
-from mbej_fmu.model import MBEJModel, ModalStepper  # noqa: E402
+from mbej_fmu.model import MBEJModel, modal_stepper  # noqa: E402
 from mbej_fmu.params import MBEJParams  # noqa: E402
 from vehicle_fmu import interface as veh_if  # noqa: E402
 from vehicle_fmu.model import Vehicle  # noqa: E402
@@ -186,9 +186,9 @@ def test_default_experiment_and_wheel_paths_are_consistent():
 @pytest.mark.parametrize("pkg,iface", [("vehicle_fmu", veh_if.INTERFACE), ("mbej_fmu", mbej_if.INTERFACE)])
 def test_readme_interface_section_is_generated(pkg, iface):
     readme = ROOT / pkg / "README.md"
-    assert readme.exists(), f"{readme} missing: run python -m mbej_build --readme"
+    assert readme.exists(), f"{readme} missing: run python -m fmu_build --readme"
     assert extract_section(readme.read_text()) == readme_section(iface), \
-        f"{readme}: '## FMI interface' is out of date: run python -m mbej_build --readme"
+        f"{readme}: '## FMI interface' is out of date: run python -m fmu_build --readme"
 
 
 def test_staleness_does_not_depend_on_how_the_python_is_spelled(monkeypatch, tmp_path):
@@ -273,13 +273,13 @@ def test_vehicle_contact_forces_feed_through(fmus):
     assert changed <= declared                  # nothing changed that was declared independent
 
 
-@threadpool_limits.wrap(limits=1)  # the FMU runs its BLAS on one thread (mbej_common/blas_threads.py):
+@threadpool_limits.wrap(limits=1)  # the FMU runs its BLAS on one thread (cosim_common/blas_threads.py):
 def test_mbej_fmu_matches_physics_under_a_moving_load(fmus):  # so does the reference (else 2e-9)
     iface = mbej_if.INTERFACE
     inst = Instance(fmus["mbej"]).init(**FAST_MBEJ)
     f = inst.fmu
     ins, outs = inst.refs(r.name for r in iface.inputs[:20]), inst.refs(r.name for r in iface.outputs)
-    st = ModalStepper(MBEJModel(MBEJParams(**FAST_MBEJ)), 5e-5,
+    st = modal_stepper(MBEJModel(MBEJParams(**FAST_MBEJ)), 5e-5,
                       [mbej_if.X_WHEELS_START[w] for w in mbej_if.WHEELS], 6.0)
     st.reset()
     n_steps = 600

@@ -4,7 +4,7 @@ The vehicle extrapolates its beam inputs (displacement and velocity under each w
 from the time they were applied, and re-evaluates its contact when they are; a host that set an
 unchanged value again at every step re-applied them, one that did not kept extrapolating from an
 older time, and their trajectories parted by up to 7.7e-12.  Now, in the native FMUs
-(``mbej_build/native/fmu_core.c``) and the PythonFMU ones (``mbej_common/fmi_slave.py``,
+(``fmu_build/fmi/fmu_core.c``) and the PythonFMU ones (``cosim_common/fmi_slave.py``,
 ``slave_exchange.py``, ``vehicle_fmu/slave.py``) alike, every step applies the inputs as they are at
 its start, applied once at that time (a read of the outputs in between applies them already), and
 only a new value makes the outputs read next be evaluated again: the hosts get the same bits.

@@ -2,7 +2,7 @@
 
 An FMU runs in its host's interpreter, whose ``sys.modules`` is shared with the host and every
 other FMU, and pythonfmu puts each FMU's ``resources/`` first on ``sys.path``: the first module
-loaded under a name wins.  ``mbej_build`` therefore ships every module of an FMU, its copy
+loaded under a name wins.  ``fmu_build`` therefore ships every module of an FMU, its copy
 of pythonfmu included, under names carrying the build's digest.  These tests run their FMUs in
 fresh interpreters (a subprocess each: what a process has imported is the point), check the
 exit status (a damaged interpreter dies with a signal: conftest's rule, ``gc.collect()`` after
@@ -23,12 +23,12 @@ from pathlib import Path
 
 import pytest
 
-from mbej_build.isolation import check_isolated, rewrite_imports
+from fmu_build.isolation import check_isolated, rewrite_imports
 
 pytestmark = pytest.mark.slow  # every check runs fresh interpreters loading FMUs (and one valgrind)
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCE_NAMES = ("pythonfmu", "vehicle_fmu", "mbej_fmu", "mbej_common", "mbej_cosim_vehicle_slave",
+SOURCE_NAMES = ("pythonfmu", "vehicle_fmu", "mbej_fmu", "cosim_common", "mbej_cosim_vehicle_slave",
                 "mbej_cosim_joint_slave")
 
 
@@ -113,14 +113,14 @@ def test_two_builds_with_other_defaults_keep_their_own_results_in_one_process(fm
     """A copy of the sources with another default start position (z_start -2 m instead of -1 m),
     built into another folder, run in one process beside the session's build."""
     src = tmp_path / "src"
-    for pkg in ("vehicle_fmu", "mbej_fmu", "mbej_common", "master"):
+    for pkg in ("vehicle_fmu", "mbej_fmu", "cosim_common", "master"):
         shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     params = src / "vehicle_fmu" / "params.py"
     text = params.read_text()
     assert '    z_start: float = parameter(-1.0, "m"' in text
     params.write_text(text.replace('    z_start: float = parameter(-1.0, "m"', '    z_start: float = parameter(-2.0, "m"', 1))
     env = dict(os.environ, PYTHONPATH=str(src))
-    subprocess.run([sys.executable, "-c", "import sys; from mbej_build import build_fmus; "
+    subprocess.run([sys.executable, "-c", "import sys; from fmu_build import build_fmus; "
                     "build_fmus(sys.argv[1], only=('vehicle',))", str(tmp_path / "other")],
                    check=True, env=env, cwd=src, capture_output=True, text=True, timeout=900)  # cwd: sys.path[0]
     a, b = str(fmus_built["vehicle"]), str(tmp_path / "other" / "vehicle.fmu")
@@ -157,10 +157,10 @@ def test_an_fmu_runs_its_own_code_although_the_master_imported_the_package(fmus_
     victim = _without_model(fmus_built["vehicle"], broken)
     script = """
         import gc, sys
-        from master.contract import expected_variables, joint_parameters
-        from master.cosim import CoSimulation
-        from master.scenario import build_scenario
-        from master.simulator import FMUSimulator
+        from master.coupling.contract import expected_variables, joint_parameters
+        from master.engines.cosim import CoSimulation
+        from master.inputs.scenario import build_scenario
+        from master.coupling.simulator import FMUSimulator
         assert "vehicle_fmu.model" in sys.modules   # the master's own copy
         sc = build_scenario(d_out=0.6, ref_speed_kmh=30.0)
         for attempt in range(3):   # the failure path, repeated, each followed by a collection
@@ -278,9 +278,9 @@ def test_a_foreign_module_under_our_pythonfmu_name_is_refused_naming_the_clash(f
         import gc, sys
         sys.path.insert(0, {str(fake.parent)!r})
         import {name}
-        from master.contract import expected_variables, joint_parameters, vehicle_parameters
-        from master.scenario import build_scenario
-        from master.simulator import FMUError, FMUSimulator
+        from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+        from master.inputs.scenario import build_scenario
+        from master.coupling.simulator import FMUError, FMUSimulator
         sc = build_scenario()
         for attempt in range(5):   # the refusal path, repeated, each followed by a collection
             try:

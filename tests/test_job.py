@@ -1,5 +1,5 @@
 """The job of ``mbej-cosim run`` with its reference run in a second process beside the crossing
-(`master.job.ReferenceRun`): the same results to the bit as run in line, Ctrl-C passed on to it,
+(`master.run.job.ReferenceRun`): the same results to the bit as run in line, Ctrl-C passed on to it,
 and a worker that dies reported as the reference's failure, the crossing kept."""
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from master import interrupt
-from master.cosim import CoSimulation, CosimOptions
-from master.job import run_crossing, run_job, ReferenceRun
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
+from master.process import interrupt
+from master.engines.cosim import CoSimulation, CosimOptions
+from master.run.job import run_crossing, run_job, ReferenceRun
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
 
 from fakes import DiesInAnotherProcess  # noqa: E402  (tests/ is on the path)
 
@@ -95,8 +95,8 @@ def test_the_plan_expects_the_points_the_far_steps_leave(overrides):
     """`limits.expected_steps` against the monolithic runs (crossing and reference): within 3 %
     (measured: crossings +0.2 to +0.4 %, reference runs +1.1 to +2.0 %; a 500 m run-out's crossing
     +2.8 %, where the tires' settling after the joint is estimated from the vehicle's slowest mode)."""
-    from master.engine import far_multiple
-    from master.limits import expected_steps
+    from master.coupling.crossing import far_multiple
+    from master.run.plan import expected_steps
 
     sc = build_scenario(**overrides)
     for s, tire_peaks in ((sc, True), (sc.at_reference_speed(), False)):
@@ -114,7 +114,7 @@ def _kernels_here():
 def test_a_worker_computes_on_its_parents_kernels():
     # a fresh clone's tests load kernels built into a temporary folder (conftest), which a spawned
     # worker would not find: its reference run fell back to numpy and differed in the last bits
-    from master import side_process
+    from master.process import side as side_process
     from vehicle_fmu import kernel
 
     parent = _kernels_here()
@@ -135,7 +135,7 @@ def test_a_worker_computes_on_its_parents_kernels():
 
 
 def test_a_second_process_only_where_a_cpu_is_idle_now(monkeypatch):
-    from master import side_process
+    from master.process import side as side_process
 
     if side_process.runnable() is not None:  # Linux: this thread is runnable while it asks
         assert side_process.runnable() >= 1
@@ -155,7 +155,7 @@ def test_a_second_process_only_where_a_cpu_is_idle_now(monkeypatch):
 def test_a_stopped_pool_has_ended_its_manager_thread_before_the_command_goes_on():
     # a command exiting while the pool's manager thread still closed its wake-up pipe printed
     # "Exception ignored ... Bad file descriptor" from concurrent.futures' exit hook after Ctrl-C
-    from master import side_process
+    from master.process import side as side_process
 
     for terminate in (False, True):
         pool = side_process.pool(1)

@@ -21,12 +21,12 @@ import pickle
 import numpy as np
 import pytest
 
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
-from mbej_common.ckernel import KernelBuild
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
+from cosim_common.ckernel import KernelBuild
 from mbej_fmu import kernel, kernel_build
 from mbej_fmu.compiled import CompiledModalStepper
-from mbej_fmu.model import MBEJModel, ModalStepper
+from mbej_fmu.model import MBEJModel, ModalStepper, modal_stepper
 from mbej_fmu.params import N_CB, MBEJParams
 
 RTOL = 1e-13   # relative to the largest magnitude of each output (module docstring)
@@ -44,7 +44,7 @@ def default_model():
 @pytest.fixture(scope="module")
 def crossing():
     """The basic crossing's scenario and the force each joint step of the monolithic engine holds
-    (the Adams-Bashforth mean 1.5 F_n - 0.5 F_n-1 of the recorded contact forces, master/monolithic.py)."""
+    (the Adams-Bashforth mean 1.5 F_n - 0.5 F_n-1 of the recorded contact forces, master/engines/monolithic.py)."""
     sc = build_scenario()
     kernel.set_default("python")
     try:
@@ -84,8 +84,8 @@ def _worst(a, b):
 def test_a_whole_crossing_equals_numpy(default_model, crossing, n):
     sc, forces = crossing
     args = (default_model, sc.internal_step, sc.x_wheels, sc.monitor)
-    ref = _run(ModalStepper(*args, impl="python"), forces, n)
-    got = _run(ModalStepper(*args, impl="c"), forces, n)
+    ref = _run(modal_stepper(*args, impl="python"), forces, n)
+    got = _run(modal_stepper(*args, impl="c"), forces, n)
     worst = _worst(ref, got)
     loaded = np.mean([np.count_nonzero(F) for F in forces])
     print(f"\n{len(forces) // n} steps of {n} dt, {loaded:.1f} of 20 forces non-zero on average: "
@@ -96,7 +96,7 @@ def test_a_whole_crossing_equals_numpy(default_model, crossing, n):
     wrong = forces.copy()
     i = int(np.argmax(np.abs(forces[::n]).sum(axis=(1, 2)))) * n   # a force that is held
     wrong[i][np.unravel_index(np.argmax(np.abs(forces[i])), forces[i].shape)] *= 1 + 1e-6
-    bad = _run(ModalStepper(*args, impl="c"), wrong, n)
+    bad = _run(modal_stepper(*args, impl="c"), wrong, n)
     assert max(_worst(ref, bad).values()) > 100 * RTOL
 
 
@@ -105,8 +105,8 @@ def test_the_dense_form_equals_numpy():
     """method="dense" (the real transition, for a badly conditioned eigenbasis): its steps, n-step
     and any-length transitions and outputs in the kernel, against numpy (coarse mesh, 1.5 kHz)."""
     model = MBEJModel(MBEJParams(n_el_cb=2, n_el_xb=1))
-    a = ModalStepper(model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method="dense", impl="python")
-    b = ModalStepper(model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method="dense", impl="c")
+    a = modal_stepper(model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method="dense", impl="python")
+    b = modal_stepper(model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method="dense", impl="c")
     assert b.method == "dense" and isinstance(b, CompiledModalStepper)
     rng = np.random.default_rng(3)
     ref, got = {k: [] for k in OUTPUTS}, {k: [] for k in OUTPUTS}
@@ -144,7 +144,7 @@ def test_both_implementations_of_the_products_give_the_same_bits(crossing, mesh,
     for mode in (2, 3):   # 2: scalar from now on, 3: back to the CPU's
         lib.mbej_joint_cpu(mode)
         try:
-            s = ModalStepper(model, sc.internal_step, sc.x_wheels, sc.monitor, f_cut=f_cut, method=method, impl="c")
+            s = modal_stepper(model, sc.internal_step, sc.x_wheels, sc.monitor, f_cut=f_cut, method=method, impl="c")
             runs.append(_run(s, history))
         finally:
             lib.mbej_joint_cpu(3)
@@ -161,8 +161,8 @@ def test_a_free_decay_is_flushed_like_numpy(default_model):
     have some (so the check can fail)."""
     F = np.zeros((4, N_CB))
     F[2, 0], F[3, 1] = 5e4, 4e4
-    a = ModalStepper(default_model, 3e-4, X_WHEELS, 6.0, impl="c")
-    b = ModalStepper(default_model, 3e-4, X_WHEELS, 6.0, impl="c")
+    a = modal_stepper(default_model, 3e-4, X_WHEELS, 6.0, impl="c")
+    b = modal_stepper(default_model, 3e-4, X_WHEELS, 6.0, impl="c")
     b.FLUSH_EVERY = 10 ** 12
     for s in (a, b):
         for _ in range(20):
@@ -180,7 +180,7 @@ def test_a_free_decay_is_flushed_like_numpy(default_model):
 def test_state_copies_and_pickles_continue_bit_for_bit(default_model):
     rng = np.random.default_rng(5)
     forces = rng.uniform(0, 5e4, (40, 4, N_CB)) * (rng.uniform(size=(40, 4, N_CB)) < 0.3)
-    s = ModalStepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
+    s = modal_stepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
     for F in forces[:20]:
         s.step(F)
     state = s.get_state()
@@ -200,8 +200,8 @@ def test_state_copies_and_pickles_continue_bit_for_bit(default_model):
 
 @needs_kernel
 def test_forces_of_any_array_shape_of_20_values_and_no_other(default_model):
-    s = ModalStepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
-    r = ModalStepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
+    s = modal_stepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
+    r = modal_stepper(default_model, 5e-5, X_WHEELS, 6.0, impl="c")
     F = np.arange(20.0).reshape(4, N_CB) * 1e3
     s.step(F)
     r.step(list(F.ravel()))
@@ -219,20 +219,20 @@ def test_forces_of_any_array_shape_of_20_values_and_no_other(default_model):
 def test_selection_by_argument_switch_and_environment(default_model, monkeypatch):
     monkeypatch.delenv(kernel.ENV, raising=False)
     args = (default_model, 5e-5, X_WHEELS, 6.0)
-    assert type(ModalStepper(*args, impl="python")) is ModalStepper
+    assert type(modal_stepper(*args, impl="python")) is ModalStepper
     monkeypatch.setenv(kernel.ENV, "python")
-    assert ModalStepper(*args).impl == "python"
+    assert modal_stepper(*args).impl == "python"
     monkeypatch.setenv(kernel.ENV, "bogus")
     with pytest.raises(ValueError, match=kernel.ENV):
-        ModalStepper(*args)
+        modal_stepper(*args)
     monkeypatch.setenv(kernel.ENV, "auto")
     expected = "c" if kernel.status()["available"] else "python"
-    assert ModalStepper(*args).impl == expected
+    assert modal_stepper(*args).impl == expected
     kernel.set_default("python")   # the module switch wins over the environment
     try:
         monkeypatch.setenv(kernel.ENV, "c")
-        assert ModalStepper(*args).impl == "python"
-        assert ModalStepper(*args, impl="auto").impl == expected   # the argument wins
+        assert modal_stepper(*args).impl == "python"
+        assert modal_stepper(*args, impl="auto").impl == expected   # the argument wins
     finally:
         kernel.set_default(None)
 

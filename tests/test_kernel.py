@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from master import static_reference as static_ref
-from master.impact import impact_factors, peaks, Peaks
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
+from master.engines import static_reference as static_ref
+from master.evaluation.impact import impact_factors, peaks, Peaks
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
 from vehicle_fmu import kernel
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import G, N_CB, RunParams, SurfaceParams, VehicleParams
@@ -358,7 +358,7 @@ def test_selection_by_argument_switch_and_environment(monkeypatch):
 def test_asking_for_c_without_a_kernel_is_an_error_and_auto_falls_back(monkeypatch):
     """Where no compiled kernel loads (win64, no compiler), "auto" gives the Python physics and
     says why; "c" is refused with that reason."""
-    monkeypatch.setattr(kernel, "_state", (None, None, None, "no compiled kernel (test)"))
+    monkeypatch.setattr(kernel.KERNEL, "_state", (None, None, None, "no compiled kernel (test)"))
     assert not kernel.status()["available"]
     veh = Vehicle(VP, SurfaceParams(), RunParams(), impl="auto")
     assert type(veh) is Vehicle and veh.impl == "python"
@@ -370,9 +370,9 @@ def test_asking_for_c_without_a_kernel_is_an_error_and_auto_falls_back(monkeypat
 @needs_kernel
 def test_a_library_built_from_another_source_is_refused(monkeypatch):
     path = kernel.status()["path"]
-    monkeypatch.setattr(kernel, "source_hash", lambda: "0" * 16)
+    monkeypatch.setattr(kernel.BUILD, "source_hash", lambda: "0" * 16)
     with pytest.raises(RuntimeError, match="built from another source"):
-        kernel._open(kernel.Path(path))
+        kernel.KERNEL._open(Path(path))
 
 
 @needs_kernel
@@ -380,10 +380,10 @@ def test_a_library_compiled_with_other_flags_is_refused(monkeypatch):
     """One set of flags for every build path (setup.py, the FMU build, the session build here):
     a library that records others is refused, since they could change the results' last bits."""
     path = kernel.status()["path"]
-    assert kernel.library().mbej_build_flags().decode() == kernel.flags_text()
-    monkeypatch.setattr(kernel, "flags_text", lambda: "-O3 -ffast-math")
+    assert kernel.library().vk_build_flags().decode() == kernel.BUILD.flags_text()
+    monkeypatch.setattr(kernel.BUILD, "flags_text", lambda: "-O3 -ffast-math")
     with pytest.raises(RuntimeError, match="compiled with other flags"):
-        kernel._open(kernel.Path(path))
+        kernel.KERNEL._open(Path(path))
 
 
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="needs a C compiler")
@@ -398,8 +398,8 @@ def test_setup_py_builds_the_kernel_with_the_flags_of_kernel_build(tmp_path):
     assert run.returncode == 0, run.stderr
     built = list((tmp_path / "lib" / "vehicle_fmu").glob("_kernel*.so"))
     assert len(built) == 1
-    lib, _ = kernel._open(built[0])  # refused if its flags were not kernel_build's
-    assert lib.mbej_build_flags().decode() == kernel.flags_text()
+    lib, _ = kernel.KERNEL._open(built[0])  # refused if its flags were not kernel_build's
+    assert lib.vk_build_flags().decode() == kernel.BUILD.flags_text()
 
 
 def test_deepcopy_and_pickle_keep_the_state():
@@ -498,7 +498,7 @@ def test_an_fmu_built_without_a_compiler_runs_on_python_and_says_so(tmp_path, mo
     import json
     import zipfile
 
-    from mbej_build import NoCompilerWarning, build_fmus
+    from fmu_build import NoCompilerWarning, build_fmus
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.warns(NoCompilerWarning):
         path = build_fmus(tmp_path / "fmus", only=("vehicle",))["vehicle"]

@@ -1,4 +1,4 @@
-"""The FMUs' linux64 loader (``mbej_build/fmi_loader/loader.c``) where C++ hosts tripped over it
+"""The FMUs' linux64 loader (``fmu_build/fmi_loader/loader.c``) where C++ hosts tripped over it
 (issue 20): a Python lacking a module, a wrong GUID, calls with a NULL instance, log messages
 without a category, the cost of a call from a thread without Python, and what the FMUs need from
 the host's Python (numpy and scipy: threadpoolctl ships inside them).
@@ -168,7 +168,7 @@ def test_a_wrong_guid_gives_null_with_the_reason(host, fmus_built, unzipped, tmp
     run = _run(host, cfg, tmp_path)
     assert run.returncode == 2 and "fmi2Instantiate returned NULL (FMU 1)" in run.stderr, run.stderr[-3000:]
     assert re.search(rf"^\[log 3\] mbej \(logStatusError\): fmuGUID '\{{00000000-0000-0000-0000-000000000000\}}' "
-                     rf"is not the GUID of this FMU \(MbejJoint {re.escape(guid)}, recorded in \S+mbej_loader.txt",
+                     rf"is not the GUID of this FMU \(MbejJoint {re.escape(guid)}, recorded in \S+fmu_loader.txt",
                      run.stderr, re.M), run.stderr[-3000:]
     # ... and the right one is taken (the criterion can pass): the vehicle, FMU 0, instantiated
     assert "time_instantiate_0" in run.stdout
@@ -250,16 +250,16 @@ def _top_level_imports(source):
 
 
 def test_the_record_holds_the_guid_and_every_module_the_fmu_takes_from_the_host(fmus_built):
-    """resources/mbej_loader.txt: the model description's GUID, and as modules exactly what the
+    """resources/fmu_loader.txt: the model description's GUID, and as modules exactly what the
     shipped sources import that is neither shipped nor in the standard library (read from the
-    archive: the declaration in mbej_build cannot drift from the code): numpy and scipy."""
+    archive: the declaration in fmu_build cannot drift from the code): numpy and scipy."""
     from fmpy import read_model_description
-    from mbej_build import SPECS
+    from fmu_build import SPECS
     for spec in SPECS:
         path = fmus_built[spec.name]
         md = read_model_description(str(path))
         with zipfile.ZipFile(path) as z:
-            record = z.read("resources/mbej_loader.txt").decode()
+            record = z.read("resources/fmu_loader.txt").decode()
             sources = {n: z.read(n).decode() for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")}
         fields = [line.split(" ", 1) for line in record.splitlines() if line and not line.startswith("#")]
         assert ["model", md.modelName] in fields and ["guid", md.guid] in fields
@@ -279,7 +279,7 @@ def test_the_record_holds_the_guid_and_every_module_the_fmu_takes_from_the_host(
 def test_without_threadpoolctl_in_the_host_the_fmus_still_limit_their_blas(host, fmus_built, unzipped, tmp_path):
     """threadpoolctl hidden from the host's Python (a path shim), in a Python host (fmpy, BLAS at
     2 threads) and in the C host: no FMU warns that it cannot limit BLAS (the warning
-    mbej_common/fmi_slave.py logs when threadpoolctl does not import); in fmpy the guard found
+    cosim_common/fmi_slave.py logs when threadpoolctl does not import); in fmpy the guard found
     numpy's and scipy's OpenBLAS through the copy the FMU ships, and the host has its 2 threads
     back outside the FMUs' calls (inside them: tests/test_fmu_host.py's BLAS test)."""
     shim = _shim(tmp_path / "shim", "threadpoolctl")

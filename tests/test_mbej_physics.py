@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from mbej_common.zhai import integrate_linear, spectral_radius
-from mbej_fmu.model import MBEJModel, ModalStepper, rows_to_wi, wi_to_rows
+from cosim_common.zhai import integrate_linear, spectral_radius
+from mbej_fmu.model import MBEJModel, modal_stepper, rows_to_wi, wi_to_rows
 from mbej_fmu.params import N_CB, MBEJParams
 from mbej_fmu.testloads import RL, RR, patch_crossing_window, patch_forces, run_patch_crossing
 
@@ -169,7 +169,7 @@ def _zhai_crossing(model, dt_m):
 def test_modal_stepper_agrees_with_zhai_full_model(coarse_model):
     dt_m = 2e-5  # modal step [s]; its midpoint force sampling is second order
     Yz = _zhai_crossing(coarse_model, dt_m)
-    s = ModalStepper(coarse_model, dt_m, X_WHEELS, 6.0)
+    s = modal_stepper(coarse_model, dt_m, X_WHEELS, 6.0)
     _, Ym, _ = run_patch_crossing(s, coarse_model.p)
     peak = np.abs(Yz).max()
     err = np.abs(Ym - Yz).max() / peak
@@ -181,7 +181,7 @@ def test_modal_stepper_agrees_with_zhai_full_model(coarse_model):
         rel = np.abs(Ym[:, w].min(0) / Yz[:, w].min(0) - 1)
         assert np.all(rel < 1e-3), (w, rel)  # the < ~0.1 % peak change chosen for f_cut (docs/model.md §5)
     # all modes kept: only the O(dt^2) Zhai / hold errors remain, far below the truncation error
-    s_all = ModalStepper(coarse_model, dt_m, X_WHEELS, 6.0, f_cut=np.inf)
+    s_all = modal_stepper(coarse_model, dt_m, X_WHEELS, 6.0, f_cut=np.inf)
     _, Ya, _ = run_patch_crossing(s_all, coarse_model.p)
     # (w dt)^2 / 24 = 1.6e-5 for 500 Hz content at the 2e-5 s midpoint hold; Zhai at <= dt/4 adds < 1/16 of it
     assert np.abs(Ya - Yz).max() / peak < 2e-5
@@ -194,7 +194,7 @@ def test_modal_static_limit():
     F[RL, 2], F[RR, 3] = 5.6e4, 3.0e4
     u = model.static_solve(F, X_WHEELS)
     y_static = rows_to_wi(model.influence(X_WHEELS) @ u, 4)
-    s = ModalStepper(model, 5e-5, X_WHEELS, 6.0)
+    s = modal_stepper(model, 5e-5, X_WHEELS, 6.0)
     s.step_n(F, 100_000)  # 5 s: exp(-zeta w t) = exp(-0.02 * 274 * 5) < 1e-11 for the lowest mode
     scale = np.abs(y_static).max()
     # truncated modes miss their static share: < 1e-3 of the peak (same bound as the dynamic peaks)
@@ -212,13 +212,13 @@ def test_modal_static_limit():
 def test_step_n_and_methods_agree(coarse_model):
     F = np.zeros((4, N_CB))
     F[RL, 1] = 4e4
-    a = ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0)
-    b = ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0, method="dense")
+    a = modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0)
+    b = modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0, method="dense")
     assert a.method == "diag" and a.cond_V < a.COND_MAX
     for _ in range(37):
         a.step(F)
     b.step_n(F, 37)
-    c = ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0)
+    c = modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0)
     c.step_n(F, 37)
     scale = np.abs(a.y).max()
     # same exact transition computed three ways: round-off times cond(V) (~1e5) at most
@@ -235,8 +235,8 @@ def test_a_free_decay_leaves_no_subnormal_modal_coordinates(default_model):
     stepper that never flushes, to the absolute size of what was dropped."""
     F = np.zeros((4, N_CB))
     F[RL, 0], F[RR, 1] = 5e4, 4e4
-    a = ModalStepper(default_model, 3e-4, X_WHEELS, 6.0)
-    b = ModalStepper(default_model, 3e-4, X_WHEELS, 6.0)
+    a = modal_stepper(default_model, 3e-4, X_WHEELS, 6.0)
+    b = modal_stepper(default_model, 3e-4, X_WHEELS, 6.0)
     b.FLUSH_EVERY = 10 ** 12  # never
     tiny = np.finfo(float).tiny
     for st in (a, b):
@@ -261,8 +261,8 @@ def test_step_h_is_exact_for_any_length(coarse_model):
     F = np.zeros((4, N_CB))
     F[RL, 2], F[RR, 1] = 5e4, 3e4
     for method in ("diag", "dense"):   # f_cut 1500 Hz: fewer modes, a cheaper expm for the dense form
-        a = ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method=method)
-        b = ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method=method)
+        a = modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method=method)
+        b = modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0, f_cut=1500.0, method=method)
         a.step_n(F, 73 * 3)
         for _ in range(150):
             b.step_h(F, 1.46 * 5e-5)
@@ -270,7 +270,7 @@ def test_step_h_is_exact_for_any_length(coarse_model):
         assert np.abs(a.y - b.y).max() < 1e-9 * np.abs(a.y).max()
         assert np.abs(a.ydot - b.ydot).max() < 1e-9 * np.abs(a.ydot).max()
         assert len(b._cache_h) == 1            # one length, one transition
-    c, d = (ModalStepper(coarse_model, 5e-5, X_WHEELS, 6.0) for _ in range(2))
+    c, d = (modal_stepper(coarse_model, 5e-5, X_WHEELS, 6.0) for _ in range(2))
     for _ in range(5):
         c.step(F)
         d.step_h(F, 5e-5)
@@ -283,7 +283,7 @@ def test_step_h_is_exact_for_any_length(coarse_model):
 def test_state_round_trip_is_bit_identical(default_model):
     rng = np.random.default_rng(1)
     forces = rng.uniform(0, 5e4, size=(60, 4, N_CB))
-    s = ModalStepper(default_model, 5e-5, X_WHEELS, 6.0)
+    s = modal_stepper(default_model, 5e-5, X_WHEELS, 6.0)
     for F in forces[:30]:
         s.step(F)
     state = s.get_state()
@@ -292,7 +292,7 @@ def test_state_round_trip_is_bit_identical(default_model):
         s.step(F)
         ref.append((s.y.copy(), s.ydot.copy(), s.y_monitor.copy()))
     t_ref = s.t
-    for target in (s, ModalStepper(default_model, 5e-5, X_WHEELS, 6.0)):
+    for target in (s, modal_stepper(default_model, 5e-5, X_WHEELS, 6.0)):
         target.set_state(state)
         for F, (y, yd, ym) in zip(forces[30:], ref):
             target.step(F)
@@ -304,7 +304,7 @@ def test_state_round_trip_is_bit_identical(default_model):
 
 
 def test_set_wheel_paths_consistent_with_influence(default_model):
-    s = ModalStepper(default_model, 5e-5, X_WHEELS, 6.0)
+    s = modal_stepper(default_model, 5e-5, X_WHEELS, 6.0)
     F = np.zeros((4, N_CB))
     F[RL, 2] = 5e4
     for _ in range(40):
@@ -341,7 +341,7 @@ def test_defaults_valid_and_geometry():
     np.testing.assert_allclose(p.z_axes(), [0.1, 0.24, 0.38, 0.52, 0.66], rtol=1e-12)
     np.testing.assert_allclose(p.x_xb(), 0.6 + 1.2 * np.arange(10), rtol=1e-12)
     with pytest.raises(ValueError, match="dt"):
-        ModalStepper(MBEJModel(MBEJParams(n_el_cb=1, n_el_xb=1)), 0.0, X_WHEELS, 6.0)
+        modal_stepper(MBEJModel(MBEJParams(n_el_cb=1, n_el_xb=1)), 0.0, X_WHEELS, 6.0)
 
 
 def test_a_shared_modal_basis_file_is_read_back_bit_for_bit(default_model, tmp_path, monkeypatch):

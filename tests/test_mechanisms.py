@@ -1,6 +1,6 @@
 """The joint-surface mechanisms of issue 9 (docs/model.md §3, "Joint-surface mechanisms"): bridging
 of the gaps, the supported patch length, height offsets of the centre beams and the exit deck,
-and the static reference y_s of master/static_reference.py.
+and the static reference y_s of master/engines/static_reference.py.
 
 Each tolerance says where it comes from; where it is not obvious that a criterion can fail, the
 test also shows a case where it does."""
@@ -14,11 +14,11 @@ import pytest
 
 from grid_reference import grid_contact_gaps
 
-from master.monolithic import Monolithic
-from master.scenario import build_scenario
-from master.static_reference import flexibility, joint_modes, parked_state, static_reference
-from mbej_common.parameters import ParameterError
-from mbej_fmu.model import ModalStepper
+from master.engines.monolithic import Monolithic
+from master.inputs.scenario import build_scenario
+from master.engines.static_reference import flexibility, joint_modes, parked_state, static_reference
+from cosim_common.parameters import ParameterError
+from mbej_fmu.model import ModalStepper, modal_stepper
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.model import Vehicle, static_tire_loads, wheel_paths
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
@@ -436,7 +436,7 @@ def test_static_reference_is_coupled_static_equilibrium_fast_and_modal(monkeypat
     assert 1e-4 < ref.truncation < 1.5e-3
     np.testing.assert_allclose(ref.front, ref.front_full, rtol=1.5e-3)
     # the stepper's basis: the same modal flexibility
-    stepper = ModalStepper(joint_modes(JP)[0], 5e-5, wheel_paths(VP, rp.x_LR), rp.x_LR)
+    stepper = modal_stepper(joint_modes(JP)[0], 5e-5, wheel_paths(VP, rp.x_LR), rp.x_LR)
     rows = stepper._rows_wi(wheel_paths(VP, rp.x_LR)) @ stepper._phi
     G_stepper = (rows / stepper._w2) @ rows.T
     np.testing.assert_allclose(flexibility(JP, wheel_paths(VP, rp.x_LR), rp.x_LR).G, G_stepper, rtol=1e-12,

@@ -5,10 +5,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from master.impact import history_impact_factors, peaks
-from master.monolithic import Monolithic, joint_model
-from master.scenario import build_scenario
-from mbej_fmu.model import ModalStepper
+from master.evaluation.impact import history_impact_factors, peaks
+from master.engines.monolithic import Monolithic, joint_model
+from master.inputs.scenario import build_scenario
+from mbej_fmu.model import modal_stepper
 from vehicle_fmu.model import Vehicle
 from vehicle_fmu.params import G
 
@@ -65,7 +65,7 @@ def test_parked_vehicle_on_the_joint_settles_to_the_static_solution():
     rp = replace(sc.run_params(), v=0.0, z_start=sc.W / 2 + sc.wheelbase)  # rear axle over the joint centre
     veh = Vehicle(sc.vehicle, sc.surface, rp)
     model = joint_model(sc)
-    beam = ModalStepper(model, rp.dt, sc.x_wheels, sc.monitor)
+    beam = modal_stepper(model, rp.dt, sc.x_wheels, sc.monitor)
     for _ in range(int(15.0 / rp.dt)):
         veh.set_beam(beam.y, beam.ydot)
         beam.step(veh.evaluate().F_beam)
@@ -119,7 +119,7 @@ def test_the_default_road_resolution_is_converged_at_10_and_120_kmh():
 
 def test_both_integrators_are_stable_at_every_speed_of_the_studies():
     """Zhai (the vehicle) is stable while omega_max dt < 2 undamped (docs/model.md §5; the test of
-    mbej_common.zhai checks the spectral radius); the vehicle's stiffest mode is a wheel on its tire
+    cosim_common.zhai checks the spectral radius); the vehicle's stiffest mode is a wheel on its tire
     and suspension, bounded here with the tread's lumped stiffness K_tr (the tread alone, stiffer
     than K_T, which has the belt in series).  The joint's modal stepper is exact for any step (no
     limit).  Checked at every speed of docs/model.md §6 at the default dz (measured omega dt = 0.034

@@ -32,7 +32,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="th
 
 def _required(header):
     """The functions an FMU must export: every ``FMI<n>_Export ... fmi<n>Xxx;`` of fmpy's header."""
-    from mbej_build.native import fmi_headers
+    from fmu_build.native_models import fmi_headers
     text = (fmi_headers() / header).read_text()
     return set(re.findall(r"^\s*FMI[23]_Export\s+\w+\s+(fmi[23]\w+)\s*;", text, re.M))
 
@@ -164,7 +164,7 @@ def _wine():  # Debian's wine64 installs its binary off PATH
 @pytest.mark.skipif(_wine() is None, reason="wine is not installed (apt-get install wine64): the win64 DLL is only "
                                             "checked by its export table")
 def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipped, tmp_path):
-    from mbej_build.native import zig_command
+    from fmu_build.native_models import zig_command
     zig = zig_command()
     if zig is None:
         pytest.skip("no zig (the ziglang wheel) to cross-compile the Windows host")

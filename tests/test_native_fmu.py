@@ -161,10 +161,10 @@ def test_model_descriptions_declare_the_pythonfmu_vehicles_interface(native_fmus
 @pytest.mark.parametrize("key", ["fmi2", "fmi3"])
 def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions(native_fmus, key, member, tmp_path):
     """The archive checks are one function for FMI 2.0 and 3.0 (the 3.0 reader had none of them):
-    `master.input_files.check_members`, an InterfaceError (exit 2) naming the member."""
-    from master.simulator import InterfaceError
-    from master.simulator_fmi3 import check_fmu
-    from master.contract import expected_variables
+    `master.inputs.files.check_members`, an InterfaceError (exit 2) naming the member."""
+    from master.coupling.simulator import InterfaceError
+    from master.coupling.fmi3_simulator import check_fmu
+    from master.coupling.contract import expected_variables
 
     bad = tmp_path / "bad.fmu"
     with zipfile.ZipFile(native_fmus[key]) as src, zipfile.ZipFile(bad, "w") as out:
@@ -216,11 +216,11 @@ def crossings(native_fmus, fmus_built):
     """The short crossing (tests/data/golden_0dec72c/short.toml: d_out 0.6 m, reference at 30 km/h) in
     our master's default co-simulation, with the joint FMU and each vehicle FMU: the pythonfmu one,
     the native FMI 2.0 one and the native FMI 3.0 one (the engine opens each through
-    master.simulator_fmi3.open_simulator: FMUSimulator for 2.0, FMU3Simulator for 3.0)."""
-    from master.cosim import CoSimulation, CosimOptions
-    from master.job import run_crossing
-    from master.scenario import ScenarioInput
-    from master.summary import crossing_summary
+    master.coupling.fmi3_simulator.open_simulator: FMUSimulator for 2.0, FMU3Simulator for 3.0)."""
+    from master.engines.cosim import CoSimulation, CosimOptions
+    from master.run.job import run_crossing
+    from master.inputs.scenario import ScenarioInput
+    from master.evaluation.summary import crossing_summary
 
     sc = ScenarioInput.from_file(GOLDEN / "short.toml").build()
     out = {}
@@ -649,7 +649,7 @@ def test_without_zig_the_build_makes_the_hosts_platform_and_names_the_others(tmp
     """No ziglang: the host's binary only (the system compiler), the log and the stamp say which
     platforms were left out and why; the FMUs still validate, and are rebuilt only when asked or when
     an input changes (here: the platforms, when zig is back)."""
-    from mbej_build import native
+    from fmu_build import native_models as native
     monkeypatch.setattr(native, "zig_command", lambda: None)
     lines = []
     fmus = native.build_native_fmus(tmp_path, log=lines.append)

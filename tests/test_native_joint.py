@@ -33,10 +33,10 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from mbej_build.native_joint import design_fmu, export_joint_fmu
+from fmu_build.native_joint import design_fmu, export_joint_fmu
 from mbej_fmu import basis_file
 from mbej_fmu.interface import INTERFACE
-from mbej_fmu.model import MBEJModel, ModalStepper
+from mbej_fmu.model import MBEJModel, ModalStepper, modal_stepper
 from mbej_fmu.params import MBEJParams
 
 HERE = Path(__file__).resolve().parent
@@ -51,7 +51,7 @@ def _scenario():
 
 
 def _crossing(vehicle, joint, fatigue=True):
-    from master.cosim import CoSimulation, CosimOptions
+    from master.engines.cosim import CoSimulation, CosimOptions
     h = CoSimulation(CosimOptions(), {"vehicle": vehicle, "mbej": joint}, weld_stresses=fatigue).run(_scenario())
     assert h.error is None, h.error
     return h
@@ -157,7 +157,7 @@ def test_a_design_fmu_steps_as_the_python_stepper_does(native_joint, tmp_path):
     assert path.parent.name == "designs" and design_fmu(p, native_joint["fmi2"]) == path  # made once, reused
     j = Joint(path).start(x_monitor=5.0, dt=5e-5)
     x = np.array([INTERFACE.by_name[f"x_{W}"].start for W in WHEELS])
-    s = ModalStepper(MBEJModel(p), 5e-5, x, 5.0, impl="python")
+    s = modal_stepper(MBEJModel(p), 5e-5, x, 5.0, impl="python")
     rng = np.random.default_rng(7)
     t = 0.0
     for k, h in enumerate([2e-4] * 30 + [1.234e-4, 5e-5, 7e-4] * 5):
@@ -351,8 +351,8 @@ def test_outputs_are_valid_in_initialization_mode(native_joint):
 def test_a_design_without_a_native_fmu_fails_its_crossing_with_the_reason(native_fmus, monkeypatch):
     """Where no native FMU can be made for a crossing's design (a basis the diagonal form cannot take),
     the crossing fails with the reason and the way out; nothing raises (a study goes on)."""
-    from master.cli.options import JointForDesigns
-    from master.cosim import CoSimulation, CosimOptions
+    from master.run.fmus import JointForDesigns
+    from master.engines.cosim import CoSimulation, CosimOptions
 
     def refuse(self, p):
         raise ValueError("the joint design's reduced state matrix is not diagonalisable well enough")

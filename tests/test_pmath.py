@@ -1,4 +1,4 @@
-"""The portable elementary functions of the native FMUs (``mbej_common/c/pmath.c``).
+"""The portable elementary functions of the native FMUs (``cosim_common/c/pmath.c``).
 
 pmath.c is Sun's fdlibm (asin, log, exp, expm1, sin, cos, with fdlibm's full argument reduction for
 sin/cos: Cody-Waite below 2^20*pi/2, Payne-Hanek beyond) written against IEEE 754 double arithmetic
@@ -40,7 +40,7 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-PMATH = ROOT / "mbej_common" / "c" / "pmath.c"
+PMATH = ROOT / "cosim_common" / "c" / "pmath.c"
 DRIVER = HERE / "c_host" / "pmath_driver.c"
 FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno"]
 SEED = 20261224
@@ -511,10 +511,10 @@ def test_macos_builds_compile_cleanly(target, tmp_path):
 
 
 def test_the_python_twin_of_asin_gives_pm_asin_s_bits(pm):
-    """``mbej_common.pmath.asin`` (the vehicle's Python reference uses it, so that the reference and
+    """``cosim_common.pmath.asin`` (the vehicle's Python reference uses it, so that the reference and
     the C model give the same bits): equal to pm_asin to the bit on the random inputs of every range
     (a quarter of each, for time) and the special values, and it can differ from glibc's."""
-    from mbej_common.pmath import asin
+    from cosim_common.pmath import asin
     special = np.array([0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 0.975, 2.0 ** -26, 2.0 ** -27, 5e-324,
                         np.nextafter(1.0, 0.0), 1.0 + 2 ** -52, -3.0, np.inf, -np.inf, np.nan])
     xs = [special] + [x[: N // 4] for x in _inputs("asin").values()]

@@ -68,7 +68,7 @@ def call(*argv):
 
 def _default_sigint():
     """In the child: SIGINT's default action.  A shell starts background jobs with SIGINT ignored,
-    and an ignored SIGINT is inherited (and respected: `master.interrupt`); the tests send it."""
+    and an ignored SIGINT is inherited (and respected: `master.process.interrupt`); the tests send it."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
@@ -375,10 +375,10 @@ def test_ctrl_c_to_a_pool_study_prints_one_line_and_leaves_no_worker(short, tmp_
 
 
 def test_an_interrupted_fit_stores_nothing_half_done_and_resumes(tmp_path):
-    from master.monolithic import Monolithic
-    from master.summary import crossing_summary
-    from master.job import run_crossing
-    from master.scenario import build_scenario
+    from master.engines.monolithic import Monolithic
+    from master.evaluation.summary import crossing_summary
+    from master.run.job import run_crossing
+    from master.inputs.scenario import build_scenario
 
     cheap = {"d_out": 0.6, "dz": 2e-3, "reference": "static"}
     truth = crossing_summary(run_crossing(build_scenario(bridging=0.3, **cheap), Monolithic()))
@@ -478,7 +478,7 @@ def test_inputs_that_gave_a_traceback_are_refused_naming_them(argv, words, bad_f
 
 @pytest.fixture(scope="module")
 def ssp_file(fmus_built, tmp_path_factory, short):
-    from master.scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
     from master.ssp import export_ssp
 
     sc = ScenarioInput.from_file(short).build()
@@ -593,7 +593,7 @@ VALUES = {"0": 0, "-1": -1.0, "nan": float("nan"), "inf": float("inf"), "1e30": 
 def _scenario_keys():
     import dataclasses
 
-    from master.fatigue import FatigueOptions
+    from master.evaluation.fatigue import FatigueOptions
     from mbej_fmu.params import MBEJParams
     from vehicle_fmu.params import VehicleParams
     keys = [("vehicle", f.name) for f in dataclasses.fields(VehicleParams)]
@@ -607,7 +607,7 @@ def _scenario_keys():
 
 # (table, key) -> the values that are valid (exit 0); every other value of VALUES must exit 2 naming the key.
 # Huge values accepted where they do not break the physics but give its limit (every mode kept).  Issue 29
-# bounds the rest physically (master.scenario_checks): an inertia beyond m_C (l1 + l2)^2, a beam heavier than
+# bounds the rest physically (master.inputs.checks): an inertia beyond m_C (l1 + l2)^2, a beam heavier than
 # osmium filling 1 m^2, a section modulus or weld area beyond the section's, a monitor point on an overhang
 # (x_monitor = 0: IM 7.41) are refused.
 VALID = {

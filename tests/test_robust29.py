@@ -16,7 +16,7 @@ import pytest
 
 from test_robust import SHORT, call  # noqa: E402  (tests/ is on the path)
 
-from master.input_files import member_problem
+from master.inputs.files import member_problem
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def short(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ssp_file(fmus_built, tmp_path_factory, short):
-    from master.scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
     from master.ssp import export_ssp
 
     sc = ScenarioInput.from_file(short).build()
@@ -350,15 +350,15 @@ def test_a_unicode_out_on_an_ascii_terminal_is_written_and_shown_escaped(short, 
 def test_a_build_that_cannot_make_the_native_vehicle_although_a_compiler_exists_fails(monkeypatch, tmp_path):
     """ulimit -n 20; mbej-cosim build exited 0 without the native vehicle (zig could not spawn its
     processes; how many it needs depends on its cache, so the failure is given here)."""
-    import mbej_build
-    import mbej_build.native
-    from mbej_common import ckernel
+    import fmu_build
+    import fmu_build.native_models
+    from cosim_common import ckernel
 
     def fails(*args, **kwargs):
         raise RuntimeError("compiling MbejVehicleNative for x86_64-linux failed (1): ProcessFdQuotaExceeded")
 
-    monkeypatch.setattr(mbej_build, "build_fmus", lambda *a, **k: {})
-    monkeypatch.setattr(mbej_build.native, "build_native_fmus", fails)
+    monkeypatch.setattr(fmu_build, "build_fmus", lambda *a, **k: {})
+    monkeypatch.setattr(fmu_build.native_models, "build_native_fmus", fails)
     monkeypatch.setattr(ckernel, "find_compiler", lambda: "/usr/bin/cc")
     rc, out, err = call("build", "--fmu-dir", tmp_path / "fmus")
     assert rc == 1 and "error: the native vehicle FMUs were not built" in err and "ProcessFdQuotaExceeded" in err, err
@@ -371,8 +371,8 @@ def test_a_crossbeam_next_to_a_beam_end_makes_no_element_too_short():
     """[joint] x_xb1 = 1e-300 made a 1e-300 m element: a traceback from the eigen-solution (issue 29's
     fault matrix, benchmarks/fault_matrix.py); now refused naming x_xb1, 0 (a crossbeam at the end)
     still allowed."""
-    from master.scenario_checks import check_joint
-    from mbej_common.parameters import ParameterError
+    from master.inputs.checks import check_joint
+    from cosim_common.parameters import ParameterError
     from mbej_fmu.params import MBEJParams
     with pytest.raises(ParameterError, match="x_xb1 = 1e-300 .* stretch between the CB end x = 0 and XB 1"):
         check_joint(MBEJParams(x_xb1=1e-300))

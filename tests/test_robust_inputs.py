@@ -182,8 +182,8 @@ def test_a_crossing_at_its_reference_speed_is_said_to_have_im_zero():
 # --------------------------------------------------------------------------- JSON
 def test_impact_factors_that_cannot_be_computed_are_null_and_warn_nothing(recwarn):
     """A zero reference deflection gave -Infinity in --json (not JSON) and numpy RuntimeWarnings."""
-    from master.impact import Peaks, impact_factors
-    from master.summary import json_safe
+    from master.evaluation.impact import Peaks, impact_factors
+    from master.evaluation.summary import json_safe
 
     run = Peaks(np.full(4, 5e4), {"front": np.ones(5), "rear": np.ones(5)}, np.full(4, 4e4))
     ref = Peaks(np.full(4, np.nan), {"front": np.zeros(5), "rear": np.full(5, np.nan)}, np.full(4, 4e4))
@@ -262,7 +262,7 @@ def test_a_study_too_large_is_refused_with_its_count_and_estimate_before_plannin
 
 # --------------------------------------------------------------------------- SSP
 def test_an_ssd_whose_step_is_no_number_is_refused_naming_it(fmus_built, short, tmp_path):
-    from master.scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
     from master.ssp import export_ssp
 
     path = export_ssp(ScenarioInput.from_file(short).build(), tmp_path / "a.ssp", fmus_built)
@@ -279,7 +279,7 @@ def test_an_ssd_whose_step_is_no_number_is_refused_naming_it(fmus_built, short, 
 
 def test_run_ssp_does_not_present_a_run_before_the_joint_as_the_crossing_s_peaks(fmus_built, short, tmp_path):
     """--stop 0.1 printed the peaks of a run that ended before the truck reached the joint."""
-    from master.scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
     from master.ssp import export_ssp
 
     path = export_ssp(ScenarioInput.from_file(short).build(), tmp_path / "a.ssp", fmus_built, step=5e-4)
@@ -291,7 +291,7 @@ def test_run_ssp_does_not_present_a_run_before_the_joint_as_the_crossing_s_peaks
 
 def test_an_export_that_fails_leaves_no_temporary_file_and_names_its_file(fmus_built, short, tmp_path, monkeypatch):
     """A full disk left .x.ssp.tmp behind and was reported without the file's name."""
-    from master.scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
     from master.ssp import export_ssp
 
     def full(self, *a, **k):

@@ -3,7 +3,7 @@ built or loaded and before anything is computed."""
 import pytest
 
 from master.cli import main
-from master.scenario import build_scenario, position_to_wheel_x
+from master.inputs.scenario import build_scenario, position_to_wheel_x
 
 
 @pytest.mark.parametrize("toml,args,name", [
@@ -64,9 +64,9 @@ def test_the_errors_cross_a_process_boundary():
     from its pickle breaks the whole pool ("a child process terminated abruptly")."""
     import pickle
 
-    from mbej_common.parameters import ParameterError
-    from master.scenario import ScenarioError
-    from master.simulator import FMUError
+    from cosim_common.parameters import ParameterError
+    from master.inputs.scenario import ScenarioError
+    from master.coupling.simulator import FMUError
 
     for exc in (ParameterError("a_s", 0.22, "< 0.2", "parameter"), ScenarioError("unknown table [x]"),
                 FMUError("vehicle", "fmi2DoStep", "error", ["[error] it failed"])):

@@ -15,10 +15,10 @@ import pytest
 
 from master import ssp
 from master.cli import main, make_parser, scenario_input
-from master.contract import VEHICLE_IN, Layout, expected_variables, table_signal, vehicle_parameters, VEHICLE_TABLE
-from master.cosim import CoSimulation, CosimOptions
-from master.scenario import build_scenario
-from master.simulator import FMUSimulator
+from master.coupling.contract import VEHICLE_IN, Layout, expected_variables, table_signal, vehicle_parameters, VEHICLE_TABLE
+from master.engines.cosim import CoSimulation, CosimOptions
+from master.inputs.scenario import build_scenario
+from master.coupling.simulator import FMUSimulator
 
 STEP = 2e-4        # communication step [s]
 STEP_NS = 200_000  # the same in libcosim's integer nanoseconds

@@ -28,8 +28,8 @@ from lxml import etree
 
 from master import ssp
 from master.cli import main, make_parser, scenario_input
-from master.cosim import CoSimulation, CosimOptions
-from mbej_build.model_description import SYSTEM_STEP
+from master.engines.cosim import CoSimulation, CosimOptions
+from fmu_build.model_description import SYSTEM_STEP
 
 STEP = 2e-4
 RUN = {"d_in": 0.6, "d_out": 0.8}

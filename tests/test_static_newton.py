@@ -1,4 +1,4 @@
-"""The static reference's Newton solve (master.static_reference.parked_state): a step that would throw
+"""The static reference's Newton solve (master.engines.static_reference.parked_state): a step that would throw
 the iterate out of the contact's basin is shortened, and an equilibrium neither Newton nor the hybrid
 fallback finds is an error, never a state returned as if it were one.
 
@@ -11,8 +11,8 @@ import numpy as np
 import scipy.optimize
 import pytest
 
-import master.static_reference as sr
-from master.scenario import ScenarioInput, load_scenario_file
+import master.engines.static_reference as sr
+from master.inputs.scenario import ScenarioInput, load_scenario_file
 
 
 @pytest.fixture(scope="module")

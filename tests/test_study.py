@@ -207,8 +207,8 @@ def test_a_grid_over_vehicle_and_joint_fields_in_si(scenario_file, tmp_path, cap
 def test_ctrl_c_after_a_crossings_last_step_ends_a_serial_study():
     # --workers 0: a Ctrl-C while the engine frees its FMUs, after the loop's last step, set the stop
     # request and was dropped with it: the study went on and ended with exit 0 (CI, once)
-    from master.monolithic import Monolithic
-    from master.scenario import build_scenario
+    from master.engines.monolithic import Monolithic
+    from master.inputs.scenario import build_scenario
     from master.study.execute import CrossingInterrupted, compute_crossing
 
     class CtrlCAfterTheLastStep:

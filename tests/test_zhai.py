@@ -3,7 +3,7 @@ import numpy as np
 
 import pytest
 
-from mbej_common.zhai import integrate_linear, integrate_linear_steps, spectral_radius
+from cosim_common.zhai import integrate_linear, integrate_linear_steps, spectral_radius
 
 W = 10.0     # natural frequency [rad/s]
 ZETA = 0.05  # damping ratio [-]
@@ -38,7 +38,7 @@ def _max_error(pattern, dt, scale_ratio=True):
         t, X, _ = integrate_linear_steps([[1.0]], [[2 * ZETA * W]], [[W * W]], lambda t: np.zeros(1), [1.0],
                                          [0.0], steps)
     else:  # psi, phi left at 1/2 whatever the step ratio
-        import mbej_common.zhai as zhai
+        import cosim_common.zhai as zhai
         orig = zhai.zhai_update_ratio
         zhai.zhai_update_ratio = lambda x, v, a, ap, h, r, first: orig(x, v, a, ap, h, 1.0, first)
         try:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbej_common.parameters import require
+from cosim_common.parameters import require
 
 from .layout import N_DOF
 from .params import G, RunParams, SurfaceParams, VehicleParams

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from mbej_common.pmath import asin  # the C model's own (pm_asin): the same bits
+from cosim_common.pmath import asin  # the C model's own (pm_asin): the same bits
 
 
 def half_chord(r0, e):

@@ -12,7 +12,7 @@ import ctypes
 
 import numpy as np
 
-from mbej_common.parameters import ParameterError
+from cosim_common.parameters import ParameterError
 
 from . import kernel, layout
 from .params import N_CB, PARAMETERS
@@ -36,7 +36,7 @@ class CompiledBackend:
         self._p = ctypes.c_void_p(state.array.ctypes.data)  # the array is never reallocated
         self._msg = ctypes.create_string_buffer(_MSG)
         bad = ctypes.c_long(-1)
-        rc = lib.mbej_vehicle_setup(self._p, ctypes.byref(bad), self._msg, _MSG)
+        rc = lib.vk_setup(self._p, ctypes.byref(bad), self._msg, _MSG)
         if rc == EPARAM:
             # the C message is ParameterError's: rebuilt with the parameter's own value
             cls, f = PARAMETERS[bad.value]
@@ -49,7 +49,7 @@ class CompiledBackend:
         # the tires with the constants the C calibration found (for readers such as the static reference)
         self.tires = [FlexibleRollerTire.from_constants(**state.tire_constants(w)) for w in range(4)]
         self.wheelbase = vp.l1 + vp.l2
-        self._evaluate = lib.mbej_vehicle_evaluate
+        self._evaluate = lib.vk_evaluate
         self._i_stale = layout.OFFSET["STALE"]
         # scratch for one tire: beam y, v (5 each), result (F, f_b, a), beam row (5)
         self._scratch = np.zeros(3 * N_CB + 3)
@@ -61,12 +61,12 @@ class CompiledBackend:
 
     def _raise(self, rc):
         if rc in (1, 2):
-            self._lib.mbej_vehicle_error_text(self._p, rc, self._msg, _MSG)
+            self._lib.vk_error_text(self._p, rc, self._msg, _MSG)
             raise FloatingPointError(self._text())
         raise RuntimeError(f"vehicle kernel returned {rc}: {self._text()}")
 
     def reset(self):
-        rc = self._lib.mbej_vehicle_reset(self._p, None, 0)
+        rc = self._lib.vk_reset(self._p, None, 0)
         if rc:
             self._raise(rc)
 
@@ -77,17 +77,17 @@ class CompiledBackend:
                 self._raise(rc)
 
     def contact(self, t):
-        rc = self._lib.mbej_vehicle_contact(self._p, t)
+        rc = self._lib.vk_contact(self._p, t)
         if rc:
             self._raise(rc)
 
     def advance(self, n):
-        rc = self._lib.mbej_vehicle_advance(self._p, int(n), None, 0)
+        rc = self._lib.vk_advance(self._p, int(n), None, 0)
         if rc:
             self._raise(rc)
 
     def advance_span(self, n, last):
-        rc = self._lib.mbej_vehicle_advance_span(self._p, int(n), float(last), self._msg, _MSG)
+        rc = self._lib.vk_advance_span(self._p, int(n), float(last), self._msg, _MSG)
         if rc == 5:
             raise ValueError(self._text())
         if rc:
@@ -98,7 +98,7 @@ class CompiledBackend:
         s[:N_CB] = by
         s[N_CB:2 * N_CB] = bv
         sp = self._sp
-        rc = self._lib.mbej_vehicle_tire(self._p, w, zk, y_w, ydot_w, sp[0], sp[1], tau, f_b_guess, sp[2], sp[3])
+        rc = self._lib.vk_tire(self._p, w, zk, y_w, ydot_w, sp[0], sp[1], tau, f_b_guess, sp[2], sp[3])
         if rc == 2:
             raise FloatingPointError(f"belt displacement did not converge (bracket {s[2 * N_CB]!r}.."
                                      f"{s[2 * N_CB + 1]!r})")
@@ -115,7 +115,7 @@ class CompiledBackend:
         gaps, gtags = np.zeros((gmax, 8)), np.zeros((gmax, 2), np.int64)
         byv, bvv = np.ascontiguousarray(by, float), np.ascontiguousarray(bv, float)
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
-        self._lib.mbej_vehicle_surface(self._p, float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
+        self._lib.vk_surface(self._p, float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
                                        ptr(tags), ptr(gaps), ptr(gtags))
         ns, ng = int(counts[0]), int(counts[1])
         seg_list = [(*map(float, segs[k]), int(tags[k])) for k in range(ns)]

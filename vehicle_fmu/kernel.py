@@ -6,7 +6,7 @@ a `Vehicle` on it, and the native FMU is built from the same sources.  The libra
 without the Python API, loaded with ``ctypes``, so one build serves any CPython of the host (an
 FMU may run in another Python than the one that built it).  It is found beside this file as
 ``_kernel*.so``: built by ``pip install .`` (``setup.py``, an optional extension: a failed compile
-leaves the Python path), compiled into the vehicle FMU's resources by ``mbej_build``, or by hand
+leaves the Python path), compiled into the vehicle FMU's resources by ``fmu_build``, or by hand
 with ``python -m vehicle_fmu.kernel_build``.
 
 A library is used only if its recorded source hash equals that of the C sources beside it
@@ -23,157 +23,54 @@ loaded) or ``"python"``.  `status` says what was found and why.
 from __future__ import annotations
 
 import ctypes
-import os
-import platform
-from pathlib import Path
+
+from cosim_common.ckernel import IMPLS, Kernel  # noqa: F401  (IMPLS: the choices, for the command line)
 
 from . import layout as _layout
-from .kernel_build import C_DIR, KERNEL_SOURCE, flags_text, source_hash
+from .kernel_build import BUILD
 
 ENV = "MBEJ_VEHICLE_KERNEL"  # auto | c | python
-IMPLS = ("auto", "c", "python")
-HERE = Path(__file__).resolve().parent
-
-_default = None   # set_default()
-_state = None     # (lib, layout, path, reason) once searched
 
 
 def _bind(lib):
     d, p, n, s = ctypes.c_double, ctypes.c_void_p, ctypes.c_long, ctypes.c_char_p
     sigs = {
-        "mbej_layout": ([], s),
-        "mbej_source_hash": ([], s),
-        "mbej_build_flags": ([], s),
-        "mbej_tread_force": ([p, d, d, n, p, n, p, p, p, p, p, p], n),
-        "mbej_contact": ([p, d, d, n, p, n, p, d, p, p, p], n),
-        "mbej_tire_calibrate": ([p, d, d, d, d, d, n, n, d, n, p, p, n], n),
-        "mbej_brentq": ([p, d, d, d, d, n, p], d),
-        "mbej_repr": ([d, p, n], None),
-        "mbej_vehicle_setup": ([p, p, p, n], n),
-        "mbej_vehicle_reset": ([p, p, n], n),
-        "mbej_vehicle_contact": ([p, d], n),
-        "mbej_vehicle_evaluate": ([p, p, n], n),
-        "mbej_vehicle_advance": ([p, n, p, n], n),
-        "mbej_vehicle_advance_span": ([p, n, d, p, n], n),
-        "mbej_vehicle_error_text": ([p, n, p, n], None),
-        "mbej_vehicle_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
-        "mbej_vehicle_surface": ([p, d, p, p, d, p, p, p, p, p], None),
+        "vk_layout": ([], s),
+        "vk_source_hash": ([], s),
+        "vk_build_flags": ([], s),
+        "vk_tread_force": ([p, d, d, n, p, n, p, p, p, p, p, p], n),
+        "vk_tire_contact": ([p, d, d, n, p, n, p, d, p, p, p], n),
+        "vk_tire_calibrate": ([p, d, d, d, d, d, n, n, d, n, p, p, n], n),
+        "vk_brentq": ([p, d, d, d, d, n, p], d),
+        "vk_repr": ([d, p, n], None),
+        "vk_setup": ([p, p, p, n], n),
+        "vk_reset": ([p, p, n], n),
+        "vk_contact": ([p, d], n),
+        "vk_evaluate": ([p, p, n], n),
+        "vk_advance": ([p, n, p, n], n),
+        "vk_advance_span": ([p, n, d, p, n], n),
+        "vk_error_text": ([p, n, p, n], None),
+        "vk_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
+        "vk_surface": ([p, d, p, p, d, p, p, p, p, p], None),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
         fn.argtypes, fn.restype = args, res
 
 
-def _open(path):
-    """(lib, layout) of the library at ``path``, or raise OSError/RuntimeError saying why not."""
-    lib = ctypes.CDLL(str(path))
-    _bind(lib)
-    built_from = lib.mbej_source_hash().decode()
-    if KERNEL_SOURCE.exists() and built_from != source_hash():
-        raise RuntimeError(f"{path.name} was built from another source (hash {built_from or 'none'}, "
-                           f"{C_DIR.name}/ here: {source_hash()}): rebuild it")
-    flags = lib.mbej_build_flags().decode()
-    if flags != flags_text():
-        raise RuntimeError(f"{path.name} was compiled with other flags ({flags or 'none recorded'!r}, "
-                           f"kernel_build.py: {flags_text()!r}): rebuild it with kernel_build.compile_kernel")
-    text = lib.mbej_layout().decode()
-    if text != _layout.layout_text():
-        raise RuntimeError(f"{path.name} has another array layout than vehicle_fmu/layout.py "
-                           f"({text[:40]}...): rebuild it")
-    layout = {}
-    for item in text.split():
-        k, v = item.split("=")
-        layout[k] = int(v)
-    return lib, layout
+KERNEL = Kernel(BUILD, "vk", ENV, _layout.layout_text, _bind)
+load, library, status = KERNEL.load, KERNEL.library, KERNEL.status
+set_default, requested, select = KERNEL.set_default, KERNEL.requested, KERNEL.select
 
 
-def _candidates():
-    """Libraries beside this file: the plain name first (a source tree, an FMU), then pip's."""
-    found = sorted(HERE.glob("_kernel*.so"), key=lambda p: (p.name != "_kernel.so", p.name))
-    return found
-
-
-def _search():
-    global _state
-    if _state is None:
-        reasons = []
-        if platform.system() != "Linux":
-            reasons.append(f"no compiled kernel for {platform.system()} (Linux only)")
-        else:
-            for path in _candidates():
-                try:
-                    lib, layout = _open(path)
-                except (OSError, RuntimeError, AttributeError, ValueError) as e:  # (as mbej_common.ckernel: a bad hash text too)
-                    reasons.append(f"{path.name}: {e}")
-                    continue
-                _state = (lib, layout, path, "")
-                return _state
-            if not reasons:
-                reasons.append(f"no compiled kernel beside {HERE.name}/{C_DIR.name}/ (build it with "
-                               f"pip install . or kernel_build.py)")
-        _state = (None, None, None, "; ".join(reasons))
-    return _state
-
-
-def load(path):
-    """Use the library at ``path`` from now on (tests, a library built elsewhere); raises if it
-    cannot be used.  Returns its path."""
-    global _state
-    lib, layout = _open(Path(path))
-    _state = (lib, layout, Path(path), "")
-    return Path(path)
-
-
-def library():
-    """The loaded ctypes library, or None."""
-    return _search()[0]
-
-
-def status():
-    """What was found: {"available": bool, "path": str or None, "reason": str (why not)}."""
-    lib, _, path, reason = _search()
-    return {"available": lib is not None, "path": None if path is None else str(path), "reason": reason}
-
-
-def set_default(impl):
-    """Module switch: ``"auto"``, ``"c"``, ``"python"``, or None (back to the environment)."""
-    global _default
-    if impl is not None and impl not in IMPLS:
-        raise ValueError(f"vehicle kernel {impl!r}: expected one of {', '.join(IMPLS)}")
-    _default = impl
-
-
-def requested(impl=None):
-    """The implementation asked for: ``impl``, else the module switch, else ``$MBEJ_VEHICLE_KERNEL``,
-    else ``"auto"``."""
-    for value, where in ((impl, "impl"), (_default, "set_default"), (os.environ.get(ENV), ENV)):
-        if value:
-            value = value.strip().lower()
-            if value not in IMPLS:
-                raise ValueError(f"{where} = {value!r}: expected one of {', '.join(IMPLS)}")
-            return value
-    return "auto"
-
-
-def select(impl=None):
-    """``"c"`` or ``"python"``: what a new `Vehicle` runs on (see the module docstring)."""
-    want = requested(impl)
-    if want == "python":
-        return "python"
-    if library() is not None:
-        return "c"
-    if want == "c":
-        raise RuntimeError(f"the compiled vehicle kernel was asked for but cannot be used: {status()['reason']}")
-    return "python"
+def layout():
+    """The library's array layout (name -> offset), or None."""
+    return KERNEL.layout()
 
 
 def describe(impl):
-    """One line for logs: which implementation and where from."""
-    if impl == "c":
-        return f"vehicle physics: compiled kernel ({status()['path']})"
-    st = status()
-    why = "asked for" if requested() == "python" else st["reason"]
-    return f"vehicle physics: pure Python ({why})"
+    """One line for logs: which implementation runs the vehicle and where from."""
+    return KERNEL.describe(impl, "vehicle physics")
 
 
 # ------------------------------------------------------------------------------------------
@@ -205,10 +102,10 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, gaps=None):
     res = np.zeros(6)
     out, dout = np.zeros(len(s)), np.zeros(len(s))
     gout, dgout = np.zeros((len(g), 2)), np.zeros((len(g), 2))
-    rc = lib.mbej_tread_force(_ptr(t), c_minus_fb, ydot_w, len(s), _ptr(s), len(g), _ptr(g), _ptr(res), _ptr(out),
+    rc = lib.vk_tread_force(_ptr(t), c_minus_fb, ydot_w, len(s), _ptr(s), len(g), _ptr(g), _ptr(res), _ptr(out),
                               _ptr(dout), _ptr(gout), _ptr(dgout))
     if rc:
-        raise ValueError(f"mbej_tread_force returned {rc} ({len(s)} segments, {len(g)} gaps)")
+        raise ValueError(f"vk_tread_force returned {rc} ({len(s)} segments, {len(g)} gaps)")
     return res[0], res[1], res[2], res[3], out, dout, gout, dgout
 
 
@@ -220,12 +117,12 @@ def contact(tire, y_w, ydot_w, segs, f_b_guess, gaps=None):
     t = _tire_array(tire)
     res = np.zeros(3)
     out, gout = np.zeros(len(s)), np.zeros((len(g), 2))
-    rc = lib.mbej_contact(_ptr(t), y_w, ydot_w, len(s), _ptr(s), len(g), _ptr(g), f_b_guess, _ptr(res), _ptr(out),
+    rc = lib.vk_tire_contact(_ptr(t), y_w, ydot_w, len(s), _ptr(s), len(g), _ptr(g), f_b_guess, _ptr(res), _ptr(out),
                           _ptr(gout))
     if rc == 2:
         raise FloatingPointError(f"belt displacement did not converge (bracket {res[0]!r}..{res[1]!r})")
     if rc:
-        raise ValueError(f"mbej_contact returned {rc}")
+        raise ValueError(f"vk_tire_contact returned {rc}")
     return res[0], res[1], res[2], out, gout
 
 
@@ -236,7 +133,7 @@ def calibrate(F_static, K_T, C_T, r0, a_s, belt=True, patch_variable=True, bridg
     t = np.zeros(_layout.TIRE_N)
     bad = ctypes.c_long(-1)
     msg = ctypes.create_string_buffer(1024)
-    rc = library().mbej_tire_calibrate(_ptr(t), F_static, K_T, C_T, r0, a_s, int(belt), int(patch_variable),
+    rc = library().vk_tire_calibrate(_ptr(t), F_static, K_T, C_T, r0, a_s, int(belt), int(patch_variable),
                                        bridging, int(patch_supported), ctypes.byref(bad), msg, 1024)
     if rc:
         raise ValueError(msg.value.decode(), rc, bad.value)
@@ -252,7 +149,7 @@ def setup_message(params):
     a[_layout.OFFSET["PARAMS"]:_layout.OFFSET["PARAMS"] + _layout.N_PARAMS] = params
     bad = ctypes.c_long(-1)
     msg = ctypes.create_string_buffer(1024)
-    rc = library().mbej_vehicle_setup(_ptr(a), ctypes.byref(bad), msg, 1024)
+    rc = library().vk_setup(_ptr(a), ctypes.byref(bad), msg, 1024)
     return None if rc == 0 else msg.value.decode()
 
 
@@ -264,12 +161,12 @@ def brentq(f, a, b, xtol, rtol, maxiter):
     -1 sign error, -2 no convergence, -3 NaN)."""
     status = ctypes.c_long(0)
     fn = _BRENTQ_FN(lambda x, _: f(x))
-    x = library().mbej_brentq(ctypes.cast(fn, ctypes.c_void_p), a, b, xtol, rtol, maxiter, ctypes.byref(status))
+    x = library().vk_brentq(ctypes.cast(fn, ctypes.c_void_p), a, b, xtol, rtol, maxiter, ctypes.byref(status))
     return x, status.value
 
 
 def c_repr(x):
     """A double as the C model writes it in messages (meant to be Python's repr)."""
     buf = ctypes.create_string_buffer(64)
-    library().mbej_repr(x, buf, 64)
+    library().vk_repr(x, buf, 64)
     return buf.value.decode()

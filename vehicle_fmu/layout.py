@@ -55,7 +55,7 @@ BLOCKS = (
     ("FIRST", 1, "1 before the first step (Zhai psi = phi = 0)"),
     ("STALE", 1, "1 if the contact is out of date"),
     ("TSET", 1, "time the beam inputs were set [s]"),
-    ("TPART", 2, "compensated sum (s, c) of the steps not of length dt [s] (mbej_common/clock.py)"),
+    ("TPART", 2, "compensated sum (s, c) of the steps not of length dt [s] (cosim_common/clock.py)"),
     ("HPREV", 1, "length of the last step if it was not dt, else 0 [s]"),
     ("X", N_DOF, "DOF displacements [m, rad]"),
     ("VEL", N_DOF, "DOF velocities"),
@@ -114,7 +114,7 @@ def offset_of(source):
 
 
 def layout_text():
-    """The layout as the C library reports it (``mbej_layout()``): ``version=.. size=.. NAME=offset ...``."""
+    """The layout as the C library reports it (``vk_layout()``): ``version=.. size=.. NAME=offset ...``."""
     items = [f"version={LAYOUT_VERSION}", f"size={SIZE}", f"tire_n={TIRE_N}", f"nseg_max={NSEG_MAX}",
              f"n_cb={N_CB}", f"n_params={N_PARAMS}"]
     items += [f"T_{name}={k}" for k, (name, _) in enumerate(TIRE_FIELDS)]

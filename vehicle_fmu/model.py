@@ -37,8 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbej_common import clock
-from mbej_common.parameters import require
+from cosim_common import clock
+from cosim_common.parameters import require
 
 from . import kernel as _kernel
 from .assembly import static_tire_loads, vehicle_matrices, wheel_paths  # noqa: F401  (the public API)
@@ -267,7 +267,7 @@ class Vehicle:
 
         The time span of a communication step that is not a multiple of dt.  Steps whose length
         differs from the one before use Zhai's method with the step ratio r = h / h_prev
-        (`mbej_common.zhai.zhai_update_ratio`, second order for any sequence of steps): the
+        (`cosim_common.zhai.zhai_update_ratio`, second order for any sequence of steps): the
         shorter last step, and the first full step after it; the other full steps are
         `advance` (bit-identical to r = 1).  After a step shorter than dt, call this method
         (not `advance`) for the next steps, so that the first of them uses its ratio.

@@ -2,7 +2,7 @@
 
 Defaults are the estimates of docs/model.md §7; every one can be replaced.  Each dataclass is
 frozen and checks its values when it is made: a value out of range raises
-``mbej_common.parameters.ParameterError`` naming the parameter and its allowed range.  Unit,
+``cosim_common.parameters.ParameterError`` naming the parameter and its allowed range.  Unit,
 meaning and allowed range of every field are in its metadata: they become the FMU's parameter
 table, and the range table of the C model (``vehicle_fmu/kernel_build.py`` generates it from
 :data:`PARAMETERS`), so each range is written once.
@@ -22,7 +22,7 @@ import math
 import numbers
 from dataclasses import dataclass, fields
 
-from mbej_common.parameters import parameter, require
+from cosim_common.parameters import parameter, require
 
 G = 9.81  # gravitational acceleration [m/s^2]
 WHEELS = ("FL", "FR", "RL", "RR")  # wheel order used in every array of shape (4, ...)

@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from mbej_common import clock
-from mbej_common.zhai import zhai_update, zhai_update_ratio
+from cosim_common import clock
+from cosim_common.zhai import zhai_update, zhai_update_ratio
 
 from . import layout
 from .assembly import (check_frozen_patch, make_tires, static_tire_loads, surface_segments, vehicle_matrices,
@@ -177,7 +177,7 @@ class PythonBackend:
 
     # ------------------------------------------------------------------ steps
     def advance(self, n):
-        """n internal Zhai steps of dt (`mbej_common.zhai.zhai_update`)."""
+        """n internal Zhai steps of dt (`cosim_common.zhai.zhai_update`)."""
         s = self.state
         dt = self.rp.dt
         for _ in range(int(n)):

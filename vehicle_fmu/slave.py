@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave of the vehicle (thin: the physics is ``vehicle_fmu.model``).
 
-Built by ``mbej_build`` into ``fmus/vehicle.fmu``, where this file is renamed
+Built by ``fmu_build`` into ``fmus/vehicle.fmu``, where this file is renamed
 ``mbej_cosim_vehicle_slave_<digest>.py`` and every absolute import is renamed to its build's names
 (module names are global in the host interpreter).
 Interface: ``vehicle_fmu/interface.py``.  The physics runs on the compiled kernel the build ships
@@ -17,7 +17,7 @@ f_b_<W>) reflect them.
 from __future__ import annotations
 
 # pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name
-from mbej_common.fmi_slave import TableSlave as Fmi2Slave
+from cosim_common.fmi_slave import TableSlave as Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 from vehicle_fmu import kernel
 from vehicle_fmu.interface import INTERFACE

@@ -73,7 +73,7 @@ class VehicleState:
 
     @property
     def t_part(self):
-        """The compensated sum (s, c) of the steps not of length dt [s] (`mbej_common.clock`)."""
+        """The compensated sum (s, c) of the steps not of length dt [s] (`cosim_common.clock`)."""
         return self.array.item(_TPART), self.array.item(_TPART + 1)
 
     @t_part.setter

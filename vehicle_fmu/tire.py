@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from mbej_common.parameters import require
+from cosim_common.parameters import require
 
 from .chord import flat_tread, half_chord
 from .tread import clear, tread_force

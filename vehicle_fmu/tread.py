@@ -71,7 +71,7 @@ from __future__ import annotations
 
 import math
 
-from mbej_common.pmath import asin  # the C model's own (pm_asin): the same bits
+from cosim_common.pmath import asin  # the C model's own (pm_asin): the same bits
 
 from .chord import S_int, T_int, line_interval
 

@@ -67,7 +67,7 @@ def zhai_radius(vp, tires, step, margin):
     (the larger of K_tr and K_T) times ``margin`` and their damping on the wheel DOFs."""
     import numpy as np
 
-    from mbej_common.zhai import spectral_radius
+    from cosim_common.zhai import spectral_radius
 
     M, C, K, _ = vehicle_matrices(vp)
     for w, tire in enumerate(tires):

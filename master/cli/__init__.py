@@ -3,7 +3,7 @@
 The only package that knows argparse, a module per command: each parses its options into the
 library's plain objects (`ScenarioInput`, `CosimOptions`, an engine, study specs), checks every
 input before anything is computed or any FMU is loaded, calls the command's job
-(`master.job.run_job`, `master.study.study_job`, `master.fit_job.fit_job`, ...) and prints what it
+(`master.run.job.run_job`, `master.study.study_job`, `master.fit.job.fit_job`, ...) and prints what it
 returns.  A bad value ends the command with a message naming the parameter and its range, and
 exit status 2; a failure during the work exit status 1; Ctrl-C 130 (SIGTERM 143, SIGHUP 129).
 """
@@ -13,8 +13,8 @@ import argparse
 import sys
 import time
 
-from . import build, fit, run, ssp, study
-from .options import STARTED, check_environment, scenario_input
+from master.cli import build, fit, run, ssp, study
+from master.cli.options import STARTED, check_environment, scenario_input
 
 __all__ = ["main", "make_parser", "scenario_input"]
 
@@ -58,7 +58,7 @@ def _printable_streams():
 def main(argv=None):
     STARTED[0] = time.perf_counter()
     _printable_streams()
-    from .. import interrupt
+    from master.process import interrupt
     previous = interrupt.install()  # SIGTERM and SIGHUP end a command as Ctrl-C does (exit 143, 129)
     try:
         rc = _main(argv)
@@ -68,7 +68,7 @@ def main(argv=None):
 
 
 def _main(argv):
-    from .options import check_memory_limit
+    from master.cli.options import check_memory_limit
     too_low = check_memory_limit()  # before scipy loads: under a low ulimit -v its BLAS spins for minutes
     if too_low:
         print(f"mbej-cosim: error: {too_low}", file=sys.stderr)
@@ -76,12 +76,12 @@ def _main(argv):
     try:
         from threadpoolctl import threadpool_limits
 
-        from mbej_common.ckernel import BuildError
-        from mbej_common.parameters import ParameterError
+        from cosim_common.ckernel import BuildError
+        from cosim_common.parameters import ParameterError
 
-        from ..simulator import InterfaceError
+        from master.coupling.simulator import InterfaceError
 
-        from .. import tempdirs
+        from master.process import tempdirs
 
         tempdirs.sweep()  # the temporary folders of commands that died without removing them (SIGKILL)
         args = make_parser().parse_args(argv)
@@ -106,9 +106,9 @@ def _main(argv):
             print(f"mbej-cosim: error: {exc}", file=sys.stderr)
             return 1
     except KeyboardInterrupt:  # outside any FMU call (there SIGINT only sets a flag): nothing half-done is kept
-        from ..interrupt import cause
+        from master.process.interrupt import cause
         print(f"\nmbej-cosim: interrupted ({cause()})", file=sys.stderr)
-        from ..interrupt import EXIT_INTERRUPTED
+        from master.process.interrupt import EXIT_INTERRUPTED
         return EXIT_INTERRUPTED
     finally:
         if "master.study.lock" in sys.modules:  # the --out lock of a study or fit, dropped when it ends

@@ -1,6 +1,6 @@
 """``python -m master.cli``: the command line (`master.cli.main`)."""
 import sys
 
-from . import main
+from master.cli import main
 
 sys.exit(main())

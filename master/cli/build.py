@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import time
 
-from .options import STARTED, log, seconds
+from master.cli.options import STARTED, log, seconds
 
 
 def add_parser(sub):
@@ -16,9 +16,9 @@ def add_parser(sub):
 
 
 def cmd_build(args):
-    from mbej_build import build_fmus, stale_fmus
+    from fmu_build import build_fmus, stale_fmus
 
-    from ..outputs import check_output_dir
+    from master.evaluation.outputs import check_output_dir
 
     check_output_dir(args.fmu_dir, "--fmu-dir")
     todo = ["vehicle", "mbej"] if args.force else stale_fmus(args.fmu_dir)
@@ -33,7 +33,7 @@ def cmd_build(args):
         log(line)
 
     paths = build_fmus(args.fmu_dir, force=args.force, log=step)
-    from mbej_build.native import MODELS, build_native_fmus, native_stale
+    from fmu_build.native_models import MODELS, build_native_fmus, native_stale
     native_failed = None
     for model in MODELS:  # the native vehicle, the native joint of the default design
         if args.force or native_stale(args.fmu_dir, model=model):
@@ -41,7 +41,7 @@ def cmd_build(args):
         try:  # every platform zig can reach (without it: this machine's, the others named)
             paths.update(build_native_fmus(args.fmu_dir, force=args.force, log=step, model=model))
         except RuntimeError as exc:
-            from mbej_common.ckernel import find_compiler
+            from cosim_common.ckernel import find_compiler
             if find_compiler() is None:  # documented: without a C compiler, the FMUs for Python hosts only
                 log(f"the {model.name} FMUs were not built: {exc}")
             else:  # a compiler that failed (ulimit -n 20 exited 0 without the native vehicle): a failure

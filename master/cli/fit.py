@@ -5,11 +5,12 @@ import argparse
 import json
 import sys
 
-from .. import interrupt
-from ..summary import json_safe
+from master.process import interrupt
+from master.evaluation.summary import json_safe
 
-from .options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, fmu_paths,
-                      pool_engine, scenario_values)
+from master.cli.options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options,
+                                pool_engine, scenario_values)
+from master.run.fmus import fmu_paths
 
 
 def add_parser(sub):
@@ -50,11 +51,12 @@ def add_parser(sub):
 
 
 def cmd_fit(args):
-    from mbej_common.parameters import integer
+    from cosim_common.parameters import integer
 
-    from .. import fit, study
-    from ..fit_job import fit_job
-    from ..scenario import ScenarioError, ScenarioInput, load_scenario_file
+    from master import fit
+    from master import study
+    from master.fit.job import fit_job
+    from master.inputs.scenario import ScenarioError, ScenarioInput, load_scenario_file
 
     targets, tables, conditions = fit.read_targets(args.targets)
     if args.scenario:  # a scenario file on top of the targets file's [scenario] tables
@@ -83,7 +85,7 @@ def cmd_fit(args):
         raise
     check_engine = None
     if args.check and args.engine == "monolithic":
-        from ..cosim import CoSimulation
+        from master.engines.cosim import CoSimulation
         check_engine = CoSimulation(cosim_options(args).check(base_sc),
                                     fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu))
     store = study.Store(args.out, resume)

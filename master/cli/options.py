@@ -62,9 +62,9 @@ def check_environment():
     """The environment variables the physics reads, checked before any command runs: a bogus
     ``MBEJ_JOINT_KERNEL`` ended in a traceback, a bogus ``MBEJ_VEHICLE_KERNEL`` was reported as "the
     front tires cannot be calibrated".  ScenarioError (exit 2) naming the variable and its values."""
-    from mbej_common.ckernel import IMPLS
+    from cosim_common.ckernel import IMPLS
 
-    from ..scenario import ScenarioError
+    from master.inputs.scenario import ScenarioError
 
     for env in KERNEL_VARIABLES:
         value = os.environ.get(env)
@@ -109,7 +109,7 @@ def add_scenario_options(p):
 
 
 def add_cosim_options(p):
-    from ..algorithms import ALGORITHMS
+    from master.coupling.algorithms import ALGORITHMS
 
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="coupling algorithm (default jacobi)")
     p.add_argument("--step", type=float, metavar="S", help="communication step [s] (default 2e-4)")
@@ -156,7 +156,7 @@ def scenario_values(args):
 
 def scenario_input(args):
     """The `ScenarioInput` of the scenario options (the file is read here, once)."""
-    from ..scenario import ScenarioInput
+    from master.inputs.scenario import ScenarioInput
 
     return ScenarioInput.from_file(getattr(args, "scenario", None), **scenario_values(args))
 
@@ -165,7 +165,7 @@ def refuse_inert(args, monolithic, fatigue=True):
     """Options given that the command would not use are refused (ScenarioError naming them), never
     ignored: the co-simulation's with ``monolithic`` (no FMU, no coupling algorithm), the iterative
     algorithm's with another algorithm, the fatigue options without the fatigue evaluation."""
-    from ..scenario import ScenarioError
+    from master.inputs.scenario import ScenarioError
 
     def given(*dests):
         return [f"--{d.replace('_', '-')}" for d in dests if getattr(args, d, None) is not None]
@@ -193,7 +193,7 @@ def cosim_options(args, monolithic=False):
     """The `cosim.CosimOptions` of the command line (checked on their own: a bad value is refused
     with --monolithic too, not ignored); with ``monolithic`` without --step-far, which is then the
     monolithic run's (`monolithic_step_far`), not a multiple of a communication step."""
-    from ..cosim import CosimOptions
+    from master.engines.cosim import CosimOptions
 
     return CosimOptions(**{k: getattr(args, k) for k in COSIM_OPTIONS if getattr(args, k, None) is not None
                            and not (monolithic and k == "step_far")})
@@ -202,95 +202,17 @@ def cosim_options(args, monolithic=False):
 def monolithic_step_far(value):
     """--step-far of a monolithic run: 0 (none), None (the default), or a positive finite step [s]
     (the far steps are the most internal steps within it)."""
-    from mbej_common.parameters import require
+    from cosim_common.parameters import require
     if value is not None and value != 0:
         require(isinstance(value, float) and 0 < value < 1e3, "step_far", value, "> 0 (or 0: none)", "s")
     return value
-
-
-@dataclass(frozen=True)
-class JointForDesigns:
-    """The native joint FMU for each crossing's joint design (issue 25): ``source``, a native joint
-    FMU (the default design's, built in --fmu-dir), for its own design, else an FMU made from it for
-    the crossing's (`mbej_build.native_joint.design_fmu`: exported once into ``designs/`` beside it,
-    reused by every later crossing of that design, no compiler needed).  The engine asks
-    `for_design` before it opens the joint (`master.cosim.CoSimulation`); everything that only reads
-    the file (its digest, its model description) reads ``source`` (``os.fspath``).  Picklable: a
-    study's workers receive it."""
-
-    source: str
-
-    def __fspath__(self):
-        return self.source
-
-    def for_design(self, p):
-        from mbej_build.native_joint import design_fmu
-        return design_fmu(p, self.source)
-
-
-def check_fmus(fmu_dir, vehicle_fmu=None, joint_fmu=None):
-    """The FMUs a co-simulated command will use, checked without loading or building anything:
-    the given files (--vehicle-fmu, --joint-fmu: FMUs for this platform with our interface) and,
-    if any FMU must be built, a writable --fmu-dir.  Returns the names that would be built."""
-    from mbej_build.native import JOINT, native_stale
-
-    from ..cosim import check_fmu_files
-    from ..outputs import check_output_dir
-
-    check_fmu_files(vehicle_fmu, joint_fmu)
-    stale = ["mbej-native"] if not joint_fmu and native_stale(fmu_dir, host_only=True, model=JOINT) else []
-    if not vehicle_fmu and native_stale(fmu_dir, host_only=True):
-        stale.append("vehicle-native")
-    if stale:
-        check_output_dir(fmu_dir, "--fmu-dir")
-    return stale
-
-
-def fmu_paths(fmu_dir="fmus", vehicle_fmu=None, joint_fmu=None, all_platforms=False):
-    """The FMU files of a co-simulated command: the given ones, else built (only if stale) in
-    ``fmu_dir`` (each build step said on stderr): the native vehicle (FMI 2.0, this platform's
-    binary; docs/other-tools.md: the same results as the PythonFMU vehicle, to the bit, in half the
-    time, needing no Python) and the native joint (FMI 2.0, `JointForDesigns`: an FMU per joint
-    design, the PythonFMU joint's results to round-off, no Python or scipy at its start).  Where a
-    native FMU cannot be built (no C compiler) its PythonFMU twin stands in, said on stderr.
-    ``all_platforms``: the native FMUs with every platform's binary zig can build (an archive for
-    other machines), else this machine's (a run here)."""
-    from pathlib import Path
-
-    from mbej_build import build_fmus
-    from mbej_build.native import JOINT, build_native_fmus
-
-    from ..cosim import check_fmu_files
-
-    check_fmu_files(vehicle_fmu, joint_fmu)
-    paths = {}
-    if not joint_fmu:
-        try:
-            paths["mbej"] = JointForDesigns(str(build_native_fmus(fmu_dir, log=log, model=JOINT,
-                                                                  host_only=not all_platforms)[JOINT.name]))
-        except RuntimeError as exc:
-            log(f"the native joint FMU cannot be built here ({str(exc).splitlines()[0]}): using the PythonFMU "
-                f"joint, which needs this Python with numpy and scipy at run time")
-            paths["mbej"] = build_fmus(fmu_dir, only=["mbej"], log=log)["mbej"]
-    if vehicle_fmu:
-        paths["vehicle"] = Path(vehicle_fmu)
-    else:
-        try:
-            paths["vehicle"] = build_native_fmus(fmu_dir, log=log, host_only=not all_platforms)["vehicle-native"]
-        except RuntimeError as exc:
-            log(f"the native vehicle FMU cannot be built here ({str(exc).splitlines()[0]}): using the PythonFMU "
-                f"vehicle, which needs this Python at run time")
-            paths["vehicle"] = build_fmus(fmu_dir, only=["vehicle"], log=log)["vehicle"]
-    if joint_fmu:
-        paths["mbej"] = Path(joint_fmu)
-    return paths
 
 
 def make_executor(args, fmus):
     """Where a study's or a fit's crossings run: a Dask cluster (--scheduler; the FMUs scattered
     to it once), this process (--workers 0) or a process pool (--workers N, default all cores).
     Returns (executor, fmus as the workers receive them)."""
-    from .. import study
+    from master import study
 
     if args.scheduler:
         executor = study.DaskExecutor(args.scheduler)
@@ -305,11 +227,11 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
     --out writable, --workers, --scheduler reachable, the co-simulation options against the base
     scenario (made with --monolithic too: a bad value is refused, not ignored), the FMUs.
     Returns (engine spec, executor, fmus as the workers receive them, resume)."""
-    from mbej_common.parameters import integer
+    from cosim_common.parameters import integer
 
-    from .. import study
-    from ..outputs import check_output_dir
-    from ..scenario import ScenarioError
+    from master import study
+    from master.evaluation.outputs import check_output_dir
+    from master.inputs.scenario import ScenarioError
 
     resume = args.resume or args.retry_failed
     if resume and not args.out:
@@ -318,7 +240,7 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
         raise ScenarioError("--resume and --overwrite exclude each other: continue what --out holds, or discard it")
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
-        from ..study.lock import lock_out
+        from master.study.lock import lock_out
         lock_out(args.out, what, log)  # one study or fit per folder: a second is refused naming the first's pid
         study.check_store(args.out, resume, args.overwrite, what)
     if args.workers is not None:

@@ -5,10 +5,10 @@ import argparse
 import json
 import sys
 
-from .. import interrupt
-from .options import (STARTED, add_cosim_options, add_scenario_options, check_fmus, cosim_options, fmu_paths, log,
-                      monolithic_step_far,
-                      refuse_inert, scenario_input, seconds)
+from master.process import interrupt
+from master.cli.options import (STARTED, add_cosim_options, add_scenario_options, cosim_options, log,
+                                monolithic_step_far, refuse_inert, scenario_input, seconds)
+from master.run.fmus import check_fmus, fmu_paths, scenario_joint
 
 
 def add_parser(sub):
@@ -53,12 +53,12 @@ def timings_line(parts):
 
 
 def cmd_run(args):
-    from .. import progress
-    from ..job import reference_beside, run_job, run_processes
-    from ..side_process import spare_core
-    from ..limits import ANNOUNCE_S, duration, plan_run
-    from ..outputs import check_output_dir
-    from ..report import format_run_table
+    from master.process import progress
+    from master.run.job import reference_beside, run_job, run_processes
+    from master.process.side import spare_core
+    from master.run.plan import ANNOUNCE_S, duration, plan_run
+    from master.evaluation.outputs import check_output_dir
+    from master.evaluation.report import format_run_table
 
     # every check first: options, scenario, output folder, size, FMU files; nothing is loaded yet
     refuse_inert(args, args.monolithic, args.fatigue)
@@ -78,14 +78,14 @@ def cmd_run(args):
     if args.dry_run:
         return _dry_run(args, sc, opts, plan, stale)
     if args.monolithic:
-        from ..monolithic import Monolithic
+        from master.engines.monolithic import Monolithic
         engine = Monolithic(weld_stresses=args.fatigue, step_far=monolithic_step_far(args.step_far))
     else:
-        from ..cosim import CoSimulation
+        from master.engines.cosim import CoSimulation
         engine = CoSimulation(opts, fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu), args.fatigue)
     if plan.seconds > ANNOUNCE_S:
         log(f"expected wall time about {duration(plan.seconds)} ({', '.join(f'{p.name} {duration(p.seconds)}' for p in plan.parts)}; "
-            f"estimate of master/limits.py); Ctrl-C stops it between two steps and keeps what is done")
+            f"estimate of master/run/plan.py); Ctrl-C stops it between two steps and keeps what is done")
     res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0], parallel=parallel)
     c, summary = res.crossing, res.summary
     if args.json:
@@ -131,8 +131,7 @@ def _dry_run(args, sc, opts, plan, stale):
                 fmus[role] = {"path": built, "status": "would be built", "loaded": False}
                 continue
             if path is None and role == "mbej":  # the native joint of the scenario's design
-                from mbej_build.native_joint import design_fmu
-                built = str(design_fmu(sc.joint, built))
+                built = str(scenario_joint(sc.joint, built))
             fmus[role] = {"path": path or built, "status": "given" if path else "up to date",
                           "loaded": _try_fmu(role, path or built, sc, opts)}
     if args.json:
@@ -157,10 +156,10 @@ def _dry_run(args, sc, opts, plan, stale):
 def _try_fmu(role, path, sc, opts):
     """Instantiate and initialise one FMU with the scenario's parameters, then free it; ScenarioError
     with the FMU's own message if that fails."""
-    from ..contract import expected_variables, joint_parameters, vehicle_parameters
-    from ..scenario import ScenarioError
-    from ..simulator import SimulatorError
-    from ..simulator_fmi3 import open_simulator
+    from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+    from master.inputs.scenario import ScenarioError
+    from master.coupling.simulator import SimulatorError
+    from master.coupling.fmi3_simulator import open_simulator
 
     dt = sc.internal_step_within(opts.step)
     sim = open_simulator(path, role, expected_variables(role))

@@ -5,14 +5,15 @@ from __future__ import annotations
 import json
 import sys
 
-from ..summary import json_safe
+from master.evaluation.summary import json_safe
 import time
 
-from .options import STARTED, add_scenario_options, check_fmus, fmu_paths, log, scenario_input, seconds
+from master.cli.options import STARTED, add_scenario_options, log, scenario_input, seconds
+from master.run.fmus import check_fmus, fmu_paths
 
 
 def add_parser(sub):
-    from ..ssp import RUNNERS
+    from master.ssp import RUNNERS
 
     x = sub.add_parser("export-fmu", help="write the native joint FMU (no Python needed) of the scenario's joint "
                                           "design, FMI 2.0 or 3.0, with every platform's binary zig builds")
@@ -52,39 +53,34 @@ def add_parser(sub):
 
 
 def cmd_export_fmu(args):
-    from mbej_build.native import JOINT, build_native_fmus
-    from mbej_build.native_joint import export_joint_fmu
-
-    from ..outputs import check_output_dir, check_output_file
-    from ..scenario import ScenarioError
     import zipfile
+
+    from master.evaluation.outputs import check_output_dir, check_output_file
+    from master.inputs.scenario import ScenarioError
+    from master.run.fmus import export_design, joint_model_identifier
 
     sc = scenario_input(args).build()
     check_output_file(args.out, kind=zipfile.is_zipfile)  # an existing file replaced only if an archive
     check_output_dir(args.fmu_dir, "--fmu-dir")
-    built = build_native_fmus(args.fmu_dir, log=log, model=JOINT)  # every platform zig reaches
-    source = built[JOINT.name if args.fmi == 2 else f"{JOINT.name}-fmi3"]
     try:
-        out = export_joint_fmu(sc.joint, args.out, source, x_monitor=sc.monitor, dt=sc.internal_step)
+        out, platforms = export_design(sc, args.fmu_dir, args.out, args.fmi, log=log)
     except ValueError as exc:
         raise ScenarioError(f"no native joint FMU for this joint design: {exc} (the PythonFMU joint, "
                             f"fmus/mbej.fmu, runs it)") from None
-    with zipfile.ZipFile(out) as z:
-        platforms = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/") and n.count("/") > 1})
-    print(f"wrote {out}: the native joint (FMI {args.fmi}.0, {JOINT.model_identifier}) of the joint with gap B = "
+    print(f"wrote {out}: the native joint (FMI {args.fmi}.0, {joint_model_identifier()}) of the joint with gap B = "
           f"{sc.joint.B * 1e3:g} mm, k1 = {sc.joint.k1 / 1e6:g} kN/mm (every [joint] parameter but HZ, W_Z, A_weld "
           f"fixed: its modal basis is inside); binaries: {', '.join(platforms)}")
     return 0
 
 
 def cmd_export_ssp(args):
-    from ..outputs import check_output_file, is_ssp_archive
-    from ..scenario import check_exchanges
-    from ..ssp import SSV_PATHS, coupling_connections, export_ssp
+    from master.evaluation.outputs import check_output_file, is_ssp_archive
+    from master.inputs.scenario import check_exchanges
+    from master.ssp import SSV_PATHS, coupling_connections, export_ssp
 
-    from mbej_common.parameters import positive, require
+    from cosim_common.parameters import positive, require
 
-    from ..cosim import STEP_MIN
+    from master.engines.cosim import STEP_MIN
 
     sc = scenario_input(args).build()
     positive("step", args.step, "s")
@@ -106,7 +102,7 @@ def cmd_export_ssp(args):
 
 
 def cmd_check_ssp(args):
-    from ..ssp import check_ssp, scenario_from_ssp
+    from master.ssp import check_ssp, scenario_from_ssp
 
     system = check_ssp(args.file)
     sc = scenario_from_ssp(system)
@@ -125,8 +121,8 @@ def cmd_check_ssp(args):
 
 
 def cmd_run_ssp(args):
-    from .. import interrupt, progress
-    from ..ssp import RUNNERS, SspRunError, joint_window
+    from master.process import interrupt, progress
+    from master.ssp import RUNNERS, SspRunError, joint_window
 
     try:
         res = RUNNERS[args.tool](args.file, step=args.step, stop=args.stop, force=args.force,

@@ -5,7 +5,7 @@ import argparse
 import json
 import sys
 
-from .options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, pool_engine,
+from master.cli.options import (add_cosim_options, add_pool_options, add_scenario_options, cosim_options, pool_engine,
                       refuse_inert, scenario_input)
 
 
@@ -35,7 +35,7 @@ class _ValuesAction(argparse.Action):
 
 
 def add_parser(sub):
-    from ..study.plan import STUDIES
+    from master.study.plan import STUDIES
 
     p = sub.add_parser(
         "study", help="parametric studies of docs/model.md §6 (process pool or Dask cluster)",
@@ -64,8 +64,8 @@ def add_parser(sub):
 
 
 def cmd_study(args):
-    from .. import study
-    from ..summary import json_safe
+    from master import study
+    from master.evaluation.summary import json_safe
 
     refuse_inert(args, args.monolithic, args.fatigue)
     specs = study.study_specs(args.study, args.values, args.grid or ())
@@ -73,7 +73,7 @@ def cmd_study(args):
     base_sc = base.build()  # bad base options: exit 2 before anything runs
     import os
 
-    from ..limits import check_study_size
+    from master.run.plan import check_study_size
 
     workers = 1 if args.workers == 0 else (args.workers or os.cpu_count() or 1)
     opts = None if args.monolithic else cosim_options(args)

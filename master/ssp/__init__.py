@@ -18,7 +18,7 @@ warns about a set naming variables its component lacks.  The system carries OMSi
 ``org.openmodelica`` annotation (a co-simulation system with its fixed-step master ``oms-ma`` and
 the step) beside the OSP one of the DefaultExperiment (libcosim, ecos).
 
-Couplings (``master.contract``): vehicle ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>`` <- mbej outputs of the
+Couplings (``master.coupling.contract``): vehicle ``y_beam_<W>_<i>``, ``v_beam_<W>_<i>`` <- mbej outputs of the
 same name; mbej ``F_<W>_<i>``, ``x_<W>`` <- vehicle outputs of the same name.  The vehicle's contact
 forces feed through from its beam inputs; the joint's outputs do not depend on its forces (only on
 ``x_<W>``), so a plain Jacobi master with held inputs (libcosim's fixed-step algorithm, fmpy's SSP
@@ -29,13 +29,13 @@ Modules: `common` (names, errors, the parameter sets), `export` (`export_ssp`), 
 descriptions and the interface our master expects), `run` (`run_libcosim`, `run_ecos`,
 `run_ecos_cli`, `run_fmpy`: run one and return the recorded outputs).
 """
-from .check import check_ssp, scenario_from_ssp
-from .common import (JOINT, MODEL_NAMES, PARAMETER_SET, SHARED, SSV_PATHS, VEHICLE, SspError, SspRunError,
+from master.ssp.check import check_ssp, scenario_from_ssp
+from master.ssp.common import (JOINT, MODEL_NAMES, PARAMETER_SET, SHARED, SSV_PATHS, VEHICLE, SspError, SspRunError,
                      component_parameters, coupling_connections, scenario_parameters)
-from .export import export_ssp
-from .read import SspComponent, SspSystem, read_ssp
-from .ecos import run_ecos, run_ecos_cli
-from .run import SspResult, fmpy_parameter_set, joint_window, run_fmpy, run_libcosim
+from master.ssp.export import export_ssp
+from master.ssp.read import SspComponent, SspSystem, read_ssp
+from master.ssp.ecos import run_ecos, run_ecos_cli
+from master.ssp.run import SspResult, fmpy_parameter_set, joint_window, run_fmpy, run_libcosim
 
 RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos, "ecos-cli": run_ecos_cli, "fmpy": run_fmpy}
 

@@ -6,11 +6,11 @@ import dataclasses
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.params import VehicleParams
 
-from ..contract import expected_variables
-from ..scenario import ParameterError, Scenario
-from ..simulator import InterfaceError, check_interface
-from .common import JOINT, MODEL_NAMES, SHARED, VEHICLE, SspError, _unit_of, coupling_connections
-from .read import SspComponent, SspSystem, read_ssp
+from master.coupling.contract import expected_variables
+from master.inputs.scenario import ParameterError, Scenario
+from master.coupling.simulator import InterfaceError, check_interface
+from master.ssp.common import JOINT, MODEL_NAMES, SHARED, VEHICLE, SspError, _unit_of, coupling_connections
+from master.ssp.read import SspComponent, SspSystem, read_ssp
 
 
 def _role(comp: SspComponent):
@@ -110,7 +110,7 @@ def check_ssp(path):
 
     Checks, each failure an `SspError` naming the part: the archive and SSD parse, every
     referenced FMU and parameter set is in the archive, each FMU is one of ours and offers the
-    interface our master expects (`master.simulator.check_interface`), every connection joins an
+    interface our master expects (`master.coupling.simulator.check_interface`), every connection joins an
     existing output to an existing input of equal units (read from the model descriptions; a
     unit declared on an SSD connector must match the FMU's too), every coupling input of ours is
     connected from its partner, the shared parameters agree and all values are in range.  What

@@ -4,8 +4,8 @@ from __future__ import annotations
 from decimal import Decimal
 from xml.etree import ElementTree as ET
 
-from ..contract import JOINT_OUT, SHARED_PARAMETERS, VEHICLE_OUT, coupling_pairs, joint_parameters, vehicle_parameters
-from ..scenario import Scenario, ScenarioError
+from master.coupling.contract import JOINT_OUT, SHARED_PARAMETERS, VEHICLE_OUT, coupling_pairs, joint_parameters, vehicle_parameters
+from master.inputs.scenario import Scenario, ScenarioError
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

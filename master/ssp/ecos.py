@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import interrupt
-from .check import scenario_from_ssp
-from .common import PARAMETER_SET, SHARED, VEHICLE, SspError, SspRunError
-from .run import CHUNK, SspResult, _grid, _recorded, _Sink, _system
+from master.process import interrupt
+from master.ssp.check import scenario_from_ssp
+from master.ssp.common import PARAMETER_SET, SHARED, VEHICLE, SspError, SspRunError
+from master.ssp.run import CHUNK, SspResult, _grid, _recorded, _Sink, _system
 
 
 ECOS_IDENT = "{}::{}"        # ecos's variable identifier: instance::variable
@@ -117,7 +117,7 @@ def _ecos_unpacks_in_our_folder():
     import os
     import shutil
 
-    from .. import tempdirs
+    from master.process import tempdirs
 
     folder = tempdirs.mkdtemp(prefix="mbej-ecos-unpack-")
     old = os.environ.get("TMPDIR")
@@ -262,7 +262,7 @@ def run_ecos_cli(path, step=None, stop=None, check=True, force=False, progress=N
     h = step_ns * 1e-9
     lib = _tbb_library().parent
     progress = _Sink(progress)
-    from .. import tempdirs
+    from master.process import tempdirs
 
     with tempfile.TemporaryDirectory(prefix="mbej-ecos-", dir=tempdirs.root()) as tmp:  # under the command's root
         exe = _ecos_executable(tmp)

@@ -5,10 +5,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..contract import expected_variables
-from ..scenario import Scenario
-from ..simulator import InterfaceError, check_interface
-from .common import (JOINT, OMS_ANNOTATION, OMS_MASTER, OMS_TOLERANCE, OSP_ANNOTATION, PARAMETER_SET,
+from master.coupling.contract import expected_variables
+from master.inputs.scenario import Scenario
+from master.coupling.simulator import InterfaceError, check_interface
+from master.ssp.common import (JOINT, OMS_ANNOTATION, OMS_MASTER, OMS_TOLERANCE, OSP_ANNOTATION, PARAMETER_SET,
                      RESULT_OUTPUTS, SSV_PATHS, VEHICLE, SspError, _format_value, _q, _unit_of, _units_element,
                      _xml_bytes, component_parameters, coupling_connections, xs_decimal)
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .. import tempdirs
-from ..input_files import MAX_ARCHIVE_BYTES, InputFileError, check_input_file, check_members
-from .common import NS, OMS_ANNOTATION, SspError, _parse_value, _q
+from master.process import tempdirs
+from master.inputs.files import MAX_ARCHIVE_BYTES, InputFileError, check_input_file, check_members
+from master.ssp.common import NS, OMS_ANNOTATION, SspError, _parse_value, _q
 
 
 @dataclass
@@ -124,7 +124,7 @@ def read_ssp(path):
     Raises `SspError` if the file is not an SSP archive, the SSD is missing or malformed, a
     referenced FMU or parameter file is not in the archive, or an FMU has no readable model
     description, the path is no regular file of bounded size, or the archive or an FMU in it has a
-    member an unpacker could write outside its folder (`master.input_files`).
+    member an unpacker could write outside its folder (`master.inputs.files`).
     """
     from fmpy import read_model_description
 

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import interrupt
-from .check import _role, check_ssp, scenario_from_ssp
-from .common import JOINT, RESULT_OUTPUTS, VEHICLE, SspError, SspRunError, _parse_value
-from .read import SspSystem, read_ssp
+from master.process import interrupt
+from master.ssp.check import _role, check_ssp, scenario_from_ssp
+from master.ssp.common import JOINT, RESULT_OUTPUTS, VEHICLE, SspError, SspRunError, _parse_value
+from master.ssp.read import SspSystem, read_ssp
 
 CHUNK = 250  # libcosim/ecos steps per call: between two calls Ctrl-C is checked and the progress shown
 
@@ -69,8 +69,8 @@ def _grid(system, step, stop, force=False):
     positive, a step of whole nanoseconds (libcosim) no longer than the run, at least
     `scenario.MIN_EXCHANGES` exchanges while a tire patch is on the joint (the scenario the archive
     describes), and the recorded samples within `limits.MAX_HISTORY_BYTES` unless ``force``."""
-    from ..limits import MAX_HISTORY_BYTES
-    from ..scenario import ParameterError, check_exchanges
+    from master.run.plan import MAX_HISTORY_BYTES
+    from master.inputs.scenario import ParameterError, check_exchanges
 
     step = system.step if step is None else step
     stop = system.stop_time if stop is None else stop
@@ -104,8 +104,8 @@ def run_libcosim(path, step=None, stop=None, check=True, force=False, progress=N
 
     ``step`` [s] (rounded to whole ns) and ``stop`` [s] default to the SSD's DefaultExperiment;
     the run takes ceil(stop / step) steps, `CHUNK` per call, with Ctrl-C checked between calls
-    (SIGINT only sets a stop request meanwhile, `master.interrupt`: the FMUs run in this
-    interpreter).  ``progress``: a sink (`master.progress`) or None.
+    (SIGINT only sets a stop request meanwhile, `master.process.interrupt`: the FMUs run in this
+    interpreter).  ``progress``: a sink (`master.process.progress`) or None.
     """
     import libcosimpy.CosimExecution  # noqa: F401  (fails here, before any work, if libcosim is missing)
 
@@ -116,7 +116,7 @@ def run_libcosim(path, step=None, stop=None, check=True, force=False, progress=N
 
 
 class _Sink:
-    """A progress sink or nothing (`master.progress`)."""
+    """A progress sink or nothing (`master.process.progress`)."""
 
     def __init__(self, sink):
         self.sink = sink

@@ -10,7 +10,7 @@ crossing is one task; points that differ only in speed share their reference, a 
 Tasks are submitted longest first (references are ~6x a 60 km/h point) so the workers stay
 busy; a point is complete, and is stored, when its crossing and its reference are both done.  A
 worker returns only the peaks of its crossing (`compute_crossing`), not the history; the impact
-factors are evaluated here from the peaks (`master.summary.run_summary`).
+factors are evaluated here from the peaks (`master.evaluation.summary.run_summary`).
 """
 from __future__ import annotations
 
@@ -24,17 +24,17 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..cosim import CoSimulation, CosimOptions, cosim_fingerprint
-from ..impact import Peaks, peaks
-from ..monolithic import Monolithic
-from ..summary import fatigue_of, run_summary
-from .. import interrupt
-from ..job import static_deflections
-from ..observers import StopOnRequest
-from ..scenario import ParameterError, ScenarioInput
-from .executors import SerialExecutor
-from .plan import point_input
-from .store import Store
+from master.engines.cosim import CoSimulation, CosimOptions, cosim_fingerprint
+from master.evaluation.impact import Peaks, peaks
+from master.engines.monolithic import Monolithic
+from master.evaluation.summary import fatigue_of, run_summary
+from master.process import interrupt
+from master.run.job import static_deflections
+from master.coupling.observers import StopOnRequest
+from master.inputs.scenario import ParameterError, ScenarioInput
+from master.study.executors import SerialExecutor
+from master.study.plan import point_input
+from master.study.store import Store
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class EngineSpec:
     options: CosimOptions | None = None
     fmu_digests: tuple = ()      # (("vehicle", sha256), ("mbej", sha256)) of the FMUs used
     fatigue: bool = False        # record the weld stresses and evaluate the fatigue of each crossing
-    force: bool = False          # pass the size limits of master.limits (not part of the fingerprint)
+    force: bool = False          # pass the size limits of master.run.plan (not part of the fingerprint)
     step_far: float | None = None  # monolithic: step while no tire is near the joint (None default, 0 none)
     tire_peaks: bool = True      # the crossing's peak tire forces count (False: a reference run, y_s only)
 
@@ -63,8 +63,8 @@ class EngineSpec:
 
     def check(self, sc):
         """A point's scenario fits the engine (the communication step) and the size limits (its
-        crossing and reference run together, `master.limits`) unless ``force``."""
-        from ..limits import plan_run
+        crossing and reference run together, `master.run.plan`) unless ``force``."""
+        from master.run.plan import plan_run
 
         sc.check_reference()
         if not self.monolithic:
@@ -143,7 +143,7 @@ def engine_spec(monolithic, options=None, fmu_paths=None, scheduler=False, fatig
 
 
 class CrossingInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a crossing between two steps (`master.interrupt`): nothing of it is stored."""
+    """Ctrl-C stopped a crossing between two steps (`master.process.interrupt`): nothing of it is stored."""
 
 
 def compute_crossing(sc, engine: EngineSpec, fmus=None):

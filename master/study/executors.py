@@ -42,7 +42,7 @@ class PoolExecutor:
     running crossings."""
 
     def __init__(self, workers):
-        from .. import side_process
+        from master.process import side as side_process
 
         # each worker (`side_process.worker_init`): one BLAS thread for the whole process (the products are
         # small; several workers' threads would fight over the cores), Ctrl-C ignored from its first
@@ -67,7 +67,7 @@ class PoolExecutor:
     def close(self):
         """Wait for the workers; after an interruption (`cancel`) terminate them instead (nothing of
         their running crossings is stored)."""
-        from .. import side_process
+        from master.process import side as side_process
 
         if not self._abort:
             self.pool.shutdown(wait=True, cancel_futures=True)
@@ -87,7 +87,7 @@ def check_scheduler(address, timeout=CONNECT_TIMEOUT_S):
     import socket
     from urllib.parse import urlsplit
 
-    from ..scenario import ScenarioError
+    from master.inputs.scenario import ScenarioError
 
     text = address if "://" in address else f"tcp://{address}"
     parts = urlsplit(text)
@@ -122,7 +122,7 @@ class DaskExecutor:
     def __init__(self, address):
         from distributed import Client
 
-        from ..scenario import ScenarioError
+        from master.inputs.scenario import ScenarioError
 
         check_scheduler(address)
         try:  # something answers the TCP connection; is it a Dask scheduler?

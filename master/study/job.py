@@ -10,10 +10,10 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..summary import json_safe
-from .execute import StudyResult, run_study
-from .plots import plot_studies
-from .table import write_study_csv
+from master.evaluation.summary import json_safe
+from master.study.execute import StudyResult, run_study
+from master.study.plots import plot_studies
+from master.study.table import write_study_csv
 
 
 @dataclass

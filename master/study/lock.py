@@ -40,7 +40,7 @@ def lock_out(out, what="study", log=None):
     lock path.  ScenarioError naming the holder's pid if another process holds it."""
     import fcntl
 
-    from ..scenario import ScenarioError
+    from master.inputs.scenario import ScenarioError
 
     path = Path(out) / LOCK_NAME
     if str(path) in _HELD:

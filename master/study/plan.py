@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.params import VehicleParams
 
-from ..scenario import ScenarioError, ScenarioInput
+from master.inputs.scenario import ScenarioError, ScenarioInput
 
 # name -> (ScenarioInput option, unit shown in tables and plots)
 PARAMETERS = {

@@ -11,9 +11,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from vehicle_fmu.params import N_CB
+from master.coupling.contract import N_CB
 
-from ..impact import CODE_VALUES
+from master.evaluation.impact import CODE_VALUES
 
 _LABELS = {"speed": "speed v [km/h]", "gap": "gap width B [mm]", "k1": "bearing stiffness k1 [kN/mm]",
            "position": "vehicle position p [-]", "wheel_x": "left-rear wheel path x [m]"}

@@ -8,7 +8,7 @@ import json
 import os
 from pathlib import Path
 
-from ..input_files import MAX_STORE_BYTES, check_input_file, read_input_file
+from master.inputs.files import MAX_STORE_BYTES, check_input_file, read_input_file
 
 
 def _number(x):
@@ -93,7 +93,7 @@ def stored_counts(out):
 def check_store(out, resume, overwrite, what="study"):
     """A finished or partial store in ``out`` is continued (``resume``) or discarded (``overwrite``),
     never silently: ScenarioError naming the folder and what it holds otherwise."""
-    from ..scenario import ScenarioError
+    from master.inputs.scenario import ScenarioError
 
     if out is None:
         return

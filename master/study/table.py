@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import csv
 
-from vehicle_fmu.params import N_CB, WHEELS
+from master.coupling.contract import N_CB, WHEELS
 
-from .plan import unit
+from master.study.plan import unit
 
 
 def table_columns(points):

@@ -18,7 +18,7 @@
 #include <string.h>
 
 #include "joint.h"
-#include "pmath.h" /* exp, expm1, sin, cos of our own: the same bits on every platform (mbej_common/c) */
+#include "pmath.h" /* exp, expm1, sin, cos of our own: the same bits on every platform (cosim_common/c) */
 
 #define EXPORT /* the kernel's functions stay inside this library (hidden, as every other symbol) */
 #include "_kernel.c"
@@ -488,7 +488,7 @@ static double section_modulus(const double *v)
     return par(v, JP_W_Z) > 0 ? par(v, JP_W_Z) : 2.0 * par(v, JP_I_Z) / par(v, JP_HZ);
 }
 
-/* "parameter name = value is out of range: it must be rule" (mbej_common.parameters) */
+/* "parameter name = value is out of range: it must be rule" (cosim_common.parameters) */
 static int refuse(char *msg, size_t n, const char *kind, const char *name, double value, const char *rule)
 {
     char a[32];

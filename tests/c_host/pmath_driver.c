@@ -1,5 +1,5 @@
 /*
- * pmath_driver.c -- runs mbej_common/c/pmath.c's functions on given inputs.
+ * pmath_driver.c -- runs cosim_common/c/pmath.c's functions on given inputs.
  *
  * Two uses (tests/test_pmath.py):
  *   - linked into a shared library with pmath.c and loaded with ctypes:
@@ -17,7 +17,7 @@
  *
  * Build (as the tests do):
  *   cc -std=c99 -O2 -ffp-contract=off -fno-fast-math -fno-math-errno \
- *      -I mbej_common/c mbej_common/c/pmath.c tests/c_host/pmath_driver.c -lm
+ *      -I cosim_common/c cosim_common/c/pmath.c tests/c_host/pmath_driver.c -lm
  */
 #include "pmath.h"
 

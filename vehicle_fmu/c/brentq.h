@@ -1,7 +1,7 @@
 /* Brent's root finder as scipy.optimize.brentq computes it (vehicle_fmu/c/brentq.c).
  * No FMI, no Python: a plain C99 function. */
-#ifndef MBEJ_BRENTQ_H
-#define MBEJ_BRENTQ_H
+#ifndef VEHICLE_BRENTQ_H
+#define VEHICLE_BRENTQ_H
 
 /* outcome of brentq (scipy's error_num): */
 #define BRENTQ_CONVERGED 0

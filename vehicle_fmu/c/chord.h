@@ -1,7 +1,7 @@
 /* Circle geometry of the tread (vehicle_fmu/chord.py): where a line lies above the circle cap, the
  * elementary integrals over it, the flat-ground tread force.  No FMI here. */
-#ifndef MBEJ_CHORD_H
-#define MBEJ_CHORD_H
+#ifndef VEHICLE_CHORD_H
+#define VEHICLE_CHORD_H
 
 /* _line_interval: where the line A + g xi lies above h(xi) = r0 - sqrt(r0^2 - xi^2), |xi| <= r0:
  * iv = (lo, hi, dlo/dA, dhi/dA) and 1, or 0 (None) */

@@ -1,7 +1,7 @@
 /* The ctypes face of the C model (vehicle_fmu/kernel.py loads the library built from this file and
  * the physics beside it): plain C calls on caller-owned arrays, no Python API, so one build serves
  * every Python version of a host.  The native FMU does not link this file; it calls vehicle.h
- * through the generic FMI layer (mbej_build/native/).  Return codes: those of vehicle.h and tire.h,
+ * through the generic FMI layer (fmu_build/fmi/).  Return codes: those of vehicle.h and tire.h,
  * -1 for an argument out of range. */
 #include <stddef.h>
 
@@ -11,31 +11,31 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
-#ifndef MBEJ_KERNEL_HASH
-#define MBEJ_KERNEL_HASH "" /* set by the build: hash of the sources (vehicle_fmu/kernel_build.py source_hash) */
+#ifndef KERNEL_HASH
+#define KERNEL_HASH "" /* set by the build: hash of the sources (vehicle_fmu/kernel_build.py source_hash) */
 #endif
 
-#ifndef MBEJ_KERNEL_FLAGS
-#define MBEJ_KERNEL_FLAGS "" /* set by the build: the compiler flags (vehicle_fmu/kernel_build.py flags_text) */
+#ifndef KERNEL_FLAGS
+#define KERNEL_FLAGS "" /* set by the build: the compiler flags (vehicle_fmu/kernel_build.py flags_text) */
 #endif
 
-EXPORT const char *mbej_source_hash(void)
+EXPORT const char *vk_source_hash(void)
 {
-    return MBEJ_KERNEL_HASH;
+    return KERNEL_HASH;
 }
 
-EXPORT const char *mbej_build_flags(void)
+EXPORT const char *vk_build_flags(void)
 {
-    return MBEJ_KERNEL_FLAGS;
+    return KERNEL_FLAGS;
 }
 
-EXPORT const char *mbej_layout(void)
+EXPORT const char *vk_layout(void)
 {
-    return MBEJ_LAYOUT_TEXT;
+    return VEHICLE_LAYOUT_TEXT;
 }
 
 /* one tire on raw segment and gap lists (tests): the arguments of FlexibleRollerTire */
-EXPORT long mbej_tread_force(const double *tire, double c, double ydot_w, long nseg, const double *segs,
+EXPORT long vk_tread_force(const double *tire, double c, double ydot_w, long nseg, const double *segs,
                              long ngap, const double *gaps, double *res, double *out, double *dout,
                              double *gout, double *dgout)
 {
@@ -45,7 +45,7 @@ EXPORT long mbej_tread_force(const double *tire, double c, double ydot_w, long n
     return 0;
 }
 
-EXPORT long mbej_contact(const double *tire, double y_w, double ydot_w, long nseg, const double *segs,
+EXPORT long vk_tire_contact(const double *tire, double y_w, double ydot_w, long nseg, const double *segs,
                          long ngap, const double *gaps, double f_b_guess, double *res, double *out, double *gout)
 {
     if (nseg > NSEG_MAX || ngap > NGAP_MAX || nseg < 1 || ngap < 0)
@@ -53,7 +53,7 @@ EXPORT long mbej_contact(const double *tire, double y_w, double ydot_w, long nse
     return tire_contact(tire, y_w, ydot_w, (int)nseg, segs, (int)ngap, gaps, f_b_guess, res, out, gout);
 }
 
-EXPORT long mbej_tire_calibrate(double *tire, double F_static, double K_T, double C_T, double r0, double a_s,
+EXPORT long vk_tire_calibrate(double *tire, double F_static, double K_T, double C_T, double r0, double a_s,
                                 long belt, long patch_variable, double bridging, long patch_supported, long *bad,
                                 char *msg, long n)
 {
@@ -64,7 +64,7 @@ EXPORT long mbej_tire_calibrate(double *tire, double F_static, double K_T, doubl
     return rc;
 }
 
-EXPORT double mbej_brentq(double (*f)(double, void *), double xa, double xb, double xtol, double rtol, long iter,
+EXPORT double vk_brentq(double (*f)(double, void *), double xa, double xb, double xtol, double rtol, long iter,
                           long *status)
 {
     int s = 0;
@@ -73,13 +73,13 @@ EXPORT double mbej_brentq(double (*f)(double, void *), double xa, double xb, dou
     return x;
 }
 
-EXPORT void mbej_repr(double x, char *out, long n)
+EXPORT void vk_repr(double x, char *out, long n)
 {
     vehicle_repr(x, out, (size_t)n);
 }
 
 /* the vehicle (vehicle.h) */
-EXPORT long mbej_vehicle_setup(double *V, long *bad, char *msg, long n)
+EXPORT long vk_setup(double *V, long *bad, char *msg, long n)
 {
     int b = -1;
     int rc = vehicle_setup(V, &b, msg, (size_t)n);
@@ -87,37 +87,37 @@ EXPORT long mbej_vehicle_setup(double *V, long *bad, char *msg, long n)
     return rc;
 }
 
-EXPORT long mbej_vehicle_reset(double *V, char *msg, long n)
+EXPORT long vk_reset(double *V, char *msg, long n)
 {
     return vehicle_reset(V, msg, (size_t)n);
 }
 
-EXPORT long mbej_vehicle_contact(double *V, double t)
+EXPORT long vk_contact(double *V, double t)
 {
     return vehicle_contact(V, t);
 }
 
-EXPORT long mbej_vehicle_evaluate(double *V, char *msg, long n)
+EXPORT long vk_evaluate(double *V, char *msg, long n)
 {
     return vehicle_evaluate(V, msg, (size_t)n);
 }
 
-EXPORT long mbej_vehicle_advance(double *V, long n, char *msg, long len)
+EXPORT long vk_advance(double *V, long n, char *msg, long len)
 {
     return vehicle_advance(V, n, msg, (size_t)len);
 }
 
-EXPORT long mbej_vehicle_advance_span(double *V, long n, double last, char *msg, long len)
+EXPORT long vk_advance_span(double *V, long n, double last, char *msg, long len)
 {
     return vehicle_advance_span(V, n, last, msg, (size_t)len);
 }
 
-EXPORT void mbej_vehicle_error_text(const double *V, long rc, char *msg, long n)
+EXPORT void vk_error_text(const double *V, long rc, char *msg, long n)
 {
     vehicle_error_text(V, (int)rc, msg, (size_t)n);
 }
 
-EXPORT long mbej_vehicle_tire(double *V, long w, double zk, double y_w, double ydot_w, const double *by,
+EXPORT long vk_tire(double *V, long w, double zk, double y_w, double ydot_w, const double *by,
                               const double *bv, double tau, double f_b_guess, double *res, double *row)
 {
     if (w < 0 || w > 3)
@@ -126,7 +126,7 @@ EXPORT long mbej_vehicle_tire(double *V, long w, double zk, double y_w, double y
 }
 
 /* surface: segs NSEG_MAX x 4, tags NSEG_MAX, gaps NGAP_MAX x 8, gtags 2 NGAP_MAX; counts in counts[2] */
-EXPORT void mbej_vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau,
+EXPORT void vk_surface(const double *V, double zk, const double *by, const double *bv, double tau,
                                  long *counts, double *segs, long *tags, double *gaps, long *gtags)
 {
     int nseg, ngap, t[NSEG_MAX], g[2 * NGAP_MAX];

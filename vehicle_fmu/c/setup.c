@@ -9,11 +9,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MBEJ_PARAM_TABLE
+#define VEHICLE_PARAM_TABLE
 #include "tire.h"
 #include "vehicle.h"
 
-static const char *const WHEEL_NAMES[4] = MBEJ_WHEELS;
+static const char *const WHEEL_NAMES[4] = VEHICLE_WHEELS;
 
 /* ---------------------------------------------------------------------------- messages */
 void vehicle_repr(double x, char *out, size_t n)
@@ -90,7 +90,7 @@ void vehicle_repr(double x, char *out, size_t n)
     snprintf(out, n, "%s", buf);
 }
 
-/* "parameter <name> = <value> is out of range: it must be <rule>" (mbej_common.parameters.ParameterError) */
+/* "parameter <name> = <value> is out of range: it must be <rule>" (cosim_common.parameters.ParameterError) */
 static int param_error(const double *V, int k, const char *rule, int *bad, char *msg, size_t n)
 {
     char value[64];
@@ -98,7 +98,7 @@ static int param_error(const double *V, int k, const char *rule, int *bad, char 
         snprintf(value, sizeof value, "%s", V[V_PARAMS + k] != 0.0 ? "True" : "False");
     else {
         vehicle_repr(V[V_PARAMS + k], value, sizeof value);
-        if (strlen(value) > 12) /* mbej_common.parameters._shown: 12 digits, no float noise */
+        if (strlen(value) > 12) /* cosim_common.parameters._shown: 12 digits, no float noise */
             snprintf(value, sizeof value, "%.12g", V[V_PARAMS + k]);
     }
     snprintf(msg, n, "parameter %s = %s is out of range: it must be %s", PARAM_INFO[k].name, value, rule);
@@ -107,7 +107,7 @@ static int param_error(const double *V, int k, const char *rule, int *bad, char 
     return VEHICLE_EPARAM;
 }
 
-/* a rule with a value in it, and the unit (mbej_common.parameters._with_unit) */
+/* a rule with a value in it, and the unit (cosim_common.parameters._with_unit) */
 static const char *rule_with(char *buf, size_t n, const char *text, double value, const char *unit)
 {
     char r[64];
@@ -170,8 +170,8 @@ int vehicle_setup(double *V, int *bad, char *msg, size_t n)
     int bad_local = -1;
     /* static_tire_loads */
     double L = P[P_l1] + P[P_l2];
-    double F1 = P[P_m_C] * MBEJ_G * P[P_l2] / (2 * L) + P[P_m_w1] * MBEJ_G;
-    double F2 = P[P_m_C] * MBEJ_G * P[P_l1] / (2 * L) + P[P_m_w2] * MBEJ_G;
+    double F1 = P[P_m_C] * VEHICLE_G * P[P_l2] / (2 * L) + P[P_m_w1] * VEHICLE_G;
+    double F2 = P[P_m_C] * VEHICLE_G * P[P_l1] / (2 * L) + P[P_m_w2] * VEHICLE_G;
     double F_static[4] = {F1, F1, F2, F2};
     for (int w = 0; w < 4; w++)
         V[V_FSTATIC + w] = F_static[w];

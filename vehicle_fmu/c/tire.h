@@ -4,8 +4,8 @@
  * A tire is an array of TIRE_N doubles indexed by T_<NAME> (vehicle_fmu/layout.py TIRE_FIELDS,
  * generated into vehicle_generated.h).  Segments: nseg x (lo, hi, w, wdot) in patch coordinates;
  * gaps: ngap x (lo, hi, za, zb, wa, va, wb, vb) (see FlexibleRollerTire._tread_force). */
-#ifndef MBEJ_TIRE_H
-#define MBEJ_TIRE_H
+#ifndef VEHICLE_TIRE_H
+#define VEHICLE_TIRE_H
 
 #include <stddef.h>
 

@@ -1,5 +1,5 @@
 /* The 7-DOF vehicle at run time: the contact of the four tires (PythonBackend.contact, tire, surface),
- * the accelerations and Zhai steps of any length (PythonBackend.advance, advance_span; mbej_common/zhai.py,
+ * the accelerations and Zhai steps of any length (PythonBackend.advance, advance_span; cosim_common/zhai.py,
  * clock.py), in C, operation for operation (see vehicle.h; the setup is setup.c).  The one exception
  * to bit-identity with the Python reference: the 7 x 7 products of the accelerations, which numpy
  * hands to BLAS (its own summation order): round-off, ~1e-16 relative. */
@@ -9,10 +9,10 @@
 #include "tire.h"
 #include "vehicle.h"
 
-#define PSI 0.5 /* Zhai parameters after the first step (mbej_common/zhai.py) */
+#define PSI 0.5 /* Zhai parameters after the first step (cosim_common/zhai.py) */
 #define PHI 0.5
 
-static const char *const WHEEL_NAMES[4] = MBEJ_WHEELS;
+static const char *const WHEEL_NAMES[4] = VEHICLE_WHEELS;
 
 /* ---------------------------------------------------------------------------- model.py */
 /* PythonBackend.surface and _gaps: the segments and gaps under a tire at zk */
@@ -244,7 +244,7 @@ int vehicle_reset(double *V, char *msg, size_t n)
     return vehicle_evaluate(V, msg, n);
 }
 
-/* PythonBackend.advance(n): evaluate, Zhai step (mbej_common/zhai.py zhai_update), n times */
+/* PythonBackend.advance(n): evaluate, Zhai step (cosim_common/zhai.py zhai_update), n times */
 int vehicle_advance(double *V, long n, char *msg, size_t len)
 {
     double dt = V[V_DT];
@@ -275,7 +275,7 @@ int vehicle_advance(double *V, long n, char *msg, size_t len)
     return 0;
 }
 
-/* mbej_common/clock.py add: the compensated pair part plus h */
+/* cosim_common/clock.py add: the compensated pair part plus h */
 static void clock_add(double *part, double h)
 {
     double s = part[0], c = part[1];
@@ -289,7 +289,7 @@ static void clock_add(double *part, double h)
 }
 
 /* PythonBackend._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
- * (mbej_common/zhai.py zhai_update_ratio) */
+ * (cosim_common/zhai.py zhai_update_ratio) */
 static int step_of(double *V, double h, char *msg, size_t len)
 {
     double dt = V[V_DT];

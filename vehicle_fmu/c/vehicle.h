@@ -7,8 +7,8 @@
  * V_BV and call vehicle_beams_set; vehicle_evaluate, vehicle_advance_span.  No FMI, no Python.
  *
  * Return codes: 0, or one of: */
-#ifndef MBEJ_VEHICLE_H
-#define MBEJ_VEHICLE_H
+#ifndef VEHICLE_H
+#define VEHICLE_H
 
 #include <stddef.h>
 

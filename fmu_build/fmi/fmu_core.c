@@ -1,0 +1,699 @@
+/* The FMI-version-independent core of a native co-simulation FMU (see fmu_core.h; its states are
+ * fmu_states.c).  It does for the
+ * native FMU what cosim_common/fmi_slave.py (TableSlave) does for the pythonfmu ones, call for call,
+ * so that both FMUs of a model give the same numbers; what pythonfmu could not do (an error status
+ * from ExitInitializationMode, refused writes, wrong calls) it does properly.  No physics here, no
+ * mutable data outside an instance: instances share nothing. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define FMU_CORE_VARIABLES /* the table of variables is compiled here */
+#include "fmu_core.h"
+
+#define STEP_TOL 1e-9 /* relative tolerance on h = n dt and on the communication time (fmi_slave.py _STEP_TOL) */
+
+/* the model's optional hooks (fmu_core.h) */
+#ifndef MODEL_STARTS
+#define MODEL_STARTS(v, d) ((void)0)
+#endif
+#ifndef MODEL_CLOSE
+#define MODEL_CLOSE(d) ((void)0)
+#endif
+
+/* ---------------------------------------------------------------------------- live instances */
+/* Open addressing over LIVE_SLOTS addresses, each slot NULL (never used), TOMB (freed) or a live
+ * instance; every change is one atomic compare-and-swap, every read an atomic load, so instances
+ * made and freed in several threads at once need no lock.  A live instance is found by probing from
+ * its hash to the first NULL slot. */
+#define LIVE_SLOTS 4096 /* instances alive at once in a process, at most [-] */
+static void *live_slots[LIVE_SLOTS];
+static char tomb_mark;
+#define TOMB ((void *)&tomb_mark)
+
+static size_t live_hash(const void *p)
+{
+    uint64_t h = (uint64_t)(uintptr_t)p;
+    h ^= h >> 33;
+    h *= 0xff51afd7ed558ccdULL;
+    h ^= h >> 33;
+    return (size_t)(h & (LIVE_SLOTS - 1));
+}
+
+static int live_add(void *p)
+{
+    size_t s = live_hash(p);
+    for (size_t k = 0; k < LIVE_SLOTS; k++) {
+        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
+        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
+        if ((seen == NULL || seen == TOMB) &&
+            __atomic_compare_exchange_n(slot, &seen, p, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+            return 1;
+    }
+    return 0;
+}
+
+static void **live_find(const void *p)
+{
+    size_t s = live_hash(p);
+    for (size_t k = 0; k < LIVE_SLOTS; k++) {
+        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
+        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
+        if (seen == p)
+            return slot;
+        if (seen == NULL)
+            return NULL;
+    }
+    return NULL;
+}
+
+int core_live(const void *p)
+{
+    return p != NULL && p != TOMB && live_find(p) != NULL;
+}
+
+/* ---------------------------------------------------------------------------- resources */
+static int hex_digit(char c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                                                                                        : -1;
+}
+
+void core_uri_to_path(const char *uri, char *out, size_t n)
+{
+    if (!out || !n)
+        return;
+    out[0] = 0;
+    if (!uri)
+        return;
+    const char *p = uri;
+    int is_uri = 0;
+    if (strncmp(p, "file://localhost/", 17) == 0)
+        p += 16, is_uri = 1;
+    else if (strncmp(p, "file:///", 8) == 0)
+        p += 7, is_uri = 1;
+    else if (strncmp(p, "file:/", 6) == 0)
+        p += 5, is_uri = 1;
+    /* file:///C:/x -> C:/x (a drive letter after the slash) */
+    if (is_uri && p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':')
+        p++;
+    size_t k = 0;
+    for (; *p && k + 1 < n; p++) {
+        int a, b;
+        if (is_uri && p[0] == '%' && (a = hex_digit(p[1])) >= 0 && (b = hex_digit(p[2])) >= 0) {
+            out[k++] = (char)(a * 16 + b);
+            p += 2;
+        } else {
+            out[k++] = *p;
+        }
+    }
+    out[k] = 0;
+}
+
+/* ---------------------------------------------------------------------------- messages */
+const char *core_mode_name(Mode m)
+{
+    switch (m) {
+    case MODE_INSTANTIATED: return "the Instantiated state (before initialisation)";
+    case MODE_INIT: return "Initialization Mode";
+    case MODE_STEP: return "Step Mode";
+    case MODE_STEP_FAILED: return "the state after a failed step (fmi2Discard: restore a state, terminate or free)";
+    case MODE_TERMINATED: return "the Terminated state";
+    case MODE_ERROR: return "the Error state (after an error: reset or free the instance)";
+    }
+    return "an unknown state";
+}
+
+static const char *category(Status s)
+{
+    switch (s) {
+    case ST_WARNING: return "logStatusWarning";
+    case ST_DISCARD: return "logStatusDiscard";
+    case ST_ERROR: return "logStatusError";
+    case ST_FATAL: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+void core_log(Instance *inst, Status status, const char *fmt, ...)
+{
+    if (!inst || !inst->log || (status == ST_OK && !inst->logging_on))
+        return;
+    char text[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    inst->log(inst, status, category(status), text);
+}
+
+/* a double in the shortest %g text that reads back as it (for messages) */
+static const char *num(char *buf, size_t n, double x)
+{
+    for (int p = 1; p <= 17; p++) {
+        snprintf(buf, n, "%.*g", p, x);
+        if (strtod(buf, NULL) == x || isnan(x))
+            break;
+    }
+    return buf;
+}
+
+/* ---------------------------------------------------------------------------- life cycle */
+static void start_values(Instance *inst)
+{
+    MODEL_INIT(inst->values, inst->model);
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'p' || v->causality == 'i')
+            inst->values[v->offset] = v->start;
+    }
+    MODEL_STARTS(inst->values, inst->model); /* start values of the model's own (an FMU made for a design) */
+    memset(inst->published, 0, sizeof inst->published);
+    inst->built = inst->dirty = inst->failed = 0;
+    inst->lazy_stale = 1;
+    inst->applied_at = NAN;
+    inst->reason[0] = 0;
+    inst->t0 = 0.0;
+    inst->mode = MODE_INSTANTIATED;
+}
+
+Instance *core_new(const char *name, const char *token, int fmi_version, void *env, LogFn log, void (*host_log)(void),
+                   void *(*alloc)(size_t, size_t), void (*dealloc)(void *), int logging_on, const char *resources)
+{
+    /* a stand-in, to log before there is an instance */
+    static const Instance blank;
+    Instance tmp = blank;
+    snprintf(tmp.name, sizeof tmp.name, "%s", name && *name ? name : "?");
+    tmp.env = env;
+    tmp.log = log;
+    tmp.host_log = host_log;
+    tmp.fmi_version = fmi_version;
+    const char *fn = fmi_version == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
+    if (!name || !*name) {
+        core_log(&tmp, ST_ERROR, "%s: the instance name is NULL or empty", fn);
+        return NULL;
+    }
+#ifndef MODEL_OWN_TOKEN
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        core_log(&tmp, ST_ERROR, "%s: the %s '%s' is not this FMU's ('%s'): the model description and the binary "
+                 "do not belong together", fn, fmi_version == 2 ? "GUID" : "instantiation token",
+                 token ? token : "(NULL)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+#endif
+    if (!alloc || !dealloc) {
+        core_log(&tmp, ST_ERROR, "%s: allocateMemory or freeMemory of the callback functions is NULL", fn);
+        return NULL;
+    }
+    Instance *inst = alloc(1, sizeof(Instance));
+    if (!inst) {
+        core_log(&tmp, ST_ERROR, "%s: out of memory (%lu bytes)", fn, (unsigned long)sizeof(Instance));
+        return NULL;
+    }
+    memcpy(inst, &tmp, sizeof tmp);
+    inst->alloc = alloc;
+    inst->dealloc = dealloc;
+    inst->logging_on = logging_on;
+    inst->model = NULL;
+#ifdef MODEL_OPEN
+    {
+        char msg[1024] = "";
+        if (MODEL_OPEN(&inst->model, resources ? resources : "", token ? token : "", msg, sizeof msg)) {
+            core_log(&tmp, ST_ERROR, "%s: %s", fn, msg);
+            dealloc(inst);
+            return NULL;
+        }
+    }
+#else
+    (void)resources;
+#endif
+    start_values(inst);
+    if (!live_add(inst)) {
+        core_log(&tmp, ST_ERROR, "%s: more than %d instances of this FMU alive in one process", fn, LIVE_SLOTS);
+        MODEL_CLOSE(inst->model);
+        dealloc(inst);
+        return NULL;
+    }
+    return inst;
+}
+
+void core_free(Instance *inst)
+{
+    void **slot = live_find(inst);
+    void *seen = inst;
+    /* only the caller that takes the instance out of the table frees it: freed twice, or not ours, nothing */
+    if (!inst || !slot || !__atomic_compare_exchange_n(slot, &seen, TOMB, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+        return;
+    MODEL_CLOSE(inst->model);
+    inst->model = NULL;
+    inst->dealloc(inst);
+}
+
+Status core_allowed(Instance *inst, const char *fn, int mask)
+{
+    if (!core_live(inst))
+        return ST_ERROR; /* nothing to log with: the wrapper says so where it can */
+    if (!(inst->mode & mask)) {
+        core_log(inst, ST_ERROR, "%s: not allowed in %s", fn, core_mode_name(inst->mode));
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+Status core_setup_experiment(Instance *inst, const char *fn, double t0)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED))
+        return ST_ERROR;
+    if (!isfinite(t0)) {
+        core_log(inst, ST_ERROR, "%s: start time %g s refused: it must be a finite number", fn, t0);
+        return ST_ERROR;
+    }
+    inst->t0 = t0;
+    return ST_OK;
+}
+
+Status core_enter_init(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED))
+        return ST_ERROR;
+    inst->mode = MODE_INIT;
+    return ST_OK;
+}
+
+Status core_terminate(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_STEP | MODE_STEP_FAILED))
+        return ST_ERROR;
+    inst->mode = MODE_TERMINATED;
+    return ST_OK;
+}
+
+Status core_reset(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    start_values(inst);
+    return ST_OK;
+}
+
+/* ---------------------------------------------------------------------------- model calls */
+static int params_changed(const Instance *inst)
+{
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->parameter >= 0 && memcmp(&inst->values[v->offset], &inst->built_params[v->parameter], sizeof(double)))
+            return 1;
+    }
+    return 0;
+}
+
+/* every (non-lazy) output finite */
+static int outputs_finite(const Instance *inst)
+{
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'o' && !v->lazy && !isfinite(inst->values[v->offset]))
+            return 0;
+    }
+    return 1;
+}
+
+/* the outputs (and calculated parameters) into published, if every output is finite */
+static int publish(Instance *inst, const char *fn, const char *when)
+{
+    int bad = 0;
+    char names[256] = "";
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->causality == 'o' && !v->lazy && !isfinite(inst->values[v->offset])) {
+            if (bad++ < 5)
+                snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s", bad > 1 ? ", " : "", v->name);
+        }
+    }
+    if (bad) {
+        core_log(inst, ST_ERROR, "%s: %s gave non-finite outputs (%d, e.g. %s); the last finite outputs are kept",
+                 fn, when, bad, names);
+        return 0;
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->published >= 0 && !v->lazy)
+            inst->published[v->published] = inst->values[v->offset];
+    }
+    inst->lazy_stale = 1;
+    return 1;
+}
+
+/* the lazy outputs of the current state into published (MODEL_LAZY), if one of vr[] is lazy and they
+ * are stale; 0, or 1 with the reason logged (the last finite values are kept) */
+static int lazy_outputs(Instance *inst, const char *fn, const unsigned vr[], size_t n)
+{
+#ifdef MODEL_LAZY
+    if (!inst->lazy_stale || !inst->built)
+        return 0;
+    int wants = 0;
+    for (size_t k = 0; k < n && !wants; k++)
+        wants = vr[k] < N_VARIABLES && VARIABLES[vr[k]].lazy;
+    if (!wants)
+        return 0;
+    char msg[1024] = "";
+    if (MODEL_LAZY(inst->values, inst->model, msg, sizeof msg)) {
+        core_log(inst, ST_ERROR, "%s: %s; the last finite values are kept", fn, msg);
+        return 1;
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->lazy && !isfinite(inst->values[v->offset])) {
+            core_log(inst, ST_ERROR, "%s: %s is not finite; the last finite values are kept", fn, v->name);
+            return 1;
+        }
+    }
+    for (int k = 0; k < N_VARIABLES; k++) {
+        const Variable *v = &VARIABLES[k];
+        if (v->lazy && v->published >= 0)
+            inst->published[v->published] = inst->values[v->offset];
+    }
+    inst->lazy_stale = 0;
+#else
+    (void)inst, (void)fn, (void)vr, (void)n;
+#endif
+    return 0;
+}
+
+/* a failure: logged, remembered (later steps are refused with it) */
+static void fail(Instance *inst, const char *fn, const char *what, const char *why, int kept)
+{
+    snprintf(inst->reason, sizeof inst->reason, "%s failed: %s", what, why);
+    core_log(inst, ST_ERROR, "%s: %s%s", fn, inst->reason, kept ? "; the last finite outputs are kept" : "");
+    inst->failed = 1;
+}
+
+/* TableSlave._initialise: the model for the current parameters (set up only if not for these
+ * already), reset to t0 (the inputs kept), outputs published; ST_ERROR with the reason logged */
+static Status initialise(Instance *inst, const char *fn)
+{
+    char msg[1024] = "";
+    double inputs[N_VARIABLES];
+    inst->failed = 0;
+    inst->reason[0] = 0;
+    if (!inst->built || params_changed(inst)) {
+        inst->built = 0;
+        if (MODEL_SETUP(inst->values, inst->model, msg, sizeof msg)) {
+            fail(inst, fn, "initialisation", msg, 0);
+            return ST_ERROR;
+        }
+        for (int k = 0; k < N_VARIABLES; k++)
+            if (VARIABLES[k].parameter >= 0)
+                inst->built_params[VARIABLES[k].parameter] = inst->values[VARIABLES[k].offset];
+        inst->built = 1;
+    }
+    for (int k = 0; k < N_VARIABLES; k++)
+        if (VARIABLES[k].causality == 'i')
+            inputs[k] = inst->values[VARIABLES[k].offset];
+    int rc = MODEL_RESET(inst->values, inst->model, msg, sizeof msg);
+    for (int k = 0; k < N_VARIABLES; k++)
+        if (VARIABLES[k].causality == 'i')
+            inst->values[VARIABLES[k].offset] = inputs[k];
+    if (rc) {
+        fail(inst, fn, "initialisation", msg, 0);
+        return ST_ERROR;
+    }
+    if (!publish(inst, fn, "initialisation")) {
+        fail(inst, fn, "initialisation", "non-finite outputs", 0);
+        return ST_ERROR;
+    }
+    inst->dirty = 1; /* the inputs are applied at the next get or step, as TableSlave does */
+    return ST_OK;
+}
+
+Status core_exit_init(Instance *inst, const char *fn)
+{
+    if (core_allowed(inst, fn, MODE_INIT))
+        return ST_ERROR;
+    if (initialise(inst, fn)) {
+        inst->mode = MODE_ERROR;
+        return ST_ERROR;
+    }
+    inst->mode = MODE_STEP;
+    return ST_OK;
+}
+
+/* direct feedthrough: the new inputs evaluated at the current time */
+static Status refresh(Instance *inst, const char *fn)
+{
+    char msg[1024] = "", t[32], what[96];
+    inst->dirty = 0;
+    MODEL_INPUTS_SET(inst->values, inst->model);
+    inst->applied_at = MODEL_TIME(inst->values);
+    if (MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg)) {
+        snprintf(what, sizeof what, "evaluating the new inputs at t = %s s",
+                 num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
+        fail(inst, fn, what, msg, 1);
+        return ST_ERROR;
+    }
+    if (!publish(inst, fn, "evaluating the new inputs")) {
+        inst->failed = 1;
+        snprintf(inst->reason, sizeof inst->reason, "evaluating the new inputs gave non-finite outputs");
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+static const char *type_name(Instance *inst, char type)
+{
+    switch (type) {
+    case 'R': return inst->fmi_version == 2 ? "Real" : "Float64";
+    case 'B': return "Boolean";
+    case 'I': return inst->fmi_version == 2 ? "Integer" : "Int32";
+    case 'S': return "String";
+    default: return "variable of the requested type";
+    }
+}
+
+static int check_vr(Instance *inst, const char *fn, char type, unsigned vr)
+{
+    if (vr >= N_VARIABLES) {
+        core_log(inst, ST_ERROR, "%s: value reference %u is not a variable of this FMU (0..%d)", fn, vr,
+                 N_VARIABLES - 1);
+        return 0;
+    }
+    if (VARIABLES[vr].type != type) {
+        core_log(inst, ST_ERROR, "%s: value reference %u (%s) is not a %s variable", fn, vr, VARIABLES[vr].name,
+                 type_name(inst, type));
+        return 0;
+    }
+    return 1;
+}
+
+Status core_get(Instance *inst, const char *fn, char type, const unsigned vr[], size_t n, double out[])
+{
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_STEP_FAILED | MODE_TERMINATED |
+                                   MODE_ERROR))
+        return ST_ERROR;
+    if (n && (!vr || !out)) {
+        core_log(inst, ST_ERROR, "%s: NULL value references or values", fn);
+        return ST_ERROR;
+    }
+    Status status = ST_OK;
+    if (inst->mode == MODE_INIT) {
+        /* outputs read in Initialization Mode are the ones initialisation gives */
+        int wants = 0;
+        for (size_t k = 0; k < n; k++)
+            if (vr[k] < N_VARIABLES && VARIABLES[vr[k]].published >= 0)
+                wants = 1;
+        if (wants && (!inst->built || params_changed(inst)) && initialise(inst, fn))
+            status = ST_ERROR;
+    }
+    if (type == 'R' && inst->dirty && inst->built && !inst->failed && (inst->mode & (MODE_INIT | MODE_STEP))
+        && refresh(inst, fn))
+        status = ST_ERROR;
+    if (type == 'R' && inst->mode != MODE_INSTANTIATED && !inst->failed && lazy_outputs(inst, fn, vr, n))
+        status = ST_ERROR;
+    for (size_t k = 0; k < n; k++) {
+        if (!check_vr(inst, fn, type, vr[k])) {
+            out[k] = 0.0;
+            status = ST_ERROR;
+            continue;
+        }
+        const Variable *v = &VARIABLES[vr[k]];
+        if (v->published >= 0) {
+            if (inst->mode == MODE_INSTANTIATED) {
+                core_log(inst, ST_ERROR, "%s: %s has no value before initialisation", fn, v->name);
+                status = ST_ERROR;
+            }
+            out[k] = inst->published[v->published];
+        } else {
+            out[k] = inst->values[v->offset];
+        }
+    }
+    return status;
+}
+
+Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], size_t n, const double in[])
+{
+    char a[32], b[32];
+    if (core_allowed(inst, fn, MODE_INSTANTIATED | MODE_INIT | MODE_STEP))
+        return ST_ERROR;
+    if (n && (!vr || !in)) {
+        core_log(inst, ST_ERROR, "%s: NULL value references or values", fn);
+        return ST_ERROR;
+    }
+    Status status = ST_OK;
+    for (size_t k = 0; k < n; k++) {
+        if (!check_vr(inst, fn, type, vr[k])) {
+            status = ST_ERROR;
+            continue;
+        }
+        const Variable *v = &VARIABLES[vr[k]];
+        double x = type == 'B' ? (in[k] != 0.0 ? 1.0 : 0.0) : in[k];
+        if (v->causality == 'i') {
+            /* only a new value is news (it makes the outputs read next be evaluated again): a result
+             * depends on the inputs' values, not on how often a host sets them (issue 29: a host
+             * setting unchanged values every step moved the vehicle's trajectory by 7.7e-12) */
+            if (memcmp(&inst->values[v->offset], &x, sizeof x) != 0) {
+                inst->values[v->offset] = x;
+                inst->dirty = 1;
+            }
+        } else if (v->causality == 'p') {
+#ifdef MODEL_SET_CHECK
+            char why[1024] = "";
+            if ((inst->mode & (MODE_INSTANTIATED | MODE_INIT)) &&
+                MODEL_SET_CHECK(inst->values, inst->model, vr[k], x, why, sizeof why)) {
+                core_log(inst, ST_ERROR, "%s: %s", fn, why);
+                status = ST_ERROR;
+                continue;
+            }
+#endif
+            if (inst->mode & (MODE_INSTANTIATED | MODE_INIT)) {
+                inst->values[v->offset] = x;
+            } else {
+                core_log(inst, ST_ERROR, "%s: parameter %s is fixed: it cannot be set after initialisation (to %s); "
+                         "refused, it keeps the value the model runs with, %s", fn, v->name, num(a, sizeof a, x),
+                         num(b, sizeof b, inst->values[v->offset]));
+                status = ST_ERROR;
+            }
+        } else {
+            core_log(inst, ST_ERROR, "%s: %s is %s: it cannot be set (to %s); refused", fn, v->name,
+                     v->causality == 'o' ? "an output" : "a calculated parameter", num(a, sizeof a, x));
+            status = ST_ERROR;
+        }
+    }
+    return status;
+}
+
+/* ---------------------------------------------------------------------------- the step */
+/* Python's float floor division h // dt (CPython's float_floor_div) */
+static double floordiv(double vx, double wx)
+{
+    double mod = fmod(vx, wx);
+    double div = (vx - mod) / wx;
+    if (mod) {
+        if ((wx < 0) != (mod < 0))
+            div -= 1.0;
+    }
+    double fl;
+    if (div) {
+        fl = floor(div);
+        if (div - fl > 0.5)
+            fl += 1.0;
+    } else {
+        fl = copysign(0.0, vx / wx);
+    }
+    return fl;
+}
+
+/* TableSlave._split: h = n steps of dt, then last (0 <= last < dt) */
+static void split(double h, double dt, long *n_out, double *last_out)
+{
+    double r = nearbyint(h / dt); /* Python's round: half to even (the default rounding mode) */
+    if (r >= 1 && fabs(r * dt - h) <= STEP_TOL * h) {
+        *n_out = (long)r;
+        *last_out = 0.0;
+        return;
+    }
+    double n = floordiv(h, dt);
+    double last = h - n * dt;
+    if (last >= dt) { /* h // dt rounded down one too many */
+        n = n + 1;
+        last = h - n * dt;
+    }
+    *n_out = (long)n;
+    *last_out = last > 0.0 ? last : 0.0;
+}
+
+Status core_do_step(Instance *inst, const char *fn, double t, double h)
+{
+    char msg[1024] = "", a[32], b[32], what[128];
+    if (core_allowed(inst, fn, MODE_STEP))
+        return ST_ERROR;
+    if (inst->failed) {
+        core_log(inst, ST_ERROR, "%s: the step from t = %s s refused: %s; restore an earlier FMU state first", fn,
+                 num(a, sizeof a, t), inst->reason);
+        return ST_ERROR;
+    }
+    if (!(h > 0.0 && isfinite(h))) {
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: it must be a positive finite number", fn,
+                 num(a, sizeof a, h));
+        return ST_ERROR;
+    }
+    double own = inst->t0 + MODEL_TIME(inst->values);
+    double scale = fabs(own) > h ? fabs(own) : h;
+    if (!(fabs(t - own) <= STEP_TOL * scale)) {
+        core_log(inst, ST_ERROR, "%s: a step from t = %s s refused: the FMU is at t = %s s", fn, num(a, sizeof a, t),
+                 num(b, sizeof b, own));
+        return ST_ERROR;
+    }
+    if (!(h >= STEP_TOL * MODEL_STEP(inst->values)) || own + h == own) {
+        /* shorter than the tolerance the communication times are matched with: it cannot advance the
+         * clock the host keeps (and a step ratio of 1e-300 would break the next integration step) */
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: too short to advance the FMU from t = %s s "
+                 "(at least %g of the internal step %s s)", fn, num(a, sizeof a, h), num(b, sizeof b, own), STEP_TOL,
+                 num(what, sizeof what, MODEL_STEP(inst->values)));
+        return ST_ERROR;
+    }
+    if (!(h / MODEL_STEP(inst->values) < 1e9)) { /* (the step count is a long: 32 bits on Windows) */
+        core_log(inst, ST_ERROR, "%s: communication step %s s refused: more than 1e9 internal steps of %s s", fn,
+                 num(a, sizeof a, h), num(b, sizeof b, MODEL_STEP(inst->values)));
+        return ST_ERROR;
+    }
+    long n;
+    double last;
+    split(h, MODEL_STEP(inst->values), &n, &last);
+    /* every step takes the inputs as they are at its start, applied at this time once: the result depends
+     * on their values, not on whether a host set them again or read the outputs in between (the vehicle
+     * extrapolates its beam inputs from the time they were applied, issue 29) */
+    if (inst->dirty || !(inst->applied_at == MODEL_TIME(inst->values))) {
+        MODEL_INPUTS_SET(inst->values, inst->model);
+        inst->applied_at = MODEL_TIME(inst->values);
+    }
+    inst->dirty = 0;
+    int rc = MODEL_ADVANCE(inst->values, inst->model, n, last, msg, sizeof msg);
+    if (!rc)
+        rc = MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg);
+    what[0] = 0;
+    if (rc || !outputs_finite(inst)) /* the text only where a message says it (num() costs ~20 us) */
+        snprintf(what, sizeof what, "the step from t = %s s, h = %s s", num(a, sizeof a, t), num(b, sizeof b, h));
+    if (rc) {
+        fail(inst, fn, what, msg, 1);
+        inst->mode = MODE_STEP_FAILED;
+        return ST_DISCARD;
+    }
+    if (!publish(inst, fn, what)) {
+        inst->failed = 1;
+        snprintf(inst->reason, sizeof inst->reason, "%s gave non-finite outputs", what);
+        inst->mode = MODE_STEP_FAILED;
+        return ST_DISCARD;
+    }
+    return ST_OK;
+}
+
+Status core_unsupported(Instance *inst, const char *fn)
+{
+    core_log(inst, ST_ERROR, "%s: not supported by this FMU (a co-simulation FMU without event mode, clocks, "
+             "derivatives or arrays)", fn);
+    return ST_ERROR;
+}

@@ -1,0 +1,111 @@
+"""The monolithic engine: vehicle and joint in one process, exchanging contact forces and beam
+displacements at every internal step (no FMI).  It is the reference the co-simulation
+converges to.
+
+The two physics run as in-process simulators (`master.engines.inprocess`) through the same time loop as
+the co-simulation (`master.coupling.crossing.simulate`), coupled by the plain Jacobi algorithm with a
+communication step equal to the internal step.  Per internal step n -> n+1:
+
+1. the joint's displacement/velocity under the wheels at t_n go to the vehicle;
+2. the vehicle's contact forces at t_n follow from them (the vehicle feeds through, the joint
+   does not), and are recorded with the rest of the state at t_n;
+3. the joint advances exactly under a force held over the step, the vehicle by one Zhai step.
+
+The held force is the Adams-Bashforth mean over the step, 1.5 F_n - 0.5 F_{n-1} (F_0 on the
+first step; the algorithm's extrapolation of order 1): the modal stepper is exact for a constant
+force, so this makes the exchange second order in dt instead of the first order of a plain hold
+(measured: at dt = 5e-5 the hold moves mu by 5e-6 from its dt -> 0 limit, the extrapolated mean
+by 3e-8).  The co-simulation with ``--step`` equal to the internal step and ``--extrapolation 1``
+is this run, exchanged through FMI.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from threadpoolctl import threadpool_limits
+
+from mbej_fmu.model import MBEJModel, modal_stepper
+from vehicle_fmu.model import Vehicle
+
+from master.coupling.algorithms import Jacobi
+from master.coupling.crossing import far_multiple, simulate
+from master.engines.inprocess import JointSimulator, VehicleSimulator
+from master.coupling.history import History
+from master.inputs.scenario import Scenario
+
+_MODEL_CACHE = {}
+_STEPPER_CACHE = {}
+_CACHE_SIZE = 8
+
+
+def joint_model(sc: Scenario):
+    """The assembled joint model of a scenario (cached per joint parameters: assembly and the
+    eigen-solution are the expensive part and depend on nothing else)."""
+    key = sc.joint
+    if key not in _MODEL_CACHE:
+        if len(_MODEL_CACHE) > _CACHE_SIZE:
+            _MODEL_CACHE.clear()
+        _MODEL_CACHE[key] = MBEJModel(sc.joint)
+    return _MODEL_CACHE[key]
+
+
+def joint_stepper(sc: Scenario):
+    """A reset modal stepper for the scenario (cached per joint, step, wheel paths and monitor)."""
+    key = (sc.joint, sc.internal_step, tuple(sc.x_wheels), sc.monitor)
+    st = _STEPPER_CACHE.get(key)
+    if st is None:
+        if len(_STEPPER_CACHE) > _CACHE_SIZE:
+            _STEPPER_CACHE.clear()
+        st = modal_stepper(joint_model(sc), sc.internal_step, sc.x_wheels, sc.monitor)
+        _STEPPER_CACHE[key] = st
+    st.reset()
+    return st
+
+
+def make_vehicle(sc: Scenario):
+    """The vehicle physics of a scenario, in static equilibrium at the start."""
+    return Vehicle(sc.vehicle, sc.surface, sc.run_params())
+
+
+@dataclass(frozen=True)
+class Monolithic:
+    """The monolithic engine.  ``run(sc, observers=())`` -> `History`; with ``weld_stresses`` it
+    records the weld stresses too (docs/model.md §8; about 20 µs more per step)."""
+
+    weld_stresses: bool = False  # record the weld stresses (the crossing's fatigue) too
+    step_far: float | None = None  # step while no tire is near the joint [s]: None the default, 0 none
+    tire_peaks: bool = True  # the run's peak tire forces count (False: a reference run, y_s only; far steps)
+    label = "monolithic"
+
+    @property
+    def fingerprint(self):
+        """What identifies this engine's results (a study's crossing keys)."""
+        return {"engine": "monolithic", **({"fatigue": True} if self.weld_stresses else {}),
+                **({"step_far": self.step_far} if self.step_far is not None else {}),
+                **({} if self.tire_peaks else {"tire_peaks": False})}
+
+    def cost(self, sc: Scenario):
+        """Relative cost of a crossing (steps), for scheduling the longest first."""
+        return sc.stop_time / sc.internal_step
+
+    def run(self, sc: Scenario, n_steps=None, observers=()) -> History:
+        """Run one crossing (``n_steps`` internal steps, default the whole crossing).
+
+        BLAS runs single-threaded inside (the products are small; threads only fight over the
+        cores).  A numerical failure ends the run: the rows up to it are kept, ``error`` says why;
+        an observer that asks to stop (`observers.StopOnRequest`) ends it between two steps
+        (``interrupted``)."""
+        with threadpool_limits(limits=1):
+            t0 = time.perf_counter()
+            vehicle, joint = VehicleSimulator(make_vehicle(sc)), JointSimulator(joint_stepper(sc))
+            setup = time.perf_counter() - t0
+            dt = sc.internal_step
+            n_steps = sc.n_steps if n_steps is None else int(n_steps)
+            m = far_multiple(self.step_far, dt)
+            h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
+                            self.weld_stresses, observers, m, self.tire_peaks)
+        h.info.update(internal_step=dt, setup_time_s=setup)
+        if m > 1:
+            h.info["step_far"] = m * dt
+        return h
