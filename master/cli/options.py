@@ -252,6 +252,7 @@ def pool_engine(args, base_sc, monolithic, fatigue=False, what="study"):
         engine, fmus = study.engine_spec(True, fatigue=fatigue, force=args.force,
                                          step_far=monolithic_step_far(args.step_far))
     else:
+        from master.run.fmus import check_fmus, fmu_paths
         opts.check(base_sc)
         check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
         engine, fmus = study.engine_spec(False, opts, fmu_paths(args.fmu_dir, args.vehicle_fmu, args.joint_fmu),

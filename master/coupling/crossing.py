@@ -18,6 +18,8 @@ starting in static equilibrium on the flat approach deck, as ours does).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from master.coupling.algorithms import Coupling
@@ -65,6 +67,27 @@ def far_multiple(step_far, step):
     return max(1, int((STEP_FAR_DEFAULT if step_far is None else step_far) / step * (1 + 1e-9)))
 
 
+@dataclass(frozen=True)
+class FarStepLimits:
+    """What the far-step rule needs of a crossing, handed in by the engine
+    (`master.engines.far_steps.far_step_limits`): the
+    reach of a tire patch from its axle (1.5 a_s + 5 cm) [m], the speed [m/s], the joint's width W
+    [m], the axles' start and wheelbase [m] (for a vehicle without axle outputs), and half the S-N
+    curve's cut-off [Pa] (a weld stress range below it does no damage; None: no fatigue)."""
+
+    reach: float
+    v: float
+    W: float
+    z_start: float
+    wheelbase: float
+    sigma_limit: float | None = None
+
+    def axles(self, t):
+        """(z_front, z_rear) [m] at t of the constant-speed drive."""
+        zf = self.z_start + self.v * t
+        return zf, zf - self.wheelbase
+
+
 class FarSteps:
     """The event-aware schedule (`execution.Execution`'s ``schedule``): a step of ``far`` base steps
     where nothing it skips could be recorded, else one.  Far, when for the whole step
@@ -88,17 +111,16 @@ class FarSteps:
     Y_TOL = 1e-2   # quiet joint: monitor deflection over its largest so far [-]
     F_TOL = 1e-4   # quiet tires: |F - F_static| over F_static [-]
 
-    def __init__(self, sc: Scenario, step, far, n_total, F_static, recording=None, tire_peaks=True):
-        self.sc, self.h, self.far, self.n_total = sc, step, int(far), n_total
-        self.reach = 1.5 * sc.vehicle.a_s + 0.05  # bound of a patch's half-length [m]
-        self.v, self.W = sc.v, sc.W  # (sc.W builds the surface: 70 us, at every point)
-        self.axles = kinematics(sc)
+    def __init__(self, limits: "FarStepLimits", step, far, n_total, F_static, last_sigma=None, tire_peaks=True):
+        self.h, self.far, self.n_total = step, int(far), n_total
+        self.reach, self.v, self.W = limits.reach, limits.v, limits.W
+        self.axles = limits.axles
         self.F_static = np.asarray(F_static, float)
         self.F_tol = self.F_TOL * np.abs(self.F_static) if tire_peaks else None
         self.y_peak = 0.0
         self.loud_until = 0.0  # the joint is quiet only from WINDOW after its last loud point [s]
-        self.recording = recording
-        self.sigma_limit = 0.5 * sc.fatigue.sn_limits()[2] if recording is not None and recording.n_xb else None
+        self.last_sigma = last_sigma  # () -> the weld stresses of the last point recorded, or None
+        self.sigma_limit = limits.sigma_limit if last_sigma is not None else None
 
     def _quiet(self, t, c):
         if "y_mon" in c.joint_out:
@@ -116,8 +138,8 @@ class FarSteps:
             if "F_tire" not in out or not np.all(np.abs(out["F_tire"] - self.F_static) <= self.F_tol):
                 return False
         if self.sigma_limit is not None:
-            rec = self.recording.recorder
-            if rec.n and not np.all(np.abs(rec.sigma[rec.n - 1]) <= self.sigma_limit):
+            sigma = self.last_sigma()
+            if sigma is not None and not np.all(np.abs(sigma) <= self.sigma_limit):
                 return False
         return True
 
@@ -137,7 +159,7 @@ class FarSteps:
 
 
 def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, weld_stresses=False, observers=(),
-             far=1, tire_peaks=True) -> tuple[History, Outcome]:
+             far=1, tire_peaks=True, far_limits=None) -> tuple[History, Outcome]:
     """One crossing of ``sc`` with two initialised simulators.
 
     Parameters
@@ -159,6 +181,9 @@ def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, w
     tire_peaks : bool
         The run's tire-force peaks count (mu): far steps only where the tires are at rest too (a
         reference run, which gives y_s only, takes them wherever the joint is quiet).
+    far_limits : FarStepLimits
+        What the far-step rule needs (the engine's `master.engines.far_steps.far_step_limits`);
+        required with ``far`` > 1.
 
     Returns
     -------
@@ -170,7 +195,10 @@ def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, w
     n_xb = sc.joint.n_xb if weld_stresses and not set(JOINT_SIGMA["sigma"].names) & missing_j else None
     rec = Recording(n_total + 1, F_static, kinematics(sc), n_xb)
     c = Coupling(vehicle, joint, F_static, _present(VEHICLE_OUT, missing_v), _present(JOINT_OUT, missing_j))
-    schedule = FarSteps(sc, step, far, n_total, F_static, rec, tire_peaks) if far > 1 else None
+    if far > 1 and far_limits is None:
+        raise ValueError("far steps need their limits (far_limits)")
+    schedule = (FarSteps(far_limits, step, far, n_total, F_static, rec.last_sigma if n_xb else None, tire_peaks)
+                if far > 1 else None)
     out = Execution(c, algorithm, step, n_total, [rec, *observers], schedule).run()
     return rec.history(steps=out.steps, wall_time=out.wall_time, error=out.error, interrupted=out.stopped), out
 

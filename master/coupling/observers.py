@@ -57,6 +57,11 @@ class Recording:
     def finished(self, outcome):
         pass
 
+    def last_sigma(self):
+        """The weld stresses of the last point recorded (n_xb, 5) [Pa], or None (none recorded yet)."""
+        rec = self.recorder
+        return rec.sigma[rec.n - 1] if rec.n and rec.sigma is not None else None
+
     def history(self, **meta):
         """The rows so far as a `recorder.History` (``meta``: steps, wall_time, error, ...)."""
         return self.recorder.history(**meta)

@@ -26,6 +26,7 @@ from cosim_common.parameters import ParameterError, in_range, integer, one_of, p
 
 from master.coupling.algorithms import ALGORITHMS
 from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, read_static_loads, simulate
 from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
 from master.coupling.history import History
@@ -166,7 +167,7 @@ class CoSimulation:
                 n_total = int(math.ceil(sc.stop_time / opts.step - 1e-9))
                 history, outcome = simulate(sc, vehicle, joint, opts.make_algorithm(), opts.step, n_total, F_static,
                                             self.weld_stresses, observers, far_multiple(opts.step_far, opts.step),
-                                            self.tire_peaks)
+                                            self.tire_peaks, far_step_limits(sc))
                 iterations = outcome.iterations
         finally:
             messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}

@@ -29,6 +29,7 @@ from mbej_fmu.model import MBEJModel, modal_stepper
 from vehicle_fmu.model import Vehicle
 
 from master.coupling.algorithms import Jacobi
+from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, simulate
 from master.engines.inprocess import JointSimulator, VehicleSimulator
 from master.coupling.history import History
@@ -104,7 +105,7 @@ class Monolithic:
             n_steps = sc.n_steps if n_steps is None else int(n_steps)
             m = far_multiple(self.step_far, dt)
             h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
-                            self.weld_stresses, observers, m, self.tire_peaks)
+                            self.weld_stresses, observers, m, self.tire_peaks, far_step_limits(sc))
         h.info.update(internal_step=dt, setup_time_s=setup)
         if m > 1:
             h.info["step_far"] = m * dt

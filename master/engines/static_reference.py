@@ -103,6 +103,17 @@ def flexibility(joint_params: MBEJParams, x_wheels, x_monitor):
                        x_wheels=np.asarray(x_wheels, float).copy(), x_monitor=float(x_monitor))
 
 
+def monitor_flexibility(sc):
+    """``G_mon`` of `flexibility` for the scenario ``sc``'s joint at its wheel paths and monitor point:
+    the static deflection of each CB at the monitor under a unit force on each wheel's CB
+    ((5, 20) [m/N]), what the evaluation's per-beam loads need (`master.evaluation.impact.beam_loads`),
+    handed on with the crossing; None if the joint model cannot be had (it fails)."""
+    try:
+        return flexibility(sc.joint, sc.x_wheels, sc.monitor).G_mon
+    except (ArithmeticError, ValueError):
+        return None
+
+
 @dataclass(frozen=True)
 class ParkedState:
     """Coupled static state of the parked vehicle.

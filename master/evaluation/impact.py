@@ -10,7 +10,8 @@ Per-beam amplification (`beam_loads`; docs/calibration.md, "Per-beam amplificati
 and axle event, with P_i(t) = sum_w F_beam[t, w, i] the axle's contact force on CB i [N] and
 y_qs,i(t) = sum_(w, i') G_mon[i, (w, i')] F_beam[t, w, i'] the static deflection of CB i at the
 monitor point under the contact forces acting at t, each where it acts (G_mon: the joint's static
-flexibility, `master.engines.static_reference.flexibility`, the modal model the runs use):
+flexibility, `master.engines.static_reference.monitor_flexibility`, the modal model the runs use, handed
+in with the crossing):
 
     peak force         P_i,max = max_t P_i(t)
     pulse duration     T_i     = length of the interval around that peak in which P_i > 0
@@ -135,11 +136,12 @@ def beam_loads(t, F_beam, masks, G_mon):
     return out
 
 
-def peaks(h: History, W, sc=None) -> Peaks:
+def peaks(h: History, W, G_mon=None) -> Peaks:
     """Peak tire forces and peak downward CB deflections of each axle event, where each tire's
-    peak acted and, given the scenario ``sc``, the per-beam loads (`beam_loads`, with the static
-    flexibility of ``sc``'s joint at its wheel paths and monitor point; None if it cannot be had:
-    an FMU that lacks outputs or parameters of ours, a joint model that fails).
+    peak acted and, given ``G_mon`` (the static flexibility of the crossing's joint at its wheel paths
+    and monitor point, `master.engines.static_reference.monitor_flexibility`, handed on with the
+    crossing), the per-beam loads (`beam_loads`; None without it, or for an FMU that lacks outputs of
+    ours: our joint's flexibility does not describe it).
 
     The front-axle event ends and the rear event begins when z_F + z_R = W (axles symmetric
     about the joint centre)."""
@@ -158,15 +160,8 @@ def peaks(h: History, W, sc=None) -> Peaks:
                            else np.nan for w in range(4)], float)
     beam = None
     ours = not h.missing and not h.info.get("missing")  # a foreign FMU: our joint's flexibility does not describe it
-    if sc is not None and len(h.t) and ours and np.isfinite(h.F_beam).all():
-        from master.engines.static_reference import flexibility
-
-        try:
-            G_mon = flexibility(sc.joint, sc.x_wheels, sc.monitor).G_mon
-        except (ArithmeticError, ValueError):
-            G_mon = None
-        if G_mon is not None:
-            beam = beam_loads(h.t, h.F_beam, masks, G_mon)
+    if G_mon is not None and len(h.t) and ours and np.isfinite(h.F_beam).all():
+        beam = beam_loads(h.t, h.F_beam, masks, G_mon)
     return Peaks(h.F_tire.max(axis=0), {ev: event_max(masks[ev]) for ev in EVENTS}, h.F_static, z_tire, beam)
 
 
@@ -221,7 +216,7 @@ def beam_amplification(run: Peaks, ref: Peaks):
     return {k: {ev: [_num(x) for x in values[k][ev]] for ev in EVENTS} for k in keys}
 
 
-def history_impact_factors(h: History, ref: History, W, sc=None):
-    """`impact_factors` of two histories (a run and its reference; with the scenario ``sc``, the
-    per-beam amplification too)."""
-    return impact_factors(peaks(h, W, sc), peaks(ref, W, sc))
+def history_impact_factors(h: History, ref: History, W, G_mon=None):
+    """`impact_factors` of two histories (a run and its reference; with the joint's flexibility
+    ``G_mon`` (`peaks`), the per-beam amplification too)."""
+    return impact_factors(peaks(h, W, G_mon), peaks(ref, W, G_mon))

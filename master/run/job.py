@@ -26,10 +26,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 
-from master.process import interrupt
-from master.coupling.observers import ProgressReport, StopOnRequest
+import numpy as np
+
 from master.coupling.history import History
+from master.coupling.observers import ProgressReport, StopOnRequest
 from master.inputs.scenario import Scenario
+from master.process import interrupt
 
 PARTS = ("crossing", "static reference", "reference run")
 
@@ -68,6 +70,7 @@ class Crossing:
     static_error: str | None = None     # why there is none
     timings: dict = field(default_factory=dict)  # wall time [s] of each part: crossing, static_reference, reference
     not_begun: str | None = None        # the part Ctrl-C kept from starting
+    flexibility: np.ndarray | None = None  # the joint's G_mon for the per-beam loads (static_reference.monitor_flexibility)
 
     @property
     def interruption(self):
@@ -238,7 +241,11 @@ def _run_parts(sc, engine, reference_cache, reference, progress, stop, observers
     def done(not_begun=None, **more):
         if progress is not None:
             progress.close()
-        return Crossing(sc, engine, timings=timings, not_begun=not_begun, **parts, **more)
+        from master.engines.static_reference import monitor_flexibility  # (the joint model: when a crossing ran)
+
+        h = parts["history"]
+        flex = monitor_flexibility(sc) if h is not None and h.error is None and not h.info.get("missing") else None
+        return Crossing(sc, engine, timings=timings, not_begun=not_begun, flexibility=flex, **parts, **more)
 
     t0 = time.perf_counter()
     phase("crossing", sc.stop_time)

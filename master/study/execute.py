@@ -163,7 +163,8 @@ def compute_crossing(sc, engine: EngineSpec, fmus=None):
     rec = {"mode": eng.label, "stop_time": sc.stop_time, "steps": h.steps, "wall_time_s": h.wall_time,
            "extra": h.info, "error": h.error, "F_static": [float(x) for x in h.F_static]}
     if h.error is None:
-        rec.update(peaks(h, sc.W, sc).to_json())  # with the per-beam loads (the flexibility of sc's joint)
+        from master.engines.static_reference import monitor_flexibility  # (the joint model, once per design)
+        rec.update(peaks(h, sc.W, monitor_flexibility(sc)).to_json())  # with the per-beam loads
         fat = fatigue_of(h, sc)
         if fat is not None:
             rec["fatigue"] = fat
