@@ -1,5 +1,5 @@
 """Build step beyond pyproject.toml: the compiled kernels of the vehicle (its C model,
-vehicle_fmu/c/) and of the joint (mbej_fmu/_kernel.c).
+vehicle_fmu/c/) and of the joint (mbej_fmu/c/kernel.c).
 
 Each is a plain C library (no Python API) that its package's kernel.py loads with ctypes; each is
 declared as an *optional* extension so that ``pip install .`` compiles it where there is a
@@ -47,7 +47,7 @@ if sys.platform.startswith("linux"):
     ext_modules += [
         Extension("vehicle_fmu._kernel", sources=[str(p.relative_to(HERE)) for p in (*vb.PHYSICS_SOURCES, vb.KERNEL_SOURCE)],
                   optional=True),
-        Extension("mbej_fmu._kernel", sources=["mbej_fmu/_kernel.c"], optional=True),
+        Extension("mbej_fmu._kernel", sources=["mbej_fmu/c/kernel.c"], optional=True),
     ]
 
 setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildKernel})

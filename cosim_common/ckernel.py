@@ -108,10 +108,12 @@ def tool_version(cmd):
 
 class KernelBuild:
     """How one C source is built: ``source`` (Path), ``library`` (file name in a source tree and in
-    an FMU's resources), ``what`` (a name for messages)."""
+    an FMU's resources), ``what`` (a name for messages), ``folder`` (where the library is looked
+    for: default the source's)."""
 
-    def __init__(self, source, library, what, cflags=CFLAGS, ldflags=LDFLAGS):
+    def __init__(self, source, library, what, cflags=CFLAGS, ldflags=LDFLAGS, folder=None):
         self.source = Path(source).resolve()
+        self.folder = self.source.parent if folder is None else Path(folder)  # where the libraries are
         self.library = library
         self.what = what
         self.cflags, self.ldflags = list(cflags), list(ldflags)

@@ -12,7 +12,7 @@ GUID pythonfmu wrote and the modules the FMU imports from the host (``resources/
 
 Compiled kernel.  With the same compiler, each FMU ships its physics' C kernel (the vehicle's C
 model ``vehicle_fmu/c/`` compiled by ``vehicle_fmu.kernel_build`` into
-``resources/vehicle_fmu_<digest>/_kernel.so``, the joint's ``mbej_fmu/_kernel.c`` by
+``resources/vehicle_fmu_<digest>/_kernel.so``, the joint's ``mbej_fmu/c/kernel.c`` by
 ``mbej_fmu.kernel_build`` likewise, linux64); the FMU uses it where it loads and the
 pure-Python physics elsewhere (win64, no compiler at build time), and logs which.
 

@@ -1,10 +1,10 @@
-"""`ModalStepper` on the compiled kernel (``_kernel.c``, loaded by `mbej_fmu.kernel`).
+"""`ModalStepper` on the compiled kernel (``c/kernel.c``, loaded by `mbej_fmu.kernel`).
 
 ``CompiledModalStepper`` is what `mbej_fmu.model.modal_stepper` makes when the kernel is selected
 (`kernel.select`).  It is a `ModalStepper`: the same constructor, basis, matrices, public API and
 state; the step (``z <- adv z + G f``, the force columns that are exactly 0 skipped, the flush of
 tiny coordinates), the n-step and any-length transitions of ``step_n``/``step_h``, and the output
-rows run in C, in a fixed summation order (``_kernel.c``: within round-off of numpy's BLAS).
+rows run in C, in a fixed summation order (``c/kernel.c``: within round-off of numpy's BLAS).
 
 Outputs are computed on request: ``y``, ``ydot`` and ``y_monitor`` together (45 rows in one call:
 every reader of one reads the others, the master at every step and the FMU at every communication
@@ -14,7 +14,7 @@ forces (``weld_stresses`` reads the latter only if ``A_weld > 0``).  What a read
 overwritten by later steps, as in numpy.
 
 The kernel reads and writes the stepper's own arrays through the addresses in a plan (an int64
-array, ``_kernel.c`` P_*): the state ``_z`` and ``_f_last`` are updated in place, never replaced
+array, ``c/kernel.c`` P_*): the state ``_z`` and ``_f_last`` are updated in place, never replaced
 (`ModalStepper.set_state` copies into them), and the C layouts of the matrices (transposed force
 gains, real output rows) are made by ``set_wheel_paths``.
 """
@@ -29,7 +29,7 @@ from .stepper import ModalStepper
 _NF = ModalStepper.N_WHEELS * N_CB  # force entries [-]
 
 
-_ALIGN = 64   # bytes: the start of every array the kernel reads by rows (_kernel.c, "Storage")
+_ALIGN = 64   # bytes: the start of every array the kernel reads by rows (c/kernel.c, "Storage")
 _LANES = 8    # doubles: the row stride is a multiple of this
 
 

@@ -1,6 +1,6 @@
-"""The joint's compiled kernel (``_kernel.c``): loading, selection, the raw calls (issue 21).
+"""The joint's compiled kernel (``c/kernel.c``): loading, selection, the raw calls (issue 21).
 
-``_kernel.c`` repeats the step and the output rows of ``stepper.ModalStepper`` in C (numpy stays the
+``c/kernel.c`` repeats the step and the output rows of ``stepper.ModalStepper`` in C (numpy stays the
 reference and the fallback); ``compiled.CompiledModalStepper`` runs a stepper on it.  Loading and
 selection are `cosim_common.ckernel.Kernel`'s: the library ``_kernel*.so`` beside this file (built
 by ``pip install .``, compiled into the joint FMU's resources by ``fmu_build``, or by

@@ -1,4 +1,4 @@
-"""How the joint's compiled kernel (``_kernel.c``) is built (`cosim_common.ckernel.KernelBuild`: one
+"""How the joint's compiled kernel (``c/kernel.c``) is built (`cosim_common.ckernel.KernelBuild`: one
 set of flags for every build path, recorded in the library and checked on loading).
 
 Used by ``setup.py`` (``pip install .`` builds it as an optional extension), by ``fmu_build``
@@ -17,14 +17,15 @@ from cosim_common import ckernel
 
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
 find_compiler = ckernel.find_compiler  # (the tests ask each kernel's build for it)
-BUILD = ckernel.KernelBuild(Path(__file__).resolve().with_name("_kernel.c"), LIBRARY, "joint kernel")
+BUILD = ckernel.KernelBuild(Path(__file__).resolve().parent / "c" / "kernel.c", LIBRARY, "joint kernel",
+                            folder=Path(__file__).resolve().parent)  # the library beside the package
 SOURCE = BUILD.source
 
 
 def compile_kernel(dest, cc=None):
-    """Compile ``_kernel.c`` into the shared library ``dest`` (``cc``: the compiler); returns ``dest``."""
+    """Compile ``c/kernel.c`` into the shared library ``dest`` (``cc``: the compiler); returns ``dest``."""
     return BUILD.compile(dest, cc)
 
 
 if __name__ == "__main__":
-    print(compile_kernel(Path(sys.argv[1]) if len(sys.argv) > 1 else SOURCE.with_name(LIBRARY)))
+    print(compile_kernel(Path(sys.argv[1]) if len(sys.argv) > 1 else BUILD.folder / LIBRARY))

@@ -1,4 +1,4 @@
-"""The joint's compiled kernel (mbej_fmu/_kernel.c) against the numpy reference (issue 21).
+"""The joint's compiled kernel (mbej_fmu/c/kernel.c) against the numpy reference (issue 21).
 
 The kernel computes what `ModalStepper` computes with the sums in another order (its own, fixed;
 numpy's is OpenBLAS's, chosen by the CPU).  Bound for every output over a whole crossing: 1e-13 of

@@ -1,7 +1,7 @@
 """The native joint FMUs (issue 25): the PythonFMU joint's results without Python, for any joint design.
 
 Tolerances.  The native joint steps with the compiled kernel the PythonFMU joint runs
-(``mbej_fmu/_kernel.c``) on the same basis; what differs is the order of the sums that make its rows
+(``mbej_fmu/c/kernel.c``) on the same basis; what differs is the order of the sums that make its rows
 (``mbej_fmu/c/joint.c``: plain loops where numpy calls BLAS), a few units in the last place of each
 row (3e-14 of each output family's largest magnitude, `test_a_design_fmu_steps_as_the_python_stepper_does`).
 Through a crossing the vehicle's contact (a Newton solve on each tire's belt) feeds that round-off back.

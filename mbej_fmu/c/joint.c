@@ -7,7 +7,7 @@
  * Re(C eta) of y, ydot and the monitor displacement, the eta load G0 of a unit wheel force, the static
  * share of the truncated modes and the fixed-end moments of the weld outputs (_set_weld_rows,
  * welds.moment_load_matrix).  The steps and the output products are the compiled kernel's
- * (mbej_fmu/_kernel.c, included below): the same code the PythonFMU joint runs where its kernel loads.
+ * (mbej_fmu/c/kernel.c, included below): the same code the PythonFMU joint runs where its kernel loads.
  * The order of the sums that make the rows is this file's, so the outputs agree with the Python
  * stepper's to round-off (tests/test_native_joint.py), not to the bit. */
 #include <errno.h>
@@ -21,7 +21,7 @@
 #include "pmath.h" /* exp, expm1, sin, cos of our own: the same bits on every platform (cosim_common/c) */
 
 #define EXPORT /* the kernel's functions stay inside this library (hidden, as every other symbol) */
-#include "_kernel.c"
+#include "kernel.c"
 
 #define N_OUT (2 * N_F + N_CB) /* output rows: y, ydot under the wheels [w, i], the monitor [i] */
 

@@ -6,7 +6,7 @@
  * An instance is one array of J_SIZE doubles (layout: mbej_fmu/layout.py, generated into
  * joint_generated.h: parameters, inputs, outputs, state) and a Joint (the basis and what the model
  * derives from the array: never part of an FMU state, remade when the array names other wheel paths,
- * another monitor point or step).  The steps and output rows are mbej_fmu/_kernel.c's, the compiled
+ * another monitor point or step).  The steps and output rows are mbej_fmu/c/kernel.c's, the compiled
  * kernel of the Python stepper.  No FMI, no Python.  Functions return 0, or 1 with a message. */
 #ifndef MBEJ_JOINT_H
 #define MBEJ_JOINT_H
