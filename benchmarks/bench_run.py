@@ -3,7 +3,7 @@ files) and ``study all``, end to end in fresh processes, warm and cold.
 
 * warm: the FMUs built and the joint's modal basis in the cache (a second run of the same joint);
 * cold: the FMUs built, the basis cache empty ($MBEJ_BASIS_CACHE pointing at an empty folder);
-* warm, one process: as warm, with no second process (`side_process.spare_core` answering no, as
+* warm, one process: as warm, with no second process (`side.spare_core` answering no, as
   on a busy machine): the A/B of the reference run and the plots beside the crossing.
 
 Each figure is a median over ``--repeats`` runs, printed beside a reference measured in the same

@@ -33,8 +33,8 @@ from pathlib import Path
 # the elementary functions of our own (asin, log, exp, expm1, sin, cos: fdlibm's, the same bits on every
 # platform, where the C libraries' round differently: issue 29), compiled into every C model that calls them
 PMATH_DIR = Path(__file__).resolve().parent / "c"
-PMATH_SOURCES = (PMATH_DIR / "pmath.c",)
-PMATH_HEADERS = (PMATH_DIR / "pmath.h",)
+PMATH_SOURCES = tuple(PMATH_DIR / f"pmath_{part}.c" for part in ("asin_log", "exp", "trig", "rem_pio2", "scalbn"))
+PMATH_HEADERS = (PMATH_DIR / "pmath.h", PMATH_DIR / "pmath_internal.h")
 CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno", "-fvisibility=hidden", "-Wall")
 LDFLAGS = ("-shared", "-lm")
 IMPLS = ("auto", "c", "python")

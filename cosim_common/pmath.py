@@ -1,4 +1,4 @@
-"""The Python twin of ``cosim_common/c/pmath.c``'s ``pm_asin``: fdlibm's arcsine, operation for
+"""The Python twin of ``cosim_common/c/pmath_asin_log.c``'s ``pm_asin``: fdlibm's arcsine, operation for
 operation, so the Python reference of the vehicle and its C model (which uses pm_asin instead of the
 platform's libm, for the same bits on every platform, issue 29) compute the same bits.
 

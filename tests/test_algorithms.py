@@ -129,7 +129,7 @@ def test_iterative_reports_steps_that_did_not_converge(system):
 
 
 def test_the_time_loop_runs_on_the_integer_grid_and_reports_iterations():
-    """`engine.simulate`, the loop both engines run over their simulators, over the fakes."""
+    """`crossing.simulate`, the loop both engines run over their simulators, over the fakes."""
     sc = build_scenario(d_out=0.6)
     log = []
     vehicle, joint = FakeVehicle(log), FakeJoint(log)

@@ -92,7 +92,7 @@ def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_cro
 
 @pytest.mark.parametrize("overrides", [{}, {"d_in": 50.0}, {"speed_kmh": 100.0, "d_out": 20.0}])
 def test_the_plan_expects_the_points_the_far_steps_leave(overrides):
-    """`limits.expected_steps` against the monolithic runs (crossing and reference): within 3 %
+    """`plan.expected_steps` against the monolithic runs (crossing and reference): within 3 %
     (measured: crossings +0.2 to +0.4 %, reference runs +1.1 to +2.0 %; a 500 m run-out's crossing
     +2.8 %, where the tires' settling after the joint is estimated from the vehicle's slowest mode)."""
     from master.coupling.crossing import far_multiple

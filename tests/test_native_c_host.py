@@ -164,7 +164,7 @@ def _wine():  # Debian's wine64 installs its binary off PATH
 @pytest.mark.skipif(_wine() is None, reason="wine is not installed (apt-get install wine64): the win64 DLL is only "
                                             "checked by its export table")
 def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipped, tmp_path):
-    from fmu_build.native_models import zig_command
+    from fmu_build.platforms import zig_command
     zig = zig_command()
     if zig is None:
         pytest.skip("no zig (the ziglang wheel) to cross-compile the Windows host")

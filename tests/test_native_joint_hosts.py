@@ -3,7 +3,7 @@
 Tolerances.  The C master (``tests/c_host/pair_host.c``) couples the FMUs as libcosim couples them
 (fixed step, plain Jacobi, the same calls in the same order), so their peaks agree to round-off: 1e-9,
 the issue's bound (measured 6e-15).  The joint alone, driven by exact forces, gives the same bits on
-every platform (its elementary functions are ours, ``cosim_common/c/pmath.c``), and so does the coupled
+every platform (its elementary functions are ours, ``cosim_common/c/pmath.h``), and so does the coupled
 crossing (the vehicle's asin is pmath's too): the histories of the tire force and the deflection recorded
 by the C master on x86_64 Windows (wine) and aarch64 Linux (qemu) have the bits of x86_64 Linux's.
 """
@@ -231,7 +231,7 @@ def test_the_aarch64_binaries_run_the_crossing_under_qemu(native_archive, native
 @pytest.mark.slow  # three platforms: this one, arm64 under qemu, Windows under wine
 def test_the_joint_gives_the_same_bits_on_linux_arm64_and_windows(native_archive, native_joint, tmp_path):
     """The joint alone, driven by the C master with exact forces (no library function), every 7th step
-    of another length (its transitions are made with exp, expm1, sin, cos: ours, cosim_common/c/pmath.c):
+    of another length (its transitions are made with exp, expm1, sin, cos: ours, cosim_common/c/pmath.h):
     every recorded output (the monitor, under a wheel, a weld moment and stress, a bearing force) has
     the same bits on x86_64 Linux, aarch64 Linux (qemu) and x86_64 Windows (wine)."""
     if shutil.which("qemu-aarch64") is None or _wine() is None:

@@ -42,7 +42,7 @@ from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
 PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c")),
-                   *PMATH_SOURCES)  # asin: our own (cosim_common/c/pmath.c), the same bits on every platform
+                   *PMATH_SOURCES)  # asin: our own (cosim_common/c/pmath.h), the same bits on every platform
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
 HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h")), *PMATH_HEADERS)
 GENERATED = "vehicle_generated.h"

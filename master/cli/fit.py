@@ -1,4 +1,4 @@
-"""``mbej-cosim fit``: parse, set up the pool, `fit_job.fit_job`, print."""
+"""``mbej-cosim fit``: parse, set up the pool, `fit.job.fit_job`, print."""
 from __future__ import annotations
 
 import argparse

@@ -9,7 +9,7 @@ them at every study point).
 
 `simulate` couples a vehicle and a joint simulator (FMUs for `master.engines.cosim.CoSimulation`, the
 in-process physics for `master.engines.monolithic.Monolithic`) with an algorithm, records every
-communication point and returns the `recorder.History`; the caller's observers (progress, the
+communication point and returns the `history.History`; the caller's observers (progress, the
 stop request) watch the same loop (`master.coupling.execution`).
 
 The static tire loads come from the vehicle simulator (`read_static_loads`): its calculated

@@ -3,7 +3,7 @@
 Each is told every communication point (``observe(n, t, c)``, `execution.Observer`); none is a
 global the loop reads.
 
-* `Recording` keeps the rows of a run's `recorder.History`: the exchanged outputs of both
+* `Recording` keeps the rows of a run's `history.History`: the exchanged outputs of both
   simulators, the axle positions (the scenario's kinematics stand in for a vehicle without them),
   the weld stresses when asked for and the joint has them.
 * `ProgressReport` tells a progress sink (`master.process.progress`) the simulated time now and then.
@@ -17,7 +17,7 @@ from master.coupling.history import Recorder
 
 
 class Recording:
-    """Records a row at every point into a `recorder.Recorder`.
+    """Records a row at every point into a `history.Recorder`.
 
     Parameters
     ----------
@@ -63,7 +63,7 @@ class Recording:
         return rec.sigma[rec.n - 1] if rec.n and rec.sigma is not None else None
 
     def history(self, **meta):
-        """The rows so far as a `recorder.History` (``meta``: steps, wall_time, error, ...)."""
+        """The rows so far as a `history.History` (``meta``: steps, wall_time, error, ...)."""
         return self.recorder.history(**meta)
 
 

@@ -114,13 +114,13 @@ def _plot_worker_init():
 class PlotWorker:
     """The crossing's plots drawn in a second process while this one runs the references (the
     plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
-    the command (`side_process.start`: its interpreter and matplotlib load while the crossing
+    the command (`side.start`: its interpreter and matplotlib load while the crossing
     runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
     a process cannot be started (or no CPU is free for it) the plots are drawn here, at `result`."""
 
     def __init__(self, parallel=None):
         """``parallel``: draw in a second process (default: where a CPU is free for it,
-        `side_process.spare_core`; without one a second process would only slow the crossing down)."""
+        `side.spare_core`; without one a second process would only slow the crossing down)."""
         from master.process import side as side_process
 
         self._future = self._args = None

@@ -228,7 +228,7 @@ def read_targets(path):
 
 def check_conditions(conditions, base: ScenarioInput, engine=None):
     """Every point of every condition builds a valid scenario from ``base`` (and passes
-    ``engine.check``, the reference-speed and size limits, if given): ScenarioError naming the
+    ``crossing.check``, the reference-speed and size limits, if given): ScenarioError naming the
     condition and the value otherwise, before anything runs."""
     for c in conditions.values():
         for params in c.points():

@@ -318,7 +318,7 @@ class RunResult:
 
 def reference_beside(sc: Scenario, parallel=None):
     """Whether `run_job` runs the reference run in a second process beside the crossing
-    (``parallel``: default where a CPU is free for it, `side_process.spare_core`)."""
+    (``parallel``: default where a CPU is free for it, `side.spare_core`)."""
     from master.process import side as side_process
 
     if parallel is None:
@@ -328,7 +328,7 @@ def reference_beside(sc: Scenario, parallel=None):
 
 def run_processes(sc: Scenario, out=None, parallel=None):
     """The processes `run_job` uses: its own and, where a CPU is free for them (``parallel``: default
-    `side_process.spare_core`), the reference run's beside it and the plot worker's (``out``)."""
+    `side.spare_core`), the reference run's beside it and the plot worker's (``out``)."""
     from master.process import side as side_process
 
     if parallel is None:

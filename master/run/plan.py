@@ -49,7 +49,7 @@ COSTS = {
     "worker_start": 0.6,       # a spawned worker's interpreter and imports before the reference run begins
 }
 
-# The far steps' timeline (`engine.FarSteps`), estimated: a point every base step while an axle's
+# The far steps' timeline (`crossing.FarSteps`), estimated: a point every base step while an axle's
 # tires can reach the joint, and after each axle until the run is quiet again: the joint
 # `SETTLE_JOINT_S` (its monitor deflection within 1 % of its peak for 0.1 s: measured 0.3-0.4 s on
 # the default joint at 10 km/h) and, when the run's tire peaks count (the crossing, not its reference),
@@ -67,7 +67,7 @@ HISTORY_COPIES = 3.5
 
 
 def row_bytes(sc: Scenario, fatigue=False):
-    """Bytes of one recorded row: time and every channel of `recorder.CHANNELS` (and the weld
+    """Bytes of one recorded row: time and every channel of `history.CHANNELS` (and the weld
     stresses, n_xb x 5, with ``fatigue``), float64."""
     values = 1 + sum(math.prod(shape) for shape in CHANNELS.values())
     if fatigue:
@@ -248,7 +248,7 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
     ``reference``): monolithic (far steps of ``step_far``: None the default, 0 none), or
     co-simulated with `cosim.CosimOptions` ``options``; ``processes``: how many the run uses;
     ``beside``: the reference run in a second process beside the crossing; ``cores``: the CPUs they
-    share (default: this process's, `side_process.cores`)."""
+    share (default: this process's, `side.cores`)."""
     from master.coupling.crossing import far_multiple
     from master.process.side import cores as cpus
 

@@ -68,7 +68,7 @@ def _grid(system, step, stop, force=False):
     """(step in ns, number of steps) of a run of ``system``, after checking them: finite and
     positive, a step of whole nanoseconds (libcosim) no longer than the run, at least
     `scenario.MIN_EXCHANGES` exchanges while a tire patch is on the joint (the scenario the archive
-    describes), and the recorded samples within `limits.MAX_HISTORY_BYTES` unless ``force``."""
+    describes), and the recorded samples within `plan.MAX_HISTORY_BYTES` unless ``force``."""
     from master.run.plan import MAX_HISTORY_BYTES
     from master.inputs.scenario import ParameterError, check_exchanges
 

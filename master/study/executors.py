@@ -44,7 +44,7 @@ class PoolExecutor:
     def __init__(self, workers):
         from master.process import side as side_process
 
-        # each worker (`side_process.worker_init`): one BLAS thread for the whole process (the products are
+        # each worker (`side.worker_init`): one BLAS thread for the whole process (the products are
         # small; several workers' threads would fight over the cores), Ctrl-C ignored from its first
         # instruction (the parent stops the workers, none prints a traceback), ended with its parent (no
         # orphans after a SIGKILL of the study); the joint's modal bases shared through the basis cache on

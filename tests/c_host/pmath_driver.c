@@ -1,8 +1,8 @@
 /*
- * pmath_driver.c -- runs cosim_common/c/pmath.c's functions on given inputs.
+ * pmath_driver.c -- runs pmath's functions (cosim_common/c/pmath.h) on given inputs.
  *
  * Two uses (tests/test_pmath.py):
- *   - linked into a shared library with pmath.c and loaded with ctypes:
+ *   - linked into a shared library with pmath_*.c and loaded with ctypes:
  *         int pmd_eval(const char *name, const double *in, double *out, long n)
  *     evaluates pm_<name> on in[0..n-1] (returns 0, or -1 for an unknown name);
  *   - as a program, cross-compiled for other platforms:
@@ -17,7 +17,7 @@
  *
  * Build (as the tests do):
  *   cc -std=c99 -O2 -ffp-contract=off -fno-fast-math -fno-math-errno \
- *      -I cosim_common/c cosim_common/c/pmath.c tests/c_host/pmath_driver.c -lm
+ *      -I cosim_common/c cosim_common/c/pmath_*.c tests/c_host/pmath_driver.c -lm
  */
 #include "pmath.h"
 

@@ -2,7 +2,9 @@
 mechanisms of issue 9) over a sweep of wheel positions, heights, velocities and beam states.
 
 ``tests/test_mechanisms.py`` recomputes the same sweep with the defaults (bridging 0, no height
-offsets, geometric patch length) and requires the same numbers.  Run from the repository root:
+offsets, geometric patch length) and requires the same numbers.  Stored again on 2026-12-24 with
+the same builder when the tread's asin became pmath's (issue 29; differences from f524926's values
+at most 1e-14 of each quantity's largest, from 1-ulp differences of asin).  Run from the repository root:
 
     PYTHONPATH=$PWD python tests/data/mech_reference/make_reference.py
 """
