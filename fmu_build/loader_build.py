@@ -27,6 +27,7 @@ from cosim_common.ckernel import compiler_command, tool_version
 
 HERE = Path(__file__).resolve()
 LOADER_SOURCE = HERE.parent / "fmi_loader" / "loader.c"
+LOADER_PARTS = tuple(LOADER_SOURCE.with_name(f) for f in ("loader_python.c", "loader_load.c"))  # included by loader.c
 
 
 REAL_LIBRARY = "libpythonfmu-export.so"  # pythonfmu's library beside the loader (loader.c)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .isolation import isolate_fmu, shipped_names
-from .loader_build import LOADER_SOURCE, compile_loader, loader_config, write_record
+from .loader_build import LOADER_PARTS, LOADER_SOURCE, compile_loader, loader_config, write_record
 
 HERE = Path(__file__).resolve()
 BUILD_MODULES = ("pythonfmu_fmus.py", "isolation.py", "loader_build.py", "model_description.py")  # what makes these FMUs
@@ -129,7 +129,8 @@ def source_hash(spec):
     and the pythonfmu version."""
     h = hashlib.sha256()
     own = [(f"fmu_build/{name}", HERE.parent / name) for name in BUILD_MODULES]
-    for rel, path in _shipped_files(spec) + own + [("fmu_build/fmi_loader/loader.c", LOADER_SOURCE)]:
+    loader = [(f"fmu_build/fmi_loader/{p.name}", p) for p in (LOADER_SOURCE, *LOADER_PARTS)]
+    for rel, path in _shipped_files(spec) + own + loader:
         h.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
     h.update(("pythonfmu " + _versions()[0]).encode())
     h.update(("loader " + json.dumps(loader_config(), sort_keys=True)).encode())

@@ -2,7 +2,7 @@
 compiler flags, for ``fmu_build/native_models.py`` (the FMI layer and the FMUs; not for setup.py: this
 imports the physics, with numpy, to generate the header).
 
-The C model is ``c/joint.c`` with the compiled kernel ``c/kernel.c`` inside it (the steps and output
+The C model is ``c/joint.c`` (with ``joint_basis.c``, ``joint_rows.c``) with the compiled kernel ``c/kernel.c`` inside it (the steps and output
 products the PythonFMU joint runs).  ``joint_generated.h`` is written at build time from
 ``mbej_fmu/layout.py`` (the array), the interface table (the parameters and inputs a basis file gives
 values of) and ``mbej_fmu/basis_file.py`` (the file's format and arrays), so the C reader and the
@@ -20,8 +20,8 @@ from . import layout
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = (C_DIR / "joint.c", *PMATH_SOURCES)
-HEADERS = (C_DIR / "joint.h", C_DIR / "kernel.c", *PMATH_HEADERS)  # the kernel is included by joint.c
+PHYSICS_SOURCES = (*(C_DIR / f for f in ("joint.c", "joint_basis.c", "joint_rows.c")), *PMATH_SOURCES)
+HEADERS = (C_DIR / "joint.h", C_DIR / "joint_internal.h", C_DIR / "kernel.c", *PMATH_HEADERS)  # kernel.c: in joint.c
 GENERATED = "joint_generated.h"
 CFLAGS = ["-std=c99", *_KERNEL_CFLAGS]
 LDFLAGS = ["-shared", "-lm"]

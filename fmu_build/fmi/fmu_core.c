@@ -24,143 +24,6 @@
 #define MODEL_CLOSE(d) ((void)0)
 #endif
 
-/* ---------------------------------------------------------------------------- live instances */
-/* Open addressing over LIVE_SLOTS addresses, each slot NULL (never used), TOMB (freed) or a live
- * instance; every change is one atomic compare-and-swap, every read an atomic load, so instances
- * made and freed in several threads at once need no lock.  A live instance is found by probing from
- * its hash to the first NULL slot. */
-#define LIVE_SLOTS 4096 /* instances alive at once in a process, at most [-] */
-static void *live_slots[LIVE_SLOTS];
-static char tomb_mark;
-#define TOMB ((void *)&tomb_mark)
-
-static size_t live_hash(const void *p)
-{
-    uint64_t h = (uint64_t)(uintptr_t)p;
-    h ^= h >> 33;
-    h *= 0xff51afd7ed558ccdULL;
-    h ^= h >> 33;
-    return (size_t)(h & (LIVE_SLOTS - 1));
-}
-
-static int live_add(void *p)
-{
-    size_t s = live_hash(p);
-    for (size_t k = 0; k < LIVE_SLOTS; k++) {
-        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
-        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
-        if ((seen == NULL || seen == TOMB) &&
-            __atomic_compare_exchange_n(slot, &seen, p, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
-            return 1;
-    }
-    return 0;
-}
-
-static void **live_find(const void *p)
-{
-    size_t s = live_hash(p);
-    for (size_t k = 0; k < LIVE_SLOTS; k++) {
-        void **slot = &live_slots[(s + k) & (LIVE_SLOTS - 1)];
-        void *seen = __atomic_load_n(slot, __ATOMIC_ACQUIRE);
-        if (seen == p)
-            return slot;
-        if (seen == NULL)
-            return NULL;
-    }
-    return NULL;
-}
-
-int core_live(const void *p)
-{
-    return p != NULL && p != TOMB && live_find(p) != NULL;
-}
-
-/* ---------------------------------------------------------------------------- resources */
-static int hex_digit(char c)
-{
-    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10
-                                                                                                        : -1;
-}
-
-void core_uri_to_path(const char *uri, char *out, size_t n)
-{
-    if (!out || !n)
-        return;
-    out[0] = 0;
-    if (!uri)
-        return;
-    const char *p = uri;
-    int is_uri = 0;
-    if (strncmp(p, "file://localhost/", 17) == 0)
-        p += 16, is_uri = 1;
-    else if (strncmp(p, "file:///", 8) == 0)
-        p += 7, is_uri = 1;
-    else if (strncmp(p, "file:/", 6) == 0)
-        p += 5, is_uri = 1;
-    /* file:///C:/x -> C:/x (a drive letter after the slash) */
-    if (is_uri && p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':')
-        p++;
-    size_t k = 0;
-    for (; *p && k + 1 < n; p++) {
-        int a, b;
-        if (is_uri && p[0] == '%' && (a = hex_digit(p[1])) >= 0 && (b = hex_digit(p[2])) >= 0) {
-            out[k++] = (char)(a * 16 + b);
-            p += 2;
-        } else {
-            out[k++] = *p;
-        }
-    }
-    out[k] = 0;
-}
-
-/* ---------------------------------------------------------------------------- messages */
-const char *core_mode_name(Mode m)
-{
-    switch (m) {
-    case MODE_INSTANTIATED: return "the Instantiated state (before initialisation)";
-    case MODE_INIT: return "Initialization Mode";
-    case MODE_STEP: return "Step Mode";
-    case MODE_STEP_FAILED: return "the state after a failed step (fmi2Discard: restore a state, terminate or free)";
-    case MODE_TERMINATED: return "the Terminated state";
-    case MODE_ERROR: return "the Error state (after an error: reset or free the instance)";
-    }
-    return "an unknown state";
-}
-
-static const char *category(Status s)
-{
-    switch (s) {
-    case ST_WARNING: return "logStatusWarning";
-    case ST_DISCARD: return "logStatusDiscard";
-    case ST_ERROR: return "logStatusError";
-    case ST_FATAL: return "logStatusFatal";
-    default: return "logAll";
-    }
-}
-
-void core_log(Instance *inst, Status status, const char *fmt, ...)
-{
-    if (!inst || !inst->log || (status == ST_OK && !inst->logging_on))
-        return;
-    char text[2048];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
-    inst->log(inst, status, category(status), text);
-}
-
-/* a double in the shortest %g text that reads back as it (for messages) */
-static const char *num(char *buf, size_t n, double x)
-{
-    for (int p = 1; p <= 17; p++) {
-        snprintf(buf, n, "%.*g", p, x);
-        if (strtod(buf, NULL) == x || isnan(x))
-            break;
-    }
-    return buf;
-}
-
 /* ---------------------------------------------------------------------------- life cycle */
 static void start_values(Instance *inst)
 {
@@ -231,8 +94,8 @@ Instance *core_new(const char *name, const char *token, int fmi_version, void *e
     (void)resources;
 #endif
     start_values(inst);
-    if (!live_add(inst)) {
-        core_log(&tmp, ST_ERROR, "%s: more than %d instances of this FMU alive in one process", fn, LIVE_SLOTS);
+    if (!core_live_add(inst)) {
+        core_log(&tmp, ST_ERROR, "%s: more than %d instances of this FMU alive in one process", fn, CORE_LIVE_SLOTS);
         MODEL_CLOSE(inst->model);
         dealloc(inst);
         return NULL;
@@ -242,10 +105,8 @@ Instance *core_new(const char *name, const char *token, int fmi_version, void *e
 
 void core_free(Instance *inst)
 {
-    void **slot = live_find(inst);
-    void *seen = inst;
     /* only the caller that takes the instance out of the table frees it: freed twice, or not ours, nothing */
-    if (!inst || !slot || !__atomic_compare_exchange_n(slot, &seen, TOMB, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+    if (!inst || !core_live_remove(inst))
         return;
     MODEL_CLOSE(inst->model);
     inst->model = NULL;
@@ -451,7 +312,7 @@ static Status refresh(Instance *inst, const char *fn)
     inst->applied_at = MODEL_TIME(inst->values);
     if (MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg)) {
         snprintf(what, sizeof what, "evaluating the new inputs at t = %s s",
-                 num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
+                 core_num(t, sizeof t, inst->t0 + MODEL_TIME(inst->values)));
         fail(inst, fn, what, msg, 1);
         return ST_ERROR;
     }
@@ -572,13 +433,13 @@ Status core_set(Instance *inst, const char *fn, char type, const unsigned vr[], 
                 inst->values[v->offset] = x;
             } else {
                 core_log(inst, ST_ERROR, "%s: parameter %s is fixed: it cannot be set after initialisation (to %s); "
-                         "refused, it keeps the value the model runs with, %s", fn, v->name, num(a, sizeof a, x),
-                         num(b, sizeof b, inst->values[v->offset]));
+                         "refused, it keeps the value the model runs with, %s", fn, v->name, core_num(a, sizeof a, x),
+                         core_num(b, sizeof b, inst->values[v->offset]));
                 status = ST_ERROR;
             }
         } else {
             core_log(inst, ST_ERROR, "%s: %s is %s: it cannot be set (to %s); refused", fn, v->name,
-                     v->causality == 'o' ? "an output" : "a calculated parameter", num(a, sizeof a, x));
+                     v->causality == 'o' ? "an output" : "a calculated parameter", core_num(a, sizeof a, x));
             status = ST_ERROR;
         }
     }
@@ -632,32 +493,32 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
         return ST_ERROR;
     if (inst->failed) {
         core_log(inst, ST_ERROR, "%s: the step from t = %s s refused: %s; restore an earlier FMU state first", fn,
-                 num(a, sizeof a, t), inst->reason);
+                 core_num(a, sizeof a, t), inst->reason);
         return ST_ERROR;
     }
     if (!(h > 0.0 && isfinite(h))) {
         core_log(inst, ST_ERROR, "%s: communication step %s s refused: it must be a positive finite number", fn,
-                 num(a, sizeof a, h));
+                 core_num(a, sizeof a, h));
         return ST_ERROR;
     }
     double own = inst->t0 + MODEL_TIME(inst->values);
     double scale = fabs(own) > h ? fabs(own) : h;
     if (!(fabs(t - own) <= STEP_TOL * scale)) {
-        core_log(inst, ST_ERROR, "%s: a step from t = %s s refused: the FMU is at t = %s s", fn, num(a, sizeof a, t),
-                 num(b, sizeof b, own));
+        core_log(inst, ST_ERROR, "%s: a step from t = %s s refused: the FMU is at t = %s s", fn, core_num(a, sizeof a, t),
+                 core_num(b, sizeof b, own));
         return ST_ERROR;
     }
     if (!(h >= STEP_TOL * MODEL_STEP(inst->values)) || own + h == own) {
         /* shorter than the tolerance the communication times are matched with: it cannot advance the
          * clock the host keeps (and a step ratio of 1e-300 would break the next integration step) */
         core_log(inst, ST_ERROR, "%s: communication step %s s refused: too short to advance the FMU from t = %s s "
-                 "(at least %g of the internal step %s s)", fn, num(a, sizeof a, h), num(b, sizeof b, own), STEP_TOL,
-                 num(what, sizeof what, MODEL_STEP(inst->values)));
+                 "(at least %g of the internal step %s s)", fn, core_num(a, sizeof a, h), core_num(b, sizeof b, own), STEP_TOL,
+                 core_num(what, sizeof what, MODEL_STEP(inst->values)));
         return ST_ERROR;
     }
     if (!(h / MODEL_STEP(inst->values) < 1e9)) { /* (the step count is a long: 32 bits on Windows) */
         core_log(inst, ST_ERROR, "%s: communication step %s s refused: more than 1e9 internal steps of %s s", fn,
-                 num(a, sizeof a, h), num(b, sizeof b, MODEL_STEP(inst->values)));
+                 core_num(a, sizeof a, h), core_num(b, sizeof b, MODEL_STEP(inst->values)));
         return ST_ERROR;
     }
     long n;
@@ -675,8 +536,8 @@ Status core_do_step(Instance *inst, const char *fn, double t, double h)
     if (!rc)
         rc = MODEL_EVALUATE(inst->values, inst->model, msg, sizeof msg);
     what[0] = 0;
-    if (rc || !outputs_finite(inst)) /* the text only where a message says it (num() costs ~20 us) */
-        snprintf(what, sizeof what, "the step from t = %s s, h = %s s", num(a, sizeof a, t), num(b, sizeof b, h));
+    if (rc || !outputs_finite(inst)) /* the text only where a message says it (core_num() costs ~20 us) */
+        snprintf(what, sizeof what, "the step from t = %s s, h = %s s", core_num(a, sizeof a, t), core_num(b, sizeof b, h));
     if (rc) {
         fail(inst, fn, what, msg, 1);
         inst->mode = MODE_STEP_FAILED;

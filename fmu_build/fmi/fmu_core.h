@@ -90,6 +90,12 @@ void core_free(Instance *inst);
  * before it touches an instance, so that a freed, foreign or NULL pointer gets an error status, not
  * a crash (a process-wide table of the live instances' addresses, lock-free) */
 int core_live(const void *p);
+/* fmu_support.c: the table of live instances (CORE_LIVE_SLOTS at once): add (0 if full), remove (1 if this
+ * call took it out: freed twice or not ours, 0), and the shortest %g text of a double that reads back as it */
+#define CORE_LIVE_SLOTS 4096
+int core_live_add(void *p);
+int core_live_remove(const void *p);
+const char *core_num(char *buf, size_t n, double x);
 
 /* the local path of the folder a resource location names: an FMI 2.0 URI (file:///C:/x/, file:/x,
  * file://localhost/x, %-escapes) or a plain path (FMI 3.0), written to out (n bytes; "" for NULL) */
