@@ -44,8 +44,8 @@ from fmu_build.platforms import PLATFORMS, _compilers_text, plan, universal_mach
 
 HERE = Path(__file__).resolve().parent
 NATIVE_DIR = HERE / "fmi"  # the FMI 2.0 / 3.0 layer, written once for both models
-CORE_SOURCES = tuple(NATIVE_DIR / f for f in ("fmu_core.c", "fmu_support.c", "fmu_states.c", "fmi2_functions.c",
-                                           "fmi3_functions.c", "fmi3_unsupported.c"))
+CORE_SOURCES = tuple(NATIVE_DIR / f for f in ("fmu_core.c", "fmu_step.c", "fmu_support.c", "fmu_states.c",
+                                           "fmi2_functions.c", "fmi3_functions.c", "fmi3_unsupported.c"))
 CORE_HEADERS = (NATIVE_DIR / "fmu_core.h",)
 BUILD_MODULES = tuple(HERE / f for f in ("native_models.py", "model_description.py"))
 FORMAT = 1  # of the stamp

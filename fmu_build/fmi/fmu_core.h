@@ -92,10 +92,16 @@ void core_free(Instance *inst);
 int core_live(const void *p);
 /* fmu_support.c: the table of live instances (CORE_LIVE_SLOTS at once): add (0 if full), remove (1 if this
  * call took it out: freed twice or not ours, 0), and the shortest %g text of a double that reads back as it */
+#define STEP_TOL 1e-9 /* relative tolerance on h = n dt and on the communication time (fmi_slave.py _STEP_TOL) */
 #define CORE_LIVE_SLOTS 4096
 int core_live_add(void *p);
 int core_live_remove(const void *p);
 const char *core_num(char *buf, size_t n, double x);
+/* fmu_core.c, for fmu_step.c: a failed model call (its message; kept: the instance stays usable), the outputs
+ * all finite, the outputs published after a model call (0, else failed) */
+void core_fail(Instance *inst, const char *fn, const char *what, const char *why, int kept);
+int core_outputs_finite(const Instance *inst);
+int core_publish(Instance *inst, const char *fn, const char *when);
 
 /* the local path of the folder a resource location names: an FMI 2.0 URI (file:///C:/x/, file:/x,
  * file://localhost/x, %-escapes) or a plain path (FMI 3.0), written to out (n bytes; "" for NULL) */
