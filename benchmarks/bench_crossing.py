@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from reference_workload import workload as reference_workload  # noqa: E402  (benchmarks/: this script's folder)
 from master.run.fmus import fmu_paths  # noqa: E402
 from master.engines.cosim import CoSimulation, CosimOptions  # noqa: E402
 from fmu_build import build_fmus  # noqa: E402
@@ -71,11 +72,7 @@ REFS = []
 
 
 def workload():
-    a = np.random.default_rng(0).random((300, 300))
-    t = time.perf_counter()
-    for _ in range(200):
-        a @ a
-    REFS.append(time.perf_counter() - t)
+    REFS.append(reference_workload())
 
 
 def median_time(fn, repeats):

@@ -26,20 +26,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from reference_workload import workload  # noqa: E402
 
 from master.run.fmus import fmu_paths  # noqa: E402
 from master.engines.cosim import CoSimulation, CosimOptions  # noqa: E402
 from master.run.plan import COSTS  # noqa: E402
 from master.engines.monolithic import Monolithic  # noqa: E402
 from master.inputs.scenario import build_scenario  # noqa: E402
-
-
-def workload():
-    a = np.random.default_rng(0).random((300, 300))
-    t = time.perf_counter()
-    for _ in range(200):
-        a @ a
-    return time.perf_counter() - t
 
 
 def median_run(make, sc, repeats, refs):

@@ -37,16 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-
-def workload():
-    import numpy as np
-    from threadpoolctl import threadpool_limits
-    a = np.random.default_rng(0).standard_normal((300, 300))
-    with threadpool_limits(1):
-        t = time.perf_counter()
-        for _ in range(200):
-            a @ a
-        return time.perf_counter() - t
+from reference_workload import workload  # noqa: E402  (benchmarks/, this script's folder)
 
 
 def c_host(fmu_dir, work, repeats):

@@ -23,18 +23,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from reference_workload import workload  # noqa: E402
 
 from master.cli import main  # noqa: E402
 from master.run.fmus import fmu_paths  # noqa: E402
-
-
-def workload():
-    import numpy as np
-    a = np.random.default_rng(0).random((300, 300))
-    t = time.perf_counter()
-    for _ in range(200):
-        a @ a
-    return time.perf_counter() - t
 
 
 def run(workers, extra, out):

@@ -34,7 +34,7 @@ from pathlib import Path
 # platform, where the C libraries' round differently: issue 29), compiled into every C model that calls them
 PMATH_DIR = Path(__file__).resolve().parent / "c"
 PMATH_SOURCES = tuple(PMATH_DIR / f"pmath_{part}.c" for part in ("asin_log", "exp", "trig", "rem_pio2", "scalbn"))
-PMATH_HEADERS = (PMATH_DIR / "pmath.h", PMATH_DIR / "pmath_internal.h")
+PMATH_HEADERS = (PMATH_DIR / "pmath.h", PMATH_DIR / "pmath_internal.h", PMATH_DIR / "clock.h")  # clock.h: clock.py in C
 CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno", "-fvisibility=hidden", "-Wall")
 LDFLAGS = ("-shared", "-lm")
 IMPLS = ("auto", "c", "python")
@@ -104,6 +104,19 @@ def tool_version(cmd):
         return None
     lines = (run.stdout or run.stderr).strip().splitlines()
     return lines[0] if run.returncode == 0 and lines else None
+
+
+def write_generated(folder, name, text):
+    """Write a generated header ``name`` with ``text`` into ``folder``; returns its path."""
+    path = Path(folder) / name
+    path.write_text(text)
+    return path
+
+
+def source_items(paths, generated_name, generated_text):
+    """(name, bytes) of everything a C model is compiled from: its sources and headers, and its generated
+    header (what a build hashes)."""
+    return [(p.name, p.read_bytes()) for p in paths] + [(generated_name, generated_text.encode())]
 
 
 class KernelBuild:

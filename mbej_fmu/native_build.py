@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cosim_common import ckernel
 from cosim_common.ckernel import CFLAGS as _KERNEL_CFLAGS
 from cosim_common.ckernel import PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES
 
@@ -87,15 +88,12 @@ def generated_header():
 
 def write_generated_header(folder):
     """Write ``joint_generated.h`` into ``folder``; returns its path."""
-    path = Path(folder) / GENERATED
-    path.write_text(generated_header())
-    return path
+    return ckernel.write_generated(folder, GENERATED, generated_header())
 
 
 def physics_inputs():
     """(name, bytes) of everything the C model is compiled from (the native FMU build hashes these)."""
-    items = [(p.name, p.read_bytes()) for p in (*PHYSICS_SOURCES, *HEADERS)]
-    return items + [(GENERATED, generated_header().encode())]
+    return ckernel.source_items((*PHYSICS_SOURCES, *HEADERS), GENERATED, generated_header())
 
 
 def compile_command(cc, include, sources, output, defines=(), cflags=(), ldflags=None):

@@ -14,16 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from test_robust import SHORT, call  # noqa: E402  (tests/ is on the path)
+from cli_helpers import call, short  # noqa: F401  (short: a fixture)
 
 from master.inputs.files import member_problem
-
-
-@pytest.fixture(scope="module")
-def short(tmp_path_factory):
-    path = tmp_path_factory.mktemp("robust29") / "short.toml"
-    path.write_text(SHORT)
-    return str(path)
 
 
 @pytest.fixture(scope="module")
@@ -307,7 +300,7 @@ def _cli(*argv, env=None, **kw):
     import subprocess
     import sys
 
-    from test_robust import ENV
+    from cli_helpers import ENV
     p = subprocess.run([sys.executable, "-m", "master.cli", *map(str, argv)], capture_output=True, text=True,
                        timeout=600, env={**ENV, **(env or {})}, stdin=subprocess.DEVNULL, **kw)
     return p.returncode, p.stdout, p.stderr

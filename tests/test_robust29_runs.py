@@ -10,7 +10,7 @@ import os
 
 import pytest
 
-from test_robust import SHORT, call  # noqa: E402  (tests/ is on the path)
+from cli_helpers import SHORT, call  # noqa: E402  (tests/ is on the path)
 from test_robust29 import _cli, _copy_with, short, ssp_file  # noqa: F401  (fixtures used here)
 
 
@@ -166,7 +166,7 @@ def _holder(out):
     import subprocess
     import sys
 
-    from test_robust import ENV
+    from cli_helpers import ENV
     code = ("import sys, time; from master.study.lock import lock_out; lock_out(sys.argv[1], 'study'); "
             "print('locked', flush=True); time.sleep(900)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(out)], env=ENV, stdout=subprocess.PIPE, text=True)
@@ -202,14 +202,14 @@ def test_sigterm_and_sighup_end_a_run_as_ctrl_c_does(signame, status, short, tmp
     import json
     import signal
 
-    import test_robust
+    import cli_helpers
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    monkeypatch.setitem(test_robust.ENV, "TMPDIR", str(tmp))
+    monkeypatch.setitem(cli_helpers.ENV, "TMPDIR", str(tmp))
     slow_ref = tmp_path / "slow_ref.toml"
     slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
     out = tmp_path / "out"
-    t = test_robust.Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0",
+    t = cli_helpers.Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0",
                              "--out", out)
     assert t.wait_for(rb"reference run \(5 km/h\): +[1-9][0-9]?%"), t.err.decode(errors="replace")
     os.kill(t.proc.pid, getattr(signal, signame))  # the command only, as a service manager or a closed terminal
@@ -227,13 +227,13 @@ def test_sigterm_and_sighup_end_a_study_with_what_finished_stored(signame, statu
     import sys
     import time
 
-    import test_robust
+    import cli_helpers
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     out = tmp_path / "s"
     proc = subprocess.Popen([sys.executable, "-m", "master.cli", "study", "speed", "--values", "20", "30", "40", "50",
                              "60", "--monolithic", "--workers", "0", "--scenario", short, "--out", out],
-                            env={**test_robust.ENV, "TMPDIR": str(tmp)}, start_new_session=True,
+                            env={**cli_helpers.ENV, "TMPDIR": str(tmp)}, start_new_session=True,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     runs = out / "runs.jsonl"
     deadline = time.monotonic() + 600

@@ -21,16 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_robust import ENV, SHORT, call, cli  # noqa: E402  (tests/ is on the path)
+from cli_helpers import ENV, call, cli, short  # noqa: F401  (short: a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def short(tmp_path_factory):
-    path = tmp_path_factory.mktemp("robust17") / "short.toml"
-    path.write_text(SHORT)
-    return str(path)
 
 
 @pytest.fixture(scope="module")

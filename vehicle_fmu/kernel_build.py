@@ -33,6 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from cosim_common import ckernel
 from cosim_common.ckernel import (PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES, compile_library,  # noqa: F401
                                  compiler_command, find_compiler, required_compiler)
 
@@ -106,16 +107,13 @@ def generated_header():
 
 def write_generated_header(folder):
     """Write ``vehicle_generated.h`` into ``folder``; returns its path."""
-    path = Path(folder) / GENERATED
-    path.write_text(generated_header())
-    return path
+    return ckernel.write_generated(folder, GENERATED, generated_header())
 
 
 def physics_inputs():
     """(name, bytes) of everything the physics is compiled from: its sources, headers and the
     generated header (the native FMU build hashes these too)."""
-    items = [(p.name, p.read_bytes()) for p in (*PHYSICS_SOURCES, *HEADERS)]
-    return items + [(GENERATED, generated_header().encode())]
+    return ckernel.source_items((*PHYSICS_SOURCES, *HEADERS), GENERATED, generated_header())
 
 
 def source_hash():

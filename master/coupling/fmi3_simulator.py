@@ -20,7 +20,6 @@ import ctypes
 from fmpy import extract
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
-from master.coupling.contract import Layout, SignalBuffer
 from master.coupling.simulator import (FMUError, FMUInstance, FMUSimulator, InterfaceError, _RealBuffer, check_interface,
                         check_runnable, model_description, read_archive)
 
@@ -53,6 +52,13 @@ def check_interface3(md, expected, fmu_label):
 class FMU3Simulator(FMUInstance):
     """An FMI 3.0 co-simulation FMU instance (a `master.coupling.simulator.Simulator`); the parameters as for
     `master.coupling.simulator.FMUSimulator`."""
+
+    GET_REAL, SET_REAL = "fmi3GetFloat64", "fmi3SetFloat64"
+    STATE_CALLS = {"get": ("fmi3GetFMUState", "getFMUState"), "set": ("fmi3SetFMUState", "setFMUState"),
+                   "free": ("fmi3FreeFMUState", "freeFMUState")}
+
+    def _value_args(self, buf):
+        return buf.vr, buf.n, buf.buf, buf.n  # nValues: one value per scalar
 
     def __init__(self, path, name, expected):
         md = read_fmu3(path, name)
@@ -114,32 +120,6 @@ class FMU3Simulator(FMUInstance):
             self._call(f"fmi3Set{v.type}({name})", fn, [v.valueReference], [conv(value)])
 
     # ------------------------------------------------------------------ exchange and step
-    def bind(self, layout: Layout) -> SignalBuffer:
-        """`SignalBuffer` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
-        buf = _RealBuffer([self.vars[n] for n in layout.names])  # fmi3ValueReference, fmi3Float64: the same C types
-        sig = SignalBuffer(layout, buf.values)
-        sig._fmi = buf
-        return sig
-
-    def get(self, sig: SignalBuffer):
-        """Read the signals into their buffer; returns the flat values."""
-        b = sig._fmi
-        if self.failed:
-            self._call("fmi3GetFloat64", None)
-        res = self._raw["fmi3GetFloat64"](self._comp, b.vr, b.n, b.buf, b.n)
-        if res > 1:
-            self._status("fmi3GetFloat64", res)
-        return sig.values
-
-    def set(self, sig: SignalBuffer):
-        """Write the signals from their buffer."""
-        b = sig._fmi
-        if self.failed:
-            self._call("fmi3SetFloat64", None)
-        res = self._raw["fmi3SetFloat64"](self._comp, b.vr, b.n, b.buf, b.n)
-        if res > 1:
-            self._status("fmi3SetFloat64", res)
-
     def do_step(self, t, h):
         if self.failed:
             self._call(f"fmi3DoStep(t={t!r}, h={h!r})", None)
@@ -147,15 +127,6 @@ class FMU3Simulator(FMUInstance):
         res = self._raw["fmi3DoStep"](self._comp, t, h, True, o[0], o[1], o[2], o[3])
         if res > 1:
             self._status(lambda: f"fmi3DoStep(t={t!r}, h={h!r})", res)
-
-    def get_state(self):
-        return self._call("fmi3GetFMUState", self.fmu.getFMUState)
-
-    def set_state(self, state):
-        self._call("fmi3SetFMUState", self.fmu.setFMUState, state)
-
-    def free_state(self, state):
-        self._call("fmi3FreeFMUState", self.fmu.freeFMUState, state)
 
     def _free_instance(self):
         self.fmu.fmi3FreeInstance(self.fmu.component)

@@ -270,6 +270,52 @@ class FMUInstance:
         label = _STATUS[res] if 0 <= res < len(_STATUS) else str(res)
         raise FMUError(self.name, what() if callable(what) else what, label, self.messages)
 
+    # the calls that differ by FMI version (the FMI 2.0 ones here; FMU3Simulator sets its own)
+    GET_REAL, SET_REAL = "fmi2GetReal", "fmi2SetReal"  # the raw calls that read and write the Real signals
+    STATE_CALLS = {"get": ("fmi2GetFMUstate", "getFMUstate"), "set": ("fmi2SetFMUstate", "setFMUstate"),
+                   "free": ("fmi2FreeFMUstate", "freeFMUstate")}  # name in messages, fmpy's method
+
+    def _value_args(self, buf):
+        """The arguments after the instance of a raw get or set of ``buf`` (FMI 3.0 adds nValues)."""
+        return buf.vr, buf.n, buf.buf
+
+    def bind(self, layout: Layout) -> SignalBuffer:
+        """`SignalBuffer` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
+        buf = _RealBuffer([self.vars[n] for n in layout.names])  # (FMI 3.0's value references, Float64: the same C types)
+        sig = SignalBuffer(layout, buf.values)
+        sig._fmi = self._value_args(buf)
+        return sig
+
+    def get(self, sig: SignalBuffer):
+        """Read the signals into their buffer; returns the flat values."""
+        if self.failed:
+            self._call(self.GET_REAL, None)
+        res = self._raw[self.GET_REAL](self._comp, *sig._fmi)
+        if res > 1:
+            self._status(self.GET_REAL, res)
+        return sig.values
+
+    def set(self, sig: SignalBuffer):
+        """Write the signals from their buffer."""
+        if self.failed:
+            self._call(self.SET_REAL, None)
+        res = self._raw[self.SET_REAL](self._comp, *sig._fmi)
+        if res > 1:
+            self._status(self.SET_REAL, res)
+
+    def _state_call(self, which, *args):
+        name, method = self.STATE_CALLS[which]
+        return self._call(name, getattr(self.fmu, method), *args)
+
+    def get_state(self):
+        return self._state_call("get")
+
+    def set_state(self, state):
+        self._state_call("set", state)
+
+    def free_state(self, state):
+        self._state_call("free", state)
+
     def _free_instance(self):
         raise NotImplementedError
 
@@ -382,47 +428,12 @@ class FMUSimulator(FMUInstance):
             else:
                 raise InterfaceError(f"{self.name}: parameter {name!r} has unsupported type {v.type}")
 
-    def bind(self, layout: Layout) -> SignalBuffer:
-        """`SignalBuffer` of a layout over a prebuilt ctypes buffer (one get/set call each)."""
-        buf = _RealBuffer([self.vars[n] for n in layout.names])
-        sig = SignalBuffer(layout, buf.values)
-        sig._fmi = buf
-        return sig
-
-    def get(self, sig: SignalBuffer):
-        """Read the signals into their buffer; returns the flat values."""
-        b = sig._fmi
-        if self.failed:
-            self._call("fmi2GetReal", None)
-        res = self._raw["fmi2GetReal"](self._comp, b.vr, b.n, b.buf)
-        if res > 1:
-            self._status("fmi2GetReal", res)
-        return sig.values
-
-    def set(self, sig: SignalBuffer):
-        """Write the signals from their buffer."""
-        b = sig._fmi
-        if self.failed:
-            self._call("fmi2SetReal", None)
-        res = self._raw["fmi2SetReal"](self._comp, b.vr, b.n, b.buf)
-        if res > 1:
-            self._status("fmi2SetReal", res)
-
     def do_step(self, t, h):
         if self.failed:
             self._call(f"fmi2DoStep(t={t!r}, h={h!r})", None)
         res = self._raw["fmi2DoStep"](self._comp, t, h, 1)
         if res > 1:
             self._status(lambda: f"fmi2DoStep(t={t!r}, h={h!r})", res)
-
-    def get_state(self):
-        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
-
-    def set_state(self, state):
-        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
-
-    def free_state(self, state):
-        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
     def _free_instance(self):
         try:

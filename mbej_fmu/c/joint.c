@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "joint_internal.h"
+#include "clock.h"       /* clock_add: cosim_common/clock.py in C */
 
 #define EXPORT /* the kernel's functions stay inside this library (hidden, as every other symbol) */
 #include "kernel.c"
@@ -90,7 +91,7 @@ int joint_setup(double *v, void *joint, char *msg, size_t n)
         return jt_refuse(msg, n, "parameter", "dt", jt_par(v, JP_dt), "> 0 s");
     double L = jt_par(v, JP_L_Z), xm = jt_par(v, JP_x_monitor);
     if (!(isfinite(xm) && xm >= 0 && xm <= L)) {
-        snprintf(rule, sizeof rule, "in [0, %s] m", jt_num(a, sizeof a, L));
+        snprintf(rule, sizeof rule, "in [0, %s] m", core_num(a, sizeof a, L));
         return jt_refuse(msg, n, "parameter", "x_monitor", xm, rule);
     }
     if (jt_check_paths(v, msg, n))
@@ -160,17 +161,6 @@ static Transition *transition(Joint *J, int is_n, long nsteps, double h)
     }
     t->used = 1, t->is_n = is_n, t->n = nsteps, t->h = h;
     return t;
-}
-
-static void clock_add(double *part, double h)
-{
-    double s = part[0], c = part[1], t = s + h;
-    if (fabs(s) >= fabs(h))
-        c += (s - t) + h;
-    else
-        c += (h - t) + s;
-    part[0] = t;
-    part[1] = c;
 }
 
 /* one step of dt (ModalStepper.step: the tiny coordinates flushed every JOINT_FLUSH_EVERY steps) */

@@ -32,16 +32,6 @@ void joint_close(void *joint)
     free(J);
 }
 
-const char *jt_num(char *buf, size_t n, double x)
-{
-    for (int p = 1; p <= 17; p++) {
-        snprintf(buf, n, "%.*g", p, x);
-        if (strtod(buf, NULL) == x || isnan(x))
-            break;
-    }
-    return buf;
-}
-
 static uint32_t crc32_of(const unsigned char *p, size_t n)
 {
     uint32_t table[256];

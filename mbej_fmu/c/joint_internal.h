@@ -94,8 +94,8 @@ typedef struct Joint Joint;
 
 /* count doubles, zeroed, on 64 bytes (the kernel's rows), freed with the joint; NULL if out of memory */
 double *jt_block(Joint *J, size_t count);
-/* a double in the shortest %g text that reads back as it */
-const char *jt_num(char *buf, size_t n, double x);
+/* a double in the shortest %g text that reads back as it (the FMI layer's, fmu_build/fmi/fmu_support.c) */
+const char *core_num(char *buf, size_t n, double x);
 /* joint_rows.c: the array's values and the rows of a key */
 double jt_par(const double *v, int k);
 double jt_section_modulus(const double *v);

@@ -41,8 +41,8 @@ int joint_set_check(const double *v, void *joint, unsigned vr, double x, char *m
         snprintf(msg, n, "parameter %s is fixed at %s%s%s in this FMU, which was made for one joint design (its modal "
                  "basis is in the FMU's resources): %s refused. An FMU for another design: mbej-cosim export-fmu "
                  "--scenario FILE --out FILE.fmu, with [joint] %s = %s in the scenario", JOINT_VARS[q].name,
-                 jt_num(a, sizeof a, J->fixed[k]), *JOINT_VARS[q].unit ? " " : "", JOINT_VARS[q].unit,
-                 jt_num(b, sizeof b, x), JOINT_VARS[q].name, b);
+                 core_num(a, sizeof a, J->fixed[k]), *JOINT_VARS[q].unit ? " " : "", JOINT_VARS[q].unit,
+                 core_num(b, sizeof b, x), JOINT_VARS[q].name, b);
         return 1;
     }
     return 0;
@@ -62,7 +62,7 @@ double jt_section_modulus(const double *v)
 int jt_refuse(char *msg, size_t n, const char *kind, const char *name, double value, const char *rule)
 {
     char a[32];
-    snprintf(msg, n, "%s %s = %s is out of range: it must be %s", kind, name, jt_num(a, sizeof a, value), rule);
+    snprintf(msg, n, "%s %s = %s is out of range: it must be %s", kind, name, core_num(a, sizeof a, value), rule);
     return 1;
 }
 
@@ -75,7 +75,7 @@ int jt_check_paths(const double *v, char *msg, size_t n)
     for (int w = 0; w < N_WHEELS; w++) {
         double x = v[J_X + w];
         if (!(x >= 0 && x <= L)) {
-            snprintf(rule, sizeof rule, "in [0, L_Z = %s] m", jt_num(a, sizeof a, L));
+            snprintf(rule, sizeof rule, "in [0, L_Z = %s] m", core_num(a, sizeof a, L));
             snprintf(name, sizeof name, "x_%s", WHEEL_NAMES[w]);
             return jt_refuse(msg, n, "input", name, x, rule);
         }

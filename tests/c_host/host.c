@@ -36,20 +36,7 @@
 #include <string.h>
 #include <time.h>
 
-typedef void *fmi2Component;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Boolean;
-typedef const char *fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef struct {
-    void (*logger)(void *, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(void *, fmi2Status);
-    void *componentEnvironment;
-} fmi2CallbackFunctions;
+#include "host_common.h"
 
 #define MAX_FMU 4
 #define MAX_VR 512
@@ -98,13 +85,6 @@ static void logger(void *env, fmi2String instance, fmi2Status status, fmi2String
         errors_logged++;
     fprintf(stderr, "[log %d] %s (%s): %s\n", (int)status, instance ? instance : "?", category ? category : "NULL",
             message ? message : "");
-}
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
 static void fail(const char *what, int k)

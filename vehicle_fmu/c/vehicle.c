@@ -8,6 +8,7 @@
 
 #include "tire.h"
 #include "vehicle.h"
+#include "clock.h" /* clock_add: cosim_common/clock.py in C */
 
 #define PSI 0.5 /* Zhai parameters after the first step (cosim_common/zhai.py) */
 #define PHI 0.5
@@ -273,19 +274,6 @@ int vehicle_advance(double *V, long n, char *msg, size_t len)
         V[V_STALE] = 1.0;
     }
     return 0;
-}
-
-/* cosim_common/clock.py add: the compensated pair part plus h */
-static void clock_add(double *part, double h)
-{
-    double s = part[0], c = part[1];
-    double t = s + h;
-    if (fabs(s) >= fabs(h))
-        c += (s - t) + h;
-    else
-        c += (h - t) + s;
-    part[0] = t;
-    part[1] = c;
 }
 
 /* PythonBackend._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
