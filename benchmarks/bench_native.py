@@ -13,7 +13,7 @@ and the basic crossing in our master against the monolithic run.
 2. The basic crossing (``build_scenario()``, no reference run): monolithic (``Monolithic().run``),
    and co-simulated with the default options (Jacobi, 2e-4 s, the pythonfmu joint FMU) with the
    pythonfmu vehicle, the native FMI 2.0 vehicle and the native FMI 3.0 vehicle (through
-   ``master.coupling.fmi3_simulator.open_simulator``); wall time of the time loop (``History.wall_time``, the
+   ``master.coupling.fmus.open_simulator``); wall time of the time loop (``History.wall_time``, the
    FMUs' start-up apart), median of the repeats, each repeat running all four in turn, so the
    ratios come from the same moments of a machine whose speed drifts.
 3. With ``--cli``: the commands themselves, ``python -m master.cli run --json --monolithic`` and

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import os
 import pty
 import re
@@ -128,3 +129,18 @@ def call(*argv):
         except SystemExit as exc:
             rc = exc.code
     return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def _case_base(tmp_path_factory):
+    return tmp_path_factory.mktemp("matrix"), itertools.count()
+
+
+@pytest.fixture
+def case_dir(_case_base):
+    """A fresh empty folder per matrix case, under one folder for the module: pytest's tmp_path
+    costs ~0.1 s per test here (it lists a base folder holding a thousand others)."""
+    base, counter = _case_base
+    d = base / f"c{next(counter)}"
+    d.mkdir()
+    return d

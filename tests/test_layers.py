@@ -5,8 +5,9 @@ included), each with a check that it can fail.
    (``master/engines/``: the monolithic reference and the static reference run the physics in this
    process) import the physics packages' models.  Their *declarations* (``params``: the parameter
    dataclasses a scenario is checked with; ``interface``: the FMI contract; ``validity``: the checks a
-   scenario needs the physics for) are read where a run is planned or checked: ``inputs/``,
-   ``coupling/contract.py``, ``run/plan.py``, ``study/plan.py``, ``ssp/check.py``.
+   scenario needs the physics for) are read where a run is checked: ``inputs/``,
+   ``coupling/contract.py``, ``study/plan.py``, ``ssp/check.py``; what the run plan needs of the physics
+   comes from the engines (``engines/costs.py``).
 2. **Evaluation and reporting take data**: ``master/evaluation/``, ``fit/report.py``,
    ``study/plots.py`` and ``study/table.py`` import no physics package at all (the static flexibility
    at the monitor point comes with the crossing, the layout constants from the contract).
@@ -31,7 +32,7 @@ PHYSICS = ("vehicle_fmu", "mbej_fmu")
 DECLARATIONS = {"vehicle_fmu.params", "vehicle_fmu.interface", "vehicle_fmu.validity", "mbej_fmu.params",
                 "mbej_fmu.interface"}
 PHYSICS_ALLOWED = ("engines/",)
-DECLARATIONS_ALLOWED = ("inputs/", "coupling/contract.py", "run/plan.py", "study/plan.py", "ssp/check.py")
+DECLARATIONS_ALLOWED = ("inputs/", "coupling/contract.py", "study/plan.py", "ssp/check.py")
 NO_PHYSICS = ("evaluation/", "fit/report.py", "study/plots.py", "study/table.py")
 BUILD_ALLOWED = ("run/fmus.py", "ssp/export.py", "cli/build.py")
 # the floors of master/, from the ground up: a package may import its own floor and those below

@@ -87,7 +87,7 @@ def test_an_archive_with_a_member_outside_its_folder_is_refused_in_both_versions
     """The archive checks are one function for FMI 2.0 and 3.0 (the 3.0 reader had none of them):
     `master.inputs.files.check_members`, an InterfaceError (exit 2) naming the member."""
     from master.coupling.simulator import InterfaceError
-    from master.coupling.fmi3_simulator import check_fmu
+    from master.coupling.fmus import check_fmu
     from master.coupling.contract import expected_variables
 
     bad = tmp_path / "bad.fmu"
@@ -140,7 +140,7 @@ def crossings(native_fmus, fmus_built):
     """The short crossing (tests/data/golden_0dec72c/short.toml: d_out 0.6 m, reference at 30 km/h) in
     our master's default co-simulation, with the joint FMU and each vehicle FMU: the pythonfmu one,
     the native FMI 2.0 one and the native FMI 3.0 one (the engine opens each through
-    master.coupling.fmi3_simulator.open_simulator: FMUSimulator for 2.0, FMU3Simulator for 3.0)."""
+    master.coupling.fmus.open_simulator: FMUSimulator for 2.0, FMU3Simulator for 3.0)."""
     from master.engines.cosim import CoSimulation, CosimOptions
     from master.run.job import run_crossing
     from master.inputs.scenario import ScenarioInput

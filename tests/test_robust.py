@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from cli_helpers import FAST, SHORT, Terminal, call, cli, fmu_dir, short  # noqa: F401  (fmu_dir, short: fixtures)
+from cli_helpers import (FAST, SHORT, Terminal, _case_base, call, case_dir, cli, fmu_dir,  # noqa: F401  (fixtures)
+                         short)
 
 # ------------------------------------------------------------------------------ 1. Ctrl-C during run
 def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_path):

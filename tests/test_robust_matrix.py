@@ -3,12 +3,11 @@
 checked in this process with ``--dry-run`` (nothing simulated): exit 2 with a message naming the
 input, or 0 where the value is valid.
 """
-import itertools
 import math
 
 import pytest
 
-from cli_helpers import call
+from cli_helpers import _case_base, call, case_dir  # noqa: F401  (fixtures)
 
 # ------------------------------------------------------------------------------ the bad-input matrix
 # Every option of `run` and every scenario key, with 0, a negative, NaN, inf, a huge value and a
@@ -45,21 +44,6 @@ MATRIX += [
     (["--scenario", "{file}"], 2, "not valid TOML"), (["--out", "{file}"], 2, "--out"),
     (["--out", "{file}/x"], 2, "--out"), (["--dz", "1e-9"], 2, "too large"), (["--dz", "1e-9", "--force"], 0, ""),
 ]
-
-@pytest.fixture(scope="module")
-def _case_base(tmp_path_factory):
-    return tmp_path_factory.mktemp("matrix"), itertools.count()
-
-
-@pytest.fixture
-def case_dir(_case_base):
-    """A fresh empty folder per matrix case, under one folder for the module: pytest's tmp_path
-    costs ~0.1 s per test here (it lists a base folder holding a thousand others)."""
-    base, counter = _case_base
-    d = base / f"c{next(counter)}"
-    d.mkdir()
-    return d
-
 
 def _fill(argv, tmp_path):
     """{file}: a text file (never a system file: root may write anywhere), {dir}: a folder."""

@@ -8,7 +8,7 @@ import sys
 from master.process import interrupt
 from master.cli.options import (STARTED, add_cosim_options, add_scenario_options, cosim_options, log,
                                 monolithic_step_far, refuse_inert, scenario_input, seconds)
-from master.run.fmus import check_fmus, fmu_paths, scenario_joint
+from master.run.fmus import check_fmus, fmu_paths, scenario_joint, try_fmu
 
 
 def add_parser(sub):
@@ -133,7 +133,7 @@ def _dry_run(args, sc, opts, plan, stale):
             if path is None and role == "mbej":  # the native joint of the scenario's design
                 built = str(scenario_joint(sc.joint, built))
             fmus[role] = {"path": path or built, "status": "given" if path else "up to date",
-                          "loaded": _try_fmu(role, path or built, sc, opts)}
+                          "loaded": try_fmu(role, path or built, sc, opts)}
     if args.json:
         print(json.dumps({"dry_run": True, "engine": "monolithic" if args.monolithic else opts.algorithm,
                           "scenario": scenario_line(sc), "plan": plan.to_json(), "fmus": fmus,
@@ -151,23 +151,3 @@ def _dry_run(args, sc, opts, plan, stale):
         print(f"  outputs: {args.out} (writable)")
     print("dry run: everything checked, nothing simulated")
     return 0
-
-
-def _try_fmu(role, path, sc, opts):
-    """Instantiate and initialise one FMU with the scenario's parameters, then free it; ScenarioError
-    with the FMU's own message if that fails."""
-    from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
-    from master.inputs.scenario import ScenarioError
-    from master.coupling.simulator import SimulatorError
-    from master.coupling.fmi3_simulator import open_simulator
-
-    dt = sc.internal_step_within(opts.step)
-    sim = open_simulator(path, role, expected_variables(role))
-    try:
-        sim.instantiate(vehicle_parameters(sc, dt=dt) if role == "vehicle" else joint_parameters(sc, dt=dt))
-    except SimulatorError as exc:
-        raise ScenarioError(f"the {role} FMU {str(path)!r} fails to initialise with the scenario's parameters: "
-                            f"{exc}") from None
-    finally:
-        sim.free()
-    return True

@@ -32,7 +32,7 @@ from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
 from master.coupling.history import History
 from master.inputs.scenario import Scenario, check_exchanges, steps_per
 from master.coupling.simulator import InterfaceError, SimulatorError
-from master.coupling.fmi3_simulator import check_fmu, open_simulator
+from master.coupling.fmus import check_fmu, open_simulator
 
 MAX_ITER = 100  # most iterations per step of the iterative coupling
 STEP_MIN = 1e-9  # shortest communication step [s]: whole nanoseconds, as libcosim counts (run-ssp's rule too);

@@ -124,3 +124,24 @@ def joint_model_identifier():
     """The native joint's model identifier (what ``export-fmu`` says it wrote)."""
     from fmu_build.native_models import JOINT
     return JOINT.model_identifier
+
+
+def try_fmu(role, path, sc, opts):
+    """The dry run's check of one FMU: instantiated and initialised with the scenario's parameters (``opts``:
+    the co-simulation's, for the step), then freed; ScenarioError with the FMU's own message if that
+    fails."""
+    from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+    from master.inputs.scenario import ScenarioError
+    from master.coupling.simulator import SimulatorError
+    from master.coupling.fmus import open_simulator
+
+    dt = sc.internal_step_within(opts.step)
+    sim = open_simulator(path, role, expected_variables(role))
+    try:
+        sim.instantiate(vehicle_parameters(sc, dt=dt) if role == "vehicle" else joint_parameters(sc, dt=dt))
+    except SimulatorError as exc:
+        raise ScenarioError(f"the {role} FMU {str(path)!r} fails to initialise with the scenario's parameters: "
+                            f"{exc}") from None
+    finally:
+        sim.free()
+    return True

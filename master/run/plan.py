@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 from master.coupling.history import CHANNELS
+from master.engines.costs import compiled_kernel, slowest_decay
 from master.inputs.scenario import Scenario, ScenarioError
 
 MAX_HISTORY_BYTES = 1 << 30
@@ -192,35 +193,13 @@ def duration(seconds):
     return f"{seconds / 3600:.1f} h"
 
 
-def _kernel_available():
-    from vehicle_fmu.validity import compiled_kernel
-    return compiled_kernel()
-
-
-_DECAY = {}  # VehicleParams, belt, patch -> the slowest decay rate of the vehicle's modes [1/s]
-
-
-def _slowest_decay(sc: Scenario):
-    from vehicle_fmu.validity import slowest_decay_rate
-
-    key = (sc.vehicle, sc.belt, sc.patch)
-    if key not in _DECAY:
-        if len(_DECAY) > 64:
-            _DECAY.clear()
-        try:
-            _DECAY[key] = slowest_decay_rate(sc.vehicle, sc.belt, sc.patch == "variable")
-        except (ArithmeticError, ValueError):  # refused elsewhere, with its reason
-            _DECAY[key] = 0.0
-    return _DECAY[key]
-
-
 def _fine_time(sc: Scenario, far_span, tire_peaks):
     """Simulated time [s] in which the far steps' schedule takes base steps (see `SETTLE_JOINT_S`)."""
     rp = sc.run_params()
     v, reach = rp.v, 1.5 * sc.vehicle.a_s + 0.05
     settle = SETTLE_JOINT_S
     if tire_peaks:
-        rate = _slowest_decay(sc)
+        rate = slowest_decay(sc)
         settle = max(settle, SETTLE_TIRE_TAU / rate if rate > 0 else math.inf)
     spans = []
     for shift in (0.0, sc.wheelbase):  # the front axle, the rear one (its position: z_start - wheelbase + v t)
@@ -252,7 +231,7 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
     from master.coupling.crossing import far_multiple
     from master.process.side import cores as cpus
 
-    kernel = _kernel_available() if monolithic else True
+    kernel = compiled_kernel() if monolithic else True
     plan = Plan("monolithic" if monolithic else f"co-simulation ({options.algorithm})", kernel=kernel,
                 processes=processes, beside=beside, cores=cpus() if cores is None else cores,
                 static=reference)
