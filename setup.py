@@ -1,5 +1,6 @@
 """Build step beyond pyproject.toml: the compiled kernels of the vehicle (its C model,
-vehicle_fmu/c/) and of the joint (mbej_fmu/c/kernel.c).
+vehicle_fmu/c/) and of the joint (mbej_fmu/c/kernel.c), and the monolithic engine's C time loop
+(master/engines/c/pair_loop.c, which calls the two kernels).
 
 Each is a plain C library (no Python API) that its package's kernel.py loads with ctypes; each is
 declared as an *optional* extension so that ``pip install .`` compiles it where there is a
@@ -25,6 +26,7 @@ sys.path.insert(0, str(HERE))  # the kernel_build modules import this tree's cos
 
 # this source tree's packages (their __init__ import nothing: no numpy in a bare build environment)
 BUILDERS = {f"{package}._kernel": importlib.import_module(f"{package}.kernel_build") for package in ("vehicle_fmu", "mbej_fmu")}
+BUILDERS["master.engines._pair_loop"] = importlib.import_module("master.engines.pair_build")
 
 
 class BuildKernel(build_ext):
@@ -48,6 +50,7 @@ if sys.platform.startswith("linux"):
         Extension("vehicle_fmu._kernel", sources=[str(p.relative_to(HERE)) for p in (*vb.PHYSICS_SOURCES, vb.KERNEL_SOURCE)],
                   optional=True),
         Extension("mbej_fmu._kernel", sources=["mbej_fmu/c/kernel.c"], optional=True),
+        Extension("master.engines._pair_loop", sources=["master/engines/c/pair_loop.c"], optional=True),
     ]
 
 setup(ext_modules=ext_modules, cmdclass={"build_ext": BuildKernel})

@@ -149,6 +149,24 @@ class CompiledModalStepper(ModalStepper):
             self._cache = {}
         self._cache.clear()
 
+    # ------------------------------------------------------------------ a caller's own loop
+    def kernel_handles(self):
+        """What a caller's C loop needs to step this stepper through the kernel itself (the monolithic
+        engine's, ``master/engines/pair_loop.py``): ``plan`` (the plan's address, for
+        ``mbej_joint_step`` and ``mbej_joint_rows``), ``f`` (the force input (4 N_CB,) [N, downward]
+        a step takes), ``out`` (the output rows y, ydot, y_monitor (45,) that ``mbej_joint_rows(plan,
+        0, n_out, 0)`` writes), ``n_out``, and the flush of `step` (``flush_every``, ``tiny``).  The
+        arrays are the stepper's own, valid until `set_wheel_paths`; after stepping call
+        `kernel_stepped`."""
+        return {"plan": self._p, "f": self._fin, "out": self._out_c, "n_out": self._n_out,
+                "flush_every": self.FLUSH_EVERY, "tiny": self.TINY}
+
+    def kernel_stepped(self, n_steps):
+        """The kernel took steps of dt outside `step` (with `step`'s flush): the step count is now
+        ``n_steps`` [-] and the outputs are read anew."""
+        self._n = int(n_steps)
+        self._cache.clear()
+
     # ------------------------------------------------------------------ outputs
     def _block(self, k):
         c = self._cache

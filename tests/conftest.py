@@ -25,10 +25,10 @@ if "MBEJ_BASIS_CACHE" not in os.environ:
 
 
 def _session_kernel(kernel, kernel_build):
-    """A compiled kernel (the vehicle's, the joint's) for this session, as an installed package has
-    it: a source tree (a fresh clone, whose own packages the tests import) has none until it is
-    built, so build it into a temporary folder when there is a compiler.  Returns a line for the
-    report header."""
+    """A compiled kernel (the vehicle's, the joint's, the monolithic time loop) for this session, as an
+    installed package has it: a source tree (a fresh clone, whose own packages the tests import) has
+    none until it is built, so build it into a temporary folder when there is a compiler.  Returns a
+    line for the report header."""
     if kernel.status()["available"] or kernel.requested() == "python":
         return kernel.describe(kernel.select())
     if kernel_build.find_compiler() is None:
@@ -40,10 +40,12 @@ def _session_kernel(kernel, kernel_build):
 
 
 def _session_kernels():
+    from master.engines import pair_build, pair_loop
     from mbej_fmu import kernel as joint_kernel
     from mbej_fmu import kernel_build as joint_kernel_build
     from vehicle_fmu import kernel, kernel_build
-    return [_session_kernel(kernel, kernel_build), _session_kernel(joint_kernel, joint_kernel_build)]
+    return [_session_kernel(kernel, kernel_build), _session_kernel(joint_kernel, joint_kernel_build),
+            _session_kernel(pair_loop, pair_build)]  # the monolithic engine's C time loop (it calls the two)
 
 
 KERNEL = _session_kernels()

@@ -9,6 +9,11 @@ global the loop reads.
 * `ProgressReport` tells a progress sink (`master.process.progress`) the simulated time now and then.
 * `StopOnRequest` ends the run after the current point once its request is set (Ctrl-C through
   `master.process.interrupt`, or a caller).
+
+A loop that runs many points at a time (the monolithic engine's C loop, `master.engines.pair_loop`)
+tells its observers the points of each chunk at once, ``observe_points(t)`` (t: the chunk's times
+[s], in order; True: end the run after the chunk's last point); `ProgressReport` and `StopOnRequest`
+have it, and that loop runs only where every observer has it.
 """
 from __future__ import annotations
 
@@ -84,6 +89,14 @@ class ProgressReport:
             self.sink.update(t)
         self._k += 1
 
+    def observe_points(self, t):
+        """A chunk of points at times t [s]: the sink is told the last of those `observe` would have told it."""
+        k, count = self._k, len(t)
+        last = (k + count - 1) // self.every * self.every - k  # the chunk's last point with (k + i) % every == 0
+        if last >= 0:
+            self.sink.update(float(t[last]))
+        self._k = k + count
+
     def finished(self, outcome):
         pass
 
@@ -99,6 +112,9 @@ class StopOnRequest:
         pass
 
     def observe(self, n, t, c):
+        return self.request.requested
+
+    def observe_points(self, t):
         return self.request.requested
 
     def finished(self, outcome):

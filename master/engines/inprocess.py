@@ -61,10 +61,12 @@ class _Physics:
             for view, value in sig._fill:
                 view[...] = value(obj)
         except (ArithmeticError, ValueError) as exc:
-            self._fail(self.READING, obj.t, exc)
+            self.fail(self.READING, obj.t, exc)
         return sig.values
 
-    def _fail(self, what, t, exc):
+    def fail(self, what, t, exc):
+        """Mark the simulator failed and raise `SimulatorError` for ``exc`` met while doing ``what`` at
+        time t [s] (the message of every numerical failure of a monolithic run)."""
         self.failed = True
         raise SimulatorError(f"the monolithic run failed at t = {t!r} s ({self.name}, {what}): {exc}") from None
 
@@ -107,7 +109,7 @@ class VehicleSimulator(_Physics):
             else:
                 v.advance_span(*split_step(h, v.rp.dt))
         except (ArithmeticError, ValueError) as exc:
-            self._fail(f"the step of {h!r} s", t, exc)
+            self.fail(f"the step of {h!r} s", t, exc)
 
     def get_state(self):
         return self.vehicle.get_state()
@@ -155,7 +157,7 @@ class JointSimulator(_Physics):
                 else:
                     s.step_n(self._F, n)
         except (ArithmeticError, ValueError) as exc:
-            self._fail(f"the step of {h!r} s", t, exc)
+            self.fail(f"the step of {h!r} s", t, exc)
 
     def get_state(self):
         return self.stepper.get_state()

@@ -1,0 +1,278 @@
+/* The monolithic engine's time loop between observation points, in C (issue 26): the vehicle and
+ * the joint coupled as master/engines/monolithic.py couples them, many internal steps per call,
+ * every point recorded into rows the caller owns (master/engines/pair_loop.py runs it).
+ *
+ * No physics here.  The vehicle's contact and Zhai steps are the vehicle kernel's exported
+ * functions (vehicle_fmu/c/kernel.c vk_evaluate, vk_advance_span), the joint's steps and output rows
+ * the joint kernel's (mbej_fmu/c/kernel.c mbej_joint_step, mbej_joint_rows), called through function
+ * pointers the caller takes from the two loaded libraries: the same compiled code the Python loop
+ * calls, on the same arrays (the vehicle's state array at the offsets of vehicle_fmu/layout.py, the
+ * joint's plan and its force input and output rows).  What this file computes itself, each as the
+ * Python loop does it, operation for operation (compiled with -ffp-contract=off, no fused
+ * multiply-add):
+ *   - the exchange at a point t_n = n h: the joint's output rows (y, ydot under the wheels, y_mon)
+ *     copied into the vehicle's beam inputs at its time (Vehicle.set_beam), the contact evaluated;
+ *   - the row recorded at t_n (the columns of master/coupling/history.py CHANNELS, t first; the axle
+ *     positions as Vehicle.z_front, z_rear compute them);
+ *   - the far-step rule at t_n (master/coupling/crossing.py FarSteps, without the weld stresses: a run
+ *     that records them stays in Python);
+ *   - the step to t_{n+1}: the force held over it, 1.5 F_n - 0.5 F_{n-1} (F_n alone on the first step
+ *     and after a step of another length: algorithms.Algorithm.held_force with extrapolation 1), the
+ *     vehicle's Zhai step, the joint's exact step (its flush of tiny coordinates every flush_every
+ *     steps, as ModalStepper.step counts them).
+ *
+ * pair_loop_run returns at the first of: the last point recorded (PAIR_DONE); a point where the rule
+ * takes a far step (PAIR_FAR: recorded, not stepped; the caller takes the far step and calls again);
+ * max_rows points recorded (PAIR_CHUNK: the last one recorded, its step not taken); a failure of the
+ * vehicle (PAIR_FAIL_CONTACT: the point not recorded; PAIR_FAIL_STEP: recorded, its step failed; the
+ * vehicle's code in rc, its message in msg); a kernel refusing its plan (PAIR_EKERNEL).
+ * No Python API: loaded with ctypes through cosim_common/ckernel.py as the two kernels are. */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#define EXPORT __attribute__((visibility("default")))
+
+#define LAYOUT_VERSION 1
+#define N_WHEELS 4
+#define N_CB 5
+#define NF (N_WHEELS * N_CB) /* wheel forces and beam inputs, [w, i] wheel-major */
+#define ROW 44               /* t, z_front, z_rear, F_tire (4), F_beam (20), y_w (4), acc_w (4), a_patch (4), y_mon (5) */
+enum { COL_T = 0, COL_ZF = 1, COL_ZR = 2, COL_FTIRE = 3, COL_FBEAM = 7, COL_YW = 27, COL_ACCW = 31, COL_APATCH = 35,
+       COL_YMON = 39 };
+
+enum { PAIR_DONE = 0, PAIR_FAR = 1, PAIR_CHUNK = 2, PAIR_FAIL_CONTACT = 3, PAIR_FAIL_STEP = 4, PAIR_EKERNEL = 5,
+       PAIR_EARG = -1 };
+
+typedef long (*evaluate_fn)(double *V, char *msg, long n);
+typedef long (*advance_span_fn)(double *V, long n, double last, char *msg, long len);
+typedef long (*joint_step_fn)(const int64_t *plan, double tiny);
+typedef long (*joint_rows_fn)(const int64_t *plan, long first, long count, long weld);
+
+/* One coupled run; the caller fills everything but the block "carried" once, and reads the block after
+ * every call (master/engines/pair_loop.py PairLoop mirrors this struct; the layout text checks it). */
+typedef struct {
+    /* the kernels' functions */
+    evaluate_fn evaluate;
+    advance_span_fn advance_span;
+    joint_step_fn joint_step;
+    joint_rows_fn joint_rows;
+    /* the vehicle: its array, the offsets of the blocks read and written (vehicle_fmu/layout.py) */
+    double *V;
+    int64_t o_dt, o_zstart, o_speed, o_wheelbase, o_nsteps, o_stale, o_tset, o_tpart;
+    int64_t o_x, o_acc, o_by, o_bv, o_fbeam, o_ftire, o_apatch;
+    /* the joint: its plan, the force input a step takes (NF), its output rows (y, ydot, y_mon) */
+    const int64_t *plan;
+    double *f;
+    const double *out;
+    int64_t n_out;
+    int64_t flush_every; /* ModalStepper.FLUSH_EVERY [-] */
+    double tiny;         /* ModalStepper.TINY */
+    /* the run: base step h [s], last point */
+    double h;
+    int64_t n_total;
+    /* the far-step rule (FarSteps): base steps of a far step (1: none), whether the tires must be quiet */
+    int64_t far, tire_peaks;
+    double reach, speed, W;  /* a patch's reach [m], the speed [m/s], the joint's width [m] */
+    double y_tol, window;    /* FarSteps.Y_TOL [-], WINDOW [s] */
+    double F_static[4], F_tol[4]; /* static tire loads and |F - F_static| allowed [N] */
+    /* carried from call to call */
+    int64_t n;          /* the current point */
+    int64_t joint_n;    /* the joint's step count (its flush) */
+    int64_t last_m;     /* base steps of the last step */
+    int64_t has_prev;   /* F_prev holds the force of the point before */
+    int64_t observed;   /* the current point is recorded (its step comes next) */
+    int64_t steps;      /* steps taken */
+    double y_peak, loud_until; /* FarSteps' running peak of the monitor [m] and end of its loud window [s] */
+    double F_prev[NF];
+    /* out: rows recorded by the last call, the vehicle's error code and message */
+    int64_t rows;
+    int64_t rc;
+    char *msg;
+    int64_t msg_len;
+} PairLoop;
+
+#ifndef KERNEL_HASH
+#define KERNEL_HASH "" /* set by the build: hash of this file (cosim_common/ckernel.py source_hash) */
+#endif
+
+#ifndef KERNEL_FLAGS
+#define KERNEL_FLAGS "" /* set by the build: the compiler flags (cosim_common/ckernel.py flags_text) */
+#endif
+
+EXPORT const char *pair_loop_source_hash(void)
+{
+    return KERNEL_HASH;
+}
+
+EXPORT const char *pair_loop_build_flags(void)
+{
+    return KERNEL_FLAGS;
+}
+
+#define FIELD(name) {#name, (int)offsetof(PairLoop, name)}
+
+static const struct {
+    const char *name;
+    int offset;
+} FIELDS[] = {
+    FIELD(evaluate), FIELD(advance_span), FIELD(joint_step), FIELD(joint_rows), FIELD(V), FIELD(o_dt),
+    FIELD(o_zstart), FIELD(o_speed), FIELD(o_wheelbase), FIELD(o_nsteps), FIELD(o_stale), FIELD(o_tset),
+    FIELD(o_tpart), FIELD(o_x), FIELD(o_acc), FIELD(o_by), FIELD(o_bv), FIELD(o_fbeam), FIELD(o_ftire),
+    FIELD(o_apatch), FIELD(plan), FIELD(f), FIELD(out), FIELD(n_out), FIELD(flush_every), FIELD(tiny), FIELD(h),
+    FIELD(n_total), FIELD(far), FIELD(tire_peaks), FIELD(reach), FIELD(speed), FIELD(W), FIELD(y_tol),
+    FIELD(window), FIELD(F_static), FIELD(F_tol), FIELD(n), FIELD(joint_n), FIELD(last_m), FIELD(has_prev),
+    FIELD(observed), FIELD(steps), FIELD(y_peak), FIELD(loud_until), FIELD(F_prev), FIELD(rows), FIELD(rc),
+    FIELD(msg), FIELD(msg_len),
+};
+
+/* version, struct size, n_cb, row width and columns, then every field's byte offset in order */
+EXPORT const char *pair_loop_layout(void)
+{
+    static char text[2048];
+    int k = snprintf(text, sizeof text,
+                     "version=%d size=%d n_cb=%d row=%d t=%d z_front=%d z_rear=%d F_tire=%d F_beam=%d y_w=%d "
+                     "acc_w=%d a_patch=%d y_mon=%d",
+                     LAYOUT_VERSION, (int)sizeof(PairLoop), N_CB, ROW, COL_T, COL_ZF, COL_ZR, COL_FTIRE, COL_FBEAM,
+                     COL_YW, COL_ACCW, COL_APATCH, COL_YMON);
+    for (size_t i = 0; i < sizeof FIELDS / sizeof FIELDS[0] && k > 0 && (size_t)k < sizeof text; i++)
+        k += snprintf(text + k, sizeof text - k, " %s=%d", FIELDS[i].name, FIELDS[i].offset);
+    return text;
+}
+
+/* Vehicle.t: n_steps dt + the compensated sum of the other steps [s] */
+static double vehicle_time(const PairLoop *s)
+{
+    const double *V = s->V;
+    return V[s->o_nsteps] * V[s->o_dt] + (V[s->o_tpart] + V[s->o_tpart + 1]);
+}
+
+/* the exchange at the current point and its row: algorithms.Coupling.observe, observers.Recording */
+static long observe(PairLoop *s, double *row)
+{
+    double *V = s->V;
+    if (s->joint_rows(s->plan, 0, s->n_out, 0))
+        return PAIR_EKERNEL;
+    const double *y = s->out, *ydot = s->out + NF, *ymon = s->out + 2 * NF;
+    for (int k = 0; k < NF; k++) {
+        V[s->o_by + k] = y[k];
+        V[s->o_bv + k] = ydot[k];
+    }
+    double tv = vehicle_time(s);
+    V[s->o_tset] = tv; /* Vehicle.set_beam */
+    V[s->o_stale] = 1.0;
+    long rc = s->evaluate(V, s->msg, (long)s->msg_len);
+    if (rc) {
+        s->rc = rc;
+        return PAIR_FAIL_CONTACT;
+    }
+    double zf = V[s->o_zstart] + V[s->o_speed] * tv; /* Vehicle.axle_positions */
+    row[COL_T] = (double)s->n * s->h;
+    row[COL_ZF] = zf;
+    row[COL_ZR] = zf - V[s->o_wheelbase];
+    for (int w = 0; w < N_WHEELS; w++) {
+        row[COL_FTIRE + w] = V[s->o_ftire + w];
+        row[COL_YW + w] = V[s->o_x + 3 + w];
+        row[COL_ACCW + w] = V[s->o_acc + 3 + w];
+        row[COL_APATCH + w] = V[s->o_apatch + w];
+    }
+    for (int k = 0; k < NF; k++)
+        row[COL_FBEAM + k] = V[s->o_fbeam + k];
+    for (int i = 0; i < N_CB; i++)
+        row[COL_YMON + i] = ymon[i];
+    return PAIR_DONE;
+}
+
+/* FarSteps.__call__ at the point of this row (its quiet test runs at every point: the running peak
+ * and the loud window are kept up); the base steps of the next step */
+static int64_t far_rule(PairLoop *s, const double *row)
+{
+    if (s->far <= 1)
+        return 1;
+    double t = row[COL_T];
+    double y = fabs(row[COL_YMON]);
+    for (int i = 1; i < N_CB; i++) { /* np.abs(y_mon).max(): a NaN wins */
+        double a = fabs(row[COL_YMON + i]);
+        if (a > y || isnan(a))
+            y = a;
+    }
+    if (y > s->y_peak)
+        s->y_peak = y;
+    if (y > s->y_tol * s->y_peak)
+        s->loud_until = t + s->window;
+    int quiet = !(t < s->loud_until);
+    if (quiet && s->tire_peaks)
+        for (int w = 0; w < N_WHEELS; w++)
+            if (!(fabs(row[COL_FTIRE + w] - s->F_static[w]) <= s->F_tol[w]))
+                quiet = 0;
+    if (s->n + s->far > s->n_total || !quiet)
+        return 1;
+    double travel = s->speed * (double)s->far * s->h;
+    for (int a = 0; a < 2; a++) {
+        double z = row[a ? COL_ZR : COL_ZF];
+        if (z + travel + s->reach > 0.0 && z - s->reach < s->W)
+            return 1;
+    }
+    return s->far;
+}
+
+/* Jacobi.step over one base step: the held force, the vehicle's step, the joint's step */
+static long step(PairLoop *s)
+{
+    double *V = s->V, F_now[NF];
+    for (int k = 0; k < NF; k++)
+        F_now[k] = V[s->o_fbeam + k];
+    if (s->last_m != 1) /* a step of another length before: the extrapolation starts anew */
+        s->has_prev = 0;
+    if (s->has_prev)
+        for (int k = 0; k < NF; k++)
+            s->f[k] = 1.5 * F_now[k] + -0.5 * s->F_prev[k];
+    else
+        for (int k = 0; k < NF; k++)
+            s->f[k] = 1.0 * F_now[k];
+    long rc = s->advance_span(V, 1, 0.0, s->msg, (long)s->msg_len);
+    if (rc) {
+        s->rc = rc;
+        return PAIR_FAIL_STEP;
+    }
+    s->joint_n += 1;
+    if (s->joint_step(s->plan, s->joint_n % s->flush_every ? 0.0 : s->tiny))
+        return PAIR_EKERNEL;
+    for (int k = 0; k < NF; k++)
+        s->F_prev[k] = F_now[k];
+    s->has_prev = 1;
+    s->last_m = 1;
+    s->n += 1;
+    s->steps += 1;
+    s->observed = 0;
+    return PAIR_DONE;
+}
+
+/* Advance the pair from its current point, recording up to max_rows rows (ROW doubles each) into
+ * rows; see the file's head for what ends a call.  s->rows: rows recorded by this call. */
+EXPORT long pair_loop_run(PairLoop *s, double *rows, long max_rows)
+{
+    s->rows = 0;
+    if (max_rows < 1 || s->flush_every < 1 || s->n_out < 2 * NF + N_CB)
+        return PAIR_EARG;
+    for (;;) {
+        if (!s->observed) {
+            double *row = rows + ROW * s->rows;
+            long rc = observe(s, row);
+            if (rc)
+                return rc;
+            s->rows += 1;
+            s->observed = 1;
+            if (s->n >= s->n_total)
+                return PAIR_DONE;
+            if (far_rule(s, row) > 1)
+                return PAIR_FAR;
+            if (s->rows >= max_rows)
+                return PAIR_CHUNK;
+        }
+        long rc = step(s);
+        if (rc)
+            return rc;
+    }
+}
