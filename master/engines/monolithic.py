@@ -17,6 +17,12 @@ force, so this makes the exchange second order in dt instead of the first order 
 (measured: at dt = 5e-5 the hold moves mu by 5e-6 from its dt -> 0 limit, the extrapolated mean
 by 3e-8).  The co-simulation with ``--step`` equal to the internal step and ``--extrapolation 1``
 is this run, exchanged through FMI.
+
+Where both physics run on their compiled kernels, the internal steps between observation points run
+in C (`master.engines.pair_loop`: one call per chunk of points, the far steps, the observers and the
+history in Python), with the same arithmetic: the history is the Python loop's to the bit.  The
+numpy physics, a run recording the weld stresses and observers that take no chunks go through the
+Python loop.
 """
 from __future__ import annotations
 
@@ -29,6 +35,7 @@ from mbej_fmu.model import MBEJModel, modal_stepper
 from vehicle_fmu.model import Vehicle
 
 from master.coupling.algorithms import Jacobi
+from master.engines import pair_loop
 from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, simulate
 from master.engines.inprocess import JointSimulator, VehicleSimulator
@@ -77,6 +84,7 @@ class Monolithic:
     weld_stresses: bool = False  # record the weld stresses (the crossing's fatigue) too
     step_far: float | None = None  # step while no tire is near the joint [s]: None the default, 0 none
     tire_peaks: bool = True  # the run's peak tire forces count (False: a reference run, y_s only; far steps)
+    time_loop: str | None = None  # "c", "python", or None / "auto" (see `run`); the results are the same
     label = "monolithic"
 
     @property
@@ -96,7 +104,14 @@ class Monolithic:
         BLAS runs single-threaded inside (the products are small; threads only fight over the
         cores).  A numerical failure ends the run: the rows up to it are kept, ``error`` says why;
         an observer that asks to stop (`observers.StopOnRequest`) ends it between two steps
-        (``interrupted``)."""
+        (``interrupted``).
+
+        The time loop (``info["time_loop"]``): the C loop (`master.engines.pair_loop`: the same
+        history to the bit) where both physics run on their compiled kernels, the loop's library
+        loads and the run allows it (`pair_loop.why_not`: no weld stresses, observers that take
+        chunks, ...), else the Python loop of the co-simulation (`master.coupling.crossing.simulate`).
+        ``time_loop`` "python" always takes the Python loop, "c" the C loop or a RuntimeError saying why
+        not; None or "auto" (default: ``$MBEJ_PAIR_LOOP``, else auto) the C loop where it can."""
         with threadpool_limits(limits=1):
             t0 = time.perf_counter()
             vehicle, joint = VehicleSimulator(make_vehicle(sc)), JointSimulator(joint_stepper(sc))
@@ -104,9 +119,24 @@ class Monolithic:
             dt = sc.internal_step
             n_steps = sc.n_steps if n_steps is None else int(n_steps)
             m = far_multiple(self.step_far, dt)
-            h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
-                            self.weld_stresses, observers, m, self.tire_peaks, far_step_limits(sc))
-        h.info.update(internal_step=dt, setup_time_s=setup)
+            loop = self._time_loop(vehicle, joint, observers)
+            if loop == "c":
+                h, _ = pair_loop.simulate(vehicle, joint, dt, n_steps, vehicle.vehicle.F_static, observers, m,
+                                          self.tire_peaks, far_step_limits(sc))
+            else:
+                h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
+                                self.weld_stresses, observers, m, self.tire_peaks, far_step_limits(sc))
+        h.info.update(internal_step=dt, setup_time_s=setup, time_loop=loop)
         if m > 1:
             h.info["step_far"] = m * dt
         return h
+
+    def _time_loop(self, vehicle, joint, observers):
+        """"c" or "python": the loop of this run (see `run`)."""
+        want = pair_loop.KERNEL.requested(self.time_loop)
+        if want == "python":
+            return "python"
+        why = pair_loop.why_not(vehicle, joint, self.weld_stresses, observers)
+        if why and want == "c":
+            raise RuntimeError(f"the C time loop was asked for but cannot run: {why}")
+        return "python" if why else "c"
