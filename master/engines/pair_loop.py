@@ -97,6 +97,8 @@ def layout_text():
 def _bind(lib):
     lib.pair_loop_run.argtypes = [ctypes.POINTER(PairLoop), ctypes.c_void_p, ctypes.c_long]
     lib.pair_loop_run.restype = ctypes.c_long
+    lib.pair_loop_far_rule.argtypes = [ctypes.POINTER(PairLoop), ctypes.c_void_p]  # (the rule alone: tests)
+    lib.pair_loop_far_rule.restype = ctypes.c_long
 
 
 KERNEL = Kernel(BUILD, "pair_loop", ENV, layout_text, _bind)
@@ -127,6 +129,19 @@ def why_not(vehicle, joint, weld_stresses, observers):
     if lacking:
         return f"observers that take no chunks ({', '.join(lacking)})"
     return ""
+
+
+def set_rule(s, rule):
+    """Put the far-step rule ``rule`` (a `FarSteps`, as it is now; None: no far steps) into the struct s:
+    its parameters, from the object itself, so that the C rule decides with the Python rule's numbers."""
+    s.far, s.tire_peaks = 1, 0
+    if rule is not None:
+        s.far, s.tire_peaks = rule.far, int(rule.F_tol is not None)
+        s.h, s.n_total = rule.h, rule.n_total
+        s.reach, s.speed, s.W, s.y_tol, s.window = rule.reach, rule.v, rule.W, rule.Y_TOL, rule.WINDOW
+        s.F_static[:] = rule.F_static
+        s.F_tol[:] = rule.F_tol if rule.F_tol is not None else np.zeros(4)
+        s.y_peak, s.loud_until = rule.y_peak, rule.loud_until
 
 
 def _address(fn):
@@ -179,14 +194,7 @@ class ChunkedRun:
         s.plan, s.f, s.out, s.n_out = k["plan"], k["f"].ctypes.data, k["out"].ctypes.data, k["n_out"]
         s.flush_every, s.tiny = k["flush_every"], k["tiny"]
         s.h, s.n_total = self.step, self.n_total
-        s.far, s.tire_peaks = 1, 0
-        r = self.rule
-        if r is not None:
-            s.far, s.tire_peaks = r.far, int(r.F_tol is not None)
-            s.reach, s.speed, s.W, s.y_tol, s.window = r.reach, r.v, r.W, r.Y_TOL, r.WINDOW
-            s.F_static[:] = r.F_static
-            s.F_tol[:] = r.F_tol if r.F_tol is not None else np.zeros(4)
-            s.y_peak, s.loud_until = r.y_peak, r.loud_until
+        set_rule(s, self.rule)
         s.n, s.joint_n, s.last_m = 0, stepper.n_steps, 1
         s.msg, s.msg_len = ctypes.addressof(self._msg), _MSG
         return s

@@ -217,6 +217,12 @@ static int64_t far_rule(PairLoop *s, const double *row)
     return s->far;
 }
 
+/* the rule alone at the point s->n of a row (tests/test_monolithic_c.py checks it against FarSteps) */
+EXPORT long pair_loop_far_rule(PairLoop *s, const double *row)
+{
+    return (long)far_rule(s, row);
+}
+
 /* Jacobi.step over one base step: the held force, the vehicle's step, the joint's step */
 static long step(PairLoop *s)
 {
