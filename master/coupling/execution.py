@@ -1,5 +1,7 @@
 """The one time loop of every run, libcosim-style: the execution owns the loop, an algorithm
-moves values and steps the simulators, observers watch.
+moves values and steps the simulators, observers watch.  (One exception, with the same results: the
+monolithic engine's runs on two compiled kernels take the internal steps in C between observation
+points, `master.engines.pair_loop`, and tell their observers the points a chunk at a time.)
 
 `Execution` runs a `algorithms.Coupling` (two simulators behind the `simulator.Simulator`
 protocol: FMUs, the in-process physics of the monolithic engine, or fakes in the tests) with an

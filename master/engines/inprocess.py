@@ -10,7 +10,10 @@ exchange at every internal step with the force extrapolated to the step's mean (
 A step of any length is taken as the FMUs take it: n steps of dt and a shorter last one.
 
 A numerical failure of the physics (ArithmeticError, ValueError) raises
-`simulator.SimulatorError` naming the time; the simulator is failed from then on.
+`simulator.SimulatorError` naming the time; the simulator is failed from then on.  The C time loop
+(`master.engines.pair_loop`) steps the compiled physics of these simulators itself between
+observation points, and goes through them for the wheel paths, the far steps and its failures'
+messages (`fail`).
 """
 from __future__ import annotations
 
