@@ -9,7 +9,8 @@ measured between the repeats, as docs/performance.md does:
 
 * **over the joint**: the front axle from d_in = r0 before the joint to r0 past its exit, no far
   steps: at every internal step the front tires see the joint's segments (their contact is the
-  costliest there) and the joint moves; the loop's wall time per internal step [us];
+  costliest there) and the joint moves; the loop's wall time per internal step [us]; then the same
+  recording the weld stresses (the crossing of `run`, whose fatigue is on by default);
 * **the basic crossing** as `run` takes it without fatigue (defaults: far steps on): the loop's wall
   time [s] and per step taken [us].
 
@@ -52,7 +53,8 @@ def workload():
 
 
 def same(a, b):
-    return a.steps == b.steps and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", *CHANNELS))
+    return a.steps == b.steps and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", *CHANNELS)) \
+        and (a.sigma is None) == (b.sigma is None) and (a.sigma is None or np.array_equal(a.sigma, b.sigma))
 
 
 def measure(sc, n_steps, repeats, **engine):
@@ -99,6 +101,8 @@ def main():
     joint_stepper(base)  # the modal basis once (cached), as any repeated use has it
     report(f"over the joint (front axle from {r0} m before the joint to {r0} m past it, no far steps)",
            *measure(joint, n_joint, args.repeats, step_far=0))
+    report("the same, recording the weld stresses", *measure(joint, n_joint, args.repeats, step_far=0,
+                                                               weld_stresses=True))
     report("basic crossing (far steps, no fatigue)", *measure(base, None, args.repeats), per="step taken")
     print(f"reference: numpy workload (200 products of 300 x 300, one thread) median {statistics.median(REFS):.3f} s "
           f"(min {min(REFS):.3f}, max {max(REFS):.3f})")

@@ -25,6 +25,7 @@ import numpy as np
 from . import kernel
 from .params import N_CB
 from .stepper import ModalStepper
+from .welds import weld_stress
 
 _NF = ModalStepper.N_WHEELS * N_CB  # force entries [-]
 
@@ -157,9 +158,21 @@ class CompiledModalStepper(ModalStepper):
         a step takes), ``out`` (the output rows y, ydot, y_monitor (45,) that ``mbej_joint_rows(plan,
         0, n_out, 0)`` writes), ``n_out``, and the flush of `step` (``flush_every``, ``tiny``).  The
         arrays are the stepper's own, valid until `set_wheel_paths`; after stepping call
-        `kernel_stepped`."""
+        `kernel_stepped`.  For the weld stresses: ``wout``, the weld rows ``mbej_joint_rows(plan, 0,
+        n_weld, 1)`` writes, the first ``n_weld`` of them what `weld_stresses` reads (the moments, and
+        the bearing forces if ``A_weld > 0``); `weld_stresses_of` turns them into stresses."""
+        nw = self._wout_c.size // 2
         return {"plan": self._p, "f": self._fin, "out": self._out_c, "n_out": self._n_out,
-                "flush_every": self.FLUSH_EVERY, "tiny": self.TINY}
+                "flush_every": self.FLUSH_EVERY, "tiny": self.TINY, "wout": self._wout_c,
+                "n_weld": 2 * nw if self.model.p.A_weld > 0 else nw}
+
+    def weld_stresses_of(self, rows):
+        """`weld_stresses` of k points from their weld rows (k, n_weld) as a caller's loop recorded
+        them (`kernel_handles`): (k, n_xb, N_CB) [Pa], each point's what `weld_stresses` gave there."""
+        rows = np.asarray(rows, float)
+        nw, p = self._wout_c.size // 2, self.model.p
+        M = rows[:, :nw].reshape(len(rows), -1, N_CB)
+        return weld_stress(p, M, rows[:, nw:2 * nw].reshape(M.shape) if p.A_weld > 0 else None)
 
     def kernel_stepped(self, n_steps):
         """The kernel took steps of dt outside `step` (with `step`'s flush): the step count is now

@@ -180,6 +180,26 @@ def test_the_c_far_step_rule_decides_as_farsteps_does_at_its_edges():
         assert answers.count(far) > 10 and answers.count(1) > 10
 
 
+@pytest.mark.parametrize("joint, sigma_limit", [({}, None), ({"A_weld": 2e-3}, None), ({}, 1e4)],
+                         ids=["moments", "moments and bearing forces", "stresses keep the joint loud"])
+def test_the_weld_stresses_are_the_python_loop_s_to_the_bit(joint, sigma_limit, monkeypatch):
+    """At 10 km/h, where the tires need not be quiet, far steps come between the axles and after them
+    while the welds still carry up to 0.1 MPa: FarSteps' last test, of the weld stresses, made in Python
+    where the C rule takes a far step, lets them through under the default limit (half the S-N curve's
+    cut-off) and holds some back under 1e4 Pa."""
+    sc = build_scenario(d_out=0.6, speed_kmh=10.0, joint=joint)
+    if sigma_limit is not None:
+        limits = monolithic.far_step_limits
+        monkeypatch.setattr(monolithic, "far_step_limits", lambda s: replace(limits(s), sigma_limit=sigma_limit))
+    hc, hp = both(sc, weld_stresses=True, tire_peaks=False)
+    assert not differences(hc, hp), differences(hc, hp)
+    assert np.array_equal(hc.sigma, hp.sigma) and hc.sigma.shape == (len(hc.t), sc.joint.n_xb, 5)
+    assert np.abs(hc.sigma).max() > 1e6 and hc.steps < sc.n_steps
+    if sigma_limit is not None:
+        monkeypatch.undo()
+        assert Monolithic(time_loop="c", weld_stresses=True, tire_peaks=False).run(sc).steps < hc.steps
+
+
 # --------------------------------------------------------------------------- observers, stop
 class _Sink:
     def __init__(self):
@@ -287,13 +307,12 @@ def test_a_vehicle_step_failure_is_the_python_loop_s_too(short, monkeypatch):
 def test_where_the_c_loop_cannot_run_the_python_loop_runs(short):
     sc = short
     vehicle, joint = VehicleSimulator(make_vehicle(sc)), JointSimulator(monolithic.joint_stepper(sc))
-    assert pair_loop.why_not(vehicle, joint, False, [ProgressReport(_Sink()), StopOnRequest(StopRequest())]) == ""
+    assert pair_loop.why_not(vehicle, joint, [ProgressReport(_Sink()), StopOnRequest(StopRequest())]) == ""
     numpy_joint = JointSimulator(modal_stepper(joint_model(sc), sc.internal_step, sc.x_wheels, sc.monitor,
                                                impl="python"))
     python_vehicle = VehicleSimulator(Vehicle(sc.vehicle, sc.surface, sc.run_params(), impl="python"))
-    assert "numpy" in pair_loop.why_not(vehicle, numpy_joint, False, ())
-    assert "Python" in pair_loop.why_not(python_vehicle, joint, False, ())
-    assert "weld stresses" in pair_loop.why_not(vehicle, joint, True, ())
+    assert "numpy" in pair_loop.why_not(vehicle, numpy_joint, ())
+    assert "Python" in pair_loop.why_not(python_vehicle, joint, ())
 
     class PerPoint:
         def started(self, execution):
@@ -308,9 +327,9 @@ def test_where_the_c_loop_cannot_run_the_python_loop_runs(short):
     watcher = PerPoint()
     h = Monolithic().run(sc, observers=[watcher])
     assert h.info["time_loop"] == "python" and watcher.points == len(h.t)
-    assert Monolithic(weld_stresses=True).run(sc, n_steps=50).info["time_loop"] == "python"
-    with pytest.raises(RuntimeError, match="weld stresses"):
-        Monolithic(weld_stresses=True, time_loop="c").run(sc, n_steps=50)
+    with pytest.raises(RuntimeError, match="PerPoint"):
+        Monolithic(time_loop="c").run(sc, n_steps=50, observers=[watcher])
+    assert Monolithic(time_loop="python").run(sc, n_steps=50).info["time_loop"] == "python"
 
 
 def test_the_library_is_checked_against_this_source_and_struct():

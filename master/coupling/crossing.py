@@ -139,6 +139,12 @@ class FarSteps:
             out = c.vehicle_out
             if "F_tire" not in out or not np.all(np.abs(out["F_tire"] - self.F_static) <= self.F_tol):
                 return False
+        return self.stresses_quiet()
+
+    def stresses_quiet(self):
+        """The last test of the quiet joint: every weld stress of the last point recorded within half the
+        S-N curve's cut-off (True where they are not recorded).  Nothing else of the rule's state is read
+        or changed: the C loop (`master.engines.pair_loop`) asks it where its own rule takes a far step."""
         if self.sigma_limit is not None:
             sigma = self.last_sigma()
             if sigma is not None and not np.all(np.abs(sigma) <= self.sigma_limit):

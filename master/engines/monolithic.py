@@ -20,9 +20,8 @@ is this run, exchanged through FMI.
 
 Where both physics run on their compiled kernels, the internal steps between observation points run
 in C (`master.engines.pair_loop`: one call per chunk of points, the far steps, the observers and the
-history in Python), with the same arithmetic: the history is the Python loop's to the bit.  The
-numpy physics, a run recording the weld stresses and observers that take no chunks go through the
-Python loop.
+history in Python), with the same arithmetic: the history is the Python loop's to the bit, the weld
+stresses included.  The numpy physics and observers that take no chunks go through the Python loop.
 """
 from __future__ import annotations
 
@@ -79,7 +78,8 @@ def make_vehicle(sc: Scenario):
 @dataclass(frozen=True)
 class Monolithic:
     """The monolithic engine.  ``run(sc, observers=())`` -> `History`; with ``weld_stresses`` it
-    records the weld stresses too (docs/model.md §8; about 20 µs more per step)."""
+    records the weld stresses too (docs/model.md §8; about 20 µs more per step in the Python loop,
+    docs/performance.md has the C loop's)."""
 
     weld_stresses: bool = False  # record the weld stresses (the crossing's fatigue) too
     step_far: float | None = None  # step while no tire is near the joint [s]: None the default, 0 none
@@ -108,8 +108,8 @@ class Monolithic:
 
         The time loop (``info["time_loop"]``): the C loop (`master.engines.pair_loop`: the same
         history to the bit) where both physics run on their compiled kernels, the loop's library
-        loads and the run allows it (`pair_loop.why_not`: no weld stresses, observers that take
-        chunks, ...), else the Python loop of the co-simulation (`master.coupling.crossing.simulate`).
+        loads and the run allows it (`pair_loop.why_not`: observers that take chunks, no static
+        correction), else the Python loop of the co-simulation (`master.coupling.crossing.simulate`).
         ``time_loop`` "python" always takes the Python loop, "c" the C loop or a RuntimeError saying why
         not; None or "auto" (default: ``$MBEJ_PAIR_LOOP``, else auto) the C loop where it can."""
         with threadpool_limits(limits=1):
@@ -121,8 +121,8 @@ class Monolithic:
             m = far_multiple(self.step_far, dt)
             loop = self._time_loop(vehicle, joint, observers)
             if loop == "c":
-                h, _ = pair_loop.simulate(vehicle, joint, dt, n_steps, vehicle.vehicle.F_static, observers, m,
-                                          self.tire_peaks, far_step_limits(sc))
+                h, _ = pair_loop.simulate(vehicle, joint, dt, n_steps, vehicle.vehicle.F_static, observers,
+                                          self.weld_stresses, m, self.tire_peaks, far_step_limits(sc))
             else:
                 h, _ = simulate(sc, vehicle, joint, Jacobi(extrapolation=1), dt, n_steps, vehicle.vehicle.F_static,
                                 self.weld_stresses, observers, m, self.tire_peaks, far_step_limits(sc))
@@ -136,7 +136,7 @@ class Monolithic:
         want = pair_loop.KERNEL.requested(self.time_loop)
         if want == "python":
             return "python"
-        why = pair_loop.why_not(vehicle, joint, self.weld_stresses, observers)
+        why = pair_loop.why_not(vehicle, joint, observers)
         if why and want == "c":
             raise RuntimeError(f"the C time loop was asked for but cannot run: {why}")
         return "python" if why else "c"

@@ -20,9 +20,13 @@ rows up to it kept, the message the Python loop's); or after `CHUNK` points (abo
 defaults), where the observers are told the chunk's points (``observe_points``): a stop request
 (Ctrl-C) ends the run within one chunk, after its last point.
 
-`why_not` says what keeps a run from this loop (it needs both compiled kernels, no weld stresses,
-no static correction of the joint's outputs, observers that take chunks); the engine then runs the
-Python loop.  The library is built by `master.engines.pair_build` and loaded by `KERNEL`
+With the weld stresses, each point records the joint's weld rows too (``mbej_joint_rows``'s weld
+block), made stresses here a chunk at a time (`CompiledModalStepper.weld_stresses_of`: the numpy
+arithmetic of ``weld_stresses``, elementwise), and the rule's last test, of those stresses
+(`FarSteps.stresses_quiet`), is made here where the C rule takes a far step.
+
+`why_not` says what keeps a run from this loop (it needs both compiled kernels, no static correction
+of the joint's outputs, observers that take chunks); the engine then runs the Python loop.  The library is built by `master.engines.pair_build` and loaded by `KERNEL`
 (`cosim_common.ckernel.Kernel`: its source hash, flags and this struct's layout checked);
 ``$MBEJ_PAIR_LOOP`` = auto | c | python selects it as the kernels' variables select them.
 """
@@ -78,6 +82,7 @@ class PairLoop(ctypes.Structure):
     _fields_ = [("evaluate", _p), ("advance_span", _p), ("joint_step", _p), ("joint_rows", _p), ("V", _p),
                 *[(name, _i) for name in _VEHICLE_BLOCKS],
                 ("plan", _p), ("f", _p), ("out", _p), ("n_out", _i), ("flush_every", _i), ("tiny", _d),
+                ("wout", _p), ("n_weld", _i),
                 ("h", _d), ("n_total", _i), ("far", _i), ("tire_peaks", _i), ("reach", _d), ("speed", _d),
                 ("W", _d), ("y_tol", _d), ("window", _d), ("F_static", _d * 4), ("F_tol", _d * 4),
                 ("n", _i), ("joint_n", _i), ("last_m", _i), ("has_prev", _i), ("observed", _i), ("steps", _i),
@@ -95,7 +100,7 @@ def layout_text():
 
 
 def _bind(lib):
-    lib.pair_loop_run.argtypes = [ctypes.POINTER(PairLoop), ctypes.c_void_p, ctypes.c_long]
+    lib.pair_loop_run.argtypes = [ctypes.POINTER(PairLoop), ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
     lib.pair_loop_run.restype = ctypes.c_long
     lib.pair_loop_far_rule.argtypes = [ctypes.POINTER(PairLoop), ctypes.c_void_p]  # (the rule alone: tests)
     lib.pair_loop_far_rule.restype = ctypes.c_long
@@ -111,7 +116,7 @@ def describe(impl):
     return KERNEL.describe(impl, "monolithic time loop")
 
 
-def why_not(vehicle, joint, weld_stresses, observers):
+def why_not(vehicle, joint, observers):
     """Why the C loop cannot run this run ("" if it can): ``vehicle``, ``joint`` the in-process
     simulators (`master.engines.inprocess`)."""
     if library() is None:
@@ -123,8 +128,6 @@ def why_not(vehicle, joint, weld_stresses, observers):
         return "the joint runs in numpy"
     if stepper.static_correction:
         return "the joint's outputs have the static correction"
-    if weld_stresses:
-        return "the weld stresses are recorded (the Python loop records them)"
     lacking = [type(o).__name__ for o in observers if not hasattr(o, "observe_points")]
     if lacking:
         return f"observers that take no chunks ({', '.join(lacking)})"
@@ -162,22 +165,31 @@ class ChunkedRun:
 
     ``vehicle``, ``joint``: the in-process simulators (both on their compiled kernels); ``step``: the
     base step h [s]; ``n_total``: the last point's n; ``F_static`` (4,) [N]; ``observers``: each with
-    ``observe_points``; ``far``, ``tire_peaks``, ``far_limits``: as `master.coupling.crossing.simulate`.
-    ``coupling`` is there for an observer's ``started(execution)``, as an `Execution`'s is."""
+    ``observe_points``; ``weld_stresses``, ``far``, ``tire_peaks``, ``far_limits``: as
+    `master.coupling.crossing.simulate`.  ``coupling`` is there for an observer's
+    ``started(execution)``, as an `Execution`'s is."""
 
-    def __init__(self, vehicle, joint, step, n_total, F_static, observers=(), far=1, tire_peaks=True,
-                 far_limits=None):
+    def __init__(self, vehicle, joint, step, n_total, F_static, observers=(), weld_stresses=False, far=1,
+                 tire_peaks=True, far_limits=None):
         if far > 1 and far_limits is None:
             raise ValueError("far steps need their limits (far_limits)")
         self.coupling = Coupling(vehicle, joint, F_static)
         self.step, self.n_total = float(step), int(n_total)
         self.F_static = np.asarray(F_static, float)
         self.observers = list(observers)
-        self.rule = FarSteps(far_limits, self.step, far, self.n_total, self.F_static, None, tire_peaks) \
+        self.n_xb = joint.stepper.model.p.n_xb if weld_stresses else None
+        last_sigma = self._last_sigma if weld_stresses else None
+        self.rule = FarSteps(far_limits, self.step, far, self.n_total, self.F_static, last_sigma, tire_peaks) \
             if far > 1 else None
-        self.rows = np.empty((min(self.n_total + 1, 4096), ROW))
+        cap = min(self.n_total + 1, 4096)
+        self.rows = np.empty((cap, ROW))
+        self.sigma = np.empty((cap, self.n_xb, N_CB)) if weld_stresses else None
         self.used = 0
         self._msg = ctypes.create_string_buffer(_MSG)
+
+    def _last_sigma(self):
+        """The weld stresses of the last point recorded (n_xb, N_CB) [Pa] (`FarSteps`' last_sigma)."""
+        return self.sigma[self.used - 1] if self.used else None
 
     def _loop_state(self):
         """The C loop's struct for the pair as it is now (after the wheel paths were given)."""
@@ -190,9 +202,11 @@ class ChunkedRun:
         for name, block in _VEHICLE_BLOCKS.items():
             setattr(s, name, vehicle_layout.OFFSET[block])
         k = stepper.kernel_handles()
-        self._keep = (k["f"], k["out"])  # (the stepper's own arrays: kept alive with the struct)
+        self._keep = (k["f"], k["out"], k["wout"])  # (the stepper's own arrays: kept alive with the struct)
         s.plan, s.f, s.out, s.n_out = k["plan"], k["f"].ctypes.data, k["out"].ctypes.data, k["n_out"]
         s.flush_every, s.tiny = k["flush_every"], k["tiny"]
+        s.wout, s.n_weld = k["wout"].ctypes.data, (k["n_weld"] if self.sigma is not None else 0)
+        self._weld_rows = np.empty((CHUNK, max(int(s.n_weld), 1)))  # one call's weld rows, made stresses after it
         s.h, s.n_total = self.step, self.n_total
         set_rule(s, self.rule)
         s.n, s.joint_n, s.last_m = 0, stepper.n_steps, 1
@@ -203,10 +217,29 @@ class ChunkedRun:
         """Rows the next call may record: a chunk, within the rows allocated (doubled when full)."""
         cap = self.rows.shape[0]
         if self.used == cap:
-            grown = np.empty((min(2 * cap, self.n_total + 1), ROW))
-            grown[:self.used] = self.rows[:self.used]
-            self.rows, cap = grown, grown.shape[0]
-        return min(CHUNK, cap - self.used)
+            def grown(a):
+                new = np.empty((min(2 * cap, self.n_total + 1), *a.shape[1:]))
+                new[:self.used] = a[:self.used]
+                return new
+            self.rows = grown(self.rows)
+            self.sigma = None if self.sigma is None else grown(self.sigma)
+            cap = self.rows.shape[0]
+        return min(CHUNK, cap - self.used, self._weld_rows.shape[0])
+
+    def _call(self, lib, s):
+        """One call of the C loop from the current point: its answer; the rows it recorded kept (with
+        their weld stresses), the joint told its steps."""
+        first, budget = self.used, self._budget()  # (the budget first: it may move the rows)
+        where = self.rows.ctypes.data + 8 * ROW * first
+        try:
+            return lib.pair_loop_run(ctypes.byref(s), where, self._weld_rows.ctypes.data, budget)
+        finally:
+            k = int(s.rows)
+            self.used += k
+            stepper = self.coupling.joint.stepper
+            stepper.kernel_stepped(s.joint_n)
+            if self.sigma is not None and k:
+                self.sigma[first:first + k] = stepper.weld_stresses_of(self._weld_rows[:k, :s.n_weld])
 
     def _far_step(self, s):
         """The far step of s.far base steps from point s.n, as Jacobi.step takes it: the held force
@@ -244,16 +277,9 @@ class ChunkedRun:
             for o in self.observers:
                 o.started(self)
             s = self._loop_state()
-            stepper = c.joint.stepper
             while True:
                 first = self.used
-                budget = self._budget()
-                where = self.rows.ctypes.data + 8 * ROW * first
-                try:
-                    answer = lib.pair_loop_run(ctypes.byref(s), where, budget)
-                finally:
-                    self.used += s.rows
-                    stepper.kernel_stepped(s.joint_n)
+                answer = self._call(lib, s)
                 stop = self._tell(first)
                 if answer == DONE:
                     break
@@ -266,7 +292,7 @@ class ChunkedRun:
                 if stop:
                     out.stopped = True
                     break
-                if answer == FAR:
+                if answer == FAR and self.rule.stresses_quiet():  # (else a step of one: the C loop takes it)
                     self._far_step(s)
         except SimulatorError as exc:
             out.error = str(exc)
@@ -293,11 +319,14 @@ class ChunkedRun:
         arrays = {key: np.ascontiguousarray(rows[:n, start:start + int(np.prod(shape, dtype=int))]).reshape(n, *shape)
                   for key, (start, shape) in COLUMNS.items() if key != "t"}
         t = rows[:n, 0].copy()
-        self.rows, self.used = np.empty((0, ROW)), 0
-        return History(t, F_static=self.F_static, missing=[], sigma=None, **arrays, **meta)
+        sigma = None if self.sigma is None else self.sigma[:n].copy()
+        self.rows, self.sigma, self.used = np.empty((0, ROW)), None, 0
+        return History(t, F_static=self.F_static, missing=[], sigma=sigma, **arrays, **meta)
 
 
-def simulate(vehicle, joint, step, n_total, F_static, observers=(), far=1, tire_peaks=True, far_limits=None):
+def simulate(vehicle, joint, step, n_total, F_static, observers=(), weld_stresses=False, far=1, tire_peaks=True,
+             far_limits=None):
     """One crossing through the C loop: `ChunkedRun`'s arguments; returns (History, execution.Outcome)
     as `master.coupling.crossing.simulate` does for the Python loop."""
-    return ChunkedRun(vehicle, joint, step, n_total, F_static, observers, far, tire_peaks, far_limits).run()
+    return ChunkedRun(vehicle, joint, step, n_total, F_static, observers, weld_stresses, far, tire_peaks,
+                      far_limits).run()

@@ -7,15 +7,15 @@
  * the joint kernel's (mbej_fmu/c/kernel.c mbej_joint_step, mbej_joint_rows), called through function
  * pointers the caller takes from the two loaded libraries: the same compiled code the Python loop
  * calls, on the same arrays (the vehicle's state array at the offsets of vehicle_fmu/layout.py, the
- * joint's plan and its force input and output rows).  What this file computes itself, each as the
- * Python loop does it, operation for operation (compiled with -ffp-contract=off, no fused
+ * joint's plan and its force input, output rows and weld rows).  What this file computes itself,
+ * each as the Python loop does it, operation for operation (compiled with -ffp-contract=off, no fused
  * multiply-add):
  *   - the exchange at a point t_n = n h: the joint's output rows (y, ydot under the wheels, y_mon)
  *     copied into the vehicle's beam inputs at its time (Vehicle.set_beam), the contact evaluated;
  *   - the row recorded at t_n (the columns of master/coupling/history.py CHANNELS, t first; the axle
  *     positions as Vehicle.z_front, z_rear compute them);
- *   - the far-step rule at t_n (master/coupling/crossing.py FarSteps, without the weld stresses: a run
- *     that records them stays in Python);
+ *   - the far-step rule at t_n (master/coupling/crossing.py FarSteps, but its last test, of the weld
+ *     stresses, which the caller makes where this rule takes a far step);
  *   - the step to t_{n+1}: the force held over it, 1.5 F_n - 0.5 F_{n-1} (F_n alone on the first step
  *     and after a step of another length: algorithms.Algorithm.held_force with extrapolation 1), the
  *     vehicle's Zhai step, the joint's exact step (its flush of tiny coordinates every flush_every
@@ -38,7 +38,8 @@
 #define N_WHEELS 4
 #define N_CB 5
 #define NF (N_WHEELS * N_CB) /* wheel forces and beam inputs, [w, i] wheel-major */
-#define ROW 44               /* t, z_front, z_rear, F_tire (4), F_beam (20), y_w (4), acc_w (4), a_patch (4), y_mon (5) */
+/* a row: t, z_front, z_rear, F_tire (4), F_beam (20), y_w (4), acc_w (4), a_patch (4), y_mon (5) */
+#define ROW 44
 enum { COL_T = 0, COL_ZF = 1, COL_ZR = 2, COL_FTIRE = 3, COL_FBEAM = 7, COL_YW = 27, COL_ACCW = 31, COL_APATCH = 35,
        COL_YMON = 39 };
 
@@ -69,6 +70,8 @@ typedef struct {
     int64_t n_out;
     int64_t flush_every; /* ModalStepper.FLUSH_EVERY [-] */
     double tiny;         /* ModalStepper.TINY */
+    const double *wout;  /* its weld rows (moments, bearing forces) */
+    int64_t n_weld;      /* how many of them a point records (0: none) */
     /* the run: base step h [s], last point */
     double h;
     int64_t n_total;
@@ -120,7 +123,8 @@ static const struct {
     FIELD(evaluate), FIELD(advance_span), FIELD(joint_step), FIELD(joint_rows), FIELD(V), FIELD(o_dt),
     FIELD(o_zstart), FIELD(o_speed), FIELD(o_wheelbase), FIELD(o_nsteps), FIELD(o_stale), FIELD(o_tset),
     FIELD(o_tpart), FIELD(o_x), FIELD(o_acc), FIELD(o_by), FIELD(o_bv), FIELD(o_fbeam), FIELD(o_ftire),
-    FIELD(o_apatch), FIELD(plan), FIELD(f), FIELD(out), FIELD(n_out), FIELD(flush_every), FIELD(tiny), FIELD(h),
+    FIELD(o_apatch), FIELD(plan), FIELD(f), FIELD(out), FIELD(n_out), FIELD(flush_every), FIELD(tiny),
+    FIELD(wout), FIELD(n_weld), FIELD(h),
     FIELD(n_total), FIELD(far), FIELD(tire_peaks), FIELD(reach), FIELD(speed), FIELD(W), FIELD(y_tol),
     FIELD(window), FIELD(F_static), FIELD(F_tol), FIELD(n), FIELD(joint_n), FIELD(last_m), FIELD(has_prev),
     FIELD(observed), FIELD(steps), FIELD(y_peak), FIELD(loud_until), FIELD(F_prev), FIELD(rows), FIELD(rc),
@@ -148,8 +152,9 @@ static double vehicle_time(const PairLoop *s)
     return V[s->o_nsteps] * V[s->o_dt] + (V[s->o_tpart] + V[s->o_tpart + 1]);
 }
 
-/* the exchange at the current point and its row: algorithms.Coupling.observe, observers.Recording */
-static long observe(PairLoop *s, double *row)
+/* the exchange at the current point and its row (and its n_weld weld rows): algorithms.Coupling.observe,
+ * observers.Recording */
+static long observe(PairLoop *s, double *row, double *weld)
 {
     double *V = s->V;
     if (s->joint_rows(s->plan, 0, s->n_out, 0))
@@ -181,6 +186,12 @@ static long observe(PairLoop *s, double *row)
         row[COL_FBEAM + k] = V[s->o_fbeam + k];
     for (int i = 0; i < N_CB; i++)
         row[COL_YMON + i] = ymon[i];
+    if (s->n_weld > 0) { /* the stresses follow from them in Python (ModalStepper.weld_stresses) */
+        if (s->joint_rows(s->plan, 0, s->n_weld, 1))
+            return PAIR_EKERNEL;
+        for (int64_t k = 0; k < s->n_weld; k++)
+            weld[k] = s->wout[k];
+    }
     return PAIR_DONE;
 }
 
@@ -256,16 +267,17 @@ static long step(PairLoop *s)
 }
 
 /* Advance the pair from its current point, recording up to max_rows rows (ROW doubles each) into
- * rows; see the file's head for what ends a call.  s->rows: rows recorded by this call. */
-EXPORT long pair_loop_run(PairLoop *s, double *rows, long max_rows)
+ * rows, and as many of s->n_weld weld rows into weld; see the file's head for what ends a call.
+ * s->rows: rows recorded by this call. */
+EXPORT long pair_loop_run(PairLoop *s, double *rows, double *weld, long max_rows)
 {
     s->rows = 0;
-    if (max_rows < 1 || s->flush_every < 1 || s->n_out < 2 * NF + N_CB)
+    if (max_rows < 1 || s->flush_every < 1 || s->n_out < 2 * NF + N_CB || (s->n_weld > 0 && !weld))
         return PAIR_EARG;
     for (;;) {
         if (!s->observed) {
             double *row = rows + ROW * s->rows;
-            long rc = observe(s, row);
+            long rc = observe(s, row, s->n_weld > 0 ? weld + s->n_weld * s->rows : NULL);
             if (rc)
                 return rc;
             s->rows += 1;
