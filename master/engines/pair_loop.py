@@ -108,7 +108,7 @@ def _bind(lib):
 
 KERNEL = Kernel(BUILD, "pair_loop", ENV, layout_text, _bind)
 load, library, status = KERNEL.load, KERNEL.library, KERNEL.status
-requested, select = KERNEL.requested, KERNEL.select
+requested, select, set_default = KERNEL.requested, KERNEL.select, KERNEL.set_default
 
 
 def describe(impl):

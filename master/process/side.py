@@ -46,7 +46,9 @@ def die_with_parent(parent_pid):
     threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
 
 
-KERNEL_MODULES = ("vehicle_fmu.kernel", "mbej_fmu.kernel")  # the physics' compiled kernels
+# the physics' compiled kernels, and the monolithic engine's C time loop (a worker without it would run
+# the Python loop: the same results, but another info["time_loop"] and time)
+KERNEL_MODULES = ("vehicle_fmu.kernel", "mbej_fmu.kernel", "master.engines.pair_loop")
 
 
 def kernel_choices():
