@@ -70,7 +70,10 @@ class _StopInTheReference:
 
 
 def test_a_stop_request_while_waiting_ends_the_reference_between_two_steps_in_its_process():
-    sc = build_scenario(**dict(SHORT, ref_speed_kmh=5.0))   # a long reference: the stop lands in its loop
+    # a long reference, so that the stop lands in its loop: at 5 km/h with a 200 m run-out, 300 000 steps
+    # (about 1.5 s in the monolithic engine's C loop, which ran the 0.6 m run-out's 10 000 before the
+    # job began to wait for it)
+    sc = build_scenario(**dict(SHORT, ref_speed_kmh=5.0, d_out=200.0))
     eng = Monolithic(step_far=0)
     stop = interrupt.StopRequest()
     c = run_crossing(sc, eng, progress=_StopInTheReference(stop), stop=stop, beside=ReferenceRun(sc, eng))

@@ -1,7 +1,7 @@
 """The monolithic engine's C time loop (master/engines/pair_loop.py, c/pair_loop.c; issue 26) against
 its Python loop (master/coupling/crossing.py simulate): the same histories to the bit, far steps and
-all; a stop request ends it within one chunk of points, a failure keeps the rows up to it with the
-Python loop's message; where it cannot run, the Python loop runs.
+weld stresses and all; a stop request ends it within one chunk of points, a failure keeps the rows up
+to it with the Python loop's message; where it cannot run, the Python loop runs.
 
 The C loop calls the two compiled kernels' own functions and computes what it adds (the exchange, the
 row, the far-step rule, the held force) operation for operation as the Python loop does, so nothing

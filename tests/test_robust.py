@@ -179,12 +179,13 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
 
 
 def test_ctrl_c_during_a_monolithic_run_too(tmp_path):
-    # the reference (in its own process beside the crossing) at 5 km/h in 1e-4 s steps: ~50 000 steps,
-    # still under way when the crossing's 4 000 are done and its bar has moved
+    # the reference (in its own process beside the crossing) at 1 km/h in 1e-4 s steps: ~250 000 steps,
+    # still under way when the crossing's 4 000 are done and its bar has moved (at 5 km/h, ~50 000 steps
+    # took the monolithic engine's C loop 0.3 s, and the bar sometimes never showed them under way)
     slow_ref = tmp_path / "slow_ref.toml"
-    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 1.0"))
     t = Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0", "--out", tmp_path)
-    assert t.wait_for(rb"reference run \(5 km/h\): +[1-9][0-9]?%")
+    assert t.wait_for(rb"reference run \(1 km/h\): +[1-9][0-9]?%")
     t.ctrl_c()
     rc, _, stderr = t.finish()
     assert rc == 130 and "Traceback" not in stderr

@@ -207,11 +207,12 @@ def test_sigterm_and_sighup_end_a_run_as_ctrl_c_does(signame, status, short, tmp
     tmp.mkdir()
     monkeypatch.setitem(test_robust.ENV, "TMPDIR", str(tmp))
     slow_ref = tmp_path / "slow_ref.toml"
-    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 5.0"))
+    # a reference still under way when its bar has moved: 1 km/h, ~250 000 steps (see test_robust.py)
+    slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 1.0"))
     out = tmp_path / "out"
     t = test_robust.Terminal("run", "--monolithic", "--scenario", slow_ref, "--dt", "1e-4", "--step-far", "0",
                              "--out", out)
-    assert t.wait_for(rb"reference run \(5 km/h\): +[1-9][0-9]?%"), t.err.decode(errors="replace")
+    assert t.wait_for(rb"reference run \(1 km/h\): +[1-9][0-9]?%"), t.err.decode(errors="replace")
     os.kill(t.proc.pid, getattr(signal, signame))  # the command only, as a service manager or a closed terminal
     rc, _, stderr = t.finish()
     assert rc == status and "Traceback" not in stderr and f"interrupted ({signame})" in stderr, (rc, stderr[-2000:])
