@@ -16,9 +16,9 @@ than the one the Python loop runs.
 A call returns at a point where the far-step rule (`master.coupling.crossing.FarSteps`, repeated in C
 with its parameters from a `FarSteps` made here) takes a far step: the far step is taken here, in
 Python, through the two simulators as the Python loop takes it; at a failure of the vehicle (the
-rows up to it kept, the message the Python loop's); or after `CHUNK` points (about 10 ms at the
-defaults), where the observers are told the chunk's points (``observe_points``): a stop request
-(Ctrl-C) ends the run within one chunk, after its last point.
+rows up to it kept, the message the Python loop's); or after `CHUNK` points (10-25 ms at the
+defaults, docs/performance.md), where the observers are told the chunk's points
+(``observe_points``): a stop request (Ctrl-C) ends the run within one chunk, after its last point.
 
 With the weld stresses, each point records the joint's weld rows too (``mbej_joint_rows``'s weld
 block), made stresses here a chunk at a time (`CompiledModalStepper.weld_stresses_of`: the numpy
@@ -26,9 +26,11 @@ arithmetic of ``weld_stresses``, elementwise), and the rule's last test, of thos
 (`FarSteps.stresses_quiet`), is made here where the C rule takes a far step.
 
 `why_not` says what keeps a run from this loop (it needs both compiled kernels, no static correction
-of the joint's outputs, observers that take chunks); the engine then runs the Python loop.  The library is built by `master.engines.pair_build` and loaded by `KERNEL`
-(`cosim_common.ckernel.Kernel`: its source hash, flags and this struct's layout checked);
-``$MBEJ_PAIR_LOOP`` = auto | c | python selects it as the kernels' variables select them.
+of the joint's outputs, observers that take chunks); the engine then runs the Python loop.  The
+library is built by `master.engines.pair_build` and loaded by `KERNEL` (`cosim_common.ckernel.Kernel`:
+its source hash, flags and this struct's layout checked); ``$MBEJ_PAIR_LOOP`` = auto | c | python
+selects it as the kernels' variables select them, and a spawned worker takes its parent's
+(`master.process.side.kernel_choices`).
 """
 from __future__ import annotations
 
@@ -52,7 +54,7 @@ from master.engines.pair_build import BUILD
 
 ENV = "MBEJ_PAIR_LOOP"  # auto | c | python
 LAYOUT_VERSION = 1
-CHUNK = 2048  # points per call at most: ~10 ms over the joint, so that Ctrl-C answers well within 0.1 s [-]
+CHUNK = 2048  # points per call at most: 10-25 ms over the joint, so that Ctrl-C answers within 0.1 s [-]
 _MSG = 1024   # message buffer [bytes]
 DONE, FAR, MORE, FAIL_CONTACT, FAIL_STEP, EKERNEL = range(6)  # pair_loop_run's answers
 NF = 4 * N_CB
@@ -152,7 +154,8 @@ def _address(fn):
 
 
 def _vehicle_exception(rc, text, stepping):
-    """The exception the vehicle's compiled backend raises for code rc (vehicle_fmu/compiled.py)."""
+    """The exception the vehicle's compiled backend raises for code rc (vehicle_fmu/compiled.py): returned
+    where the in-process simulator turns it into its failure, raised (a RuntimeError) where it does not."""
     if stepping and rc == 5:
         return ValueError(text)
     if rc in (1, 2):
