@@ -25,6 +25,7 @@ import numpy as np
 from . import kernel
 from .params import N_CB
 from .stepper import ModalStepper
+from .welds import weld_stress
 
 _NF = ModalStepper.N_WHEELS * N_CB  # force entries [-]
 
@@ -147,6 +148,36 @@ class CompiledModalStepper(ModalStepper):
     def _invalidate(self):
         if not hasattr(self, "_cache"):
             self._cache = {}
+        self._cache.clear()
+
+    # ------------------------------------------------------------------ a caller's own loop
+    def kernel_handles(self):
+        """What a caller's C loop needs to step this stepper through the kernel itself (the monolithic
+        engine's, ``master/engines/pair_loop.py``): ``plan`` (the plan's address, for
+        ``mbej_joint_step`` and ``mbej_joint_rows``), ``f`` (the force input (4 N_CB,) [N, downward]
+        a step takes), ``out`` (the output rows y, ydot, y_monitor (45,) that ``mbej_joint_rows(plan,
+        0, n_out, 0)`` writes), ``n_out``, and the flush of `step` (``flush_every``, ``tiny``).  The
+        arrays are the stepper's own, valid until `set_wheel_paths`; after stepping call
+        `kernel_stepped`.  For the weld stresses: ``wout``, the weld rows ``mbej_joint_rows(plan, 0,
+        n_weld, 1)`` writes, the first ``n_weld`` of them what `weld_stresses` reads (the moments, and
+        the bearing forces if ``A_weld > 0``); `weld_stresses_of` turns them into stresses."""
+        nw = self._wout_c.size // 2
+        return {"plan": self._p, "f": self._fin, "out": self._out_c, "n_out": self._n_out,
+                "flush_every": self.FLUSH_EVERY, "tiny": self.TINY, "wout": self._wout_c,
+                "n_weld": 2 * nw if self.model.p.A_weld > 0 else nw}
+
+    def weld_stresses_of(self, rows):
+        """`weld_stresses` of k points from their weld rows (k, n_weld) as a caller's loop recorded
+        them (`kernel_handles`): (k, n_xb, N_CB) [Pa], each point's what `weld_stresses` gave there."""
+        rows = np.asarray(rows, float)
+        nw, p = self._wout_c.size // 2, self.model.p
+        M = rows[:, :nw].reshape(len(rows), -1, N_CB)
+        return weld_stress(p, M, rows[:, nw:2 * nw].reshape(M.shape) if p.A_weld > 0 else None)
+
+    def kernel_stepped(self, n_steps):
+        """The kernel took steps of dt outside `step` (with `step`'s flush): the step count is now
+        ``n_steps`` [-] and the outputs are read anew."""
+        self._n = int(n_steps)
         self._cache.clear()
 
     # ------------------------------------------------------------------ outputs

@@ -10,7 +10,9 @@ them at every study point).
 `simulate` couples a vehicle and a joint simulator (FMUs for `master.engines.cosim.CoSimulation`, the
 in-process physics for `master.engines.monolithic.Monolithic`) with an algorithm, records every
 communication point and returns the `history.History`; the caller's observers (progress, the
-stop request) watch the same loop (`master.coupling.execution`).
+stop request) watch the same loop (`master.coupling.execution`).  The monolithic engine's runs on
+the compiled kernels go through its C loop instead (`master.engines.pair_loop`), which repeats the
+`FarSteps` rule in C with this class's parameters and gives the same history.
 
 The static tire loads come from the vehicle simulator (`read_static_loads`): its calculated
 parameters ``F_static_<W>``, or, for a vehicle without them, its tire forces at t = 0 (a vehicle
@@ -137,6 +139,12 @@ class FarSteps:
             out = c.vehicle_out
             if "F_tire" not in out or not np.all(np.abs(out["F_tire"] - self.F_static) <= self.F_tol):
                 return False
+        return self.stresses_quiet()
+
+    def stresses_quiet(self):
+        """The last test of the quiet joint: every weld stress of the last point recorded within half the
+        S-N curve's cut-off (True where they are not recorded).  Nothing else of the rule's state is read
+        or changed: the C loop (`master.engines.pair_loop`) asks it where its own rule takes a far step."""
         if self.sigma_limit is not None:
             sigma = self.last_sigma()
             if sigma is not None and not np.all(np.abs(sigma) <= self.sigma_limit):
