@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
+from reference_workload import workload as reference_workload  # noqa: E402  (benchmarks/: this script's folder)
 from master.coupling.history import CHANNELS  # noqa: E402
 from master.engines import pair_loop  # noqa: E402
 from master.engines.monolithic import Monolithic, joint_stepper  # noqa: E402
@@ -44,12 +45,7 @@ REFS = []
 
 
 def workload():
-    """The reference: 200 products of two 300 x 300 matrices on one thread [s]."""
-    a = np.random.default_rng(0).random((300, 300))
-    t = time.perf_counter()
-    for _ in range(200):
-        a @ a
-    REFS.append(time.perf_counter() - t)
+    REFS.append(reference_workload())
 
 
 def same(a, b):

@@ -6,6 +6,18 @@ from __future__ import annotations
 from master.inputs.scenario import Scenario
 
 
+def c_time_loop():
+    """Whether a monolithic run here takes the C time loop (`master.engines.pair_loop`: both kernels and
+    the loop's library load, and no variable asks for the Python loop)."""
+    from master.engines import pair_loop
+    from mbej_fmu import kernel as joint_kernel
+    from vehicle_fmu import kernel as vehicle_kernel
+    try:
+        return (pair_loop.select() == "c" and vehicle_kernel.select() == "c" and joint_kernel.select() == "c")
+    except (RuntimeError, ValueError):  # a kernel asked for and missing, a bad variable: said when it runs
+        return False
+
+
 def compiled_kernel():
     """Whether the vehicle's compiled kernel runs here (a monolithic run's cost depends on it)."""
     from vehicle_fmu.validity import compiled_kernel as available

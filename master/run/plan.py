@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 from master.coupling.history import CHANNELS
-from master.engines.costs import compiled_kernel, slowest_decay
+from master.engines.costs import c_time_loop, compiled_kernel, slowest_decay
 from master.inputs.scenario import Scenario, ScenarioError
 
 MAX_HISTORY_BYTES = 1 << 30
@@ -43,6 +43,9 @@ MAX_STUDY_POINTS = 2000  # points of a study (or grid) run without --force: `stu
 # of 2-3, with the reference workload at 0.30 s, they measured 0.9-2.3x these).
 COSTS = {
     "monolithic_point": 26e-6, "monolithic_point_fatigue": 33e-6, "monolithic_internal": 1.1e-6,
+    # the C time loop (master.engines.pair_loop; bench_monolithic.py under load, scaled by the reference
+    # workload to these quiet figures: 5.0 and 11.0 us with the workload at 0.282 s), internal steps included
+    "monolithic_point_c": 3.1e-6, "monolithic_point_c_fatigue": 6.9e-6,
     "monolithic_setup": 0.3,
     "cosim_exchange": 57e-6, "cosim_exchange_fatigue": 98e-6, "cosim_internal": 1.2e-6, "cosim_setup": 0.6,
     "python_vehicle_step": 70e-6,
@@ -232,6 +235,7 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
     from master.process.side import cores as cpus
 
     kernel = compiled_kernel() if monolithic else True
+    c_loop = monolithic and kernel and c_time_loop()
     plan = Plan("monolithic" if monolithic else f"co-simulation ({options.algorithm})", kernel=kernel,
                 processes=processes, beside=beside, cores=cpus() if cores is None else cores,
                 static=reference)
@@ -245,8 +249,12 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
         if monolithic:
             base = dt = s.internal_step
             far = far_multiple(step_far, base)
-            per_point = c["monolithic_point_fatigue" if fatigue_here else "monolithic_point"]
-            per_internal = c["monolithic_internal"] + (0.0 if kernel else c["python_vehicle_step"])
+            if c_loop:
+                per_point = c["monolithic_point_c_fatigue" if fatigue_here else "monolithic_point_c"]
+                per_internal = 0.0
+            else:
+                per_point = c["monolithic_point_fatigue" if fatigue_here else "monolithic_point"]
+                per_internal = c["monolithic_internal"] + (0.0 if kernel else c["python_vehicle_step"])
             setup = c["monolithic_setup"]
         else:
             base = options.step
