@@ -268,8 +268,17 @@ def test_a_run_on_a_terminal_shows_its_progress_and_its_wall_time_with_the_parts
     assert rc == 0 and "%|" not in err and "wall time" in out
 
 
-def test_build_and_run_ssp_report_their_wall_time_with_the_parts(ssp_file, fmu_dir):
-    rc, out, err = call("build", "--fmu-dir", fmu_dir)
+def test_build_and_run_ssp_report_their_wall_time_with_the_parts(ssp_file, fmus_built, native_fmus, native_joint,
+                                                                tmp_path):
+    import shutil
+    built = tmp_path / "fmus"   # every FMU build makes, up to date (their stamps beside them): nothing to compile
+    built.mkdir()
+    for path in (*fmus_built.values(), native_fmus["fmi2"], native_fmus["fmi3"], native_joint["fmi2"],
+                 native_joint["fmi3"]):
+        for f in (Path(path), Path(f"{path}.sha256")):
+            if f.is_file():
+                shutil.copy2(f, built / f.name)
+    rc, out, err = call("build", "--fmu-dir", built)
     assert rc == 0 and "up to date" in out and "wall time" in out
     rc, out, err = call("run-ssp", ssp_file, "--tool", "libcosim", "--stop", "0.02")
     assert rc == 0, err
