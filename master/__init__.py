@@ -1,13 +1,15 @@
 """Co-simulation master, monolithic reference, evaluation and command line of mbej-cosim.
 
-Layers, data flowing one way:
+Packages along a run's flow, each importing only its own floor and those below
+(``tests/test_layers.py``):
 
-    cli  ->  job (run_job, study_job, fit_job)  ->  scenario  ->  engine (cosim | monolithic)
-         ->  execution (the time loop, its observers; algorithms, contract, simulator | inprocess)
-         ->  recorder.History  ->  impact, summary  ->  report, outputs
+    cli  ->  fit, study, ssp  ->  run (plan, fmus, job)  ->  evaluation (impact, fatigue, summary,
+    report, outputs)  ->  engines (cosim, monolithic and its C loop, static reference)  ->  coupling
+    (execution: the time loop; algorithms, observers, history, contract, simulators)  ->  inputs
+    (scenario, checks, files), process (signals, temporary folders, side processes)
 
-``job.run_job(scenario, engine, out) -> RunResult`` is the main job: the crossing and its
-references through either engine, the summary, the files.  ``study`` and ``ssp`` are packages of
-plain functions over the same objects; only ``cli`` knows argparse and only it builds FMUs
-(``fmu_build``): the engines take FMU files and know them by their model descriptions.
+``run.job.run_job(scenario, engine, out) -> RunResult`` is the main job: the crossing and its
+references through either engine, the summary, the files.  Only the engines run the physics; the
+FMU files are built on demand by ``run.fmus`` (``fmu_build``), and the engines know them by their
+model descriptions.
 """

@@ -1,7 +1,7 @@
 """The co-simulation engine: the two FMUs coupled by an algorithm of `master.coupling.algorithms`.
 
 `CoSimulation(options, fmus).run(scenario)` loads both FMU files (`simulator.FMUSimulator` for FMI
-2.0, `simulator_fmi3.FMU3Simulator` for 3.0, which check their model descriptions against
+2.0, `fmi3_simulator.FMU3Simulator` for 3.0, by `coupling.fmus.open_simulator`, which check their model descriptions against
 `master.coupling.contract` before anything is instantiated), sets
 the scenario as FMU parameters, reads the vehicle's static tire loads from it, and runs the
 crossing through the one time loop (`master.coupling.crossing.simulate`): communication points on the
