@@ -108,7 +108,7 @@ class FmuBlobs:
 
     vehicle: bytes
     mbej: bytes
-    mbej_designs: type | None = None  # the joint file wrapped for each design (the cli's JointForDesigns), or None
+    mbej_designs: type | None = None  # the joint file wrapped for each design (run.fmus.JointForDesigns), or None
 
     def paths(self):
         out = []
