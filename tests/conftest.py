@@ -3,6 +3,7 @@ import atexit
 import gc
 import os
 import shutil
+import signal
 import tempfile
 
 import fmpy.fmi2
@@ -10,6 +11,13 @@ import numpy  # noqa: F401  (threadpool_limits limits only the BLAS libraries al
 import pytest
 import scipy.linalg  # noqa: F401  numpy's and scipy's, loaded here first)
 from threadpoolctl import threadpool_limits
+
+# A shell starts a background job with SIGINT ignored (`pytest &`, a CI script's `&`), and the master
+# respects an ignored SIGINT (master.process.interrupt: a background job is not for Ctrl-C).  The tests
+# of Ctrl-C need it as a terminal's foreground job has it, in this process and in the commands they
+# start (a handler, unlike SIG_IGN, is not inherited across exec).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # the tests host FMUs in this process and run small matrix products: BLAS threads only fight over
 # the cores (measured 10-40x slower while another process loads the machine).  The FMUs run their

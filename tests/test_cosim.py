@@ -26,8 +26,11 @@ STEPS = (8e-4, 4e-4, 2e-4, 1e-4)  # H, H/2, H/4, H/8 (H/8 = 2 internal steps)
 
 
 @pytest.fixture(scope="module")
-def fmus(fmus_built):
-    return fmus_built
+def fmus(native_fmus, native_joint):
+    """The FMUs a run takes by default: both native (the PythonFMU pair gives the same results to
+    round-off: tests/test_native_fmu.py, tests/test_native_joint.py, and ~4x slower per exchange)."""
+    from master.run.fmus import JointForDesigns
+    return {"vehicle": native_fmus["fmi2"], "mbej": JointForDesigns(str(native_joint["fmi2"]))}
 
 
 def run_monolithic(sc):
@@ -194,7 +197,8 @@ def test_a_wrong_fmu_is_refused_by_the_cli_before_anything_runs(fmus, tmp_path, 
     assert not (tmp_path / "o").exists()  # refused before anything ran
 
 
-def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fmus, tmp_path):
+def test_an_fmu_failing_mid_run_is_reported_freed_and_partial_results_written(fmus_built, tmp_path):
+    fmus = fmus_built  # a PythonFMU joint whose Python code is patched to fail
     inject = ("    def _advance(self, n, last, inputs):\n"
               "        if self.n_done * self.dt > 0.1:\n"
               "            raise FloatingPointError('injected failure for the test')\n")

@@ -33,6 +33,9 @@ class JointForDesigns:
     def __fspath__(self):
         return self.source
 
+    def __str__(self):  # a path where a path is printed or passed on as text
+        return self.source
+
     def for_design(self, p):
         from fmu_build.native_joint import design_fmu
         return design_fmu(p, self.source)
