@@ -40,6 +40,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .build_lock import build_lock
+
 from fmu_build.platforms import PLATFORMS, _compilers_text, plan, universal_macho
 
 HERE = Path(__file__).resolve().parent
@@ -289,11 +291,16 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
     Returns ``{"vehicle-native": Path (FMI 2.0), "vehicle-native-fmi3": Path (FMI 3.0)}``.  ``log``
     is called with a line before each step that takes time and with the platforms left out (no
     zig).  Raises RuntimeError if a compile fails or an FMU does not validate."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with build_lock(out_dir):  # a second build of this folder waits, then finds these FMUs fresh
+        return _build_native_fmus(out_dir, force, log, model, host_only)
+
+
+def _build_native_fmus(out_dir, force, log, model, host_only):
     from fmpy.validation import validate_fmu
 
     from .model_description import native_model_description
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     dests = native_fmu_paths(out_dir, model)
     if not force and host_only and not native_stale(out_dir, host_only=True, model=model):
         return dests

@@ -34,6 +34,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .build_lock import build_lock
 from .isolation import isolate_fmu, shipped_names
 from .loader_build import LOADER_PARTS, LOADER_SOURCE, compile_loader, loader_config, write_record
 
@@ -222,7 +223,7 @@ def build_fmus(out_dir="fmus", force=False, only=None, log=None):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {}
-    with tempfile.TemporaryDirectory(prefix="mbej_loader_") as tmp:
+    with build_lock(out_dir), tempfile.TemporaryDirectory(prefix="mbej_loader_") as tmp:
         loader, compiled = None, False
         for spec in SPECS:
             if only is not None and spec.name not in only:
