@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from master.evaluation.fatigue import (AASHTO_THRESHOLD_KSI, KSI, FatigueOptions, cycles_to_failure, assess,
-                            miner_damage, rainflow_cycles)
+                            miner_damage, rainflow_cycles, reversals)
 from cosim_common.parameters import ParameterError
 from mbej_fmu.model import MBEJModel, modal_stepper, weld_stress
 from mbej_fmu.params import N_CB, MBEJParams
@@ -204,6 +204,27 @@ def test_rainflow_gives_the_astm_e1049_cycles():
     got = {float(x): float(c[r == x].sum()) for x in np.unique(r)}
     assert got == {3.0: 1.0, 4.0: 1.0, 7.0: 1.0, 9.0: 1.0}
     assert rainflow_cycles([1.0, 1.0, 1.0])[0].size == 0  # a constant history has no cycle
+
+
+def test_the_numpy_reversals_are_the_rainflow_package_s_to_the_bit():
+    """`reversals` replaces the package's Python loop: the same values for plateaus (runs of equal
+    points, at the start, inside, at the end), monotone, constant and short series, and noise."""
+    import rainflow
+    g = np.random.default_rng(7)
+    cases = [[], [1.0], [1.0, 2.0], [2.0, 2.0], [1.0, 1.0, 1.0], [0, 0, 1, 2, 2, 1, 1, 3, 3],
+             [5, 5, 5, 4, 4, 6, 6, 6], [0, 1, 2, 3], [0, 1, 1, 0], [3, 2, 2, 2]]
+    cases += [np.round(g.normal(size=n) * 3) for n in (3, 7, 50, 500)]   # many ties
+    cases += [g.normal(size=2000).cumsum(), np.sin(np.linspace(0, 40, 4001)) * 1e8]
+    for x in cases:
+        want = [v for _, v in rainflow.reversals(np.asarray(x, float))]
+        got = reversals(x)
+        assert got.tolist() == want, x
+    for rep in (False, True):  # and the cycles counted from them
+        h = g.normal(size=3000).cumsum()
+        r, c = rainflow_cycles(h, repeating=rep)
+        if not rep:
+            want = [(r_, c_) for r_, _, c_, _, _ in rainflow.extract_cycles(h) if r_ > 0]
+            assert list(zip(r.tolist(), c.tolist())) == want
 
 
 @pytest.mark.parametrize("opts", [FatigueOptions(), FatigueOptions(detail_category=90, gamma_Mf=1.35)])
