@@ -26,6 +26,7 @@ stresses included.  The numpy physics and observers that take no chunks go throu
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 from threadpoolctl import threadpool_limits
@@ -41,31 +42,37 @@ from master.engines.inprocess import JointSimulator, VehicleSimulator
 from master.coupling.history import History
 from master.inputs.scenario import Scenario
 
-_MODEL_CACHE = {}
-_STEPPER_CACHE = {}
+_MODEL_CACHE = OrderedDict()
+_STEPPER_CACHE = OrderedDict()
+# least recently used out: a study's worker meets each joint and wheel path many times
+# (`master.study.execute` orders a study's crossings so that those of one joint follow each other);
+# a stepper with its model is ~50 MB (the FE matrices and the modal basis of a 1070-DOF joint)
 _CACHE_SIZE = 8
+
+
+def _cached(cache, key, make):
+    """``cache[key]``, made by ``make()`` if missing; least recently used first out."""
+    value = cache.get(key)
+    if value is None:
+        value = cache[key] = make()
+        while len(cache) > _CACHE_SIZE:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(key)
+    return value
 
 
 def joint_model(sc: Scenario):
     """The assembled joint model of a scenario (cached per joint parameters: assembly and the
     eigen-solution are the expensive part and depend on nothing else)."""
-    key = sc.joint
-    if key not in _MODEL_CACHE:
-        if len(_MODEL_CACHE) > _CACHE_SIZE:
-            _MODEL_CACHE.clear()
-        _MODEL_CACHE[key] = MBEJModel(sc.joint)
-    return _MODEL_CACHE[key]
+    return _cached(_MODEL_CACHE, sc.joint, lambda: MBEJModel(sc.joint))
 
 
 def joint_stepper(sc: Scenario):
     """A reset modal stepper for the scenario (cached per joint, step, wheel paths and monitor)."""
     key = (sc.joint, sc.internal_step, tuple(sc.x_wheels), sc.monitor)
-    st = _STEPPER_CACHE.get(key)
-    if st is None:
-        if len(_STEPPER_CACHE) > _CACHE_SIZE:
-            _STEPPER_CACHE.clear()
-        st = modal_stepper(joint_model(sc), sc.internal_step, sc.x_wheels, sc.monitor)
-        _STEPPER_CACHE[key] = st
+    st = _cached(_STEPPER_CACHE, key,
+                 lambda: modal_stepper(joint_model(sc), sc.internal_step, sc.x_wheels, sc.monitor))
     st.reset()
     return st
 

@@ -252,6 +252,18 @@ def plan_points(named_params, base: ScenarioInput, engine: EngineSpec):
     return points
 
 
+def _longest_first(todo, engine):
+    """The crossing keys of ``todo`` (key -> scenario), longest first so that the workers stay busy
+    to the end; among crossings of one length, those of one joint and wheel paths together, so that
+    a worker's cache of the joint's model and stepper (`master.engines.monolithic`: the basis, the
+    rows under the wheels, ~40 ms a crossing) serves the next one too."""
+    rank = {}
+    for k, sc in todo.items():
+        rank.setdefault((sc.joint, tuple(sc.x_wheels), sc.monitor), len(rank))
+    return sorted(todo, key=lambda k: (-engine.cost(todo[k]),
+                                       rank[(todo[k].joint, tuple(todo[k].x_wheels), todo[k].monitor)]))
+
+
 def run_study(specs, base: ScenarioInput, engine: EngineSpec, fmus=None, executor=None, out=None, resume=False,
               progress=True, retry_failed=False):
     """Plan, run and store the points of ``specs``; returns a StudyResult.
@@ -324,7 +336,7 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
     computed = 0  # crossings computed and stored now (not the cancelled, not the failed)
     try:
         emit_ready()
-        order = sorted(todo, key=lambda k: -engine.cost(todo[k]))
+        order = _longest_first(todo, engine)
         if progress and todo:
             from tqdm import tqdm
             bar = tqdm(total=len(order), unit="run", desc=desc, file=sys.stderr, mininterval=0.5,

@@ -41,6 +41,8 @@ class PoolExecutor:
     After an interruption (`cancel`) `close` terminates the workers instead of waiting for their
     running crossings."""
 
+    shares_files = True  # its workers write to this machine's files (the study's plots: `study.job`)
+
     def __init__(self, workers):
         from master.process import side as side_process
 

@@ -55,7 +55,9 @@ def study_job(specs, base, engine, fmus, executor, out=None, resume=False, progr
                 failed.append((what, exc.strerror or str(exc)))
         if plots and not res.interrupted:
             try:
-                written += plot_studies(out, res.points)
+                # on a local pool's workers, side by side; here on any other executor (Dask: another host)
+                written += plot_studies(out, res.points,
+                                        submit=executor.submit if getattr(executor, "shares_files", False) else None)
             except (OSError, ValueError, RuntimeError) as exc:
                 failed.append(("plots", getattr(exc, "strerror", None) or str(exc)))
     return StudyJob(res, written, failed)

@@ -62,7 +62,9 @@ def _figure(path, x_name, pts, title):
         ax.grid(True, lw=0.3)
         ax.legend(fontsize="x-small")
     fig.suptitle(title)
-    fig.tight_layout()
+    # fixed margins, not tight_layout: the labels are known, and tight_layout draws the figure once
+    # more to measure them (0.35 of a figure's 1.1 s)
+    fig.subplots_adjust(left=0.045 if with_fatigue else 0.06, right=0.995, bottom=0.12, top=0.86, wspace=0.28)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -72,13 +74,24 @@ def _slug(text):
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text)
 
 
-def plot_studies(out_dir, points):
-    """Draw one figure per study (see module doc) into ``out_dir``; returns the paths."""
-    out_dir = Path(out_dir)
+def plot_studies(out_dir, points, submit=None):
+    """Draw one figure per study (see module doc) into ``out_dir``; returns the paths.  ``submit``
+    (``submit(fn, *args) -> Future``, a local pool's: the workers write to this file system) draws
+    the figures on the pool's workers, side by side (matplotlib ~1 s a figure; the crossings' own
+    start-up imports none of it); without, here one after the other."""
+    jobs = list(_figure_jobs(Path(out_dir), points))
+    if submit is None:
+        done = [_figure(*job) for job in jobs]
+    else:
+        done = [f.result() for f in [submit(_figure, *job) for job in jobs]]
+    return [path for path in done if path is not None]
+
+
+def _figure_jobs(out_dir, points):
+    """(path, x_name, points, title) of each figure."""
     studies = {}
     for p in points:
         studies.setdefault(p["study"], []).append(p)
-    paths = []
     for name, pts in studies.items():
         x_name = next(iter(pts[0]["params"]))
         groups = {}
@@ -88,7 +101,4 @@ def plot_studies(out_dir, points):
         for rest, g in list(groups.items())[:MAX_FIGURES]:
             tag = ",".join(f"{k}={v}" for k, v in rest)
             stem = _slug(f"study_{name}" + (f"_{tag}" if tag else ""))
-            path = _figure(out_dir / f"{stem}.png", x_name, g, f"study {name}" + (f" ({tag})" if tag else ""))
-            if path is not None:
-                paths.append(path)
-    return paths
+            yield out_dir / f"{stem}.png", x_name, g, f"study {name}" + (f" ({tag})" if tag else "")
