@@ -225,3 +225,34 @@ def test_ctrl_c_after_a_crossings_last_step_ends_a_serial_study():
 
     with pytest.raises(CrossingInterrupted):
         compute_crossing(build_scenario(d_out=0.6, dt=5e-4), CtrlCAfterTheLastStep())
+
+
+def test_the_schedule_meets_each_design_once_before_its_other_crossings_and_keeps_every_crossing():
+    """`schedule`: designs in groups; in a group one crossing of each design first (its longest), so
+    that no two workers compute one basis and a design's other crossings find it on disk."""
+    import dataclasses
+
+    from master.inputs.scenario import Scenario
+    from master.study.execute import schedule
+
+    class Steps:  # the cost of a crossing: its speed's inverse (a slower crossing takes longer)
+        def cost(self, sc):
+            return 1.0 / sc.speed_kmh
+
+    base = Scenario()
+    todo = {}
+    for d in range(6):  # 6 designs (gap widths), 1 + d crossings each at decreasing speeds
+        joint = dataclasses.replace(base.joint, B=0.02 + 0.01 * d)
+        for c in range(1 + d):
+            todo[f"d{d}c{c}"] = dataclasses.replace(base, joint=joint, speed_kmh=10.0 + 10 * c)
+    order = schedule(todo, Steps(), group=4)
+    assert sorted(order) == sorted(todo)
+    design = {k: todo[k].joint for k in todo}
+    # designs of the most work first: 5, 4, 3, 2 in the first group; each group's first entries are
+    # one crossing of each of its designs, the slowest (10 km/h)
+    assert order[:4] == ["d5c0", "d4c0", "d3c0", "d2c0"]
+    first_group = {design[k] for k in order[:4]}
+    rest = order[4:4 + sum(1 + d for d in (5, 4, 3, 2)) - 4]
+    assert {design[k] for k in rest} <= first_group
+    assert [todo[k].speed_kmh for k in rest] == sorted(todo[k].speed_kmh for k in rest)  # longest first
+    assert order[-3:] == ["d1c0", "d0c0", "d1c1"]

@@ -7,8 +7,8 @@ monolithic, or the co-simulation options and the digests of the two FMUs).  Ever
 crossing is one task; points that differ only in speed share their reference, a 10 km/h point
 *is* its reference, and the basic point shared by the speed, gap and k1 studies runs once.
 
-Tasks are submitted longest first (references are ~6x a 60 km/h point) so the workers stay
-busy; a point is complete, and is stored, when its crossing and its reference are both done.  A
+Tasks are submitted by joint design, the longest first within a few designs at a time
+(`schedule`: each design's modal basis computed once, the workers busy to the end); a point is complete, and is stored, when its crossing and its reference are both done.  A
 worker returns only the peaks of its crossing (`compute_crossing`), not the history; the impact
 factors are evaluated here from the peaks (`master.evaluation.summary.run_summary`).
 """
@@ -252,16 +252,30 @@ def plan_points(named_params, base: ScenarioInput, engine: EngineSpec):
     return points
 
 
-def _longest_first(todo, engine):
-    """The crossing keys of ``todo`` (key -> scenario), longest first so that the workers stay busy
-    to the end; among crossings of one length, those of one joint and wheel paths together, so that
-    a worker's cache of the joint's model and stepper (`master.engines.monolithic`: the basis, the
-    rows under the wheels, ~40 ms a crossing) serves the next one too."""
-    rank = {}
+def schedule(todo, engine, group=4):
+    """The order in which to submit the crossings ``todo`` (key -> scenario).
+
+    A crossing of a joint design a worker has not met costs the design's modal basis first (~0.8 s
+    of eigen-solution, then kept in the process and on disk, `mbej_fmu.basis_cache`: 16 designs),
+    an order of magnitude more than the crossing's own time loop.  A fit's batch has dozens of
+    designs, 11 crossings each; sorted by length alone their crossings were spread over the whole
+    batch, so that the disk's 16 were gone before a design's next crossing came and a fit computed
+    each basis ~3 times (fit 5: 265 s of set-up in 1150 crossings, against 85 s for one basis per
+    design).  So: the designs in groups of ``group``, those of the most work first; in each group
+    first one crossing of each design (its longest: the bases computed side by side, no two
+    workers on one), then the group's other crossings, longest first (they find their basis)."""
+    cost = {k: engine.cost(sc) for k, sc in todo.items()}
+    designs = {}
     for k, sc in todo.items():
-        rank.setdefault((sc.joint, tuple(sc.x_wheels), sc.monitor), len(rank))
-    return sorted(todo, key=lambda k: (-engine.cost(todo[k]),
-                                       rank[(todo[k].joint, tuple(todo[k].x_wheels), todo[k].monitor)]))
+        designs.setdefault(sc.joint, []).append(k)
+    lists = sorted((sorted(ks, key=lambda k: -cost[k]) for ks in designs.values()),
+                   key=lambda ks: -sum(cost[k] for k in ks))
+    order = []
+    for i in range(0, len(lists), group):
+        chunk = lists[i:i + group]
+        order += [ks[0] for ks in chunk]
+        order += sorted((k for ks in chunk for k in ks[1:]), key=lambda k: -cost[k])
+    return order
 
 
 def run_study(specs, base: ScenarioInput, engine: EngineSpec, fmus=None, executor=None, out=None, resume=False,
@@ -336,15 +350,14 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
     computed = 0  # crossings computed and stored now (not the cancelled, not the failed)
     try:
         emit_ready()
-        order = _longest_first(todo, engine)
+        order = schedule(todo, engine)
         if progress and todo:
             from tqdm import tqdm
             bar = tqdm(total=len(order), unit="run", desc=desc, file=sys.stderr, mininterval=0.5,
                        smoothing=0.1)
             bar.set_postfix_str(f"points {sum(p.result is not None for p in points)}/{len(points)}")
-        for k in order:
-            sc = todo[k]
-            f = executor.submit(compute_crossing, sc, engines[k], fmus, priority=int(engine.cost(sc)),
+        for n, k in enumerate(order):  # (a Dask scheduler runs the highest priority first)
+            f = executor.submit(compute_crossing, todo[k], engines[k], fmus, priority=len(order) - n,
                                 key=f"crossing-{k}")
             futures[f] = k
         for f in executor.as_completed(list(futures)):
