@@ -167,11 +167,37 @@ def _resources_module(model):
     return importlib.import_module(model.resources.split(":")[0])
 
 
+_DIGESTS = {}  # (model, platforms, compilers, the source tree's stamp) -> digest, in this process
+_TREE = (HERE.parent / "vehicle_fmu", HERE.parent / "mbej_fmu", HERE.parent / "cosim_common", HERE)
+
+
+def _tree_stamp():
+    """(path, mtime, size) of every source file of the packages an FMU is made of: any edit on disk
+    makes another stamp (~1 ms to take)."""
+    out = []
+    for top in _TREE:
+        for folder, _, files in os.walk(top):
+            for name in files:
+                if name.endswith((".py", ".c", ".h")):
+                    st = os.stat(os.path.join(folder, name))
+                    out.append((folder, name, st.st_mtime_ns, st.st_size))
+    return tuple(sorted(out))
+
+
 def inputs_digest(model: NativeModel, built):
     """SHA-256 over everything the FMUs are made of: the model's C sources and generated header, the
     FMI layer and fmpy's FMI headers, this builder and the model-description generator, the interface
     table (through the config and model descriptions it gives), the flags, the compilers and the
-    platforms built."""
+    platforms built.  Once per process while no source file changes: a warm ``run`` asks four times
+    (whether each native FMU is stale, before and at the build), 0.15-0.3 s each (the generated
+    headers, the model descriptions, the joint's basis module with scipy)."""
+    key = (model.name, json.dumps(sorted(built)), json.dumps(_compilers_text(built)), _tree_stamp())
+    if key not in _DIGESTS:
+        _DIGESTS[key] = _inputs_digest(model, built)
+    return _DIGESTS[key]
+
+
+def _inputs_digest(model, built):
     from .model_description import native_model_description
     kb = importlib.import_module(model.build)
     iface = importlib.import_module(model.interface).INTERFACE
