@@ -149,6 +149,15 @@ def write_json(path, summary):
 WHEEL_STYLE = {"FL": "-", "FR": (0, (4, 3)), "RL": "-", "RR": (0, (4, 3))}
 
 
+def _save(fig, path, left, bottom, top, right=0.98, hspace=None):
+    """Write ``fig`` with these margins (figure fractions): fixed, not tight_layout's, which draws a
+    figure once more to measure it (0.8 s of a run's 1.9 s of plots, over lines of ~10 000 points)."""
+    import matplotlib.pyplot as plt
+    fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top, hspace=hspace)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot_crossing(out_dir, h: History, W, title=""):
     """Plots against vehicle position: tire loads with the joint marked, wheel displacements and
     accelerations, centre-beam displacements, contact force on each centre beam.  Returns paths."""
@@ -173,7 +182,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     ax.legend(ncol=5, fontsize="small")
     ax.set_xlim(-1.5, W + 2.0)
     paths.append(out_dir / "tire_loads.png")
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.08, bottom=0.11, top=0.93)
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for k, w in enumerate(WHEELS):
@@ -187,7 +196,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     axes[0].legend(ncol=4, fontsize="small")
     axes[0].set_xlim(-1.5, W + 2.0)
     paths.append(out_dir / "wheels.png")
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.09, bottom=0.08, top=0.98, hspace=0.06)
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i in range(N_CB):
@@ -196,7 +205,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     ax.set_ylabel("centre-beam deflection at monitor point [mm, down +]")
     ax.legend(ncol=5, fontsize="small")
     paths.append(out_dir / "beam_displacements.png")
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.095, bottom=0.11, top=0.98)
 
     fig, axes = plt.subplots(N_CB, 1, figsize=(8, 9), sharex=True)
     for i in range(N_CB):
@@ -207,7 +216,7 @@ def plot_crossing(out_dir, h: History, W, title=""):
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("Contact force on each centre beam")
     paths.append(out_dir / "beam_contact_forces.png")
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.09, bottom=0.06, top=0.95, hspace=0.08)
     return paths
 
 
@@ -243,7 +252,7 @@ def plot_fatigue(out_dir, h: History, fat, title=""):
     ax.plot(g["xb"] - 1, g["cb"] - 1, "o", mfc="none", mec="tab:blue", ms=14)
     ax.set_title(f"Weld damage per crossing {title}")
     paths = [out_dir / "fatigue_damage.png"]
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.08, right=1.0, bottom=0.13, top=0.92)
 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(h.t, h.sigma[:, g["xb"] - 1, g["cb"] - 1] / 1e6, lw=1)
@@ -252,5 +261,5 @@ def plot_fatigue(out_dir, h: History, fat, title=""):
     ax.set_title(f"Governing weld XB {g['xb']} / CB {g['cb']}: range {g['max_stress_range'] / 1e6:.1f} MPa")
     ax.grid(True, lw=0.3)
     paths.append(out_dir / "fatigue_governing_stress.png")
-    fig.tight_layout(); fig.savefig(paths[-1], dpi=120); plt.close(fig)
+    _save(fig, paths[-1], left=0.09, bottom=0.12, top=0.92)
     return paths
