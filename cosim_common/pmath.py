@@ -1,10 +1,12 @@
-"""The Python twin of ``cosim_common/c/pmath_asin_log.c``'s ``pm_asin``: fdlibm's arcsine, operation for
-operation, so the Python reference of the vehicle and its C model (which uses pm_asin instead of the
-platform's libm, for the same bits on every platform, issue 29) compute the same bits.
+"""The Python twins of ``cosim_common/c/pmath``'s ``pm_asin``, ``pm_log`` and ``pm_exp``: fdlibm's
+arcsine, logarithm and exponential, operation for operation, so the Python reference of the vehicle and
+its C model (which uses pm_asin instead of the platform's libm, for the same bits on every platform,
+issue 29) compute the same bits; log and exp for the road's harmonics (``cosim_common/road.py``, whose
+C twin uses pm_log and pm_exp, issue 28).
 
 Python floats are IEEE binary64 and +, -, *, / and ``math.sqrt`` are correctly rounded, so the same
 sequence of operations gives the same result as the C code compiled with ``-ffp-contract=off``.
-``math.asin`` (the platform's libm) may differ from it in the last bit.
+``math.asin``, ``math.log``, ``math.exp`` (the platform's libm) may differ from them in the last bit.
 """
 from __future__ import annotations
 
@@ -63,3 +65,125 @@ def asin(x: float) -> float:
         q = _PIO4_HI - 2.0 * w
         t = _PIO4_HI - (p - q)
     return t if hx < 0x80000000 else -t
+
+
+_LN2_HI, _LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
+_TWO54 = 1.80143985094819840000e+16
+_LG1, _LG2, _LG3 = 6.666666666666735130e-01, 3.999999999940941908e-01, 2.857142874366239149e-01
+_LG4, _LG5, _LG6 = 2.222219843214978396e-01, 1.818357216161805012e-01, 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
+_INVLN2 = 1.44269504088896338700e+00
+_P1, _P2, _P3 = 1.66666666666666019037e-01, -2.77777777770155933842e-03, 6.61375632143793436117e-05
+_P4, _P5 = -1.65339022054652515390e-06, 4.13813679705723846039e-08
+_O_THRESHOLD, _U_THRESHOLD = 7.09782712893383973096e+02, -7.45133219101941108420e+02
+_TWOM1000, _TWO1023 = 9.33263618503218878990e-302, 8.98846567431157953865e+307
+
+
+def _bits(x):
+    return _UNPACK(_PACK(x))[0]
+
+
+def _words(hi, lo):
+    return struct.unpack("<d", struct.pack("<Q", ((hi & 0xFFFFFFFF) << 32) | (lo & 0xFFFFFFFF)))[0]
+
+
+def _s32(u):
+    return u - (1 << 32) if u & 0x80000000 else u
+
+
+def log(x: float) -> float:
+    """natural logarithm of x, the bits of pm_log (fdlibm's e_log.c; -inf at +-0, NaN below 0)."""
+    if x != x:
+        return x
+    b = _bits(x)
+    hx, lx = _s32(b >> 32), b & 0xFFFFFFFF
+    k = 0
+    if hx < 0x00100000:                     # x < 2**-1022
+        if ((hx & 0x7FFFFFFF) | (lx != 0)) == 0:
+            return -math.inf
+        if hx < 0:
+            return math.nan
+        k -= 54
+        x *= _TWO54                         # subnormal: scale up
+        hx = _s32(_bits(x) >> 32)
+    if hx >= 0x7FF00000:
+        return x
+    k += (hx >> 20) - 1023
+    hx &= 0x000FFFFF
+    i = (hx + 0x95F64) & 0x100000
+    x = _words(hx | (i ^ 0x3FF00000), _bits(x) & 0xFFFFFFFF)   # normalize x or x/2
+    k += i >> 20
+    f = x - 1.0
+    if (0x000FFFFF & (2 + hx)) < 3:         # -2**-20 <= f < 2**-20
+        if f == 0.0:
+            if k == 0:
+                return 0.0
+            dk = float(k)
+            return dk * _LN2_HI + dk * _LN2_LO
+        r = f * f * (0.5 - 0.33333333333333333 * f)
+        if k == 0:
+            return f - r
+        dk = float(k)
+        return dk * _LN2_HI - ((r - dk * _LN2_LO) - f)
+    s = f / (2.0 + f)
+    dk = float(k)
+    z = s * s
+    i = hx - 0x6147A
+    w = z * z
+    j = 0x6B851 - hx
+    t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+    t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+    i |= j
+    r = t2 + t1
+    if i > 0:
+        hfsq = 0.5 * f * f
+        if k == 0:
+            return f - (hfsq - s * (hfsq + r))
+        return dk * _LN2_HI - ((hfsq - (s * (hfsq + r) + dk * _LN2_LO)) - f)
+    if k == 0:
+        return f - s * (f - r)
+    return dk * _LN2_HI - ((s * (f - r) - dk * _LN2_LO) - f)
+
+
+def exp(x: float) -> float:
+    """e to the x, the bits of pm_exp (fdlibm's e_exp.c with openlibm's exp(1))."""
+    if x != x:
+        return x
+    hx = _bits(x) >> 32
+    xsb = (hx >> 31) & 1
+    hx &= 0x7FFFFFFF
+    if hx >= 0x40862E42:                    # |x| >= 709.78...
+        if hx >= 0x7FF00000:
+            return x if xsb == 0 else 0.0
+        if x > _O_THRESHOLD:
+            return math.inf
+        if x < _U_THRESHOLD:
+            return 0.0
+    if x == 1.0:
+        return 2.718281828459045235360
+    k, hi, lo = 0, 0.0, 0.0
+    if hx > 0x3FD62E42:                     # |x| > 0.5 ln2
+        if hx < 0x3FF0A2B2:                 # and |x| < 1.5 ln2
+            hi = x - (-_LN2_HI if xsb else _LN2_HI)
+            lo = -_LN2_LO if xsb else _LN2_LO
+            k = 1 - xsb - xsb
+        else:
+            k = int(_INVLN2 * x + (-0.5 if xsb else 0.5))   # C's conversion truncates, as int() does
+            t = float(k)
+            hi = x - t * _LN2_HI
+            lo = t * _LN2_LO
+        x = hi - lo
+    elif hx < 0x3E300000:                   # |x| < 2**-28
+        if 1.0e300 + x > 1.0:
+            return 1.0 + x
+    t = x * x
+    twopk = _words(0x3FF00000 + (k if k >= -1021 else k + 1000) * 0x100000, 0)
+    c = x - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
+    if k == 0:
+        return 1.0 - ((x * c) / (c - 2.0) - x)
+    y = 1.0 - ((lo - (x * c) / (2.0 - c)) - hi)
+    if k >= -1021:
+        if k == 1024:
+            return y * 2.0 * _TWO1023
+        return y * twopk
+    return y * twopk * _TWOM1000

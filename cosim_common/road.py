@@ -79,6 +79,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.parameters import ParameterError, parameter, require
+from cosim_common.pmath import exp as _exp, log as _log
 
 N0 = 0.1                      # ISO 8608 reference spatial frequency [cycles/m]
 CLASSES = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}  # Gd(n0), geometric mean [m^3]
@@ -269,7 +270,8 @@ def _window(s, taper):
     out = np.ones_like(s)
     out[s <= 0] = 0.0
     part = (s > 0) & (s < taper)
-    out[part] = 0.5 - 0.5 * np.cos((math.pi / taper) * s[part])   # taper > 0 here (else no s satisfies it)
+    if np.any(part):    # (taper > 0)
+        out[part] = 0.5 - 0.5 * np.cos((math.pi / taper) * s[part])
     return out
 
 
@@ -277,16 +279,16 @@ def harmonics(spec):
     """The harmonics of a spec: arrays n_k [cycles/m], dn_k [cycles/m], a_k [m], phi_k [rad], each
     shape (n_harmonics,), in the order of step 1 of the module docstring."""
     k_n = spec.n_harmonics
-    u_min = math.log(spec.n_min)
-    du = (math.log(spec.n_max) - u_min) / k_n
+    u_min = _log(spec.n_min)
+    du = (_log(spec.n_max) - u_min) / k_n
     stream = splitmix64(spec.seed)
     n, dn, a, phi = (np.empty(k_n) for _ in range(4))
     w, g0 = spec.waviness, spec.Gd_n0
     for k in range(k_n):
-        lo, hi = math.exp(u_min + k * du), math.exp(u_min + (k + 1) * du)
-        n[k] = math.exp(u_min + (k + 0.5) * du)
+        lo, hi = _exp(u_min + k * du), _exp(u_min + (k + 1) * du)
+        n[k] = _exp(u_min + (k + 0.5) * du)
         dn[k] = hi - lo
-        gd = g0 * math.exp(-w * math.log(n[k] / N0))
+        gd = g0 * _exp(-w * _log(n[k] / N0))
         a[k] = math.sqrt(2.0 * gd * dn[k])
         phi[k] = phase(next(stream))
     return n, dn, a, phi
