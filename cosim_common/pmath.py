@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
+
 _PIO2_HI = 1.57079632679489655800e+00
 _PIO2_LO = 6.12323399573676603587e-17
 _PIO4_HI = 7.85398163397448278999e-01
@@ -187,3 +189,101 @@ def exp(x: float) -> float:
             return y * 2.0 * _TWO1023
         return y * twopk
     return y * twopk * _TWOM1000
+
+
+# cos over an array: pm_cos (fdlibm's s_cos.c, k_cos.c, k_sin.c, e_rem_pio2.c) elementwise in numpy, whose
+# float64 +, -, * are the same correctly rounded operations (numpy never fuses a multiply and an add)
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_INVPIO2, _TOINT = 6.36619772367581382433e-01, 6.75539944105574400000e+15
+_PIO2_1, _PIO2_1T = 1.57079632673412561417e+00, 6.07710050650619224932e-11
+_PIO2_2, _PIO2_2T = 6.07710050630396597660e-11, 2.02226624879595063154e-21
+_PIO2_3, _PIO2_3T = 2.02226624871116645580e-21, 8.47842766036889956997e-32
+
+
+def _kernel_cos(x, y):
+    z = x * x
+    w = z * z
+    r = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return w + (((1.0 - w) - hz) + (z * r - x * y))
+
+
+def _kernel_sin(x, y):            # iy = 1
+    z = x * x
+    w = z * z
+    r = _S2 + z * (_S3 + z * _S4) + z * w * (_S5 + z * _S6)
+    v = z * x
+    return x - ((z * (0.5 * y - v * r) - y) - v * _S1)
+
+
+def _exponent(v):
+    return ((v.view(np.uint64) >> np.uint64(52)) & np.uint64(0x7FF)).astype(np.int64)
+
+
+def cos_array(x):
+    """cos of every element of x (float64 array), the bits of pm_cos for |x| < ~2^20 pi/2 = 1.6e6 (the
+    reduction by pi/2 of fdlibm's e_rem_pio2.c: its special cases below 9 pi/4 and its medium case
+    with up to three steps); beyond it (Payne-Hanek in pm_cos) math.cos, within an ulp of pm_cos.
+    NaN for +-inf and NaN (pm_cos gives a NaN input back quieted, this the default NaN)."""
+    x = np.asarray(x, dtype=np.float64)
+    shape, x = x.shape, np.ravel(x)
+    ix = (x.view(np.uint64) >> np.uint64(32)).astype(np.int64)
+    neg = ix >= 0x80000000
+    ix &= 0x7FFFFFFF
+    with np.errstate(invalid="ignore", over="ignore"):
+        # the medium reduction for all; its 2nd and 3rd steps where the 1st cancelled
+        fn = (x * _INVPIO2 + _TOINT) - _TOINT
+        r = x - fn * _PIO2_1
+        w = fn * _PIO2_1T
+        y0 = r - w
+        j = ix >> 20
+        again = np.flatnonzero((j - _exponent(y0)) > 16)
+        if again.size:
+            f2, t = fn[again], r[again]
+            w2 = f2 * _PIO2_2
+            r2 = t - w2
+            w2 = f2 * _PIO2_2T - ((t - r2) - w2)
+            y2 = r2 - w2
+            third = (j[again] - _exponent(y2)) > 49
+            t = r2
+            w3 = f2 * _PIO2_3
+            r3 = t - w3
+            w3 = f2 * _PIO2_3T - ((t - r3) - w3)
+            r[again] = np.where(third, r3, r2)
+            w[again] = np.where(third, w3, w2)
+            y0[again] = np.where(third, r3 - w3, y2)
+        y1 = (r - y0) - w
+        n = np.where(ix < 0x413921FB, fn, 0.0).astype(np.int64)
+        # below 9 pi/4: fdlibm's special cases (but at pi/2, pi, 3pi/2, 2pi: the medium case)
+        low = np.flatnonzero((ix > 0x3FE921FB) & (ix <= 0x401C463B))
+        if low.size:
+            il, xl, ng = ix[low], x[low], neg[low]
+            m = np.select([il <= 0x4002D97C, il <= 0x400F6A7A, il <= 0x4015FDBC], [1, 2, 3], 4)
+            special = np.where(m <= 2, (il & 0xFFFFF) != 0x921FB, (il != 0x4012D97C) & (il != 0x401921FB))
+            low, il, xl, ng, m = low[special], il[special], xl[special], ng[special], m[special]
+            p1 = np.choose(m - 1, [_PIO2_1, 2 * _PIO2_1, 3 * _PIO2_1, 4 * _PIO2_1])
+            p1t = np.choose(m - 1, [_PIO2_1T, 2 * _PIO2_1T, 3 * _PIO2_1T, 4 * _PIO2_1T])
+            z = np.where(ng, xl + p1, xl - p1)
+            a = np.where(ng, z + p1t, z - p1t)
+            y0[low], y1[low] = a, np.where(ng, (z - a) + p1t, (z - a) - p1t)
+            n[low] = np.where(ng, -m, m)
+        q = n & 3
+        odd = np.flatnonzero(q & 1)
+        even = np.flatnonzero((q & 1) == 0)
+        out = np.empty_like(x)
+        out[even] = _kernel_cos(y0[even], y1[even])
+        out[odd] = _kernel_sin(y0[odd], y1[odd])
+        flip = (q == 1) | (q == 2)
+        out[flip] = -out[flip]
+    small = ix <= 0x3FE921FB
+    if np.any(small):
+        out[small] = np.where(ix[small] < 0x3E46A09E, 1.0, _kernel_cos(x[small], 0.0))
+    big = (ix >= 0x413921FB) & (ix < 0x7FF00000)
+    if np.any(big):
+        out[big] = [math.cos(v) for v in x[big].tolist()]
+    out[ix >= 0x7FF00000] = np.nan   # inf: the default NaN; NaN: a NaN (pm_cos: the input's, quieted)
+    return out.reshape(shape)

@@ -55,9 +55,11 @@ stretches.  Node i is at z_i = (i - n_b) dx_used for i < n_b + n_W and W + (i - 
 from there on: a uniform grid (to an ulp of W), with z = 0 and z = W exactly nodes, so that the
 piecewise-linear interpolation of the nodes is 0 at both edges and over the joint.
 
-Order of the floating-point operations (the C twin does the same, so the two agree to round-off;
-they are not bit-equal because Python's cos/exp/log are the C library's, road.c's are pmath's
-fdlibm, and the two round differently in a few ulp-cases):
+Order of the floating-point operations, the same in the C twin; exp, log and cos are pmath's (the
+Python twins in ``cosim_common/pmath.py`` of the C ``pm_exp``, ``pm_log``, ``pm_cos``, not the C
+library's, which rounds differently in some ulp-cases), so that Python and C give the same bits
+(for cos arguments below 2^20 pi/2 = 1.6e6 rad, i.e. z below ~90 km for n_max = 2.83; beyond it the
+Python side uses math.cos, an ulp from pm_cos at most):
 
 1. per harmonic k = 0 .. K-1, in a scalar loop: e_k = exp(u_min + k du), e_{k+1} likewise, n_k =
    exp(u_min + (k + 0.5) du), dn_k = e_{k+1} - e_k, Gd_k = Gd_n0 exp(-w log(n_k / n0)), a_k =
@@ -79,7 +81,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.parameters import ParameterError, parameter, require
-from cosim_common.pmath import exp as _exp, log as _log
+from cosim_common.pmath import cos_array as _cos, exp as _exp, log as _log
 
 N0 = 0.1                      # ISO 8608 reference spatial frequency [cycles/m]
 CLASSES = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}  # Gd(n0), geometric mean [m^3]
@@ -271,7 +273,7 @@ def _window(s, taper):
     out[s <= 0] = 0.0
     part = (s > 0) & (s < taper)
     if np.any(part):    # (taper > 0)
-        out[part] = 0.5 - 0.5 * np.cos((math.pi / taper) * s[part])
+        out[part] = 0.5 - 0.5 * _cos((math.pi / taper) * s[part])
     return out
 
 
@@ -298,7 +300,7 @@ def _harmonic_sum(z, n, a, phi):
     """acc(z) = sum_k a_k cos(2 pi n_k z + phi_k), summed in k order, elementwise over z."""
     acc = np.zeros_like(z)
     for nk, ak, pk in zip(n.tolist(), a.tolist(), phi.tolist()):
-        acc = acc + ak * np.cos((TWO_PI * nk) * z + pk)
+        acc = acc + ak * _cos((TWO_PI * nk) * z + pk)
     return acc
 
 

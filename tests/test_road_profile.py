@@ -45,47 +45,56 @@ def _band_power(gd_n0, w, lo, hi):
 OCTAVES = [(0.0625 * 2 ** i, 0.125 * 2 ** i) for i in range(5)]   # 0.0625 .. 2 cycles/m
 
 
-def _mean_band_ratios(spec_kw, reference, seeds=range(20)):
-    """Per octave band: the Welch estimate of the band's power, averaged over the seeds, divided by
-    ``reference(lo, hi)``.  The profiles: 2000 m before the joint, no run-in."""
+def _band_estimates(spec_kw, seeds=range(20)):
+    """Per octave band: the Welch estimate of the band's power [m^2], averaged over the seeds.  The
+    profiles: 2000 m before the joint, no run-in, the coarsest grid allowed (1/(4 n_max))."""
     est = np.zeros(len(OCTAVES))
     for seed in seeds:
-        p = generate(RoadSpec(seed=seed, length_before=2000.0, length_after=0.0, taper=0.0, **spec_kw), W)
+        p = generate(RoadSpec(seed=seed, length_before=2000.0, length_after=0.0, taper=0.0, dx=0.25 / 2.83,
+                              **spec_kw), W)
         x = p.left[:p.grid.n_before + 1]
-        f, psd = signal.welch(x, fs=1.0 / p.dx, window="hann", nperseg=2 ** 14, detrend="constant")
+        f, psd = signal.welch(x, fs=1.0 / p.dx, window="hann", nperseg=2 ** 13, detrend="constant")
         df = f[1] - f[0]
         est += [psd[(f >= lo) & (f < hi)].sum() * df for lo, hi in OCTAVES]
-    return est / len(seeds) / np.array([reference(lo, hi) for lo, hi in OCTAVES])
+    return est / len(seeds)
+
+
+def _iso(gd_n0, w):
+    return np.array([_band_power(gd_n0, w, lo, hi) for lo, hi in OCTAVES])
 
 
 def test_psd_within_10_percent_of_the_class():
-    """Class B and a custom w = 2.5, 20 seeds of 2000 m (Welch, Hann, 780 m segments: 0.0013 cycles/m
-    bins, 49 or more per octave): each octave band's mean power within 10 % of the integral of ISO's
-    Gd(n).  The bands stay an octave inside ISO's band (0.011..2.83) where the 780 m segments do not
-    resolve the longest waves and the band's last harmonics leak past its top.  Why 10 %: each band
-    holds ~25 harmonics, and a band edge that cuts one in half is 2 %; the edge bins of the estimate
-    are 2 % of an octave's; the seeds' scatter of the band power (cross terms of harmonics closer than
-    a bin, estimate of the mean over 20 seeds) a few %.  The measured errors are printed (-s)."""
-    for kw in ({"profile": "B"}, {"profile": "custom", "Gd_n0": 1e-4, "waviness": 2.5}):
-        spec = RoadSpec(**kw)
-        ratios = _mean_band_ratios(kw, lambda lo, hi: _band_power(spec.Gd_n0, spec.waviness, lo, hi))
-        print(f"\n{kw}: estimate / ISO per octave {[round(float(r), 3) for r in ratios]}, "
-              f"worst {np.max(np.abs(ratios - 1)):.1%}")
-        assert np.all(np.abs(ratios - 1) <= 0.10), (kw, ratios)
-    # the criterion can fail: class B's profiles are not class A's (4 times the power) nor w = 2.5
-    ratios = _mean_band_ratios({"profile": "B"}, lambda lo, hi: _band_power(CLASSES["A"], 2.0, lo, hi), range(4))
-    assert np.all(ratios > 3)
-    ratios = _mean_band_ratios({"profile": "B"}, lambda lo, hi: _band_power(CLASSES["B"], 2.5, lo, hi), range(4))
-    assert np.max(np.abs(ratios - 1)) > 0.10
+    """Class B, 20 seeds of 2000 m (Welch, Hann, 690 m segments: 0.0014 cycles/m bins, 43 or more
+    per octave): each octave band's mean power within 10 % of the integral of ISO's Gd(n).  The
+    bands stay an octave inside ISO's band (0.011..2.83), below where the 690 m segments do not
+    resolve the longest waves and above where the band's last harmonics leak past its top.  Why
+    10 %: each band holds ~25 harmonics, and a band edge that cuts one in half is 2 %; the edge bins
+    of the estimate 2 % of an octave's; the seeds' scatter of the band power (harmonics closer than
+    a bin beat, the mean over 20 seeds) a few %.  The measured errors are printed (-s).  The
+    waviness's effect on the harmonics is checked in closed form below (a second spectrum here would
+    double this test's 10-20 s)."""
+    est = _band_estimates({"profile": "B"})
+    ratios = est / _iso(CLASSES["B"], 2.0)
+    print(f"\nclass B: estimate / ISO per octave {[round(float(r), 3) for r in ratios]}, "
+          f"worst {np.max(np.abs(ratios - 1)):.1%}")
+    assert np.all(np.abs(ratios - 1) <= 0.10), ratios
+    # the criterion can fail: these profiles are not class A's (4 times less power), nor of w = 2.5
+    assert np.all(est / _iso(CLASSES["A"], 2.0) > 3)
+    assert np.max(np.abs(est / _iso(CLASSES["B"], 2.5) - 1)) > 0.10
 
 
 def test_harmonics_carry_the_band_variance():
-    """sum a_k^2 / 2 = int Gd dn over [n_min, n_max] to 1e-4 (midpoint rule in ln n, du^2/24 ~ 3e-5),
-    the frequencies log-spaced (constant ratio) inside the band."""
+    """sum a_k^2 / 2 = int Gd dn over [n_min, n_max] to 1e-4 (midpoint rule in ln n, du^2/24 ~ 3e-5;
+    w = 1, 2, 2.5), each a_k^2 / 2 = Gd(n_k) dn_k to round-off, the frequencies log-spaced (constant
+    ratio) inside the band, the bands tiling it."""
+    for w in (2.0, 2.5, 1.0):
+        spec = RoadSpec(profile="custom", Gd_n0=256e-6, waviness=w)
+        n, dn, a, phi = harmonics(spec)
+        want = _band_power(spec.Gd_n0, w, spec.n_min, spec.n_max)
+        assert abs(np.sum(a ** 2) / 2 / want - 1) < 1e-4, w
+        assert np.allclose(a ** 2 / 2, spec.Gd_n0 * (n / N0) ** -w * dn, rtol=1e-13, atol=0)
     spec = RoadSpec(profile="C")
     n, dn, a, phi = harmonics(spec)
-    want = _band_power(spec.Gd_n0, 2.0, spec.n_min, spec.n_max)
-    assert abs(np.sum(a ** 2) / 2 / want - 1) < 1e-4
     assert np.allclose(n[1:] / n[:-1], n[1] / n[0], rtol=1e-12) and spec.n_min < n[0] < n[-1] < spec.n_max
     assert abs(dn.sum() / (spec.n_max - spec.n_min) - 1) < 1e-12
     assert np.all((phi >= 0) & (phi < 2 * math.pi))
@@ -206,6 +215,7 @@ def test_c_twin_equals_python(croad):
             print(f"\n{kw}: max |C - Python| = {diff:.3g} m = {diff / scale:.3g} of max |r| = {scale:.3g} m; "
                   f"bit-equal {np.count_nonzero(left == p.left)}/{left.size}")
             assert diff <= 1e-15 * scale, kw
+            assert left.tobytes() == p.left.tobytes(), kw
         else:
             assert np.all(left == 0) and np.all(p.left == 0)
     spec = RoadSpec(profile="B", seed=1)
@@ -231,6 +241,28 @@ def test_python_log_exp_are_pmaths(croad):
         assert not bad, f"{name}: {len(bad)} of {len(xs)} differ from pmath's C, e.g. {bad[:3]}"
         print(f"\n{name}: the C library's differs from pmath's on {sum(libm(x) != c(x) for x in xs)} of {len(xs)}")
     assert math.isinf(pmath.log(0.0)) and math.isnan(pmath.log(-1.0)) and pmath.exp(-math.inf) == 0.0
+
+
+def test_python_cos_array_is_pmaths(croad):
+    """cosim_common.pmath.cos_array (the harmonics' and the run-in's cos) gives pm_cos's bits below
+    2^20 pi/2: random arguments up to the 1e3 rad of the road's and far beyond, the multiples of pi/2
+    and their neighbours (the reduction's cancellations), the special cases below 9 pi/4; beyond
+    2^20 pi/2 (math.cos there) within an ulp.  np.cos differs from pm_cos on some (printed, -s)."""
+    pm_cos = croad.pm_cos
+    pm_cos.argtypes, pm_cos.restype = [ctypes.c_double], ctypes.c_double
+    rng = np.random.default_rng(29)
+    multiples = np.arange(-2000, 2001) * (math.pi / 2)
+    x = np.concatenate([rng.uniform(-10, 10, 50_000), rng.uniform(-1e3, 1e3, 50_000), rng.uniform(-1.6e6, 1.6e6, 20_000),
+                        multiples, np.nextafter(multiples, np.inf), np.nextafter(multiples, -np.inf),
+                        [0.0, -0.0, 1e-300, 1e-9, -1e-9, math.pi / 4, 3 * math.pi / 4, 5 * math.pi / 4, 7 * math.pi / 4,
+                         9 * math.pi / 4]])
+    got, want = pmath.cos_array(x), np.array([pm_cos(v) for v in x.tolist()])
+    bad = np.flatnonzero(got.view(np.uint64) != want.view(np.uint64))
+    assert bad.size == 0, f"{bad.size} of {x.size} differ, e.g. x = {x[bad[:3]]}"
+    print(f"\ncos: np.cos differs from pm_cos on {np.count_nonzero(np.cos(x) != want)} of {x.size}")
+    far = rng.uniform(2e6, 1e9, 2000)
+    assert np.all(np.abs(pmath.cos_array(far) - [pm_cos(v) for v in far.tolist()]) <= 2.3e-16)
+    assert pmath.cos_array(np.zeros((2, 3))).shape == (2, 3) and np.isnan(pmath.cos_array([math.inf]))[0]
 
 
 def test_c_splitmix64_phases_and_classes(croad):
