@@ -11,6 +11,8 @@ ISO 8608 displacement PSD (one-sided, in the spatial frequency n [cycles/m])::
     Gd(n) = Gd(n0) (n / n0)^-w ,   n0 = 0.1 cycles/m, w the waviness (2 for ISO's classes)
 
 with Gd(n0) the class's geometric mean: A 16e-6, B 64e-6, C 256e-6, D 1024e-6, E 4096e-6 m^3.
+Over the band [n_min, n_max] the variance is int Gd dn = Gd(n0) n0^2 (1/n_min - 1/n_max) for w = 2:
+an rms of 3.8 mm for class A over ISO's band 0.011..2.83 cycles/m, 7.6 mm for B, 15 mm for C.
 
 The synthetic profile, a sum of harmonics with random phases::
 
@@ -21,7 +23,8 @@ The synthetic profile, a sum of harmonics with random phases::
   exp(u_min + (k + 1/2) du) (its geometric midpoint), dn_k = e_{k+1} - e_k.  Why not linear: the
   band spans 2.4 decades and, for w = 2, the variance sits in the long waves (Gd dn ~ dn / n^2);
   200 linear bands would be 0.014 cycles/m wide, wider than the whole first octave
-  (0.011..0.022), and would make the profile periodic with period 1/dn = 71 m.  Log bands give
+  (0.011..0.022), and the profile would repeat its pattern every 1/dn = 71 m (over 1/dn every
+  harmonic's phase advances by the same angle).  Log bands give
   every octave the same ~25 harmonics (2.8 % relative width each, for K = 200 over ISO's band) and
   frequencies with no common period.  Each harmonic carries its band's variance Gd(n_k) dn_k
   (midpoint rule in ln n: for w = 2 a relative error of du^2/24 ~ 3e-5).
@@ -139,6 +142,10 @@ class RoadSpec:
     ``profile``: "flat", an ISO 8608 class "A" .. "E" (its Gd(n0); ``Gd_n0`` must then be left
     unset or equal it), or "custom" (``Gd_n0`` given).  Every value is checked here; a bad one
     raises `ParameterError` naming its key as the table writes it (``road.profile``, ...).
+
+    After the checks ``Gd_n0`` and ``dx`` hold the values in use (the class's Gd(n0), 0 for flat;
+    the default spacing): `dataclasses.replace` to another class or n_max must pass ``Gd_n0=None``
+    or ``dx=None`` again (else the old value is refused with a message saying so).
     """
 
     profile: str = parameter("flat", None, "flat, an ISO 8608 class A..E, or custom")
@@ -343,7 +350,8 @@ class RoadProfile:
     def elevation(self, z, track="left"):
         """Elevation [m] of ``track`` ("left" or "right") at z [m] (scalar or array): piecewise-linear
         between the nodes, 0 outside the grid."""
-        values = {"left": self.left, "right": self.right}[track]
+        require(track in ("left", "right"), "track", track, "'left' or 'right'", kind="argument")
+        values = self.left if track == "left" else self.right
         out = np.interp(np.asarray(z, dtype=np.float64), self.z, values, left=0.0, right=0.0)
         return float(out) if np.ndim(out) == 0 else out
 
@@ -426,6 +434,7 @@ def read_profile_csv(path, W, *, length_before=20.0, length_after=10.0, taper=3.
     for name, value, lo_open in (("length_before", length_before, False), ("length_after", length_after, False),
                                  ("taper", taper, False), ("dx", dx, True), ("max_spacing", max_spacing, True)):
         _finite_at_least(name, value, 0.0, "m", lo_open)
+    require(_number(W) and math.isfinite(W) and W >= 0, "W", W, ">= 0", "m")
     path = Path(path)
     try:
         with open(path, newline="") as f:

@@ -218,6 +218,12 @@ def test_c_twin_equals_python(croad):
             assert left.tobytes() == p.left.tobytes(), kw
         else:
             assert np.all(left == 0) and np.all(p.left == 0)
+    # dx = 0 in C: the default spacing, as None in Python
+    g = CGrid()
+    assert croad.road_make_grid(ctypes.byref(_cspec(RoadSpec(profile="B"), dx=0.0)), W, ctypes.byref(g)) == 0
+    assert (g.dx, g.n) == (generate(RoadSpec(profile="B"), W).dx, generate(RoadSpec(profile="B"), W).z.size)
+    code = croad.road_make_grid(ctypes.byref(_cspec(RoadSpec(profile="B"))), -0.1, ctypes.byref(g))
+    assert croad.road_error_key(code) == b"W"
     spec = RoadSpec(profile="B", seed=1)
     _, other, _ = _c_generate(croad, RoadSpec(profile="B", seed=2), W)
     assert np.max(np.abs(other - generate(spec, W).left)) > 1e-15 * np.max(np.abs(other))
