@@ -86,6 +86,10 @@ import numpy as np
 from cosim_common.parameters import ParameterError, parameter, require
 from cosim_common.pmath import cos_array as _cos, exp as _exp, log as _log
 
+__all__ = ["CLASSES", "GENERATOR", "HEADER_HELP", "N0", "ParameterError", "ProfileFileError", "RoadGrid",
+           "RoadProfile", "RoadSpec", "generate", "harmonics", "make_grid", "phase", "read_profile_csv",
+           "splitmix64", "write_profile_csv"]
+
 N0 = 0.1                      # ISO 8608 reference spatial frequency [cycles/m]
 CLASSES = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}  # Gd(n0), geometric mean [m^3]
 PROFILES = ("flat", *CLASSES, "custom")

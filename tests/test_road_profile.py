@@ -258,8 +258,8 @@ def test_python_cos_array_is_pmaths(croad):
     pm_cos.argtypes, pm_cos.restype = [ctypes.c_double], ctypes.c_double
     rng = np.random.default_rng(29)
     multiples = np.arange(-2000, 2001) * (math.pi / 2)
-    x = np.concatenate([rng.uniform(-10, 10, 50_000), rng.uniform(-1e3, 1e3, 50_000), rng.uniform(-1.6e6, 1.6e6, 20_000),
-                        multiples, np.nextafter(multiples, np.inf), np.nextafter(multiples, -np.inf),
+    x = np.concatenate([rng.uniform(-10, 10, 50_000), rng.uniform(-1e3, 1e3, 50_000),
+                        rng.uniform(-1.6e6, 1.6e6, 20_000), multiples, np.nextafter(multiples, np.inf), np.nextafter(multiples, -np.inf),
                         [0.0, -0.0, 1e-300, 1e-9, -1e-9, math.pi / 4, 3 * math.pi / 4, 5 * math.pi / 4, 7 * math.pi / 4,
                          9 * math.pi / 4]])
     got, want = pmath.cos_array(x), np.array([pm_cos(v) for v in x.tolist()])
