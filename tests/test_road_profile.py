@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import struct
 import subprocess
@@ -133,6 +134,7 @@ def test_same_seed_same_bits_other_seed_other_profile():
     c = generate(RoadSpec(profile="C", seed=8), W)
     assert np.max(np.abs(a.left - c.left)) > 0.1 * np.max(np.abs(a.left))
     assert a.describe()["generator"] == "splitmix64" and a.describe()["seed"] == 7
+    assert json.loads(json.dumps(a.describe()))["Gd_n0"] == 256e-6 and a.describe()["grid_dx"] == a.dx
 
 
 # --------------------------------------------------------------------------------------------------
@@ -224,6 +226,10 @@ def test_c_twin_equals_python(croad):
     assert (g.dx, g.n) == (generate(RoadSpec(profile="B"), W).dx, generate(RoadSpec(profile="B"), W).z.size)
     code = croad.road_make_grid(ctypes.byref(_cspec(RoadSpec(profile="B"))), -0.1, ctypes.byref(g))
     assert croad.road_error_key(code) == b"W"
+    g, left, _ = _c_generate(croad, RoadSpec(profile="B"), W)
+    g.n += 1                                           # an inconsistent grid: refused, nothing written
+    assert croad.road_generate(ctypes.byref(_cspec(RoadSpec(profile="B"))), ctypes.byref(g), left.ctypes.data,
+                               None) == 12
     spec = RoadSpec(profile="B", seed=1)
     _, other, _ = _c_generate(croad, RoadSpec(profile="B", seed=2), W)
     assert np.max(np.abs(other - generate(spec, W).left)) > 1e-15 * np.max(np.abs(other))
@@ -415,6 +421,7 @@ def test_csv_round_trip(tmp_path):
     path = write_profile_csv(tmp_path / "road_profile.csv", p)
     assert path.read_text().splitlines()[0] == "z_m,left_m,right_m"
     q = read_profile_csv(path, W, length_before=20.0, length_after=10.0, taper=0.0, dx=0.05)
+    assert json.loads(json.dumps(q.describe()))["file"] == str(path)
     assert q.z.tobytes() == p.z.tobytes()
     assert q.left.tobytes() == p.left.tobytes() and q.right.tobytes() == p.right.tobytes()
 

@@ -129,6 +129,9 @@ int road_generate(const road_spec *s, const road_grid *g, double *left, double *
     const int ib = g->n_before, iw = g->n_before + g->n_joint, n = g->n;
     double edge0, edgeW, end;
     if (e) return e;
+    if (g->n_before < 0 || g->n_joint < 0 || g->n_after < 0 || n != ib + g->n_joint + g->n_after + 1 ||
+        !(finite_(g->dx) && g->dx > 0.0) || !at_least(g->W, 0.0))
+        return ROAD_E_GRID;                          /* not a grid of road_make_grid */
     for (i = 0; i < n; i++) left[i] = 0.0;
     if (s->Gd_n0 > 0.0) {
         const int kn = s->n_harmonics;

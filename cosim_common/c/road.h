@@ -59,7 +59,11 @@ double road_phase(uint64_t u);                 /* 2 pi ((u >> 11) 2^-53) [rad] *
 int road_check(const road_spec *s);            /* 0 or the first bad parameter's code */
 int road_make_grid(const road_spec *s, double W, road_grid *g);   /* 0 or an error code */
 double road_grid_z(const road_grid *g, int i); /* node i [m] (road.py RoadGrid.z) */
-/* the elevation [m] of both tracks at the grid's g->n nodes (right may be NULL); 0 or an error code */
+/* the elevation [m] of both tracks at the grid's g->n nodes (right may be NULL); 0 or an error code
+ * (ROAD_E_GRID: g is not consistent, e.g. n != n_before + n_joint + n_after + 1).  The grid comes from
+ * road_make_grid rather than (x0, dx, n): it puts nodes exactly at z = 0 and z = W (node i is
+ * (i - n_before) dx before the exit edge, W + (i - n_before - n_joint) dx from it on), which
+ * x0 + i dx cannot in general (W is rarely a multiple of the ulp of z near the grid's far end). */
 int road_generate(const road_spec *s, const road_grid *g, double *left, double *right);
 
 #ifdef __cplusplus
