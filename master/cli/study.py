@@ -45,8 +45,15 @@ def add_parser(sub):
                     "them as a grid (cartesian product, the first outermost). Names and units: speed km/h, "
                     "gap mm, k1 kN/mm, position 1..8, wheel_x m, belt on|off, patch variable|static, dt s, "
                     "d_in, d_out, x_monitor m, ref_speed_kmh, vehicle.<field>, joint.<field> (SI).")
-    p.add_argument("study", nargs="?", choices=[*STUDIES, "all"],
-                   help="positions (1..8), speed (10..120 km/h), gap (20..80 mm), k1 (20..160 kN/mm), all")
+    p.add_argument("study", nargs="?", choices=[*STUDIES, "all", "roughness"],
+                   help="positions (1..8), speed (10..120 km/h), gap (20..80 mm), k1 (20..160 kN/mm), all; "
+                        "roughness: --samples road profiles of --class (road.seed 0 .. N-1; with --monolithic), "
+                        "their μ and IM statistics (roughness.json, roughness.png)")
+    p.add_argument("--class", dest="road_class", choices=("A", "B", "C", "D", "E"), default=None,
+                   help="study roughness: the ISO 8608 class of the profiles (default: the scenario's [road] "
+                        "profile, else B)")
+    p.add_argument("--samples", type=int, default=20, metavar="N",
+                   help="study roughness: number of profiles (default 20)")
     p.add_argument("--values", nargs="+", action=_ValuesAction, metavar="V",
                    help="values of the study's parameter, or of the --param before it")
     p.add_argument("--param", action=_ParamAction, metavar="NAME", help="sweep this parameter (repeatable: a grid)")
@@ -68,8 +75,13 @@ def cmd_study(args):
     from master.evaluation.summary import json_safe
 
     refuse_inert(args, args.monolithic, args.fatigue)
-    specs = study.study_specs(args.study, args.values, args.grid or ())
     base = scenario_input(args)
+    if args.study == "roughness":
+        from master.study.plan import roughness_input, roughness_specs
+        specs = roughness_specs(args.samples, args.values, args.grid or ())
+        base = roughness_input(base, args.road_class)
+    else:
+        specs = study.study_specs(args.study, args.values, args.grid or ())
     base_sc = base.build()  # bad base options: exit 2 before anything runs
     import os
 
@@ -85,12 +97,17 @@ def cmd_study(args):
     finally:
         executor.close()
     res = job.result
+    rough = _roughness_files(args, res, job) if args.study == "roughness" else None
     if args.json:
         print(json.dumps(json_safe({"points": res.points, "runs": {"computed": res.computed, "reused": res.reused,
                                                                    "unreadable_lines": res.unreadable},
-                          "wall_time_s": res.wall_time, "interrupted": res.interrupted})))
+                          "wall_time_s": res.wall_time, "interrupted": res.interrupted,
+                          **({"roughness": rough} if rough is not None else {})})))
     else:
         print(study.format_study_table(res.points))
+        if rough:
+            from master.study.roughness import format_characteristics
+            print("\n" + format_characteristics(rough))
         print(f"\n{len(res.points)} points ({job.failed_points} failed); {res.computed} crossings computed, "
               f"{res.reused} reused, {res.wall_time:.1f} s")
         if res.unreadable:
@@ -103,3 +120,27 @@ def cmd_study(args):
     if res.interrupted:
         print("interrupted: finished points are stored; rerun with --resume to complete", file=sys.stderr)
     return job.exit_status
+
+
+def _roughness_files(args, res, job):
+    """The roughness study's statistics (`master.study.roughness.characteristics`), written with --out
+    as roughness.json and roughness.png (a file that cannot be written is named in job.failed)."""
+    from pathlib import Path
+
+    from master.evaluation.summary import json_safe
+    from master.study.roughness import characteristics, plot_distributions
+
+    ch = characteristics(res.points)
+    if args.out and ch:
+        out = Path(args.out)
+        try:
+            (out / "roughness.json").write_text(json.dumps(json_safe(ch), indent=1) + "\n")
+            job.written.append(out / "roughness.json")
+        except OSError as exc:
+            job.failed.append(("roughness.json", exc.strerror or str(exc)))
+        if not args.no_plots and not res.interrupted:
+            try:
+                job.written += plot_distributions(out, res.points, ch)
+            except (OSError, ValueError, RuntimeError) as exc:
+                job.failed.append(("roughness plots", getattr(exc, "strerror", None) or str(exc)))
+    return ch

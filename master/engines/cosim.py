@@ -30,7 +30,7 @@ from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, read_static_loads, simulate
 from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
 from master.coupling.history import History
-from master.inputs.scenario import Scenario, check_exchanges, steps_per
+from master.inputs.scenario import Scenario, ScenarioError, check_exchanges, steps_per
 from master.coupling.simulator import InterfaceError, SimulatorError
 from master.coupling.fmus import check_fmu, open_simulator
 
@@ -70,6 +70,10 @@ class CosimOptions:
         """The communication step fits the scenario: a multiple of a given dt, and short enough that
         the coupling exchanges at least `scenario.MIN_EXCHANGES` times while a tire patch is on the
         joint, at the crossing's and the reference run's speed; returns self."""
+        if sc.road.rough:  # (issue 28: the FMUs' interface has no road yet; the monolithic engine has it)
+            what = f"file = {sc.road.file!r}" if sc.road.file else f"profile = {sc.road.spec.profile!r}"
+            raise ScenarioError(f"[road] {what}: the vehicle FMUs do not carry a road profile yet; run a rough "
+                                f"road with --monolithic")
         sc.internal_step_within(self.step)
         for kmh in sc.speeds:
             check_exchanges(sc, self.step, "step", kmh)

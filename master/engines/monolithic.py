@@ -78,8 +78,14 @@ def joint_stepper(sc: Scenario):
 
 
 def make_vehicle(sc: Scenario):
-    """The vehicle physics of a scenario, in static equilibrium at the start."""
-    return Vehicle(sc.vehicle, sc.surface, sc.run_params())
+    """The vehicle physics of a scenario, in static equilibrium at the start (on flat ground: a rough
+    road's run-in starts at 0 ahead of the vehicle, `master.inputs.road.check_road`)."""
+    veh = Vehicle(sc.vehicle, sc.surface, sc.run_params())
+    road = sc.road.profile(sc.W)
+    if road is not None:
+        veh.set_road(road.x0, road.dx, road.left, road.right)
+        veh.reset()
+    return veh
 
 
 @dataclass(frozen=True)

@@ -166,7 +166,7 @@ class PlotWorker:
 
 def write_run_files(out_dir, c):
     """A crossing's histories into ``out_dir``, one file at a time, so that a file that cannot be
-    written costs only itself: crossing.csv, reference.csv (the plots are `PlotWorker`'s,
+    written costs only itself: crossing.csv, reference.csv, on a rough road road_profile.csv (the plots are `PlotWorker`'s,
     summary.json the job's last file, `write_json_file`).  Returns (paths written, [(what, reason)]
     not written)."""
     from master.evaluation import report
@@ -181,6 +181,10 @@ def write_run_files(out_dir, c):
     if c.reference_history is not None:
         _attempt(out, written, failed, "reference.csv", report.write_history_csv, out / "reference.csv",
                  c.reference_history)
+    if c.scenario.road.rough:  # the profile the vehicle drove on (issue 28)
+        from master.inputs.road import write_road_csv
+        _attempt(out, written, failed, "road_profile.csv", write_road_csv, out / "road_profile.csv",
+                 c.scenario.road, c.scenario.W)
     return written, failed
 
 

@@ -57,6 +57,8 @@ def run_summary(sc, mode, run_peaks=None, ref_peaks=None, steps=0, wall_time=0.0
     if fatigue is not None:
         summary["fatigue"] = fatigue
     summary["scenario"] = dataclasses.asdict(sc)
+    if sc.road.rough:  # the road's spec resolved, its generator, its extent (issue 28)
+        summary["road"] = sc.road.describe(sc.W)
     if error is not None:
         summary["error"] = error
     return summary

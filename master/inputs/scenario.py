@@ -6,6 +6,7 @@ parameter tables (docs/model.md §7):
     [vehicle]          # any field of vehicle_fmu.params.VehicleParams, e.g. m_C = 15600.0
     [joint]            # any field of mbej_fmu.params.MBEJParams, e.g. B = 0.06, k1 = 6.0e7
     [fatigue]          # any field of master.evaluation.fatigue.FatigueOptions, e.g. detail_category = 71
+    [road]             # the decks' roughness: profile = "B", seed, ... or file (master.inputs.road)
     [run]              # speed_kmh, wheel_x, position, belt, patch, dt, d_in, d_out, x_monitor,
                        # ref_speed_kmh, reference, and the joint-surface mechanisms
                        # (docs/model.md §3): bridging, patch_length, dh (5 values) or dh_1..dh_5,
@@ -32,6 +33,7 @@ from vehicle_fmu import validity
 from vehicle_fmu.params import DT_MAX, N_CB, OFFSETS, RunParams, SurfaceParams, VehicleParams
 
 from master.inputs.fatigue_options import FatigueOptions
+from master.inputs.road import Road, check_road, road_from_table
 from master.inputs.files import MAX_INPUT_BYTES, read_input_file  # noqa: F401 (re-exported)
 from master.inputs.checks import (MIN_EXCHANGES, ScenarioError, check_exchanges, check_joint,  # noqa: F401 (re-exported)
                               check_joint_ranges, check_surface, check_tires, check_vehicle, check_zhai,
@@ -62,6 +64,7 @@ class Scenario:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     joint: MBEJParams = field(default_factory=MBEJParams)
     fatigue: FatigueOptions = field(default_factory=FatigueOptions)
+    road: Road = field(default_factory=Road)  # the decks' roughness (master.inputs.road; flat by default)
     speed_kmh: float = parameter(60.0, "km/h", "driving speed")
     wheel_x: float = parameter(6.0, "m", "lateral path of the left-rear wheel (basic: L_Z / 2)")
     belt: bool = parameter(True, None, "belt rigid displacement on")
@@ -127,6 +130,7 @@ class Scenario:
                 f"such that the front tire starts on the approach deck, d_in >= r0 = {r0} m")
         require(self.d_out >= r0, "d_out", self.d_out,
                 f"such that the run crosses the joint (the rear tire must leave it), d_out >= r0 = {r0} m")
+        check_road(self.road, self.W, self.d_in)
         self.run_params()  # bridging
         check_joint(self.joint)
         check_tires(self.vehicle, self.belt, self.patch == "variable")
@@ -218,7 +222,12 @@ class Scenario:
                          bridging=self.bridging, patch_supported=(self.patch_length == "supported"))
 
     def at_reference_speed(self):
-        """The same scenario at the reference speed (10 km/h): the run that gives y_s for IM."""
+        """The same scenario at the reference speed (10 km/h): the run that gives y_s for IM.  On a
+        rough road the reference runs on flat decks from the default start: y_s is the joint's
+        response to the static loads, and the road's roughness part of the dynamic loading measured
+        against it (so a study's profiles share one reference, and it does not drive 20 m at 10 km/h)."""
+        if self.road.rough:
+            return replace(self, speed_kmh=self.ref_speed_kmh, road=Road(), d_in=_D_IN_DEFAULT)
         return replace(self, speed_kmh=self.ref_speed_kmh)
 
     @property
@@ -226,7 +235,8 @@ class Scenario:
         return validity.wheel_paths(self.vehicle, self.wheel_x)
 
 
-TABLES = ("vehicle", "joint", "run", "fatigue")
+TABLES = ("vehicle", "joint", "run", "fatigue", "road")
+_D_IN_DEFAULT = Scenario.__dataclass_fields__["d_in"].default
 RUN_KEYS = ("speed_kmh", "wheel_x", "position", "belt", "patch", "dz", "dt", "d_in", "d_out", "x_monitor",
             "ref_speed_kmh", "reference", "bridging", "patch_length", "dh", *OFFSETS)
 STRING_KEYS = ("patch", "patch_length", "reference")
@@ -285,12 +295,16 @@ class ScenarioInput:
     def build(self) -> Scenario:
         return build_scenario(self.tables, **self.options)
 
-    def with_values(self, run=None, vehicle=None, joint=None):
-        """A copy with run options and vehicle/joint fields (SI) replaced, as a study point does.
+    def with_values(self, run=None, vehicle=None, joint=None, road=None):
+        """A copy with run options, vehicle/joint fields (SI) and [road] keys replaced, as a study point does.
 
         A new ``position`` replaces a wheel path given anywhere, a new ``wheel_x`` a position, and
         ``x_monitor = "none"`` restores the default monitor point."""
         tables = copy.deepcopy(self.tables)
+        if road:  # a road key of the point's (road.seed, road.profile ...) over the file's [road]
+            tables["road"] = {**tables.get("road", {}), **road}
+            if "profile" in road and "Gd_n0" not in road:
+                tables["road"].pop("Gd_n0", None)  # another class: its own Gd(n0)
         options = {k: v for k, v in self.options.items() if v is not None}
         options["vehicle"] = {**(options.get("vehicle") or {}), **(vehicle or {})}
         options["joint"] = {**(options.get("joint") or {}), **(joint or {})}
@@ -393,7 +407,7 @@ def build_scenario(data=None, **overrides):
         else:
             require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value, "a number")
             kwargs[key] = float(value)
-    return Scenario(vehicle=vehicle, joint=joint, fatigue=fatigue, **kwargs)
+    return Scenario(vehicle=vehicle, joint=joint, fatigue=fatigue, road=road_from_table(values["road"]), **kwargs)
 
 
 def load_scenario_file(path, label="--scenario file"):

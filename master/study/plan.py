@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.params import VehicleParams
 
+from master.inputs.road import KEYS as ROAD_KEYS
 from master.inputs.scenario import ScenarioError, ScenarioInput
 
 # name -> (ScenarioInput option, unit shown in tables and plots)
@@ -49,6 +50,10 @@ def check_param_name(name):
     if name in PARAMETERS:
         return name
     table, _, fld = name.partition(".")
+    if table == "road" and fld:
+        if fld in ROAD_KEYS:
+            return name
+        raise ScenarioError(f"unknown study parameter {name!r}: [road] has {', '.join(ROAD_KEYS)}")
     if table in ("vehicle", "joint") and fld:
         cls = VehicleParams if table == "vehicle" else MBEJParams
         names = [f.name for f in dataclasses.fields(cls)]
@@ -56,7 +61,7 @@ def check_param_name(name):
             return name
         raise ScenarioError(f"unknown study parameter {name!r}: [{table}] has {', '.join(names)}")
     raise ScenarioError(f"unknown study parameter {name!r}; allowed: {', '.join(PARAMETERS)}, "
-                        f"vehicle.<field>, joint.<field> (SI)")
+                        f"vehicle.<field>, joint.<field> (SI), road.<key>")
 
 
 def parse_value(text):
@@ -73,7 +78,7 @@ def parse_value(text):
         return text
 
 
-TEXT_PARAMETERS = ("belt", "patch", "reference", "patch_length")  # the others take numbers
+TEXT_PARAMETERS = ("belt", "patch", "reference", "patch_length", "road.profile", "road.file")  # the others: numbers
 
 
 def check_values(name, values):
@@ -158,11 +163,47 @@ def study_specs(study=None, values=None, grid=()):
 
 def point_input(base: ScenarioInput, params) -> ScenarioInput:
     """The scenario input of one point: the base input with the point's values."""
-    run, vehicle, joint = {}, {}, {}
+    run, tables = {}, {"vehicle": {}, "joint": {}, "road": {}}
     for name, value in params.items():
         if name in PARAMETERS:
             run[PARAMETERS[name][0]] = value
         else:
             table, _, fld = name.partition(".")
-            (vehicle if table == "vehicle" else joint)[fld] = value
-    return base.with_values(run=run, vehicle=vehicle, joint=joint)
+            tables[table][fld] = value
+    return base.with_values(run=run, **tables)
+
+
+def roughness_specs(samples, values=None, grid=()):
+    """The roughness study (issue 28): the --param axes given, then ``road.seed`` 0 .. samples-1 (the
+    innermost axis: one profile per seed of the base scenario's class)."""
+    from cosim_common.parameters import integer
+
+    integer("samples", samples, 1)
+    if values is not None:
+        raise ScenarioError("study roughness takes --samples N, not --values (give --param NAME --values ... "
+                            "for a grid of other parameters)")
+    axes = [ax for spec in (study_specs(None, None, grid) if grid else []) for ax in spec.axes]
+    if any(name == "road.seed" for name, _ in axes):
+        raise ScenarioError("study roughness sweeps road.seed itself (--samples): do not give --param road.seed")
+    return [StudySpec("roughness", (*axes, ("road.seed", tuple(range(samples)))))]
+
+
+def roughness_input(base: ScenarioInput, road_class=None) -> ScenarioInput:
+    """The base input of a roughness study: its [road] of ``road_class`` (else the scenario's rough
+    profile, else class B), and, unless the scenario gives d_in, the vehicle starting where the rough
+    stretch starts (d_in = length_before)."""
+    from cosim_common.road import RoadSpec
+
+    given = base.tables.get("road", {})
+    if "file" in given:
+        raise ScenarioError("study roughness draws profiles of a class; the scenario's [road] file is one measured "
+                            "profile (run it with mbej-cosim run)")
+    road = {}
+    if road_class is not None:
+        road = {"profile": road_class}
+    elif given.get("profile", "flat") == "flat":
+        road = {"profile": "B"}
+    run = {}
+    if base.tables.get("run", {}).get("d_in") is None and base.options.get("d_in") is None:
+        run["d_in"] = float(base.tables.get("road", {}).get("length_before", RoadSpec().length_before))
+    return base.with_values(run=run, road=road)
