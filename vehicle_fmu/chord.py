@@ -67,6 +67,34 @@ def line_interval(r0, A, g):
     return lo, hi, dlo, dhi
 
 
+def line_cap_max(r0, base, g, origin, lo, hi):
+    """Largest value on [lo, hi] of the line base + g (xi - origin) minus the circle cap h(xi).
+
+    The line minus the cap is concave with its top where h'(xi) = g, xi = g r0 / sqrt(1 + g^2); the
+    maximum on the interval is there or at the nearer end.  Used for the virtual surfaces of bridged
+    gaps and for the sloped road pieces on the decks (`vehicle_fmu.tread`)."""
+    xs = g * r0 / math.sqrt(1.0 + g * g)
+    xs = lo if xs < lo else (hi if xs > hi else xs)
+    return base + g * (xs - origin) - (r0 - math.sqrt(r0 * r0 - xs * xs))
+
+
+def line_contact(r0, A, g, lo, hi):
+    """Length [m] of {xi in [lo, hi]: A + g xi > h(xi)} and its derivative with respect to A [-]
+    (ends at lo, hi fixed), or None if it is empty."""
+    I1 = line_interval(r0, A, g)
+    if I1 is None:
+        return None
+    alpha, beta = I1[0], I1[1]
+    dalpha, dbeta = I1[2], I1[3]
+    if lo >= alpha:
+        alpha, dalpha = lo, 0.0
+    if hi <= beta:
+        beta, dbeta = hi, 0.0
+    if beta > alpha:
+        return beta - alpha, dbeta - dalpha
+    return None
+
+
 def S_int(r2, r0, x):
     """Integral of sqrt(r0^2 - xi^2) from 0 to x."""
     return 0.5 * (x * math.sqrt(r2 - x * x) + r2 * asin(x / r0))

@@ -9,6 +9,7 @@ It is the code the native FMU runs.  The library is loaded by `vehicle_fmu.kerne
 from __future__ import annotations
 
 import ctypes
+import weakref
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from .params import N_CB, PARAMETERS
 from .tire import FlexibleRollerTire
 
 _MSG = 1024  # message buffer [bytes]
-EPARAM, ECALIB = 3, 4  # vehicle.h
+EPARAM, ECALIB, EARG = 3, 4, 5  # vehicle.h
 
 
 class CompiledBackend:
@@ -55,6 +56,7 @@ class CompiledBackend:
         self._scratch = np.zeros(3 * N_CB + 3)
         s0 = self._scratch.ctypes.data
         self._sp = [ctypes.c_void_p(s0 + 8 * k) for k in (0, N_CB, 2 * N_CB, 2 * N_CB + 3)]
+        self._road_finalizer = None
 
     def _text(self):
         return self._msg.value.decode("utf-8", "replace")
@@ -64,6 +66,25 @@ class CompiledBackend:
             self._lib.vk_error_text(self._p, rc, self._msg, _MSG)
             raise FloatingPointError(self._text())
         raise RuntimeError(f"vehicle kernel returned {rc}: {self._text()}")
+
+    def set_road(self, road):
+        """The road profile (x0, dx, n, (left, right)) or None: the kernel's own copy, kept for this array
+        (kernel.c's table) and freed with it."""
+        lib = self._lib
+        if road is None:
+            lib.vk_set_road(self._p, 0.0, 0.0, 0, None, None, None, 0)
+            return
+        x0, dx, n, (left, right) = road
+        lv, rv = np.ascontiguousarray(left, float), np.ascontiguousarray(right, float)
+        rc = lib.vk_set_road(self._p, x0, dx, n, ctypes.c_void_p(lv.ctypes.data), ctypes.c_void_p(rv.ctypes.data),
+                             self._msg, _MSG)
+        if rc == EARG:
+            raise ValueError(self._text())
+        if rc:
+            raise RuntimeError(f"vk_set_road returned {rc}: {self._text()}")
+        if self._road_finalizer is None:
+            # the table's entry must go before the array's memory does (another array could get its address)
+            self._road_finalizer = weakref.finalize(self.state.array, lib.vk_road_free, self._p)
 
     def reset(self):
         rc = self._lib.vk_reset(self._p, None, 0)
@@ -109,18 +130,24 @@ class CompiledBackend:
 
     def surface(self, zk, by, bv, tau=0.0):
         """The C model's surface under a tire, in the form of `PythonBackend.surface`."""
+        return self.surface_of(-1, zk, by, bv, tau)[:4]
+
+    def surface_of(self, w, zk, by, bv, tau=0.0):
+        """The C model's surface under tire w (-1: flat decks), in the form of `PythonBackend.surface_of`."""
         nmax, gmax = layout.NSEG_MAX, layout.NSEG_MAX - 1
-        counts = np.zeros(2, np.int64)
+        counts = np.zeros(3, np.int64)
         segs, tags = np.zeros((nmax, 4)), np.zeros(nmax, np.int64)
         gaps, gtags = np.zeros((gmax, 8)), np.zeros((gmax, 2), np.int64)
+        ramps = np.zeros((layout.NRAMP_MAX, 4))
         byv, bvv = np.ascontiguousarray(by, float), np.ascontiguousarray(bv, float)
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
-        self._lib.vk_surface(self._p, float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
-                                       ptr(tags), ptr(gaps), ptr(gtags))
-        ns, ng = int(counts[0]), int(counts[1])
+        self._lib.vk_surface(self._p, int(w), float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
+                             ptr(tags), ptr(gaps), ptr(gtags), ptr(ramps))
+        ns, ng, nr = int(counts[0]), int(counts[1]), int(counts[2])
         seg_list = [(*map(float, segs[k]), int(tags[k])) for k in range(ns)]
         tag_list = [int(t) for t in tags[:ns]]
+        ramp_list = [tuple(map(float, ramps[k])) for k in range(nr)]
         if self.state.array.item(layout.OFFSET["USE_GAPS"]) == 0.0:
-            return seg_list, tag_list, None, None
+            return seg_list, tag_list, None, None, ramp_list
         return (seg_list, tag_list, [tuple(map(float, gaps[k])) for k in range(ng)],
-                [tuple(int(v) for v in gtags[k]) for k in range(ng)])
+                [tuple(int(v) for v in gtags[k]) for k in range(ng)], ramp_list)

@@ -38,8 +38,8 @@ def _bind(lib):
         "vk_layout": ([], s),
         "vk_source_hash": ([], s),
         "vk_build_flags": ([], s),
-        "vk_tread_force": ([p, d, d, n, p, n, p, p, p, p, p, p], n),
-        "vk_tire_contact": ([p, d, d, n, p, n, p, d, p, p, p], n),
+        "vk_tread_force": ([p, d, d, n, p, n, p, n, p, p, p, p, p, p], n),
+        "vk_tire_contact": ([p, d, d, n, p, n, p, n, p, d, p, p, p], n),
         "vk_tire_calibrate": ([p, d, d, d, d, d, n, n, d, n, p, p, n], n),
         "vk_brentq": ([p, d, d, d, d, n, p], d),
         "vk_repr": ([d, p, n], None),
@@ -51,7 +51,10 @@ def _bind(lib):
         "vk_advance_span": ([p, n, d, p, n], n),
         "vk_error_text": ([p, n, p, n], None),
         "vk_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
-        "vk_surface": ([p, d, p, p, d, p, p, p, p, p], None),
+        "vk_surface": ([p, n, d, p, p, d, p, p, p, p, p, p], None),
+        "vk_set_road": ([p, d, d, n, p, p, p, n], n),
+        "vk_road_free": ([p], None),
+        "vk_has_road": ([p], n),
     }
     for name, (args, res) in sigs.items():
         fn = getattr(lib, name)
@@ -81,44 +84,45 @@ def _tire_array(tire):
     return np.array([float(getattr(tire, attr)) for _, attr in _layout.TIRE_FIELDS])
 
 
-def _lists(segs, gaps):
+def _lists(segs, gaps, ramps=None):
     import numpy as np
     s = np.array([x[:4] for x in segs], float).reshape(-1, 4)
     g = np.array(list(gaps or ()), float).reshape(-1, 8)
-    return s, g
+    r = np.array(list(ramps or ()), float).reshape(-1, 4)
+    return s, g, r
 
 
 def _ptr(a):
     return ctypes.c_void_p(a.ctypes.data)
 
 
-def tread_force(tire, c_minus_fb, ydot_w, segs, gaps=None):
+def tread_force(tire, c_minus_fb, ydot_w, segs, gaps=None, ramps=None):
     """The kernel's `FlexibleRollerTire._tread_force` with every output: returns
     ``(F, dF_dd, f, a, out, dout, gout, dgout)`` (out, dout per segment; gout, dgout (n_gaps, 2))."""
     import numpy as np
     lib = library()
-    s, g = _lists(segs, gaps)
+    s, g, r = _lists(segs, gaps, ramps)
     t = _tire_array(tire)
     res = np.zeros(6)
     out, dout = np.zeros(len(s)), np.zeros(len(s))
     gout, dgout = np.zeros((len(g), 2)), np.zeros((len(g), 2))
-    rc = lib.vk_tread_force(_ptr(t), c_minus_fb, ydot_w, len(s), _ptr(s), len(g), _ptr(g), _ptr(res), _ptr(out),
-                              _ptr(dout), _ptr(gout), _ptr(dgout))
+    rc = lib.vk_tread_force(_ptr(t), c_minus_fb, ydot_w, len(s), _ptr(s), len(g), _ptr(g), len(r), _ptr(r),
+                            _ptr(res), _ptr(out), _ptr(dout), _ptr(gout), _ptr(dgout))
     if rc:
         raise ValueError(f"vk_tread_force returned {rc} ({len(s)} segments, {len(g)} gaps)")
     return res[0], res[1], res[2], res[3], out, dout, gout, dgout
 
 
-def contact(tire, y_w, ydot_w, segs, f_b_guess, gaps=None):
+def contact(tire, y_w, ydot_w, segs, f_b_guess, gaps=None, ramps=None):
     """The kernel's `FlexibleRollerTire.contact`: returns ``(F, f_b, a, out, gout)``."""
     import numpy as np
     lib = library()
-    s, g = _lists(segs, gaps)
+    s, g, r = _lists(segs, gaps, ramps)
     t = _tire_array(tire)
     res = np.zeros(3)
     out, gout = np.zeros(len(s)), np.zeros((len(g), 2))
-    rc = lib.vk_tire_contact(_ptr(t), y_w, ydot_w, len(s), _ptr(s), len(g), _ptr(g), f_b_guess, _ptr(res), _ptr(out),
-                          _ptr(gout))
+    rc = lib.vk_tire_contact(_ptr(t), y_w, ydot_w, len(s), _ptr(s), len(g), _ptr(g), len(r), _ptr(r), f_b_guess,
+                             _ptr(res), _ptr(out), _ptr(gout))
     if rc == 2:
         raise FloatingPointError(f"belt displacement did not converge (bracket {res[0]!r}..{res[1]!r})")
     if rc:

@@ -19,6 +19,9 @@ from .params import N_CB, PARAMETERS
 LAYOUT_VERSION = 2
 N_DOF = 7        # vehicle degrees of freedom [-]
 NSEG_MAX = 7     # surface segments under a tire: approach deck, 5 centre-beam tops, exit deck
+# sloped road pieces under a tire (both decks together): the grid points within the patch |xi| <= r0
+# plus 2, so a road profile must have dx >= 2 r0 / (NRAMP_MAX - 4) (8.75 mm for r0 = 0.5425 m)
+NRAMP_MAX = 128
 N_PARAMS = len(PARAMETERS)
 
 # one tire's calibrated constants (FlexibleRollerTire's attributes): the contact reads the first ten
@@ -115,7 +118,7 @@ def offset_of(source):
 
 def layout_text():
     """The layout as the C library reports it (``vk_layout()``): ``version=.. size=.. NAME=offset ...``."""
-    items = [f"version={LAYOUT_VERSION}", f"size={SIZE}", f"tire_n={TIRE_N}", f"nseg_max={NSEG_MAX}",
+    items = [f"version={LAYOUT_VERSION}", f"size={SIZE}", f"tire_n={TIRE_N}", f"nseg_max={NSEG_MAX}", f"nramp_max={NRAMP_MAX}",
              f"n_cb={N_CB}", f"n_params={N_PARAMS}"]
     items += [f"T_{name}={k}" for k, (name, _) in enumerate(TIRE_FIELDS)]
     items += [f"{name}={OFFSET[name]}" for name, _, _ in BLOCKS]

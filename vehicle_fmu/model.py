@@ -35,6 +35,8 @@ setup, the contact and the steps; this class does the bookkeeping and is the pub
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim_common import clock
@@ -43,7 +45,7 @@ from cosim_common.parameters import require
 from . import kernel as _kernel
 from .assembly import static_tire_loads, vehicle_matrices, wheel_paths  # noqa: F401  (the public API)
 from .compiled import CompiledBackend
-from .layout import N_DOF  # noqa: F401
+from .layout import N_DOF, NRAMP_MAX  # noqa: F401
 from .params import N_CB, RunParams, SurfaceParams, VehicleParams, parameter_vector
 from .python_backend import PythonBackend
 from .state import VehicleState
@@ -129,12 +131,53 @@ class Vehicle:
         self.Minv = self.state.Minv
         self.C, self.K, self.T = self.state.C, self.state.K, self.state.T
         self.M = np.diag(self.state.M_diag)
+        self.road = None  # (x0, dx, left, right) as set_road was given it, or None
         self.reset()
 
     X = _View("DOF displacements (7,) [m, rad] (a view updated in place)")
     V = _View("DOF velocities (7,) (a view updated in place)")
     A = _View("DOF accelerations (7,) of the last evaluation (a view)")
     A_prev = _View("accelerations of the step before (7,) (a view)")
+
+    # ------------------------------------------------------------------ the road
+    def set_road(self, x0, dx=None, left=None, right=None):
+        """The road profile under the decks (issue 28), or ``set_road(None)``: flat decks (the default).
+
+        The elevation [m, up +] on the grid z_j = x0 + j dx (j = 0 .. n-1) [m] of each wheel track:
+        ``left`` for FL and RL, ``right`` for FR and RR (n values each), linear between grid points,
+        0 outside the grid and over the joint (0 <= z <= W; the centre-beam tops do not change).  It
+        adds to the decks' offsets (the exit deck's ``exit_step``); the decks stay rigid and at rest.
+        A parameter, not state: `get_state` / `set_state` leave it alone, a pickled copy carries it.
+        `reset` evaluates the contact on it (static equilibrium is that of flat ground).  Refused:
+        non-finite values, dx <= 0, fewer than 2 points, tracks of different lengths, and a dx so
+        fine that a patch would hold more than `vehicle_fmu.layout.NRAMP_MAX` pieces
+        (dx >= 2 r0 / (NRAMP_MAX - 4))."""
+        if x0 is None:
+            self._backend.set_road(None)
+            self.road = None
+        else:
+            x0 = require(_finite(x0), "x0", x0, "a finite number", "m", kind="argument")
+            dx = require(_finite(dx) and dx > 0.0, "dx", dx, "> 0", "m", kind="argument")
+            dx_min = 2.0 * self.vp.r0 / (NRAMP_MAX - 4)
+            require(dx >= dx_min, "dx", dx, f">= 2 r0 / {NRAMP_MAX - 4} = {dx_min!r} (at most {NRAMP_MAX} road "
+                    "pieces under a tire)", "m", kind="argument")
+            tracks = []
+            for name, v in (("left", left), ("right", right)):
+                a = np.asarray(v, dtype=float)
+                require(a.ndim == 1 and a.size >= 2, f"len({name})", a.size if a.ndim == 1 else a.shape,
+                        ">= 2 (a 1-D array of grid values)", kind="argument")
+                bad = np.flatnonzero(~np.isfinite(a))
+                if bad.size:
+                    k = int(bad[0])
+                    require(False, f"{name}[{k}]", float(a[k]), "a finite number", "m", kind="argument")
+                tracks.append(a.copy())
+            require(tracks[1].size == tracks[0].size, "len(right)", tracks[1].size,
+                    f"len(left) = {tracks[0].size}", kind="argument")
+            self._backend.set_road((float(x0), float(dx), int(tracks[0].size),
+                                    tuple(t.tolist() for t in tracks)))
+            self.road = (float(x0), float(dx), tracks[0], tracks[1])
+        self.state.stale = True
+        return self
 
     # ------------------------------------------------------------------ state
     def reset(self):
@@ -290,6 +333,14 @@ class Vehicle:
         the supports before and after each (both None unless bridging > 0 or patch_supported)."""
         return self._backend.surface(zk, by, bv, tau)
 
+    def surface_of(self, w, zk, by, bv, tau=0.0):
+        """The surface under tire w (0..3 = FL, FR, RL, RR) at zk, on its road track (`set_road`):
+        `surface`'s ``(segs, tags, gaps, gtags)`` and ``ramps``, the sloped road pieces
+        (lo, hi, wa, g) on the decks (elevation wa + g (xi - lo) on [lo, hi]).  A deck part on which
+        the profile is level is one flat segment in ``segs`` (so without a road, or with a level one,
+        ``ramps`` is empty and the rest is `surface`); otherwise its pieces are all in ``ramps``."""
+        return self._backend.surface_of(w, zk, by, bv, tau)
+
     def tire_contact(self, w, z, y_w, ydot_w=0.0, beam_y=None, beam_v=None, f_b_guess=None):
         """Contact of tire w (0..3 = FL, FR, RL, RR) alone, as a function of its arguments (the
         vehicle's state is neither read nor changed): wheel at position z [m] with displacement
@@ -305,8 +356,19 @@ class Vehicle:
     # ------------------------------------------------------------------ copies
     def __getstate__(self):
         """Pickle and deepcopy: the parameters, the implementation and the state (the backend is rebuilt)."""
-        return {"params": (self.vp, self.sp, self.rp), "impl": self.impl, "state": self.get_state()}
+        return {"params": (self.vp, self.sp, self.rp), "impl": self.impl, "state": self.get_state(),
+                "road": self.road}
 
     def __setstate__(self, d):
         self.__init__(*d["params"], impl=d["impl"])
+        road = d.get("road")
+        if road is not None:
+            self.set_road(*road)
         self.set_state(d["state"])
+
+
+def _finite(x):
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False

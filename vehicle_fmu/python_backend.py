@@ -8,7 +8,10 @@ the vehicle's array), the contact of the four tires at a time t (`contact`), and
 
 The tire contact (docs/model.md §3) is `vehicle_fmu.tire`; the surface under a tire is the list
 of segments (decks at their offsets, centre-beam tops at dh_i + the beam displacement under the
-wheel) and, for bridging or the supported patch, the gaps between them (`surface`).
+wheel) and, for bridging or the supported patch, the gaps between them (`surface`).  With a road
+profile (`vehicle_fmu.model.Vehicle.set_road`) a deck under a tire is, within the patch, the
+sequence of the profile's linear pieces (`surface_of`): sloped pieces are passed to the tire as
+*ramps* (lo, hi, wa, g), a deck part on which the profile is level stays one flat segment.
 """
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ class PythonBackend:
         self._segments = surface_segments(sp)
         # the gaps between consecutive segments are needed for bridging and the supported patch
         self._use_gaps = rp.bridging > 0.0 or rp.patch_supported
+        self._road = None  # (x0, dx, n, (left, right)) or None: flat decks
         self._write_constants()
 
     def _write_constants(self):
@@ -108,10 +112,10 @@ class PythonBackend:
     def tire(self, w, zk, y_w, ydot_w, by, bv, tau, f_b_guess, F_beam_row):
         """Contact of tire w at position zk [m]: beam elevations by + bv tau (+ dh) [m], velocities bv
         [m/s]; writes its force on each centre beam into F_beam_row (5,) and returns (F, f_b, a)."""
-        segs, tags, gaps, gtags = self.surface(zk, by, bv, tau)
+        segs, tags, gaps, gtags, ramps = self.surface_of(w, zk, by, bv, tau)
         gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
         out = [0.0] * len(segs)
-        F, fb, a = self.tires[w].contact(y_w, ydot_w, segs, f_b_guess, out, gaps, gout)
+        F, fb, a = self.tires[w].contact(y_w, ydot_w, segs, f_b_guess, out, gaps, gout, ramps)
         for k, i in enumerate(tags):
             if i >= 0:
                 F_beam_row[i] = out[k]
@@ -124,11 +128,26 @@ class PythonBackend:
                     F_beam_row[ib] += Pb
         return F, fb, a
 
+    def set_road(self, road):
+        """The road profile under the decks: (x0, dx, n, (left, right)) (checked by `Vehicle.set_road`)
+        or None (flat decks)."""
+        self._road = road
+
     def surface(self, zk, by, bv, tau=0.0):
         """See `vehicle_fmu.model.Vehicle.surface`."""
+        return self._surface(zk, by, bv, tau, None)[:4]
+
+    def surface_of(self, w, zk, by, bv, tau=0.0):
+        """See `vehicle_fmu.model.Vehicle.surface_of`."""
+        road = self._road
+        return self._surface(zk, by, bv, tau, None if road is None else road[3][w & 1])
+
+    def _surface(self, zk, by, bv, tau, v):
+        """The surface under a tire at zk on the road track v (None: flat decks)."""
         r0 = self.vp.r0
         segs = []
         tags = []
+        ramps = []
         for lo, hi, i, dh in self._segments:
             lo_k = lo - zk
             hi_k = hi - zk
@@ -137,6 +156,18 @@ class PythonBackend:
             lo_k = -r0 if lo_k < -r0 else lo_k
             hi_k = r0 if hi_k > r0 else hi_k
             if i < 0:
+                if v is not None:
+                    n0 = len(ramps)
+                    self._road_pieces(v, zk, lo_k, hi_k, dh, ramps)
+                    level = True  # the profile is level on this deck part: one flat segment
+                    for k in range(n0, len(ramps)):
+                        if ramps[k][3] != 0.0 or ramps[k][2] != ramps[n0][2]:
+                            level = False
+                            break
+                    if not level:
+                        continue
+                    dh = ramps[n0][2]
+                    del ramps[n0:]
                 segs.append((lo_k, hi_k, dh, 0.0, i))
             else:
                 y = by[i] + bv[i] * tau
@@ -146,10 +177,57 @@ class PythonBackend:
             tags.append(i)
         gaps = gtags = None
         if self._use_gaps:
-            gaps, gtags = self._gaps(zk, by, bv, tau)
-        return segs, tags, gaps, gtags
+            gaps, gtags = self._gaps(zk, by, bv, tau, v)
+        return segs, tags, gaps, gtags, ramps
 
-    def _gaps(self, zk, by, bv, tau):
+    def _cell(self, zk, xi):
+        """The grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk (the last
+        cell for xi at or past its end)."""
+        x0, dx, n = self._road[:3]
+        j = int(math.floor(((xi + zk) - x0) / dx))
+        j = 0 if j < 0 else (n - 2 if j > n - 2 else j)
+        while j < n - 2 and (x0 + (j + 1) * dx) - zk <= xi:
+            j += 1
+        while j > 0 and (x0 + j * dx) - zk > xi:
+            j -= 1
+        return j
+
+    def _road_pieces(self, v, zk, lo, hi, dh, out):
+        """Append to ``out`` the linear pieces (lo, hi, wa, g) of the profile v over the deck part
+        [lo, hi] (patch coordinates) of a deck at offset dh: elevation wa at lo, slope g; 0 (the
+        offset alone) outside the grid."""
+        x0, dx, n = self._road[:3]
+        t0 = x0 - zk
+        tn = (x0 + (n - 1) * dx) - zk
+        x = lo
+        if x < t0:
+            end = hi if hi < t0 else t0
+            out.append((x, end, dh, 0.0))
+            x = end
+        if x < hi and x < tn:
+            j = self._cell(zk, x)
+            while x < hi and j < n - 1:
+                tj = (x0 + j * dx) - zk
+                tj1 = (x0 + (j + 1) * dx) - zk
+                g = (v[j + 1] - v[j]) / dx
+                end = hi if hi < tj1 else tj1
+                if end > x:
+                    out.append((x, end, dh + (v[j] + g * (x - tj)), g))
+                    x = end
+                j += 1
+        if x < hi:
+            out.append((x, hi, dh, 0.0))
+
+    def _road_at(self, v, zk, xi):
+        """The profile v at patch coordinate xi [m] (0 outside the grid)."""
+        x0, dx, n = self._road[:3]
+        if not (x0 - zk <= xi <= (x0 + (n - 1) * dx) - zk):
+            return 0.0
+        j = self._cell(zk, xi)
+        g = (v[j + 1] - v[j]) / dx
+        return v[j] + g * (xi - ((x0 + j * dx) - zk))
+
+    def _gaps(self, zk, by, bv, tau, v=None):
         """The gaps reaching into the patch of a tire at zk, in patch coordinates, for the tire's
         virtual surfaces: list of (lo, hi, za, zb, wa, va, wb, vb) (see `vehicle_fmu.tread.tread_force`)
         and the beam indices (or -1 for a deck) of the supports before and after each gap."""
@@ -163,8 +241,10 @@ class PythonBackend:
             if zb <= -r0 or za >= r0:
                 continue
             ends = []
-            for lo, hi, i, dh in (seg[n], seg[n + 1]):
+            for (lo, hi, i, dh), edge in ((seg[n], za), (seg[n + 1], zb)):
                 if i < 0:
+                    if v is not None:  # the deck's edge on the road
+                        dh = dh + self._road_at(v, zk, edge)
                     ends += [dh, 0.0]
                 else:
                     y = by[i] + bv[i] * tau

@@ -115,7 +115,7 @@ class FlexibleRollerTire:
 
     _tread_force = tread_force  # the tread force at a given c - f_b (vehicle_fmu.tread)
 
-    def contact(self, y_w, ydot_w, segs, f_b_guess, out=None, gaps=None, gout=None):
+    def contact(self, y_w, ydot_w, segs, f_b_guess, out=None, gaps=None, gout=None, ramps=None):
         """Contact force with the belt in quasi-static equilibrium, F_T(f_b) = k_b f_b.
 
         Parameters
@@ -132,6 +132,8 @@ class FlexibleRollerTire:
             The gaps reaching into the patch (see `_tread_force`).
         gout : list of [P_a, P_b] or None
             Receives the force of each bridged gap passed to the support before and after it [N].
+        ramps : list of (lo, hi, wa, g) or None
+            Sloped road pieces on the decks (see `_tread_force`).
 
         Returns
         -------
@@ -144,7 +146,7 @@ class FlexibleRollerTire:
         """
         c = self.y_Ts - y_w
         if not self.belt:
-            F, _, f, a = self._tread_force(c, ydot_w, segs, out, None, gaps, gout)
+            F, _, f, a = self._tread_force(c, ydot_w, segs, out, None, gaps, gout, None, ramps)
             return F, 0.0, (a if F > 0.0 else 0.0)
         kb = self.k_b
         # bracket: R(0) = F(0) >= 0; R(f_hi) < 0 where no segment is in contact any more (a
@@ -154,6 +156,10 @@ class FlexibleRollerTire:
         if gaps:
             for gap in gaps:
                 top = max(top, gap[4], gap[6])
+        if ramps:
+            for lo_r, hi_r, wa, g in ramps:  # a piece's highest point is one of its ends
+                wb = wa + g * (hi_r - lo_r)
+                top = max(top, wa, wb)
         hi = c + top
         if hi <= 0.0:
             clear(out, None, gout, None)
@@ -162,7 +168,7 @@ class FlexibleRollerTire:
         dout = None if out is None else [0.0] * len(out)
         dgout = None if gout is None else [[0.0, 0.0] for _ in gout]
         for _ in range(100):
-            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out, dout, gaps, gout, dgout)
+            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out, dout, gaps, gout, dgout, ramps)
             R = F - kb * x
             if R > 0.0:
                 lo = x

@@ -73,7 +73,7 @@ import math
 
 from cosim_common.pmath import asin  # the C model's own (pm_asin): the same bits
 
-from .chord import S_int, T_int, line_interval
+from .chord import S_int, T_int, line_cap_max, line_contact, line_interval
 
 _INF = float("inf")
 
@@ -92,7 +92,7 @@ def clear(out, dout, gout, dgout):
                 dgout[k][0] = dgout[k][1] = 0.0
 
 
-def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=None, dgout=None):
+def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=None, dgout=None, ramps=None):
     """Tread force for a given c - f_b [m].
 
     Parameters
@@ -120,6 +120,10 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
     gout, dgout : list of [P_a, P_b] or None
         Receive the force [N] a bridged gap passes to the support before (P_a) and after
         (P_b) it by the lever rule, and their derivatives [N/m] with respect to c - f_b.
+    ramps : list of (lo, hi, wa, g) or None
+        Sloped road pieces on the decks (`vehicle_fmu.python_backend.PythonBackend.surface_of`):
+        fully supporting, fixed (dw/dt = 0), elevation wa + g (xi - lo) on [lo, hi] [m, m, m, -].
+        Their force loads the rigid deck (it is in F, not in ``out``).
 
     Returns
     -------
@@ -142,6 +146,11 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         df = c_minus_fb + w - (r0 - math.sqrt(r0 * r0 - xi * xi))
         if df > f:
             f = df
+    if ramps:
+        for lo, hi, wa, g in ramps:
+            df = line_cap_max(r0, c_minus_fb + wa, g, lo, lo, hi)
+            if df > f:
+                f = df
     bw = tire.bridging
     use_gaps = bool(gaps) and (bw > 0.0 or tire.patch_supported)
     dfdd = 1.0  # df / d(c - f_b)
@@ -150,9 +159,7 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         fv = -_INF
         for lo, hi, za, zb, wa, va, wb, vb in gaps:
             g = (wb - wa) / (zb - za)
-            xs = g * r0 / math.sqrt(1.0 + g * g)  # where Delta = line - cap is largest
-            xs = lo if xs < lo else (hi if xs > hi else xs)
-            dv = c_minus_fb + wa + g * (xs - za) - (r0 - math.sqrt(r0 * r0 - xs * xs))
+            dv = line_cap_max(r0, c_minus_fb + wa, g, za, lo, hi)
             if dv > fv:
                 fv = dv
         if fv > f:
@@ -202,6 +209,14 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
             out[k] = q
             if dout is not None:
                 dout[k] = dq
+    if ramps:
+        # sloped road pieces: the line minus the cap, full support, the deck at rest (p = 0)
+        e0 = -ydot_w
+        for lo, hi, wa, g in ramps:
+            r = line_load(tire, c_minus_fb + wa - g * lo, g, e0, 0.0, lo, hi, False)
+            if r is not None:
+                Q += r[0]
+                dQ += r[1]
     if use_gaps and bw > 0.0:
         for k, gap in enumerate(gaps):
             q, dq, Pa, Pb, dPa, dPb = bridge(tire, c_minus_fb, ydot_w, gap)
@@ -213,7 +228,7 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
                     dgout[k][0], dgout[k][1] = dPa, dPb
     tire._df_dd = dfdd
     if tire.patch_supported:
-        L, dL = supported_length(tire, c_minus_fb, segs, gaps if use_gaps else (), a)
+        L, dL = supported_length(tire, c_minus_fb, segs, gaps if use_gaps else (), a, ramps)
         if not L > 0.0:  # nothing touches a support (the loaded set lies inside the contact set)
             clear(out, dout, gout, dgout)
             return 0.0, 0.0, 0.0, 0.0
@@ -257,22 +272,41 @@ def bridge(tire, c_minus_fb, ydot_w, gap):
     derivatives (all times beta).
     """
     lo, hi, za, zb, wa, va, wb, vb = gap
-    r0 = tire.r0
-    r2 = r0 * r0
-    Ktr = tire.K_tr
-    CT = tire.C_T
-    ratio = CT / Ktr
     Lg = zb - za
     g = (wb - wa) / Lg
     p = (vb - va) / Lg
     A = c_minus_fb + wa - g * za
     e0 = (va - ydot_w) - p * za
+    r = line_load(tire, A, g, e0, p, lo, hi, True)
+    if r is None:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    q, dq, mom, dm = r
+    bw = tire.bridging
+    Pa = bw * (zb * q - mom) / Lg
+    Pb = bw * (mom - za * q) / Lg
+    dPa = bw * (zb * dq - dm) / Lg
+    dPb = bw * (dm - za * dq) / Lg
+    return bw * q, bw * dq, Pa, Pb, dPa, dPb
+
+
+def line_load(tire, A, g, e0, p, lo, hi, moment):
+    """Tread load over [lo, hi] on a sloped surface, per unit 1/(2a): Delta(xi) = A + g xi - h(xi),
+    dDelta/dt = e0 + p xi, a line minus the circle cap and a line (a bridged gap's virtual surface,
+    `bridge`, or a sloped road piece, `tread_force`).  The loaded set (Delta > 0 and
+    K Delta + C dDelta/dt > 0) is the intersection of two line-above-cap intervals and [lo, hi].
+    Returns None if it is empty, else (q, dq/dd, m, dm/dd): the force, its first moment about
+    xi = 0 and their derivatives with respect to A (m and dm/dd are 0.0 unless ``moment``)."""
+    r0 = tire.r0
+    r2 = r0 * r0
+    Ktr = tire.K_tr
+    CT = tire.C_T
+    ratio = CT / Ktr
     I1 = line_interval(r0, A, g)                           # Delta > 0
     if I1 is None:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return None
     I2 = line_interval(r0, A + ratio * e0, g + ratio * p)  # K Delta + C dDelta/dt > 0
     if I2 is None:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return None
     alpha, beta = lo, hi
     da = db = 0.0  # moving ends set by Delta = 0 (the integrand jumps there by C dDelta/dt)
     if I2[0] > alpha:
@@ -284,35 +318,34 @@ def bridge(tire, c_minus_fb, ydot_w, gap):
     if I1[1] < beta:
         beta, db = I1[1], I1[3]
     if beta <= alpha:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return None
     L = beta - alpha
     X1 = 0.5 * L * (alpha + beta)                                 # int xi
-    X2 = L * (alpha * alpha + alpha * beta + beta * beta) / 3.0   # int xi^2
-    S = S_int(r2, r0, beta) - S_int(r2, r0, alpha)                      # int sqrt(r0^2 - xi^2)
-    T = T_int(r2, beta) - T_int(r2, alpha)                              # int xi sqrt(r0^2 - xi^2)
+    S = S_int(r2, r0, beta) - S_int(r2, r0, alpha)                # int sqrt(r0^2 - xi^2)
     q = Ktr * ((A - r0) * L + g * X1 + S) + CT * (e0 * L + p * X1)
-    mom = Ktr * ((A - r0) * X1 + g * X2 + T) + CT * (e0 * X1 + p * X2)
     dq = Ktr * L
-    dm = Ktr * X1
+    mom = dm = 0.0
+    if moment:
+        X2 = L * (alpha * alpha + alpha * beta + beta * beta) / 3.0   # int xi^2
+        T = T_int(r2, beta) - T_int(r2, alpha)                        # int xi sqrt(r0^2 - xi^2)
+        mom = Ktr * ((A - r0) * X1 + g * X2 + T) + CT * (e0 * X1 + p * X2)
+        dm = Ktr * X1
     if db != 0.0:
         jb = CT * (e0 + p * beta)  # integrand at the end, where Delta = 0
         dq += jb * db
-        dm += jb * beta * db
+        if moment:
+            dm += jb * beta * db
     if da != 0.0:
         ja = CT * (e0 + p * alpha)
         dq -= ja * da
-        dm -= ja * alpha * da
+        if moment:
+            dm -= ja * alpha * da
     if q < 0.0:  # round-off only
         q = 0.0
-    bw = tire.bridging
-    Pa = bw * (zb * q - mom) / Lg
-    Pb = bw * (mom - za * q) / Lg
-    dPa = bw * (zb * dq - dm) / Lg
-    dPb = bw * (dm - za * dq) / Lg
-    return bw * q, bw * dq, Pa, Pb, dPa, dPb
+    return q, dq, mom, dm
 
 
-def supported_length(tire, c_minus_fb, segs, gaps, a):
+def supported_length(tire, c_minus_fb, segs, gaps, a, ramps=None):
     """Supported length of the patch [m] and its derivative with respect to c - f_b [-].
 
     Variable patch: the contact length on the real supports (where Delta > 0) plus beta times
@@ -348,20 +381,18 @@ def supported_length(tire, c_minus_fb, segs, gaps, a):
                 dL += slope
             if alpha == -rho:
                 dL += slope
+    if ramps:
+        for lo, hi, wa, g in ramps:  # sloped road pieces: real supports
+            lc = line_contact(r0, c_minus_fb + wa - g * lo, g, lo, hi)
+            if lc is not None:
+                L += lc[0]
+                dL += lc[1]
     if bw > 0.0:
         for lo, hi, za, zb, wa, va, wb, vb in gaps:
             g = (wb - wa) / (zb - za)
-            I1 = line_interval(r0, c_minus_fb + wa - g * za, g)
-            if I1 is None:
-                continue
-            alpha, beta = I1[0], I1[1]
-            dalpha, dbeta = I1[2], I1[3]
-            if lo >= alpha:
-                alpha, dalpha = lo, 0.0
-            if hi <= beta:
-                beta, dbeta = hi, 0.0
-            if beta > alpha:
-                L += bw * (beta - alpha)
-                dL += bw * (dbeta - dalpha)
+            lc = line_contact(r0, c_minus_fb + wa - g * za, g, lo, hi)
+            if lc is not None:
+                L += bw * lc[0]
+                dL += bw * lc[1]
     return L, dL
 

@@ -71,6 +71,37 @@ int chord_line_interval(double r0, double A, double g, double iv[4])
     return 1;
 }
 
+/* line_cap_max: the largest value on [lo, hi] of base + g (xi - origin) - h(xi) */
+double chord_line_cap_max(double r0, double base, double g, double origin, double lo, double hi)
+{
+    double xs = g * r0 / sqrt(1.0 + g * g);
+    xs = xs < lo ? lo : (xs > hi ? hi : xs);
+    return base + g * (xs - origin) - (r0 - sqrt(r0 * r0 - xs * xs));
+}
+
+/* line_contact: length of {xi in [lo, hi]: A + g xi > h(xi)} and its derivative by A; 0 if empty */
+int chord_line_contact(double r0, double A, double g, double lo, double hi, double res[2])
+{
+    double I1[4];
+    if (!chord_line_interval(r0, A, g, I1))
+        return 0;
+    double alpha = I1[0], beta = I1[1], dalpha = I1[2], dbeta = I1[3];
+    if (lo >= alpha) {
+        alpha = lo;
+        dalpha = 0.0;
+    }
+    if (hi <= beta) {
+        beta = hi;
+        dbeta = 0.0;
+    }
+    if (beta > alpha) {
+        res[0] = beta - alpha;
+        res[1] = dbeta - dalpha;
+        return 1;
+    }
+    return 0;
+}
+
 double chord_S(double r2, double r0, double x)
 {
     return 0.5 * (x * sqrt(r2 - x * x) + r2 * pm_asin(x / r0));

@@ -6,6 +6,10 @@
 /* _line_interval: where the line A + g xi lies above h(xi) = r0 - sqrt(r0^2 - xi^2), |xi| <= r0:
  * iv = (lo, hi, dlo/dA, dhi/dA) and 1, or 0 (None) */
 int chord_line_interval(double r0, double A, double g, double iv[4]);
+/* line_cap_max: the largest value on [lo, hi] of the line base + g (xi - origin) minus the cap */
+double chord_line_cap_max(double r0, double base, double g, double origin, double lo, double hi);
+/* line_contact: res = (length of {xi in [lo, hi]: A + g xi > h(xi)}, its derivative by A) and 1, or 0 */
+int chord_line_contact(double r0, double A, double g, double lo, double hi, double res[2]);
 /* _S: integral of sqrt(r0^2 - xi^2) from 0 to x (r2 = r0^2) */
 double chord_S(double r2, double r0, double x);
 /* _T: integral of xi sqrt(r0^2 - xi^2) from 0 to x, minus its value at 0 */

@@ -11,12 +11,13 @@
 
 /* FlexibleRollerTire.contact: res = (F, f_b, a), or on failure (code 2) res = (lo, hi, x) */
 int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const double *segs, int ngap,
-                   const double *gaps, double f_b_guess, double res[3], double *out, double *gout)
+                   const double *gaps, int nramp, const double *ramps, double f_b_guess, double res[3], double *out,
+                   double *gout)
 {
     double dout[NSEG_MAX], dgout[2 * NGAP_MAX], tr[6];
     double c = tire[T_YTS] - y_w;
     if (tire[T_BELT] == 0.0) {
-        tire_tread_force(tire, c, ydot_w, nseg, segs, ngap, gaps, tr, out, dout, gout, dgout);
+        tire_tread_force(tire, c, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, tr, out, dout, gout, dgout);
         res[0] = tr[0];
         res[1] = 0.0;
         res[2] = tr[0] > 0.0 ? tr[3] : 0.0;
@@ -34,6 +35,14 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
         if (gaps[8 * k + 6] > top)
             top = gaps[8 * k + 6];
     }
+    for (int k = 0; k < nramp; k++) { /* a piece's highest point is one of its ends */
+        const double *rp = ramps + 4 * k;
+        double wa = rp[2], wb = rp[2] + rp[3] * (rp[1] - rp[0]);
+        if (wa > top)
+            top = wa;
+        if (wb > top)
+            top = wb;
+    }
     double hi = c + top;
     if (hi <= 0.0) {
         for (int k = 0; k < nseg; k++)
@@ -45,7 +54,7 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
     }
     double x = (0.0 < f_b_guess && f_b_guess < hi) ? f_b_guess : 0.5 * hi;
     for (int it = 0; it < 100; it++) {
-        tire_tread_force(tire, c - x, ydot_w, nseg, segs, ngap, gaps, tr, out, dout, gout, dgout);
+        tire_tread_force(tire, c - x, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, tr, out, dout, gout, dgout);
         double F = tr[0], dF = tr[1], f = tr[2], a = tr[3];
         double R = F - kb * x;
         if (R > 0.0)
@@ -118,7 +127,7 @@ static double static_fn(double f, void *data)
     const Calib *c = data;
     static const double flat[4] = {-INFINITY, INFINITY, 0.0, 0.0};
     double res[6], out[1], dout[1];
-    tire_tread_force(c->tire, f, 0.0, 1, flat, 0, NULL, res, out, dout, NULL, NULL);
+    tire_tread_force(c->tire, f, 0.0, 1, flat, 0, NULL, 0, NULL, res, out, dout, NULL, NULL);
     return res[0] - c->F_static;
 }
 

@@ -3,7 +3,8 @@
  *
  * A tire is an array of TIRE_N doubles indexed by T_<NAME> (vehicle_fmu/layout.py TIRE_FIELDS,
  * generated into vehicle_generated.h).  Segments: nseg x (lo, hi, w, wdot) in patch coordinates;
- * gaps: ngap x (lo, hi, za, zb, wa, va, wb, vb) (see FlexibleRollerTire._tread_force). */
+ * gaps: ngap x (lo, hi, za, zb, wa, va, wb, vb) (see FlexibleRollerTire._tread_force); road pieces (ramps):
+ * nramp x (lo, hi, wa, g), at most NRAMP_MAX (vehicle_fmu/layout.py). */
 #ifndef VEHICLE_TIRE_H
 #define VEHICLE_TIRE_H
 
@@ -13,14 +14,17 @@
 
 #define NGAP_MAX (NSEG_MAX - 1)
 
-/* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap) */
+/* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap); ramps: nramp x
+ * (lo, hi, wa, g), sloped road pieces on the decks (elevation wa + g (xi - lo), at rest) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
-                      const double *gaps, double res[6], double *out, double *dout, double *gout, double *dgout);
+                      const double *gaps, int nramp, const double *ramps, double res[6], double *out, double *dout,
+                      double *gout, double *dgout);
 
 /* FlexibleRollerTire.contact: res = (F, f_b, a) and 0, or on failure res = (lo, hi, x) and TIRE_ENOROOT */
 #define TIRE_ENOROOT 2
 int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const double *segs, int ngap,
-                 const double *gaps, double f_b_guess, double res[3], double *out, double *gout);
+                 const double *gaps, int nramp, const double *ramps, double f_b_guess, double res[3], double *out,
+                 double *gout);
 
 /* FlexibleRollerTire.__init__: the calibrated constants of a tire with static load F_static, lumped
  * stiffness K_T and damping C_T, radius r0, static half-length a_s and the switches.  Returns 0, or

@@ -7,28 +7,21 @@
 #include "chord.h"
 #include "tire.h"
 
-/* _bridge: one bridged gap; res = (q, dq, Pa, Pb, dPa, dPb) */
-static void bridge(const double *tire, double c, double ydot_w, const double *gap, double res[6])
+/* line_load: the tread load over [lo, hi] on Delta = A + g xi - h(xi), dDelta/dt = e0 + p xi, per
+ * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded */
+static int line_load(const double *tire, double A, double g, double e0, double p, double lo, double hi,
+                     int moment, double res[4])
 {
-    double lo = gap[0], hi = gap[1], za = gap[2], zb = gap[3], wa = gap[4], va = gap[5], wb = gap[6],
-           vb = gap[7];
     double r0 = tire[T_R0];
     double r2 = r0 * r0;
     double Ktr = tire[T_KTR];
     double CT = tire[T_CT];
     double ratio = CT / Ktr;
-    double Lg = zb - za;
-    double g = (wb - wa) / Lg;
-    double p = (vb - va) / Lg;
-    double A = c + wa - g * za;
-    double e0 = (va - ydot_w) - p * za;
     double I1[4], I2[4];
-    for (int k = 0; k < 6; k++)
-        res[k] = 0.0;
     if (!chord_line_interval(r0, A, g, I1))
-        return;
+        return 0;
     if (!chord_line_interval(r0, A + ratio * e0, g + ratio * p, I2))
-        return;
+        return 0;
     double alpha = lo, beta = hi, da = 0.0, db = 0.0;
     if (I2[0] > alpha)
         alpha = I2[0];
@@ -43,28 +36,56 @@ static void bridge(const double *tire, double c, double ydot_w, const double *ga
         db = I1[3];
     }
     if (beta <= alpha)
-        return;
+        return 0;
     double L = beta - alpha;
     double X1 = 0.5 * L * (alpha + beta);
-    double X2 = L * (alpha * alpha + alpha * beta + beta * beta) / 3.0;
     double S = chord_S(r2, r0, beta) - chord_S(r2, r0, alpha);
-    double T = chord_T(r2, beta) - chord_T(r2, alpha);
     double q = Ktr * ((A - r0) * L + g * X1 + S) + CT * (e0 * L + p * X1);
-    double mom = Ktr * ((A - r0) * X1 + g * X2 + T) + CT * (e0 * X1 + p * X2);
     double dq = Ktr * L;
-    double dm = Ktr * X1;
+    double mom = 0.0, dm = 0.0;
+    if (moment) {
+        double X2 = L * (alpha * alpha + alpha * beta + beta * beta) / 3.0;
+        double T = chord_T(r2, beta) - chord_T(r2, alpha);
+        mom = Ktr * ((A - r0) * X1 + g * X2 + T) + CT * (e0 * X1 + p * X2);
+        dm = Ktr * X1;
+    }
     if (db != 0.0) {
         double jb = CT * (e0 + p * beta);
         dq += jb * db;
-        dm += jb * beta * db;
+        if (moment)
+            dm += jb * beta * db;
     }
     if (da != 0.0) {
         double ja = CT * (e0 + p * alpha);
         dq -= ja * da;
-        dm -= ja * alpha * da;
+        if (moment)
+            dm -= ja * alpha * da;
     }
     if (q < 0.0)
         q = 0.0;
+    res[0] = q;
+    res[1] = dq;
+    res[2] = mom;
+    res[3] = dm;
+    return 1;
+}
+
+/* _bridge: one bridged gap; res = (q, dq, Pa, Pb, dPa, dPb) */
+static void bridge(const double *tire, double c, double ydot_w, const double *gap, double res[6])
+{
+    double lo = gap[0], hi = gap[1], za = gap[2], zb = gap[3], wa = gap[4], va = gap[5], wb = gap[6],
+           vb = gap[7];
+    double Lg = zb - za;
+    double g = (wb - wa) / Lg;
+    double p = (vb - va) / Lg;
+    double A = c + wa - g * za;
+    double e0 = (va - ydot_w) - p * za;
+    double r[4];
+    for (int k = 0; k < 6; k++)
+        res[k] = 0.0;
+    if (!line_load(tire, A, g, e0, p, lo, hi, 1, r))
+        return;
+    double q = r[0], dq = r[1], mom = r[2], dm = r[3];
     double bw = tire[T_BW];
     res[0] = bw * q;
     res[1] = bw * dq;
@@ -76,7 +97,7 @@ static void bridge(const double *tire, double c, double ydot_w, const double *ga
 
 /* _supported_length: res = (L, dL) */
 static void supported_length(const double *tire, double c, int nseg, const double *segs, int ngap,
-                             const double *gaps, double a, double res[2])
+                             const double *gaps, double a, int nramp, const double *ramps, double res[2])
 {
     double r0 = tire[T_R0];
     double bw = tire[T_BW];
@@ -115,26 +136,23 @@ static void supported_length(const double *tire, double c, int nseg, const doubl
                 dL += slope;
         }
     }
+    double lc[2];
+    for (int k = 0; k < nramp; k++) { /* sloped road pieces: real supports */
+        const double *rp = ramps + 4 * k;
+        double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
+        if (chord_line_contact(r0, c + wa - g * lo, g, lo, hi, lc)) {
+            L += lc[0];
+            dL += lc[1];
+        }
+    }
     if (bw > 0.0) {
         for (int k = 0; k < ngap; k++) {
             const double *gp = gaps + 8 * k;
             double lo = gp[0], hi = gp[1], za = gp[2], zb = gp[3], wa = gp[4], wb = gp[6];
             double g = (wb - wa) / (zb - za);
-            double I1[4];
-            if (!chord_line_interval(r0, c + wa - g * za, g, I1))
-                continue;
-            double alpha = I1[0], beta = I1[1], dalpha = I1[2], dbeta = I1[3];
-            if (lo >= alpha) {
-                alpha = lo;
-                dalpha = 0.0;
-            }
-            if (hi <= beta) {
-                beta = hi;
-                dbeta = 0.0;
-            }
-            if (beta > alpha) {
-                L += bw * (beta - alpha);
-                dL += bw * (dbeta - dalpha);
+            if (chord_line_contact(r0, c + wa - g * za, g, lo, hi, lc)) {
+                L += bw * lc[0];
+                dL += bw * lc[1];
             }
         }
     }
@@ -144,7 +162,8 @@ static void supported_length(const double *tire, double c, int nseg, const doubl
 
 /* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
-                        const double *gaps, double res[6], double *out, double *dout, double *gout, double *dgout)
+                        const double *gaps, int nramp, const double *ramps, double res[6], double *out, double *dout,
+                        double *gout, double *dgout)
 {
     double r0 = tire[T_R0];
     double f = 0.0;
@@ -153,6 +172,13 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         double lo = s[0], hi = s[1], w = s[2];
         double xi = (lo <= 0.0 && 0.0 <= hi) ? 0.0 : (lo > 0.0 ? lo : hi);
         double df = c + w - (r0 - sqrt(r0 * r0 - xi * xi));
+        if (df > f)
+            f = df;
+    }
+    for (int k = 0; k < nramp; k++) {
+        const double *rp = ramps + 4 * k;
+        double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
+        double df = chord_line_cap_max(r0, c + wa, g, lo, lo, hi);
         if (df > f)
             f = df;
     }
@@ -166,9 +192,7 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
             const double *gp = gaps + 8 * k;
             double lo = gp[0], hi = gp[1], za = gp[2], zb = gp[3], wa = gp[4], wb = gp[6];
             double g = (wb - wa) / (zb - za);
-            double xs = g * r0 / sqrt(1.0 + g * g);
-            xs = xs < lo ? lo : (xs > hi ? hi : xs);
-            double dv = c + wa + g * (xs - za) - (r0 - sqrt(r0 * r0 - xs * xs));
+            double dv = chord_line_cap_max(r0, c + wa, g, za, lo, hi);
             if (dv > fv)
                 fv = dv;
         }
@@ -226,6 +250,18 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         out[k] = q;
         dout[k] = dq;
     }
+    if (nramp > 0) {
+        /* sloped road pieces: the line minus the cap, full support, the deck at rest (p = 0) */
+        double e0 = -ydot_w, r[4];
+        for (int k = 0; k < nramp; k++) {
+            const double *rp = ramps + 4 * k;
+            double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
+            if (line_load(tire, c + wa - g * lo, g, e0, 0.0, lo, hi, 0, r)) {
+                Q += r[0];
+                dQ += r[1];
+            }
+        }
+    }
     if (use_gaps && bw > 0.0) {
         double b[6];
         for (int k = 0; k < ngap; k++) {
@@ -242,7 +278,7 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
     double inv2a, shrink;
     if (sup) {
         double Ls[2];
-        supported_length(tire, c, nseg, segs, use_gaps ? ngap : 0, gaps, a, Ls);
+        supported_length(tire, c, nseg, segs, use_gaps ? ngap : 0, gaps, a, nramp, ramps, Ls);
         double L = Ls[0], dL = Ls[1];
         if (!(L > 0.0)) {
             for (int k = 0; k < nseg; k++)

@@ -5,6 +5,8 @@
  * hands to BLAS (its own summation order): round-off, ~1e-16 relative. */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include "tire.h"
 #include "vehicle.h"
@@ -16,14 +18,159 @@
 static const char *const WHEEL_NAMES[4] = VEHICLE_WHEELS;
 
 /* ---------------------------------------------------------------------------- model.py */
-/* PythonBackend.surface and _gaps: the segments and gaps under a tire at zk */
-void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
-                    double *segs, int *tags, int *ngap, double *gaps, int *gtags)
+/* ---------------------------------------------------------------------------- the road */
+static int road_refused(char *msg, size_t len, const char *name, double value, const char *rule)
+{
+    char a[64];
+    vehicle_repr(value, a, sizeof a);
+    if (msg)
+        snprintf(msg, len, "argument %s = %s is out of range: it must be %s", name, a, rule);
+    return 1;
+}
+
+VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const double *left, const double *right,
+                              char *msg, size_t len)
+{
+    char rule[128], a[64];
+    if (!isfinite(x0)) {
+        road_refused(msg, len, "x0", x0, "a finite number m");
+        return NULL;
+    }
+    if (!(isfinite(dx) && dx > 0.0)) {
+        road_refused(msg, len, "dx", dx, "> 0 m");
+        return NULL;
+    }
+    double dx_min = 2.0 * r0 / (NRAMP_MAX - 4);
+    if (!(dx >= dx_min)) {
+        vehicle_repr(dx_min, a, sizeof a);
+        snprintf(rule, sizeof rule, ">= 2 r0 / %d = %s (at most %d road pieces under a tire) m", NRAMP_MAX - 4, a,
+                 NRAMP_MAX);
+        road_refused(msg, len, "dx", dx, rule);
+        return NULL;
+    }
+    if (n < 2) {
+        if (msg)
+            snprintf(msg, len, "argument n = %ld is out of range: it must be >= 2 (grid points)", n);
+        return NULL;
+    }
+    if (!left || !right) {
+        if (msg)
+            snprintf(msg, len, "argument %s is NULL: it must be %ld values", left ? "right" : "left", n);
+        return NULL;
+    }
+    const double *src[2] = {left, right};
+    for (int t = 0; t < 2; t++)
+        for (long j = 0; j < n; j++)
+            if (!isfinite(src[t][j])) {
+                char name[48];
+                snprintf(name, sizeof name, "%s[%ld]", t ? "right" : "left", j);
+                road_refused(msg, len, name, src[t][j], "a finite number m");
+                return NULL;
+            }
+    VehicleRoad *road = malloc(sizeof *road + 2 * (size_t)n * sizeof(double));
+    if (!road) {
+        if (msg)
+            snprintf(msg, len, "out of memory for a road profile of %ld points", n);
+        return NULL;
+    }
+    road->x0 = x0;
+    road->dx = dx;
+    road->n = n;
+    road->track[0] = (double *)(road + 1);
+    road->track[1] = road->track[0] + n;
+    memcpy(road->track[0], left, (size_t)n * sizeof(double));
+    memcpy(road->track[1], right, (size_t)n * sizeof(double));
+    return road;
+}
+
+void vehicle_road_free(VehicleRoad *road)
+{
+    free(road);
+}
+
+/* PythonBackend._cell: the grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk */
+static long road_cell(const VehicleRoad *road, double zk, double xi)
+{
+    double x0 = road->x0, dx = road->dx;
+    long n = road->n;
+    long j = (long)floor(((xi + zk) - x0) / dx);
+    j = j < 0 ? 0 : (j > n - 2 ? n - 2 : j);
+    while (j < n - 2 && (x0 + (double)(j + 1) * dx) - zk <= xi)
+        j++;
+    while (j > 0 && (x0 + (double)j * dx) - zk > xi)
+        j--;
+    return j;
+}
+
+/* PythonBackend._road_pieces: the pieces (lo, hi, wa, g) of track v over the deck part [lo, hi] of a deck
+ * at offset dh, appended at ramps + 4 *nr (never more than NRAMP_MAX in all: vehicle_road_new's dx) */
+static void road_pieces(const VehicleRoad *road, const double *v, double zk, double lo, double hi, double dh,
+                        double *ramps, int *nr)
+{
+    double x0 = road->x0, dx = road->dx;
+    long n = road->n;
+    double t0 = x0 - zk;
+    double tn = (x0 + (double)(n - 1) * dx) - zk;
+    double x = lo;
+    int k = *nr;
+    if (x < t0 && k < NRAMP_MAX) {
+        double end = hi < t0 ? hi : t0;
+        double *o = ramps + 4 * k++;
+        o[0] = x;
+        o[1] = end;
+        o[2] = dh;
+        o[3] = 0.0;
+        x = end;
+    }
+    if (x < hi && x < tn) {
+        long j = road_cell(road, zk, x);
+        while (x < hi && j < n - 1 && k < NRAMP_MAX) {
+            double tj = (x0 + (double)j * dx) - zk;
+            double tj1 = (x0 + (double)(j + 1) * dx) - zk;
+            double g = (v[j + 1] - v[j]) / dx;
+            double end = hi < tj1 ? hi : tj1;
+            if (end > x) {
+                double *o = ramps + 4 * k++;
+                o[0] = x;
+                o[1] = end;
+                o[2] = dh + (v[j] + g * (x - tj));
+                o[3] = g;
+                x = end;
+            }
+            j++;
+        }
+    }
+    if (x < hi && k < NRAMP_MAX) {
+        double *o = ramps + 4 * k++;
+        o[0] = x;
+        o[1] = hi;
+        o[2] = dh;
+        o[3] = 0.0;
+    }
+    *nr = k;
+}
+
+/* PythonBackend._road_at: track v at patch coordinate xi (0 outside the grid) */
+static double road_at(const VehicleRoad *road, const double *v, double zk, double xi)
+{
+    double x0 = road->x0, dx = road->dx;
+    if (!(x0 - zk <= xi && xi <= (x0 + (double)(road->n - 1) * dx) - zk))
+        return 0.0;
+    long j = road_cell(road, zk, xi);
+    double g = (v[j + 1] - v[j]) / dx;
+    return v[j] + g * (xi - ((x0 + (double)j * dx) - zk));
+}
+
+/* PythonBackend._surface (surface_of, _gaps): the segments, gaps and road pieces under tire w at zk */
+void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk, const double *by, const double *bv,
+                     double tau, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags, int *nramp,
+                     double *ramps)
 {
     double r0 = V[V_R0];
     int ns = (int)V[V_NSEG];
     const double *sd = V + V_SEGS;
-    int n = 0;
+    const double *v = road ? road->track[w & 1] : NULL;
+    int n = 0, nr = 0;
     for (int s = 0; s < ns; s++) {
         double lo = sd[4 * s], hi = sd[4 * s + 1], dh = sd[4 * s + 3];
         int i = (int)sd[4 * s + 2];
@@ -32,6 +179,19 @@ void vehicle_surface(const double *V, double zk, const double *by, const double 
             continue;
         lo_k = lo_k < -r0 ? -r0 : lo_k;
         hi_k = hi_k > r0 ? r0 : hi_k;
+        if (i < 0 && v) {
+            int n0 = nr, level = 1;
+            road_pieces(road, v, zk, lo_k, hi_k, dh, ramps, &nr);
+            for (int k = n0; k < nr; k++)
+                if (ramps[4 * k + 3] != 0.0 || ramps[4 * k + 2] != ramps[4 * n0 + 2]) {
+                    level = 0;
+                    break;
+                }
+            if (!level)
+                continue;
+            dh = ramps[4 * n0 + 2]; /* the profile is level on this deck part: one flat segment */
+            nr = n0;
+        }
         double *o = segs + 4 * n;
         o[0] = lo_k;
         o[1] = hi_k;
@@ -48,6 +208,7 @@ void vehicle_surface(const double *V, double zk, const double *by, const double 
         tags[n++] = i;
     }
     *nseg = n;
+    *nramp = nr;
     *ngap = 0;
     if (V[V_USE_GAPS] == 0.0)
         return;
@@ -63,6 +224,8 @@ void vehicle_surface(const double *V, double zk, const double *by, const double 
             int i = (int)sg[2];
             double dh = sg[3];
             if (i < 0) {
+                if (v) /* the deck's edge on the road */
+                    dh = dh + road_at(road, v, zk, e ? zb : za);
                 o[4 + 2 * e] = dh;
                 o[5 + 2 * e] = 0.0;
             } else {
@@ -85,13 +248,14 @@ void vehicle_surface(const double *V, double zk, const double *by, const double 
 }
 
 /* PythonBackend.tire: res = (F, f_b, a); row (5) receives the force on each centre beam */
-int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by,
+int vehicle_tire(double *V, const VehicleRoad *road, int w, double zk, double y_w, double ydot_w, const double *by,
                         const double *bv, double tau, double f_b_guess, double res[3], double *row)
 {
-    double segs[4 * NSEG_MAX], gaps[8 * NGAP_MAX], out[NSEG_MAX], gout[2 * NGAP_MAX];
-    int tags[NSEG_MAX], gtags[2 * NGAP_MAX], nseg, ngap;
-    vehicle_surface(V, zk, by, bv, tau, &nseg, segs, tags, &ngap, gaps, gtags);
-    int rc = tire_contact(V + V_TIRES + TIRE_N * w, y_w, ydot_w, nseg, segs, ngap, gaps, f_b_guess, res, out, gout);
+    double segs[4 * NSEG_MAX], gaps[8 * NGAP_MAX], out[NSEG_MAX], gout[2 * NGAP_MAX], ramps[4 * NRAMP_MAX];
+    int tags[NSEG_MAX], gtags[2 * NGAP_MAX], nseg, ngap, nramp;
+    vehicle_surface(V, road, w, zk, by, bv, tau, &nseg, segs, tags, &ngap, gaps, gtags, &nramp, ramps);
+    int rc = tire_contact(V + V_TIRES + TIRE_N * w, y_w, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, f_b_guess, res,
+                          out, gout);
     if (rc)
         return rc;
     for (int i = 0; i < N_CB; i++)
@@ -109,7 +273,7 @@ int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const d
 }
 
 /* PythonBackend.contact(t): contact of the four tires and the accelerations */
-int vehicle_contact(double *V, double t)
+int vehicle_contact(double *V, const VehicleRoad *road, double t)
 {
     double zf = V[V_ZSTART] + V[V_SPEED] * t;
     double zr = zf - V[V_WHEELBASE];
@@ -118,7 +282,7 @@ int vehicle_contact(double *V, double t)
     double *X = V + V_X, *Vel = V + V_VEL;
     for (int w = 0; w < 4; w++) {
         double zk = w < 2 ? zf : zr;
-        int rc = vehicle_tire(V, w, zk, X[3 + w], Vel[3 + w], V + V_BY + N_CB * w, V + V_BV + N_CB * w, tau,
+        int rc = vehicle_tire(V, road, w, zk, X[3 + w], Vel[3 + w], V + V_BY + N_CB * w, V + V_BV + N_CB * w, tau,
                               V[V_FB + w], res, F_beam + N_CB * w);
         if (rc) {
             V[V_ERR_TIRE] = w;
@@ -217,10 +381,10 @@ static int failed(const double *V, int rc, char *msg, size_t n)
     return rc;
 }
 
-int vehicle_evaluate(double *V, char *msg, size_t n)
+int vehicle_evaluate(double *V, const VehicleRoad *road, char *msg, size_t n)
 {
     if (V[V_STALE] != 0.0) {
-        int rc = vehicle_contact(V, vehicle_time(V));
+        int rc = vehicle_contact(V, road, vehicle_time(V));
         if (rc)
             return failed(V, rc, msg, n);
         V[V_STALE] = 0.0;
@@ -234,7 +398,7 @@ void vehicle_beams_set(double *V)
     V[V_STALE] = 1.0;
 }
 
-int vehicle_reset(double *V, char *msg, size_t n)
+int vehicle_reset(double *V, const VehicleRoad *road, char *msg, size_t n)
 {
     for (int k = V_NSTEPS; k < V_SIZE; k++)
         V[k] = 0.0;
@@ -242,16 +406,16 @@ int vehicle_reset(double *V, char *msg, size_t n)
     for (int w = 0; w < 4; w++)
         V[V_FB + w] = V[V_TIRES + TIRE_N * w + T_FBS];
     V[V_STALE] = 1.0;
-    return vehicle_evaluate(V, msg, n);
+    return vehicle_evaluate(V, road, msg, n);
 }
 
 /* PythonBackend.advance(n): evaluate, Zhai step (cosim_common/zhai.py zhai_update), n times */
-int vehicle_advance(double *V, long n, char *msg, size_t len)
+int vehicle_advance(double *V, const VehicleRoad *road, long n, char *msg, size_t len)
 {
     double dt = V[V_DT];
     double *X = V + V_X, *Vel = V + V_VEL, *A = V + V_ACC, *Ap = V + V_APREV;
     for (long s = 0; s < n; s++) {
-        int rc = vehicle_evaluate(V, msg, len);
+        int rc = vehicle_evaluate(V, road, msg, len);
         if (rc)
             return rc;
         if (V[V_FIRST] != 0.0) {
@@ -278,11 +442,11 @@ int vehicle_advance(double *V, long n, char *msg, size_t len)
 
 /* PythonBackend._step_of: one Zhai step of length h (0 < h <= dt) with the ratio to the step before
  * (cosim_common/zhai.py zhai_update_ratio) */
-static int step_of(double *V, double h, char *msg, size_t len)
+static int step_of(double *V, const VehicleRoad *road, double h, char *msg, size_t len)
 {
     double dt = V[V_DT];
     double *X = V + V_X, *Vel = V + V_VEL, *A = V + V_ACC, *Ap = V + V_APREV;
-    int rc = vehicle_evaluate(V, msg, len);
+    int rc = vehicle_evaluate(V, road, msg, len);
     if (rc)
         return rc;
     double r = h / (V[V_HPREV] == 0.0 ? dt : V[V_HPREV]);
@@ -314,7 +478,7 @@ static int step_of(double *V, double h, char *msg, size_t len)
     return 0;
 }
 
-int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len)
+int vehicle_advance_span(double *V, const VehicleRoad *road, long n, double last, char *msg, size_t len)
 {
     double dt = V[V_DT];
     int rc;
@@ -332,13 +496,13 @@ int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len)
         return VEHICLE_EARG;
     }
     if (n && V[V_HPREV] != 0.0) {
-        if ((rc = step_of(V, dt, msg, len)))
+        if ((rc = step_of(V, road, dt, msg, len)))
             return rc;
         n -= 1;
     }
-    if (n && (rc = vehicle_advance(V, n, msg, len)))
+    if (n && (rc = vehicle_advance(V, road, n, msg, len)))
         return rc;
-    if (last > 0.0 && (rc = step_of(V, last, msg, len)))
+    if (last > 0.0 && (rc = step_of(V, road, last, msg, len)))
         return rc;
     return 0;
 }

@@ -6,6 +6,11 @@
  * parameters into V + V_PARAMS, call vehicle_setup, vehicle_reset; write beam inputs into V_BY,
  * V_BV and call vehicle_beams_set; vehicle_evaluate, vehicle_advance_span.  No FMI, no Python.
  *
+ * The road profile under the decks (issue 28) is not in the array (its size is the road's): a
+ * VehicleRoad, made by vehicle_road_new and freed by vehicle_road_free, is passed to the functions that
+ * evaluate the contact (NULL: flat decks, today's code path).  It is a parameter, not state: saving and
+ * restoring the array (an FMU state) leaves it alone, and one road may serve any number of vehicles.
+ *
  * Return codes: 0, or one of: */
 #ifndef VEHICLE_H
 #define VEHICLE_H
@@ -20,21 +25,36 @@
 #define VEHICLE_ECALIB 4     /* the tires cannot be calibrated (message says why) */
 #define VEHICLE_EARG 5       /* an argument out of range (a step length) */
 
+/* The road profile: elevation [m] of the left (FL, RL) and right (FR, RR) wheel tracks on the grid
+ * z_j = x0 + j dx, j = 0 .. n-1, linear between grid points, 0 outside the grid and over the joint */
+typedef struct {
+    double x0, dx; /* first grid point, spacing [m] */
+    long n;        /* grid points (>= 2) */
+    double *track[2]; /* left, right: n values each (owned by the road) */
+} VehicleRoad;
+
+/* A copy of the profile (left, right: n values each) for tires of free radius r0; NULL and a message
+ * naming the argument if a value is not finite, dx <= 0 or too fine (more than NRAMP_MAX pieces under a
+ * tire: dx >= 2 r0 / (NRAMP_MAX - 4)), n < 2; NULL and "out of memory" if the allocation fails. */
+VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const double *left, const double *right,
+                              char *msg, size_t len);
+void vehicle_road_free(VehicleRoad *road);
+
 /* A blank array of this layout (zeros, the layout version) */
 void vehicle_init(double *V);
 /* Check the parameters (ranges, then the cross-field conditions) and derive every constant; on
  * VEHICLE_EPARAM *bad (may be NULL) is the parameter's index P_<name>.  msg receives the reason. */
 int vehicle_setup(double *V, int *bad, char *msg, size_t n);
 /* Static equilibrium on flat rigid ground at t = 0, beam inputs zero, contact evaluated */
-int vehicle_reset(double *V, char *msg, size_t n);
+int vehicle_reset(double *V, const VehicleRoad *road, char *msg, size_t n);
 /* The beam inputs V_BY, V_BV were written at the current time */
 void vehicle_beams_set(double *V);
 /* The contact at the current time, if out of date */
-int vehicle_evaluate(double *V, char *msg, size_t n);
+int vehicle_evaluate(double *V, const VehicleRoad *road, char *msg, size_t n);
 /* n internal steps of dt */
-int vehicle_advance(double *V, long n, char *msg, size_t len);
+int vehicle_advance(double *V, const VehicleRoad *road, long n, char *msg, size_t len);
 /* n steps of dt, then one of last (0 <= last <= dt), Zhai with the step ratio (PythonBackend.advance_span) */
-int vehicle_advance_span(double *V, long n, double last, char *msg, size_t len);
+int vehicle_advance_span(double *V, const VehicleRoad *road, long n, double last, char *msg, size_t len);
 /* time since reset: n_steps dt + the compensated sum of the other steps [s] */
 double vehicle_time(const double *V);
 /* internal step [s] */
@@ -43,15 +63,17 @@ double vehicle_step(const double *V);
  * structure (segments, beam indices, step) within the model's bounds; 1 and a message if not. */
 int vehicle_state_check(const double *V, char *msg, size_t n);
 /* the contact of the four tires and the accelerations at time t */
-int vehicle_contact(double *V, double t);
+int vehicle_contact(double *V, const VehicleRoad *road, double t);
 /* the message of a contact error code (after vehicle_contact, _evaluate, _advance) */
 void vehicle_error_text(const double *V, int rc, char *msg, size_t n);
 /* one tire: res = (F, f_b, a), row (5) its force on each centre beam (PythonBackend.tire) */
-int vehicle_tire(double *V, int w, double zk, double y_w, double ydot_w, const double *by, const double *bv,
+int vehicle_tire(double *V, const VehicleRoad *road, int w, double zk, double y_w, double ydot_w, const double *by, const double *bv,
                  double tau, double f_b_guess, double res[3], double *row);
-/* the segments and gaps under a tire at zk (PythonBackend.surface) */
-void vehicle_surface(const double *V, double zk, const double *by, const double *bv, double tau, int *nseg,
-                     double *segs, int *tags, int *ngap, double *gaps, int *gtags);
+/* the segments, gaps and road pieces under tire w at zk (PythonBackend.surface_of; road NULL: surface):
+ * segs NSEG_MAX x 4, tags NSEG_MAX, gaps NGAP_MAX x 8, gtags 2 NGAP_MAX, ramps NRAMP_MAX x 4 */
+void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk, const double *by, const double *bv,
+                     double tau, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags, int *nramp,
+                     double *ramps);
 /* a double as Python's repr() writes it (for messages identical to the Python checks') */
 void vehicle_repr(double x, char *out, size_t n);
 
