@@ -1,0 +1,448 @@
+"""The tire on a rough deck (issue 28, item 2): a road profile under the decks, `Vehicle.set_road`.
+
+Within the patch a deck is the profile's linear pieces ("ramps", `Vehicle.surface_of`), on each of
+which the tread deflection is a line minus the circle cap: the closed form of the bridged gaps'
+virtual surfaces (`vehicle_fmu.tread.line_load`).  What is checked here:
+
+* the C model equals the Python reference to the bit (asserted at the 1e-12 relative bound of
+  tests/test_kernel.py; the same operations, so the differences printed are 0), on random grids,
+  both decks, wheels at the joint's edges (road pieces, centre beams and gaps in one patch), every
+  switch, belt on and off; a crossing of the whole vehicle to the BLAS round-off of its 7 x 7
+  products (1e-12, as test_kernel.py);
+* a level road, set or cleared, is today's surface and today's forces, bit for bit;
+* a long harmonic (5 m, 1 mm) is followed: the force change is the tire's flat-ground stiffness
+  times the rise, less the patch's filtering, which for this wave is 0.3-0.9 % (derived below);
+* a harmonic shorter than the patch (0.1 m, 0.15 m against 2a = 0.25 m) is filtered by
+  sin(ka)/(ka), and the force is the exact penetration integral (an independent quadrature);
+* the refusals, and that the road is a parameter: it survives state round trips and copies, and
+  the C model frees its copy.
+"""
+from __future__ import annotations
+
+import ctypes
+import gc
+import math
+import pickle
+import re
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.optimize import brentq, minimize_scalar
+
+from cosim_common.parameters import ParameterError
+from vehicle_fmu import kernel, layout
+from vehicle_fmu.model import Vehicle, static_tire_loads
+from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
+
+RTOL = 1e-12  # tests/test_kernel.py's bound; the contact is in fact equal to the bit
+VP = VehicleParams()
+F_S = static_tire_loads(VP)
+SP = SurfaceParams(dh_1=0.002, dh_2=-0.001, dh_4=0.0015, exit_step=0.003)
+SWITCHES = [(pv, sup, bw) for pv in (True, False) for sup in (False, True) for bw in (0.0, 0.5, 1.0)]
+Z5 = np.zeros(N_CB)
+
+needs_kernel = pytest.mark.skipif(not kernel.status()["available"],
+                                  reason=f"no compiled kernel: {kernel.status()['reason']}")
+
+
+def _worst(a, b, scale):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape
+    return float(np.max(np.abs(a - b), initial=0.0)) / scale
+
+
+def _rough(rng, sp=SP, dx=0.05, sigma=2e-3, start=-3.0):
+    """A random road from about ``start`` over both decks and the joint to 3 m past it (x0 not on
+    a grid point of the joint's edges): (x0, dx, left, right), correlated noise of about sigma."""
+    x0 = start + float(rng.uniform(0.0, dx))
+    n = int((sp.W + 3.0 - start) / dx)
+    left = np.cumsum(rng.normal(0.0, sigma, n)) * 0.3
+    right = left * 0.5 + rng.normal(0.0, sigma, n)
+    return x0, dx, left - left.mean(), right - right.mean()
+
+
+def _positions(sp, n, rng):
+    """Wheel positions over the decks and at the joint's edges: patches on road pieces alone, on
+    pieces, beams and gaps together, and on both decks at once (W < 2 r0)."""
+    z = np.concatenate([np.linspace(-1.2, sp.W + 1.2, n), rng.uniform(-VP.r0, VP.r0, n // 4),
+                        sp.W + rng.uniform(-VP.r0, VP.r0, n // 4), [0.0, sp.W, -VP.r0, sp.W + VP.r0]])
+    return z
+
+
+# --------------------------------------------------------------------------- parity
+@needs_kernel
+@pytest.mark.parametrize("pv,sup,bw", SWITCHES)
+def test_rough_surface_and_tread_force_equal_python(pv, sup, bw):
+    """`surface_of` (segments, gaps with the decks' edges on the road, road pieces) and
+    `_tread_force` with every output, C against Python, on random grids (dx 0.05, 0.02, 0.009 m),
+    both wheel tracks, 5 deflections x 3 wheel velocities, moving beams."""
+    rp = RunParams(bridging=bw, patch_supported=sup, patch_variable=pv)
+    py, c = Vehicle(VP, SP, rp, impl="python"), Vehicle(VP, SP, rp, impl="c")
+    rng = np.random.default_rng(11)
+    worst = {}
+    n = n_ramps = 0
+    for dx in (0.05, 0.02, 0.009):
+        road = _rough(rng, dx=dx)
+        py.set_road(*road)
+        c.set_road(*road)
+        for w in (0, 1, 2, 3):
+            tire = py.tires[w]
+            for z in _positions(SP, 24, rng):
+                by, bv = rng.uniform(-3e-3, 3e-3, N_CB), rng.uniform(-0.3, 0.3, N_CB)
+                sp_ = py.surface_of(w, z, by, bv, 2.5e-5)
+                sc_ = c.surface_of(w, z, by, bv, 2.5e-5)
+                assert sp_ == sc_, (w, z)  # the same floats, not only close ones
+                segs, _, gaps, _, ramps = sp_
+                n_ramps = max(n_ramps, len(ramps))
+                for dc in (-0.03, -0.006, 0.0, 0.004, 0.03):
+                    for ydot in (-0.4, 0.0, 0.35):
+                        cc = tire.y_Ts - tire.f_b_static + dc
+                        out, dout = [0.0] * len(segs), [0.0] * len(segs)
+                        g = gaps or []
+                        gout, dgout = [[0.0, 0.0] for _ in g], [[0.0, 0.0] for _ in g]
+                        ref = tire._tread_force(cc, ydot, segs, out, dout, gaps, gout, dgout, ramps)
+                        got = kernel.tread_force(tire, cc, ydot, segs, gaps, ramps)
+                        sF, sd = F_S[w], F_S[w] / 1e-3
+                        for key, a, b, s in (("F", got[0], ref[0], sF), ("dF", got[1], ref[1], sd),
+                                             ("f", got[2], ref[2], VP.r0), ("a", got[3], ref[3], VP.r0),
+                                             ("seg", got[4], out, sF), ("dseg", got[5], dout, sd),
+                                             ("gap", got[6].reshape(-1), np.ravel(gout), sF),
+                                             ("dgap", got[7].reshape(-1), np.ravel(dgout), sd)):
+                            worst[key] = max(worst.get(key, 0.0), _worst(a, b, s))
+                        n += 1
+    print(f"\n{n} rough tread forces (pv={pv}, sup={sup}, bw={bw}, up to {n_ramps} pieces): worst difference "
+          "/ scale " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert 20 <= n_ramps <= layout.NRAMP_MAX  # the fine grid fills the patch with pieces
+    assert max(worst.values()) <= RTOL, worst
+
+
+@needs_kernel
+@pytest.mark.parametrize("belt", [True, False])
+@pytest.mark.parametrize("pv,sup,bw", [(True, False, 0.0), (False, False, 0.0), (True, True, 0.5),
+                                       (False, True, 1.0)])
+def test_rough_contact_and_belt_root_equal_python(belt, pv, sup, bw):
+    """`contact` (the belt root with the bracket's top on the road pieces) and the whole tire
+    (`tire_contact`: forces on the beams with the lever-rule shares), C against Python."""
+    rp = RunParams(belt=belt, bridging=bw, patch_supported=sup, patch_variable=pv)
+    py, c = Vehicle(VP, SP, rp, impl="python"), Vehicle(VP, SP, rp, impl="c")
+    rng = np.random.default_rng(5)
+    road = _rough(rng, dx=0.02, sigma=3e-3)
+    py.set_road(*road)
+    c.set_road(*road)
+    worst = {"F": 0.0, "f_b": 0.0, "a": 0.0, "seg": 0.0, "gap": 0.0, "F_beam": 0.0}
+    for w in range(4):
+        tire = py.tires[w]
+        for z in _positions(SP, 60, rng):
+            by, bv = rng.uniform(-3e-3, 1e-3, N_CB), rng.uniform(-0.2, 0.2, N_CB)
+            segs, _, gaps, _, ramps = py.surface_of(w, z, by, bv)
+            for y_w in (-0.006, 0.0, 0.004, 0.012, 0.05):
+                ydot = float(rng.uniform(-0.5, 0.5))
+                for guess in (tire.f_b_static, float(rng.uniform(0.0, 0.04))):
+                    out = [0.0] * len(segs)
+                    gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
+                    F, fb, a = tire.contact(y_w, ydot, segs, guess, out, gaps, gout, ramps)
+                    Fk, fbk, ak, outk, goutk = kernel.contact(tire, y_w, ydot, segs, guess, gaps, ramps)
+                    worst["F"] = max(worst["F"], _worst(Fk, F, F_S[w]))
+                    worst["f_b"] = max(worst["f_b"], _worst(fbk, fb, max(tire.f_b_static, 1e-3)))
+                    worst["a"] = max(worst["a"], _worst(ak, a, VP.r0))
+                    worst["seg"] = max(worst["seg"], _worst(outk, out, F_S[w]))
+                    if gout:
+                        worst["gap"] = max(worst["gap"], _worst(goutk.reshape(-1), np.ravel(gout), F_S[w]))
+                    A, B = py.tire_contact(w, z, y_w, ydot, by, bv, guess), c.tire_contact(w, z, y_w, ydot, by, bv, guess)
+                    worst["F_beam"] = max(worst["F_beam"], _worst(B[1], A[1], F_S[w]), _worst(B[0], A[0], F_S[w]))
+    print(f"\nrough contacts (belt={belt}, pv={pv}, sup={sup}, bw={bw}): worst difference / scale "
+          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert max(worst.values()) <= RTOL, worst
+
+
+@needs_kernel
+@pytest.mark.parametrize("kw", [{}, {"bridging": 1.0, "patch_supported": True}, {"belt": False, "patch_variable": False}])
+def test_rough_crossing_equals_python(kw):
+    """The vehicle crossing the joint on a rough road (both tracks, beams moving), C against
+    Python, with state round trips between them (the road stays each vehicle's own)."""
+    rp = RunParams(z_start=-1.0, **kw)
+    road = _rough(np.random.default_rng(2), dx=0.05, sigma=1.5e-3, start=-6.0)  # the rear axle starts at -5.3 m
+    py, c = Vehicle(VP, SP, rp, impl="python"), Vehicle(VP, SP, rp, impl="c")
+    for veh in (py, c):
+        veh.set_road(*road)
+        veh.reset()
+    hist = {k: ([], []) for k in ("X", "F_tire", "F_beam")}
+    for k in range(1500):
+        t = 2 * k * rp.dt
+        y = 1e-3 * np.sin(60 * t + np.arange(20).reshape(4, 5))
+        v = 60e-3 * np.cos(60 * t + np.arange(20).reshape(4, 5))
+        for j, veh in enumerate((py, c)):
+            veh.set_beam(y, v)
+            veh.advance(2)
+            veh.evaluate()
+            for key in hist:
+                hist[key][j].append(np.array(getattr(veh, key)))
+        if k % 50 == 49:
+            s = c.get_state()
+            c.set_state(py.get_state())
+            py.set_state(s)
+            py.set_state(c.get_state())
+    worst = {}
+    for key, (a, b) in hist.items():
+        a, b = np.array(a), np.array(b)
+        worst[key] = _worst(b, a, float(np.max(np.abs(a))))
+    F = np.array(hist["F_tire"][0])
+    print(f"\nrough crossing {kw}: worst difference / max |value| " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+          + f"; F_tire range / F_static {np.ptp(F, axis=0) / F_S}")
+    assert np.all(np.ptp(F, axis=0) > 0.02 * F_S)  # the road moves the forces (not a flat crossing)
+    assert max(worst.values()) <= RTOL, worst
+
+
+# --------------------------------------------------------------------------- a level road is today's
+def _crossing(veh, steps=1200):
+    out = []
+    for k in range(steps):
+        t = 2 * k * veh.rp.dt
+        veh.set_beam(1e-3 * np.sin(50 * t + np.arange(20).reshape(4, 5)),
+                     50e-3 * np.cos(50 * t + np.arange(20).reshape(4, 5)))
+        veh.advance(2)
+        veh.evaluate()
+        out.append(np.concatenate([veh.X, veh.F_tire, veh.F_beam.ravel(), veh.a_patch, veh.f_b]))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+@pytest.mark.parametrize("kw", [{}, {"bridging": 0.5, "patch_supported": True}, {"belt": False, "patch_variable": False}])
+def test_a_level_road_is_todays_surface_bit_for_bit(impl, kw):
+    """A road of zeros (over both decks and the joint), and set_road(None) after a rough one, give
+    exactly the surface and the crossing without a road: the level deck parts stay one flat segment."""
+    rp = RunParams(z_start=-0.8, **kw)
+    ref = _crossing(Vehicle(VP, SP, rp, impl=impl))
+    zero = Vehicle(VP, SP, rp, impl=impl)
+    n = int((SP.W + 6.0) / 0.05)
+    zero.set_road(-3.0, 0.05, np.zeros(n), np.zeros(n))
+    zero.reset()
+    for w in range(4):
+        for z in np.linspace(-1.0, SP.W + 1.0, 57):
+            got = zero.surface_of(w, z, Z5 + 1e-3, Z5)
+            assert got[4] == [] and got[:4] == zero.surface(z, Z5 + 1e-3, Z5)
+    assert np.array_equal(_crossing(zero), ref)
+    cleared = Vehicle(VP, SP, rp, impl=impl)
+    cleared.set_road(*_rough(np.random.default_rng(1)))
+    cleared.set_road(None)
+    cleared.reset()
+    assert np.array_equal(_crossing(cleared), ref)
+    # and the road is not ignored: the rough one changes the crossing
+    rough = Vehicle(VP, SP, rp, impl=impl)
+    rough.set_road(*_rough(np.random.default_rng(1)))
+    rough.reset()
+    assert not np.array_equal(_crossing(rough, 300), ref[:300])
+
+
+def test_a_level_road_above_the_deck_is_one_flat_segment():
+    """A constant profile c is a flat segment at dh + c (no pieces): the flat code path, not the line
+    form with g = 0 (which rounds differently)."""
+    veh = Vehicle(VP, SP, RunParams(), impl="python")
+    veh.set_road(-5.0, 0.05, np.full(300, 2e-3), np.full(300, 2e-3))
+    segs, tags, gaps, gtags, ramps = veh.surface_of(0, -1.0, Z5, Z5)
+    assert ramps == [] and segs == [(-VP.r0, VP.r0, 2e-3, 0.0, -1)]
+
+
+# --------------------------------------------------------------------------- quasi-static
+def _harmonic(x0, x1, dx, lam, amp, phase=0.0):
+    n = int(round((x1 - x0) / dx)) + 1
+    z = x0 + dx * np.arange(n)
+    return z, amp * np.cos(2.0 * np.pi * z / lam + phase)
+
+
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+@pytest.mark.parametrize("belt,pv", [(True, True), (True, False), (False, True), (False, False)])
+def test_a_long_harmonic_is_followed_with_the_tire_stiffness(impl, belt, pv):
+    """A wave of 5 m and 1 mm under an axle held at its static height: the force change is K u(z),
+    K the tire's stiffness on flat ground (a central difference in y_w), u the rise under the axle.
+
+    To first order in the amplitude the tread sees the wave's mean over the contact, with the
+    roller's weighting: k_T uniform over [-a, a] and, with the variable patch, k_T = K_tr / (2a)
+    following the deflection at the centre.  At a fixed tread compression a wave u0 cos(k xi) about
+    the axle changes the force by (K_tread - K_tr (1 - H)) u0, H = sin(ka)/(ka) the mean of the cosine
+    over the patch (K_tread = K_tr - F a'/a the tread's tangent stiffness; with the frozen patch
+    K_tread = K_tr, a = a_s): a uniform rise would give K_tread u0.  The belt in series takes its share
+    of both alike (the belt root moves the tread compression uniformly), so the tire's response is
+    K u0 (1 - K_tr (1 - H) / K_tread), a filter of 0.3-1.4 % here (ka = 0.15).  Checked: the
+    projection of the force change on u against that to 1e-3 relative (left over: the profile's
+    linear interpolation on dx = 0.05 m, (k dx)^2 / 12 = 3e-4, and terms of order (ka)^4), and every
+    point against K u to 2 % of K A (the second-order term 1/2 K'' u^2, up to 0.75 % with the static
+    patch, plus the filter)."""
+    lam, amp = 5.0, 1e-3
+    veh = Vehicle(VP, SurfaceParams(), RunParams(belt=belt, patch_variable=pv), impl=impl)
+    tire = veh.tires[0]
+    F0 = veh.tire_contact(0, -10.0, 0.0)[0]
+    e = 1e-6
+    K = (veh.tire_contact(0, -10.0, -e)[0] - veh.tire_contact(0, -10.0, e)[0]) / (2 * e)
+    z, prof = _harmonic(-30.0, -1.0, 0.05, lam, amp, -np.pi / 2)  # amp sin(k z)
+    veh.set_road(z[0], 0.05, prof, prof)
+    zs = np.linspace(-15.0, -10.0, 101)[:-1]
+    u = amp * np.sin(2.0 * np.pi * zs / lam)
+    dF = np.array([veh.tire_contact(0, zk, 0.0)[0] for zk in zs]) - F0
+    a = tire.a_static
+    ka = 2.0 * np.pi / lam * a
+    H = math.sin(ka) / ka
+    K_tread = 1.0 / (1.0 / K - 1.0 / tire.k_b) if belt else K
+    K_eff = K * (1.0 - tire.K_tr * (1.0 - H) / K_tread)
+    fit = float(np.dot(dF, u) / np.dot(u, u))
+    resid = float(np.max(np.abs(dF - K * u))) / (K * amp)
+    print(f"\n{impl} belt={belt} pv={pv}: K = {K:.6g} N/m, projection / K = {fit / K:.6f}, predicted "
+          f"{K_eff / K:.6f} (H = {H:.6f}), max |dF - K u| / (K A) = {resid:.2e}")
+    assert abs(fit / K_eff - 1.0) <= 1e-3
+    assert resid <= 0.02
+
+
+# --------------------------------------------------------------------------- enveloping
+def _quadrature(tire, c, z, prof, zk):
+    """The penetration integral of docs/model.md §3 computed independently of the closed forms:
+    Delta(xi) = c + w(zk + xi) - h(xi), w the profile interpolated by numpy (0 off the grid), on each
+    grid cell the set Delta > 0 by brentq about the cell's maximum (minimize_scalar), the integral by
+    quad; f = max Delta sets a (variable patch).  Returns (F, f)."""
+    r0 = tire.r0
+    nodes = np.concatenate([[-r0], z[(z > zk - r0) & (z < zk + r0)] - zk, [r0]])
+
+    def delta(xi):
+        return c + float(np.interp(zk + xi, z, prof, left=0.0, right=0.0)) - (r0 - math.sqrt(r0 * r0 - xi * xi))
+
+    total, f = 0.0, 0.0
+    for lo, hi in zip(nodes[:-1], nodes[1:]):
+        m = minimize_scalar(lambda x: -delta(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-13})
+        xm = min((lo, hi, m.x), key=lambda x: -delta(x))
+        dm = delta(xm)
+        f = max(f, dm)
+        if dm <= 0.0:
+            continue
+        a_ = lo if delta(lo) >= 0.0 else brentq(delta, lo, xm, xtol=1e-15)
+        b_ = hi if delta(hi) >= 0.0 else brentq(delta, xm, hi, xtol=1e-15)
+        total += quad(delta, a_, b_, epsabs=1e-16, epsrel=1e-13)[0]
+    a = math.sqrt(f * (2.0 * r0 - f)) if tire.patch_variable else tire.a_static
+    return tire.K_tr * total / (2.0 * a), f
+
+
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+@pytest.mark.parametrize("lam", [0.1, 0.15])
+def test_a_short_harmonic_is_enveloped(impl, lam):
+    """A wave shorter than the patch (0.1 m, 0.15 m; 2 a_s = 0.25 m) of 0.1 mm, on a grid of
+    dx = 0.01 m, under a tread held at its static deflection (c - f_b = f_static, no damping).
+
+    (1) The force is the exact penetration integral: the closed forms against `_quadrature`, to
+    1e-9 relative, with the patch frozen and variable.
+    (2) The filter: with k_T = K_tr / (2 a_s) frozen, to first order in the amplitude the force
+    change is k_T times the integral of the surface over the contact [-a_s, a_s] (the contact's ends
+    move, but the integrand is 0 there: second order), so a wave A cos(k z) gives
+    K_tr A H cos(k zk), H = sin(k a_s) / (k a_s) the mean of cos over the patch.  The profile is the
+    wave's linear interpolant, whose amplitude at k is A sinc^2(k dx / 2) (its aliases at
+    2 pi / dx -/+ k are filtered to < 3e-4 A): the measured factor (the force's Fourier component at
+    k over one wavelength, / K_tr A) is compared with sinc^2(k dx/2) H to 2e-3 of the unfiltered
+    response K_tr A (second-order and alias terms, measured 4e-4 and less), and must be far from 1
+    (the response of a tire that ignored the wave's shape under the patch: sampled at the centre)."""
+    amp, dx = 1e-4, 0.01
+    out = {}
+    for pv in (False, True):
+        veh = Vehicle(VP, SurfaceParams(), RunParams(belt=False, patch_variable=pv), impl=impl)
+        tire = veh.tires[0]
+        z, prof = _harmonic(-8.0, -2.0, dx, lam, amp)
+        veh.set_road(z[0], dx, prof, prof)
+        zs = -5.0 + np.linspace(0.0, lam, 41)[:-1]
+        F = []
+        worst = 0.0
+        for j, zk in enumerate(zs):
+            segs, _, gaps, _, ramps = veh.surface_of(0, zk, Z5, Z5)
+            assert segs == [] and len(ramps) >= 2 * VP.r0 / dx
+            if impl == "c":
+                Fk = kernel.tread_force(tire, tire.f_static, 0.0, segs, gaps, ramps)[0]
+            else:
+                Fk = tire._tread_force(tire.f_static, 0.0, segs, [], None, gaps, None, None, ramps)[0]
+            F.append(Fk)
+            if j % 4 == 0:
+                Fq, _ = _quadrature(tire, tire.f_static, z, prof, zk)
+                worst = max(worst, abs(Fk - Fq) / Fq)
+        out[pv] = (np.array(F), worst, tire)
+        print(f"\n{impl} lam={lam} pv={pv}: closed form vs quadrature, worst relative {worst:.1e}")
+        assert worst <= 1e-9
+    F, _, tire = out[False]
+    k = 2.0 * np.pi / lam
+    comp = 2.0 * np.mean(F * np.cos(k * zs))  # Fourier component at k over one wavelength
+    factor = comp / (tire.K_tr * amp)
+    ka = k * tire.a_static
+    H = math.sin(ka) / ka
+    s = math.sin(k * dx / 2) / (k * dx / 2)
+    print(f"{impl} lam={lam}: ka = {ka:.3f}, filter measured {factor:.5f}, closed form sinc^2 H = {s * s * H:.5f} "
+          f"(H = sin(ka)/(ka) = {H:.5f}, interpolation sinc^2 = {s * s:.5f}); F variation {np.ptp(F):.1f} N "
+          f"against K_tr A = {tire.K_tr * amp:.1f} N")
+    assert abs(factor - s * s * H) <= 2e-3
+    assert abs(factor) < 0.3
+
+
+# --------------------------------------------------------------------------- the API
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+def test_set_road_refuses_what_it_cannot_use(impl):
+    veh = Vehicle(VP, SP, RunParams(), impl=impl)
+    ok = np.zeros(10)
+    cases = [((math.nan, 0.05, ok, ok), "x0"), ((0.0, 0.0, ok, ok), "dx"), ((0.0, -0.1, ok, ok), "dx"),
+             ((0.0, math.inf, ok, ok), "dx"), ((0.0, 0.005, ok, ok), "dx"), ((0.0, 0.05, ok[:1], ok[:1]), "len(left)"),
+             ((0.0, 0.05, ok, ok[:9]), "len(right)"), ((0.0, 0.05, np.r_[ok[:3], np.nan, ok[4:]], ok), "left[3]"),
+             ((0.0, 0.05, ok, np.r_[ok[:9], np.inf]), "right[9]")]
+    for args, name in cases:
+        with pytest.raises(ParameterError, match="^" + re.escape(f"argument {name} = ")):
+            veh.set_road(*args)
+    assert veh.road is None
+
+
+@needs_kernel
+def test_the_c_model_refuses_and_names_the_argument():
+    """The C model's own checks (vk_set_road, for callers without the Python ones)."""
+    veh = Vehicle(VP, SP, RunParams(), impl="c")
+    be = veh._backend
+    ok = [0.0] * 10
+    for road, text in [((math.nan, 0.05, 10, (ok, ok)), "argument x0 = nan is out of range: it must be a finite number"),
+                       ((0.0, 0.0, 10, (ok, ok)), "argument dx = 0.0 is out of range: it must be > 0 m"),
+                       ((0.0, 0.005, 10, (ok, ok)), "argument dx = 0.005 is out of range: it must be >= 2 r0 / 124"),
+                       ((0.0, 0.05, 1, (ok, ok)), "argument n = 1 is out of range: it must be >= 2"),
+                       ((0.0, 0.05, 10, (ok, ok[:4] + [math.inf] + ok[5:])), "argument right[4] = inf is out of range")]:
+        with pytest.raises(ValueError, match="^" + re.escape(text)):
+            be.set_road(road)
+    assert kernel.library().vk_has_road(be._p) == 0
+
+
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+def test_the_road_is_a_parameter_not_state(impl):
+    """get_state / set_state leave the road alone (a state saved on the rough road and restored into
+    a vehicle on it continues bit for bit); a pickled copy carries it."""
+    road = _rough(np.random.default_rng(4))
+    rp = RunParams(z_start=-1.0)
+    a = Vehicle(VP, SP, rp, impl=impl)
+    a.set_road(*road)
+    a.reset()
+    a.set_beam(np.zeros((4, 5)), np.zeros((4, 5)))
+    a.advance(400)
+    saved = a.get_state()
+    copy = pickle.loads(pickle.dumps(a))
+    a.advance(300).evaluate()
+    ref = a.F_tire
+    a.set_state(saved)
+    a.advance(300).evaluate()
+    assert np.array_equal(a.F_tire, ref)
+    copy.advance(300).evaluate()
+    assert np.array_equal(copy.F_tire, ref)
+    flat = Vehicle(VP, SP, rp, impl=impl)
+    flat.set_state(saved)
+    flat.advance(300).evaluate()
+    assert not np.array_equal(flat.F_tire, ref)
+
+
+@needs_kernel
+def test_the_c_model_frees_its_road():
+    lib = kernel.library()
+    veh = Vehicle(VP, SP, RunParams(), impl="c")
+    p = veh._backend._p
+    veh.set_road(*_rough(np.random.default_rng(3)))
+    assert lib.vk_has_road(p) == 1
+    veh.set_road(None)
+    assert lib.vk_has_road(p) == 0
+    veh.set_road(*_rough(np.random.default_rng(3)))
+    address = ctypes.c_void_p(p.value)
+    del veh
+    gc.collect()
+    assert lib.vk_has_road(address) == 0  # the array's finalizer took its entry (and the road) away
