@@ -194,6 +194,35 @@ def test_rough_crossing_equals_python(kw):
     assert max(worst.values()) <= RTOL, worst
 
 
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+def test_the_pieces_out_of_reach_change_nothing(impl):
+    """The contact keeps only the road pieces within the chord at depth y_Ts - y_w + their highest point
+    (`surface_of` with y_w): the forces are those with every piece of |xi| <= r0, to the belt root's
+    round-off (the bracket's top, hence the Newton path, can differ: 1e-12 relative)."""
+    rng = np.random.default_rng(8)
+    veh = Vehicle(VP, SP, RunParams(bridging=0.5), impl=impl)
+    veh.set_road(*_rough(rng, dx=0.01, sigma=2e-3))
+    worst, fewer = 0.0, 0
+    for w in range(4):
+        tire = veh.tires[w]
+        for z in _positions(SP, 40, rng):
+            for y_w in (-0.01, 0.0, 0.01):
+                full = veh.surface_of(w, z, Z5, Z5, 0.0)
+                near = veh.surface_of(w, z, Z5, Z5, 0.0, y_w)
+                assert near[:4] == full[:4] and set(near[4]) <= set(full[4])
+                fewer += len(near[4]) < len(full[4])
+                F = veh.tire_contact(w, z, y_w, 0.1)[0]
+                segs, _, gaps, _, ramps = full
+                if impl == "c":
+                    Ff = kernel.contact(tire, y_w, 0.1, segs, tire.f_b_static, gaps, ramps)[0]
+                else:
+                    Ff = tire.contact(y_w, 0.1, segs, tire.f_b_static, [0.0] * len(segs), gaps,
+                                      None if gaps is None else [[0.0, 0.0] for _ in gaps], ramps)[0]
+                worst = max(worst, abs(F - Ff) / F_S[w])
+    print(f"\n{impl}: pieces cropped in {fewer} surfaces; worst difference / F_static {worst:.1e}")
+    assert fewer > 100 and worst <= 1e-12
+
+
 # --------------------------------------------------------------------------- a level road is today's
 def _crossing(veh, steps=1200):
     out = []

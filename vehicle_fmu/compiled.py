@@ -132,7 +132,7 @@ class CompiledBackend:
         """The C model's surface under a tire, in the form of `PythonBackend.surface`."""
         return self.surface_of(-1, zk, by, bv, tau)[:4]
 
-    def surface_of(self, w, zk, by, bv, tau=0.0):
+    def surface_of(self, w, zk, by, bv, tau=0.0, y_w=None):
         """The C model's surface under tire w (-1: flat decks), in the form of `PythonBackend.surface_of`."""
         nmax, gmax = layout.NSEG_MAX, layout.NSEG_MAX - 1
         counts = np.zeros(3, np.int64)
@@ -141,8 +141,9 @@ class CompiledBackend:
         ramps = np.zeros((layout.NRAMP_MAX, 4))
         byv, bvv = np.ascontiguousarray(by, float), np.ascontiguousarray(bv, float)
         ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
-        self._lib.vk_surface(self._p, int(w), float(zk), ptr(byv), ptr(bvv), float(tau), ptr(counts), ptr(segs),
-                             ptr(tags), ptr(gaps), ptr(gtags), ptr(ramps))
+        self._lib.vk_surface(self._p, int(w), float(zk), ptr(byv), ptr(bvv), float(tau),
+                             float("nan") if y_w is None else float(y_w), ptr(counts), ptr(segs), ptr(tags), ptr(gaps),
+                             ptr(gtags), ptr(ramps))
         ns, ng, nr = int(counts[0]), int(counts[1]), int(counts[2])
         seg_list = [(*map(float, segs[k]), int(tags[k])) for k in range(ns)]
         tag_list = [int(t) for t in tags[:ns]]

@@ -51,7 +51,7 @@ def _bind(lib):
         "vk_advance_span": ([p, n, d, p, n], n),
         "vk_error_text": ([p, n, p, n], None),
         "vk_tire": ([p, n, d, d, d, p, p, d, d, p, p], n),
-        "vk_surface": ([p, n, d, p, p, d, p, p, p, p, p, p], None),
+        "vk_surface": ([p, n, d, p, p, d, d, p, p, p, p, p, p], None),
         "vk_set_road": ([p, d, d, n, p, p, p, n], n),
         "vk_road_free": ([p], None),
         "vk_has_road": ([p], n),

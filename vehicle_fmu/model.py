@@ -333,13 +333,15 @@ class Vehicle:
         the supports before and after each (both None unless bridging > 0 or patch_supported)."""
         return self._backend.surface(zk, by, bv, tau)
 
-    def surface_of(self, w, zk, by, bv, tau=0.0):
+    def surface_of(self, w, zk, by, bv, tau=0.0, y_w=None):
         """The surface under tire w (0..3 = FL, FR, RL, RR) at zk, on its road track (`set_road`):
         `surface`'s ``(segs, tags, gaps, gtags)`` and ``ramps``, the sloped road pieces
         (lo, hi, wa, g) on the decks (elevation wa + g (xi - lo) on [lo, hi]).  A deck part on which
         the profile is level is one flat segment in ``segs`` (so without a road, or with a level one,
-        ``ramps`` is empty and the rest is `surface`); otherwise its pieces are all in ``ramps``."""
-        return self._backend.surface_of(w, zk, by, bv, tau)
+        ``ramps`` is empty and the rest is `surface`); otherwise its pieces are in ``ramps``: all those
+        within |xi| <= r0, or with the wheel displacement ``y_w`` [m] given (as the contact does) only
+        those the tread can reach (within the chord at depth y_Ts - y_w + the part's highest point)."""
+        return self._backend.surface_of(w, zk, by, bv, tau, y_w)
 
     def tire_contact(self, w, z, y_w, ydot_w=0.0, beam_y=None, beam_v=None, f_b_guess=None):
         """Contact of tire w (0..3 = FL, FR, RL, RR) alone, as a function of its arguments (the

@@ -112,7 +112,7 @@ class PythonBackend:
     def tire(self, w, zk, y_w, ydot_w, by, bv, tau, f_b_guess, F_beam_row):
         """Contact of tire w at position zk [m]: beam elevations by + bv tau (+ dh) [m], velocities bv
         [m/s]; writes its force on each centre beam into F_beam_row (5,) and returns (F, f_b, a)."""
-        segs, tags, gaps, gtags, ramps = self.surface_of(w, zk, by, bv, tau)
+        segs, tags, gaps, gtags, ramps = self.surface_of(w, zk, by, bv, tau, y_w)
         gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
         out = [0.0] * len(segs)
         F, fb, a = self.tires[w].contact(y_w, ydot_w, segs, f_b_guess, out, gaps, gout, ramps)
@@ -130,20 +130,31 @@ class PythonBackend:
 
     def set_road(self, road):
         """The road profile under the decks: (x0, dx, n, (left, right)) (checked by `Vehicle.set_road`)
-        or None (flat decks)."""
-        self._road = road
+        or None (flat decks).  Kept with each track's slope per cell, (v[j+1] - v[j]) / dx."""
+        if road is None:
+            self._road = None
+            return
+        x0, dx, n, tracks = road
+        slopes = tuple([(v[j + 1] - v[j]) / dx for j in range(n - 1)] for v in tracks)
+        self._road = (x0, dx, n, tracks, slopes)
 
     def surface(self, zk, by, bv, tau=0.0):
         """See `vehicle_fmu.model.Vehicle.surface`."""
         return self._surface(zk, by, bv, tau, None)[:4]
 
-    def surface_of(self, w, zk, by, bv, tau=0.0):
+    def surface_of(self, w, zk, by, bv, tau=0.0, y_w=None):
         """See `vehicle_fmu.model.Vehicle.surface_of`."""
         road = self._road
-        return self._surface(zk, by, bv, tau, None if road is None else road[3][w & 1])
+        if road is None:
+            return self._surface(zk, by, bv, tau, None)
+        c = None if y_w is None else self.tires[w].y_Ts - y_w
+        return self._surface(zk, by, bv, tau, (road[3][w & 1], road[4][w & 1]), c)
 
-    def _surface(self, zk, by, bv, tau, v):
-        """The surface under a tire at zk on the road track v (None: flat decks)."""
+    def _surface(self, zk, by, bv, tau, v, c=None):
+        """The surface under a tire at zk on the road track v = (values, slopes) (None: flat decks);
+        with c = y_Ts - y_w (the tread's largest possible compression, f_b >= 0) only the road pieces
+        that reach into the circle of radius r0 - (c + their part's highest point) below the axle,
+        where alone the tread can touch them, are kept."""
         r0 = self.vp.r0
         segs = []
         tags = []
@@ -165,6 +176,8 @@ class PythonBackend:
                             level = False
                             break
                     if not level:
+                        if c is not None:
+                            self._crop(ramps, n0, c)
                         continue
                     dh = ramps[n0][2]
                     del ramps[n0:]
@@ -192,11 +205,34 @@ class PythonBackend:
             j -= 1
         return j
 
+    def _crop(self, ramps, n0, c):
+        """Drop the pieces ramps[n0:] that the tread cannot touch: outside |xi| < rho, h(rho) = c + top,
+        top the highest point of these pieces (beyond rho, Delta < c + top - h(xi) < 0 for any f_b >= 0)."""
+        r0 = self.vp.r0
+        top = -math.inf
+        for k in range(n0, len(ramps)):
+            lo, hi, wa, g = ramps[k]
+            wb = wa + g * (hi - lo)
+            top = wa if wa > top else top
+            top = wb if wb > top else top
+        e = c + top
+        if e <= 0.0:
+            del ramps[n0:]
+            return
+        rho = math.sqrt(e * (2.0 * r0 - e)) if e < r0 else r0
+        m = n0
+        for k in range(n0, len(ramps)):
+            if ramps[k][1] > -rho and ramps[k][0] < rho:
+                ramps[m] = ramps[k]
+                m += 1
+        del ramps[m:]
+
     def _road_pieces(self, v, zk, lo, hi, dh, out):
         """Append to ``out`` the linear pieces (lo, hi, wa, g) of the profile v over the deck part
         [lo, hi] (patch coordinates) of a deck at offset dh: elevation wa at lo, slope g; 0 (the
         offset alone) outside the grid."""
         x0, dx, n = self._road[:3]
+        v, slope = v
         t0 = x0 - zk
         tn = (x0 + (n - 1) * dx) - zk
         x = lo
@@ -209,7 +245,7 @@ class PythonBackend:
             while x < hi and j < n - 1:
                 tj = (x0 + j * dx) - zk
                 tj1 = (x0 + (j + 1) * dx) - zk
-                g = (v[j + 1] - v[j]) / dx
+                g = slope[j]
                 end = hi if hi < tj1 else tj1
                 if end > x:
                     out.append((x, end, dh + (v[j] + g * (x - tj)), g))
@@ -221,11 +257,11 @@ class PythonBackend:
     def _road_at(self, v, zk, xi):
         """The profile v at patch coordinate xi [m] (0 outside the grid)."""
         x0, dx, n = self._road[:3]
+        v, slope = v
         if not (x0 - zk <= xi <= (x0 + (n - 1) * dx) - zk):
             return 0.0
         j = self._cell(zk, xi)
-        g = (v[j + 1] - v[j]) / dx
-        return v[j] + g * (xi - ((x0 + j * dx) - zk))
+        return v[j] + slope[j] * (xi - ((x0 + j * dx) - zk))
 
     def _gaps(self, zk, by, bv, tau, v=None):
         """The gaps reaching into the patch of a tire at zk, in patch coordinates, for the tire's

@@ -21,7 +21,7 @@ import math
 from cosim_common.parameters import require
 
 from .chord import flat_tread, half_chord
-from .tread import clear, tread_force
+from .tread import clear, ramp_prep, tread_force
 
 _INF = float("inf")
 _ACCEPT = 1e-8  # belt Newton step [m] below which the updated root is accepted without re-evaluation
@@ -145,8 +145,9 @@ class FlexibleRollerTire:
             Patch half-length [m] (0 without contact).
         """
         c = self.y_Ts - y_w
+        prep = ramp_prep(self.r0, ramps) if ramps else None
         if not self.belt:
-            F, _, f, a = self._tread_force(c, ydot_w, segs, out, None, gaps, gout, None, ramps)
+            F, _, f, a = self._tread_force(c, ydot_w, segs, out, None, gaps, gout, None, ramps, prep)
             return F, 0.0, (a if F > 0.0 else 0.0)
         kb = self.k_b
         # bracket: R(0) = F(0) >= 0; R(f_hi) < 0 where no segment is in contact any more (a
@@ -168,7 +169,7 @@ class FlexibleRollerTire:
         dout = None if out is None else [0.0] * len(out)
         dgout = None if gout is None else [[0.0, 0.0] for _ in gout]
         for _ in range(100):
-            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out, dout, gaps, gout, dgout, ramps)
+            F, dF, f, a = self._tread_force(c - x, ydot_w, segs, out, dout, gaps, gout, dgout, ramps, prep)
             R = F - kb * x
             if R > 0.0:
                 lo = x

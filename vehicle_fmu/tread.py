@@ -92,7 +92,31 @@ def clear(out, dout, gout, dgout):
                 dgout[k][0] = dgout[k][1] = 0.0
 
 
-def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=None, dgout=None, ramps=None):
+def ramp_prep(r0, ramps):
+    """What the tread force needs of the road pieces that does not depend on the compression: per
+    piece (L, W, ul, ur, m, inner): its length, the integral of its elevation, w - h at its ends,
+    the largest w - h on it and whether that lies inside (h'(lo) < g < h'(hi)); and M, the largest m.
+    Once per contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration."""
+    out = []
+    M = -_INF
+    r2 = r0 * r0
+    for lo, hi, wa, g in ramps:
+        L = hi - lo
+        wb = wa + g * L
+        sl = math.sqrt(r2 - lo * lo)
+        sr = math.sqrt(r2 - hi * hi)
+        ul = wa - (r0 - sl)
+        ur = wb - (r0 - sr)
+        inner = g * sl > lo and g * sr < hi  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g
+        m = line_cap_max(r0, wa, g, lo, lo, hi) if inner else (ul if ul > ur else ur)
+        out.append((L, 0.5 * L * (wa + wb), ul, ur, m, inner))
+        if m > M:
+            M = m
+    return M, out
+
+
+def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=None, dgout=None, ramps=None,
+                prep=None):
     """Tread force for a given c - f_b [m].
 
     Parameters
@@ -124,6 +148,8 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         Sloped road pieces on the decks (`vehicle_fmu.python_backend.PythonBackend.surface_of`):
         fully supporting, fixed (dw/dt = 0), elevation wa + g (xi - lo) on [lo, hi] [m, m, m, -].
         Their force loads the rigid deck (it is in F, not in ``out``).
+    prep : tuple or None
+        `ramp_prep` of ``ramps`` (computed here if None).
 
     Returns
     -------
@@ -147,10 +173,11 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         if df > f:
             f = df
     if ramps:
-        for lo, hi, wa, g in ramps:
-            df = line_cap_max(r0, c_minus_fb + wa, g, lo, lo, hi)
-            if df > f:
-                f = df
+        if prep is None:
+            prep = ramp_prep(r0, ramps)
+        df = c_minus_fb + prep[0]  # the largest deflection on the road pieces
+        if df > f:
+            f = df
     bw = tire.bridging
     use_gaps = bool(gaps) and (bw > 0.0 or tire.patch_supported)
     dfdd = 1.0  # df / d(c - f_b)
@@ -210,13 +237,38 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
             if dout is not None:
                 dout[k] = dq
     if ramps:
-        # sloped road pieces: the line minus the cap, full support, the deck at rest (p = 0)
+        # sloped road pieces, the deck at rest (dDelta/dt = e0): loaded where Delta > emin (as on a flat
+        # segment).  Delta is concave on a piece: a piece loaded at both ends is loaded all along, and
+        # consecutive ones (a run) integrate to K ((d - r0) L + int w + S(end) - S(start)) + C e0 L; a
+        # piece loaded in part is the line minus the cap of `line_load`; one loaded nowhere is skipped
         e0 = -ydot_w
-        for lo, hi, wa, g in ramps:
-            r = line_load(tire, c_minus_fb + wa - g * lo, g, e0, 0.0, lo, hi, False)
-            if r is not None:
-                Q += r[0]
-                dQ += r[1]
+        emin = -ratio * e0 if e0 < 0.0 else 0.0
+        d = c_minus_fb
+        run = False
+        run_lo = run_hi = run_L = run_W = 0.0
+        for k, (lo, hi, wa, g) in enumerate(ramps):
+            L, W, ul, ur, m, inner = prep[1][k]
+            if d + ul > emin and d + ur > emin:
+                if not run:
+                    run, run_lo, run_L, run_W = True, lo, 0.0, 0.0
+                run_L += L
+                run_W += W
+                run_hi = hi
+                continue
+            if run:
+                run = False
+                q = Ktr * ((d - r0) * run_L + run_W + S_int(r2, r0, run_hi) - S_int(r2, r0, run_lo)) + CT * e0 * run_L
+                Q += q if q > 0.0 else 0.0
+                dQ += Ktr * run_L
+            if d + ul > emin or d + ur > emin or (inner and d + m > emin):
+                r = line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, False)
+                if r is not None:
+                    Q += r[0]
+                    dQ += r[1]
+        if run:
+            q = Ktr * ((d - r0) * run_L + run_W + S_int(r2, r0, run_hi) - S_int(r2, r0, run_lo)) + CT * e0 * run_L
+            Q += q if q > 0.0 else 0.0
+            dQ += Ktr * run_L
     if use_gaps and bw > 0.0:
         for k, gap in enumerate(gaps):
             q, dq, Pa, Pb, dPa, dPb = bridge(tire, c_minus_fb, ydot_w, gap)

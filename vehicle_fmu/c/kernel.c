@@ -11,6 +11,7 @@
  * saved and restored array keeps the road of the array it is restored into.  vk_set_road(V, ...)
  * with n = 0 (or vk_road_free(V)) frees it; the owner of an array must do that before the array's
  * memory is released (vehicle_fmu/compiled.py: a finalizer on the array). */
+#include <math.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -153,7 +154,7 @@ EXPORT long vk_tread_force(const double *tire, double c, double ydot_w, long nse
 {
     if (nseg > NSEG_MAX || ngap > NGAP_MAX || nseg < 0 || ngap < 0 || nramp < 0 || nramp > NRAMP_MAX)
         return -1;
-    tire_tread_force(tire, c, ydot_w, (int)nseg, segs, (int)ngap, gaps, (int)nramp, ramps, res, out, dout, gout,
+    tire_tread_force(tire, c, ydot_w, (int)nseg, segs, (int)ngap, gaps, (int)nramp, ramps, NULL, res, out, dout, gout,
                      dgout);
     return 0;
 }
@@ -241,14 +242,17 @@ EXPORT long vk_tire(double *V, long w, double zk, double y_w, double ydot_w, con
     return vehicle_tire(V, road_of(V), (int)w, zk, y_w, ydot_w, by, bv, tau, f_b_guess, res, row);
 }
 
-/* surface of tire w (w < 0: flat decks, the road left out): segs NSEG_MAX x 4, tags NSEG_MAX, gaps
+/* surface of tire w (w < 0: flat decks, the road left out; y_w NAN: every road piece of the patch): segs NSEG_MAX x 4, tags NSEG_MAX, gaps
  * NGAP_MAX x 8, gtags 2 NGAP_MAX, ramps NRAMP_MAX x 4; counts (nseg, ngap, nramp) in counts[3] */
 EXPORT void vk_surface(const double *V, long w, double zk, const double *by, const double *bv, double tau,
-                                 long *counts, double *segs, long *tags, double *gaps, long *gtags, double *ramps)
+                                 double y_w, long *counts, double *segs, long *tags, double *gaps, long *gtags,
+                                 double *ramps)
 {
     int nseg, ngap, nramp, t[NSEG_MAX], g[2 * NGAP_MAX];
-    vehicle_surface(V, w < 0 ? NULL : road_of(V), w < 0 ? 0 : (int)w, zk, by, bv, tau, &nseg, segs, t, &ngap, gaps, g,
-                    &nramp, ramps);
+    int wi = w < 0 ? 0 : (int)w;
+    double c = isnan(y_w) ? NAN : V[V_TIRES + TIRE_N * wi + T_YTS] - y_w;
+    vehicle_surface(V, w < 0 ? NULL : road_of(V), wi, zk, by, bv, tau, c, &nseg, segs, t, &ngap, gaps, g, &nramp,
+                    ramps);
     counts[0] = nseg;
     counts[1] = ngap;
     counts[2] = nramp;

@@ -14,10 +14,12 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
                    const double *gaps, int nramp, const double *ramps, double f_b_guess, double res[3], double *out,
                    double *gout)
 {
-    double dout[NSEG_MAX], dgout[2 * NGAP_MAX], tr[6];
+    double dout[NSEG_MAX], dgout[2 * NGAP_MAX], tr[6], prep[6 * NRAMP_MAX + 1];
     double c = tire[T_YTS] - y_w;
+    if (nramp > 0)
+        tire_ramp_prep(tire[T_R0], nramp, ramps, prep);
     if (tire[T_BELT] == 0.0) {
-        tire_tread_force(tire, c, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, tr, out, dout, gout, dgout);
+        tire_tread_force(tire, c, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, prep, tr, out, dout, gout, dgout);
         res[0] = tr[0];
         res[1] = 0.0;
         res[2] = tr[0] > 0.0 ? tr[3] : 0.0;
@@ -54,7 +56,7 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
     }
     double x = (0.0 < f_b_guess && f_b_guess < hi) ? f_b_guess : 0.5 * hi;
     for (int it = 0; it < 100; it++) {
-        tire_tread_force(tire, c - x, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, tr, out, dout, gout, dgout);
+        tire_tread_force(tire, c - x, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, prep, tr, out, dout, gout, dgout);
         double F = tr[0], dF = tr[1], f = tr[2], a = tr[3];
         double R = F - kb * x;
         if (R > 0.0)
@@ -127,7 +129,7 @@ static double static_fn(double f, void *data)
     const Calib *c = data;
     static const double flat[4] = {-INFINITY, INFINITY, 0.0, 0.0};
     double res[6], out[1], dout[1];
-    tire_tread_force(c->tire, f, 0.0, 1, flat, 0, NULL, 0, NULL, res, out, dout, NULL, NULL);
+    tire_tread_force(c->tire, f, 0.0, 1, flat, 0, NULL, 0, NULL, NULL, res, out, dout, NULL, NULL);
     return res[0] - c->F_static;
 }
 

@@ -17,8 +17,11 @@
 /* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap); ramps: nramp x
  * (lo, hi, wa, g), sloped road pieces on the decks (elevation wa + g (xi - lo), at rest) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
-                      const double *gaps, int nramp, const double *ramps, double res[6], double *out, double *dout,
-                      double *gout, double *dgout);
+                      const double *gaps, int nramp, const double *ramps, const double *prep, double res[6], double *out,
+                      double *dout, double *gout, double *dgout);
+/* ramp_prep: what the tread force needs of the road pieces independent of the compression, once per
+ * contact: prep (6 nramp + 1) for tire_tread_force (which computes it itself if given NULL) */
+void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep);
 
 /* FlexibleRollerTire.contact: res = (F, f_b, a) and 0, or on failure res = (lo, hi, x) and TIRE_ENOROOT */
 #define TIRE_ENOROOT 2

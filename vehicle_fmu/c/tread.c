@@ -160,12 +160,46 @@ static void supported_length(const double *tire, double c, int nseg, const doubl
     res[1] = dL;
 }
 
+/* ramp_prep: per piece (L, W, ul, ur, m, inner) into prep[6 k ..], M (the largest m) into prep[6 nramp] */
+void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
+{
+    double M = -INFINITY;
+    double r2 = r0 * r0;
+    for (int k = 0; k < nramp; k++) {
+        const double *rp = ramps + 4 * k;
+        double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
+        double L = hi - lo;
+        double wb = wa + g * L;
+        double sl = sqrt(r2 - lo * lo);
+        double sr = sqrt(r2 - hi * hi);
+        double ul = wa - (r0 - sl);
+        double ur = wb - (r0 - sr);
+        int inner = g * sl > lo && g * sr < hi;
+        double m = inner ? chord_line_cap_max(r0, wa, g, lo, lo, hi) : (ul > ur ? ul : ur);
+        double *p = prep + 6 * k;
+        p[0] = L;
+        p[1] = 0.5 * L * (wa + wb);
+        p[2] = ul;
+        p[3] = ur;
+        p[4] = m;
+        p[5] = inner ? 1.0 : 0.0;
+        if (m > M)
+            M = m;
+    }
+    prep[6 * nramp] = M;
+}
+
 /* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
-                        const double *gaps, int nramp, const double *ramps, double res[6], double *out, double *dout,
-                        double *gout, double *dgout)
+                        const double *gaps, int nramp, const double *ramps, const double *prep, double res[6], double *out,
+                        double *dout, double *gout, double *dgout)
 {
     double r0 = tire[T_R0];
+    double local[6 * NRAMP_MAX + 1];
+    if (nramp > 0 && !prep) {
+        tire_ramp_prep(r0, nramp, ramps, local);
+        prep = local;
+    }
     double f = 0.0;
     for (int k = 0; k < nseg; k++) {
         const double *s = segs + 4 * k;
@@ -175,10 +209,8 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         if (df > f)
             f = df;
     }
-    for (int k = 0; k < nramp; k++) {
-        const double *rp = ramps + 4 * k;
-        double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
-        double df = chord_line_cap_max(r0, c + wa, g, lo, lo, hi);
+    if (nramp > 0) {
+        double df = c + prep[6 * nramp]; /* the largest deflection on the road pieces */
         if (df > f)
             f = df;
     }
@@ -251,15 +283,49 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         dout[k] = dq;
     }
     if (nramp > 0) {
-        /* sloped road pieces: the line minus the cap, full support, the deck at rest (p = 0) */
+        /* sloped road pieces, the deck at rest: runs of pieces loaded all along, pieces loaded in part
+         * by line_load, the others skipped (tread.py) */
         double e0 = -ydot_w, r[4];
+        double emin = e0 < 0.0 ? -ratio * e0 : 0.0;
+        double d = c;
+        int run = 0;
+        double run_lo = 0.0, run_hi = 0.0, run_L = 0.0, run_W = 0.0;
         for (int k = 0; k < nramp; k++) {
-            const double *rp = ramps + 4 * k;
+            const double *rp = ramps + 4 * k, *p = prep + 6 * k;
             double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
-            if (line_load(tire, c + wa - g * lo, g, e0, 0.0, lo, hi, 0, r)) {
-                Q += r[0];
-                dQ += r[1];
+            double L = p[0], W = p[1], ul = p[2], ur = p[3], m = p[4];
+            int inner = p[5] != 0.0;
+            if (d + ul > emin && d + ur > emin) {
+                if (!run) {
+                    run = 1;
+                    run_lo = lo;
+                    run_L = 0.0;
+                    run_W = 0.0;
+                }
+                run_L += L;
+                run_W += W;
+                run_hi = hi;
+                continue;
             }
+            if (run) {
+                run = 0;
+                double q = Ktr * ((d - r0) * run_L + run_W + chord_S(r2, r0, run_hi) - chord_S(r2, r0, run_lo))
+                           + CT * e0 * run_L;
+                Q += q > 0.0 ? q : 0.0;
+                dQ += Ktr * run_L;
+            }
+            if (d + ul > emin || d + ur > emin || (inner && d + m > emin)) {
+                if (line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, 0, r)) {
+                    Q += r[0];
+                    dQ += r[1];
+                }
+            }
+        }
+        if (run) {
+            double q = Ktr * ((d - r0) * run_L + run_W + chord_S(r2, r0, run_hi) - chord_S(r2, r0, run_lo))
+                       + CT * e0 * run_L;
+            Q += q > 0.0 ? q : 0.0;
+            dQ += Ktr * run_L;
         }
     }
     if (use_gaps && bw > 0.0) {

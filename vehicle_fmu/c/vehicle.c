@@ -67,7 +67,7 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
                 road_refused(msg, len, name, src[t][j], "a finite number m");
                 return NULL;
             }
-    VehicleRoad *road = malloc(sizeof *road + 2 * (size_t)n * sizeof(double));
+    VehicleRoad *road = malloc(sizeof *road + (4 * (size_t)n - 2) * sizeof(double));
     if (!road) {
         if (msg)
             snprintf(msg, len, "out of memory for a road profile of %ld points", n);
@@ -78,8 +78,13 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
     road->n = n;
     road->track[0] = (double *)(road + 1);
     road->track[1] = road->track[0] + n;
+    road->slope[0] = road->track[1] + n;
+    road->slope[1] = road->slope[0] + (n - 1);
     memcpy(road->track[0], left, (size_t)n * sizeof(double));
     memcpy(road->track[1], right, (size_t)n * sizeof(double));
+    for (int t = 0; t < 2; t++)
+        for (long j = 0; j + 1 < n; j++)
+            road->slope[t][j] = (road->track[t][j + 1] - road->track[t][j]) / dx;
     return road;
 }
 
@@ -104,9 +109,10 @@ static long road_cell(const VehicleRoad *road, double zk, double xi)
 
 /* PythonBackend._road_pieces: the pieces (lo, hi, wa, g) of track v over the deck part [lo, hi] of a deck
  * at offset dh, appended at ramps + 4 *nr (never more than NRAMP_MAX in all: vehicle_road_new's dx) */
-static void road_pieces(const VehicleRoad *road, const double *v, double zk, double lo, double hi, double dh,
-                        double *ramps, int *nr)
+static void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi, double dh, double *ramps,
+                        int *nr)
 {
+    const double *v = road->track[t], *slope = road->slope[t];
     double x0 = road->x0, dx = road->dx;
     long n = road->n;
     double t0 = x0 - zk;
@@ -127,7 +133,7 @@ static void road_pieces(const VehicleRoad *road, const double *v, double zk, dou
         while (x < hi && j < n - 1 && k < NRAMP_MAX) {
             double tj = (x0 + (double)j * dx) - zk;
             double tj1 = (x0 + (double)(j + 1) * dx) - zk;
-            double g = (v[j + 1] - v[j]) / dx;
+            double g = slope[j];
             double end = hi < tj1 ? hi : tj1;
             if (end > x) {
                 double *o = ramps + 4 * k++;
@@ -151,25 +157,51 @@ static void road_pieces(const VehicleRoad *road, const double *v, double zk, dou
 }
 
 /* PythonBackend._road_at: track v at patch coordinate xi (0 outside the grid) */
-static double road_at(const VehicleRoad *road, const double *v, double zk, double xi)
+static double road_at(const VehicleRoad *road, int t, double zk, double xi)
 {
     double x0 = road->x0, dx = road->dx;
     if (!(x0 - zk <= xi && xi <= (x0 + (double)(road->n - 1) * dx) - zk))
         return 0.0;
     long j = road_cell(road, zk, xi);
-    double g = (v[j + 1] - v[j]) / dx;
-    return v[j] + g * (xi - ((x0 + (double)j * dx) - zk));
+    return road->track[t][j] + road->slope[t][j] * (xi - ((x0 + (double)j * dx) - zk));
+}
+
+/* PythonBackend._crop: keep of the pieces n0 .. *nr - 1 those the tread can touch, |xi| < rho, h(rho) = c + top */
+static void road_crop(double r0, double *ramps, int n0, int *nr, double c)
+{
+    double top = -INFINITY;
+    for (int k = n0; k < *nr; k++) {
+        const double *p = ramps + 4 * k;
+        double wa = p[2], wb = p[2] + p[3] * (p[1] - p[0]);
+        top = wa > top ? wa : top;
+        top = wb > top ? wb : top;
+    }
+    double e = c + top;
+    if (e <= 0.0) {
+        *nr = n0;
+        return;
+    }
+    double rho = e < r0 ? sqrt(e * (2.0 * r0 - e)) : r0;
+    int m = n0;
+    for (int k = n0; k < *nr; k++)
+        if (ramps[4 * k + 1] > -rho && ramps[4 * k] < rho) {
+            if (m != k)
+                for (int i = 0; i < 4; i++)
+                    ramps[4 * m + i] = ramps[4 * k + i];
+            m++;
+        }
+    *nr = m;
 }
 
 /* PythonBackend._surface (surface_of, _gaps): the segments, gaps and road pieces under tire w at zk */
 void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk, const double *by, const double *bv,
-                     double tau, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags, int *nramp,
-                     double *ramps)
+                     double tau, double c, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags,
+                     int *nramp, double *ramps)
 {
     double r0 = V[V_R0];
     int ns = (int)V[V_NSEG];
     const double *sd = V + V_SEGS;
-    const double *v = road ? road->track[w & 1] : NULL;
+    int v = road != NULL, t = w & 1;
     int n = 0, nr = 0;
     for (int s = 0; s < ns; s++) {
         double lo = sd[4 * s], hi = sd[4 * s + 1], dh = sd[4 * s + 3];
@@ -181,14 +213,17 @@ void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk,
         hi_k = hi_k > r0 ? r0 : hi_k;
         if (i < 0 && v) {
             int n0 = nr, level = 1;
-            road_pieces(road, v, zk, lo_k, hi_k, dh, ramps, &nr);
+            road_pieces(road, t, zk, lo_k, hi_k, dh, ramps, &nr);
             for (int k = n0; k < nr; k++)
                 if (ramps[4 * k + 3] != 0.0 || ramps[4 * k + 2] != ramps[4 * n0 + 2]) {
                     level = 0;
                     break;
                 }
-            if (!level)
+            if (!level) {
+                if (!isnan(c))
+                    road_crop(r0, ramps, n0, &nr, c);
                 continue;
+            }
             dh = ramps[4 * n0 + 2]; /* the profile is level on this deck part: one flat segment */
             nr = n0;
         }
@@ -225,7 +260,7 @@ void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk,
             double dh = sg[3];
             if (i < 0) {
                 if (v) /* the deck's edge on the road */
-                    dh = dh + road_at(road, v, zk, e ? zb : za);
+                    dh = dh + road_at(road, t, zk, e ? zb : za);
                 o[4 + 2 * e] = dh;
                 o[5 + 2 * e] = 0.0;
             } else {
@@ -253,8 +288,10 @@ int vehicle_tire(double *V, const VehicleRoad *road, int w, double zk, double y_
 {
     double segs[4 * NSEG_MAX], gaps[8 * NGAP_MAX], out[NSEG_MAX], gout[2 * NGAP_MAX], ramps[4 * NRAMP_MAX];
     int tags[NSEG_MAX], gtags[2 * NGAP_MAX], nseg, ngap, nramp;
-    vehicle_surface(V, road, w, zk, by, bv, tau, &nseg, segs, tags, &ngap, gaps, gtags, &nramp, ramps);
-    int rc = tire_contact(V + V_TIRES + TIRE_N * w, y_w, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, f_b_guess, res,
+    const double *tire = V + V_TIRES + TIRE_N * w;
+    vehicle_surface(V, road, w, zk, by, bv, tau, tire[T_YTS] - y_w, &nseg, segs, tags, &ngap, gaps, gtags, &nramp,
+                    ramps);
+    int rc = tire_contact(tire, y_w, ydot_w, nseg, segs, ngap, gaps, nramp, ramps, f_b_guess, res,
                           out, gout);
     if (rc)
         return rc;

@@ -31,6 +31,7 @@ typedef struct {
     double x0, dx; /* first grid point, spacing [m] */
     long n;        /* grid points (>= 2) */
     double *track[2]; /* left, right: n values each (owned by the road) */
+    double *slope[2]; /* their slopes per cell, (v[j+1] - v[j]) / dx: n - 1 values each */
 } VehicleRoad;
 
 /* A copy of the profile (left, right: n values each) for tires of free radius r0; NULL and a message
@@ -69,10 +70,11 @@ void vehicle_error_text(const double *V, int rc, char *msg, size_t n);
 /* one tire: res = (F, f_b, a), row (5) its force on each centre beam (PythonBackend.tire) */
 int vehicle_tire(double *V, const VehicleRoad *road, int w, double zk, double y_w, double ydot_w, const double *by, const double *bv,
                  double tau, double f_b_guess, double res[3], double *row);
-/* the segments, gaps and road pieces under tire w at zk (PythonBackend.surface_of; road NULL: surface):
+/* the segments, gaps and road pieces under tire w at zk (PythonBackend.surface_of; road NULL: surface); c =
+ * y_Ts - y_w keeps only the pieces the tread can reach (NAN: all within the patch):
  * segs NSEG_MAX x 4, tags NSEG_MAX, gaps NGAP_MAX x 8, gtags 2 NGAP_MAX, ramps NRAMP_MAX x 4 */
 void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk, const double *by, const double *bv,
-                     double tau, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags, int *nramp,
+                     double tau, double c, int *nseg, double *segs, int *tags, int *ngap, double *gaps, int *gtags, int *nramp,
                      double *ramps);
 /* a double as Python's repr() writes it (for messages identical to the Python checks') */
 void vehicle_repr(double x, char *out, size_t n);
