@@ -168,19 +168,18 @@ class PythonBackend:
             hi_k = r0 if hi_k > r0 else hi_k
             if i < 0:
                 if v is not None:
-                    n0 = len(ramps)
-                    self._road_pieces(v, zk, lo_k, hi_k, dh, ramps)
-                    level = True  # the profile is level on this deck part: one flat segment
-                    for k in range(n0, len(ramps)):
-                        if ramps[k][3] != 0.0 or ramps[k][2] != ramps[n0][2]:
-                            level = False
-                            break
-                    if not level:
+                    level, w_level, top = self._road_level(v, zk, lo_k, hi_k)
+                    if level:  # the profile is level on this deck part: one flat segment
+                        dh = dh + w_level
+                    else:
+                        rho = r0
                         if c is not None:
-                            self._crop(ramps, n0, c)
+                            e = c + (dh + top)
+                            if e <= 0.0:
+                                continue
+                            rho = math.sqrt(e * (2.0 * r0 - e)) if e < r0 else r0
+                        self._road_pieces(v, zk, lo_k, hi_k, dh, ramps, rho)
                         continue
-                    dh = ramps[n0][2]
-                    del ramps[n0:]
                 segs.append((lo_k, hi_k, dh, 0.0, i))
             else:
                 y = by[i] + bv[i] * tau
@@ -205,32 +204,37 @@ class PythonBackend:
             j -= 1
         return j
 
-    def _crop(self, ramps, n0, c):
-        """Drop the pieces ramps[n0:] that the tread cannot touch: outside |xi| < rho, h(rho) = c + top,
-        top the highest point of these pieces (beyond rho, Delta < c + top - h(xi) < 0 for any f_b >= 0)."""
-        r0 = self.vp.r0
-        top = -math.inf
-        for k in range(n0, len(ramps)):
-            lo, hi, wa, g = ramps[k]
-            wb = wa + g * (hi - lo)
-            top = wa if wa > top else top
-            top = wb if wb > top else top
-        e = c + top
-        if e <= 0.0:
-            del ramps[n0:]
-            return
-        rho = math.sqrt(e * (2.0 * r0 - e)) if e < r0 else r0
-        m = n0
-        for k in range(n0, len(ramps)):
-            if ramps[k][1] > -rho and ramps[k][0] < rho:
-                ramps[m] = ramps[k]
-                m += 1
-        del ramps[m:]
+    def _road_level(self, v, zk, lo, hi):
+        """Whether the profile is level over the deck part [lo, hi] (every cell it covers of slope 0,
+        and 0 if it reaches off the grid), that level, and an upper bound of the profile there (the
+        covered cells' grid values, and 0 off the grid)."""
+        x0, dx, n = self._road[:3]
+        vals, slope = v
+        t0 = x0 - zk
+        tn = (x0 + (n - 1) * dx) - zk
+        off = lo < t0 or hi > tn
+        if not (lo < tn and hi > t0):
+            return True, 0.0, 0.0
+        ja = self._cell(zk, lo if lo > t0 else t0)
+        e = hi if hi < tn else tn
+        jb = self._cell(zk, e)
+        if not (x0 + jb * dx) - zk < e:
+            jb -= 1
+        level = True
+        top = 0.0 if off else -math.inf
+        for j in range(ja, jb + 1):
+            if slope[j] != 0.0:
+                level = False
+            top = vals[j] if vals[j] > top else top
+            top = vals[j + 1] if vals[j + 1] > top else top
+        if off and vals[ja] != 0.0:
+            level = False
+        return level, vals[ja], top
 
-    def _road_pieces(self, v, zk, lo, hi, dh, out):
+    def _road_pieces(self, v, zk, lo, hi, dh, out, rho):
         """Append to ``out`` the linear pieces (lo, hi, wa, g) of the profile v over the deck part
-        [lo, hi] (patch coordinates) of a deck at offset dh: elevation wa at lo, slope g; 0 (the
-        offset alone) outside the grid."""
+        [lo, hi] (patch coordinates) of a deck at offset dh that reach into |xi| < rho: elevation wa
+        at lo, slope g; 0 (the offset alone) outside the grid."""
         x0, dx, n = self._road[:3]
         v, slope = v
         t0 = x0 - zk
@@ -238,20 +242,25 @@ class PythonBackend:
         x = lo
         if x < t0:
             end = hi if hi < t0 else t0
-            out.append((x, end, dh, 0.0))
+            if end > -rho and x < rho:
+                out.append((x, end, dh, 0.0))
             x = end
-        if x < hi and x < tn:
-            j = self._cell(zk, x)
-            while x < hi and j < n - 1:
+        if x < hi and x < tn and x < rho:
+            j = self._cell(zk, x if x > -rho else -rho)
+            tj = (x0 + j * dx) - zk
+            if tj > x:  # the cells before -rho are out of reach
+                x = tj
+            while x < hi and j < n - 1 and x < rho:
                 tj = (x0 + j * dx) - zk
                 tj1 = (x0 + (j + 1) * dx) - zk
                 g = slope[j]
                 end = hi if hi < tj1 else tj1
                 if end > x:
-                    out.append((x, end, dh + (v[j] + g * (x - tj)), g))
+                    if end > -rho:
+                        out.append((x, end, dh + (v[j] + g * (x - tj)), g))
                     x = end
                 j += 1
-        if x < hi:
+        if x < hi and x < rho and hi > -rho:
             out.append((x, hi, dh, 0.0))
 
     def _road_at(self, v, zk, xi):

@@ -8,32 +8,48 @@
 #include "tire.h"
 
 /* line_load: the tread load over [lo, hi] on Delta = A + g xi - h(xi), dDelta/dt = e0 + p xi, per
- * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded */
+ * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded.
+ * deck (a surface at rest, p = 0: a road piece): the loaded set is Delta > emin, one interval */
 static int line_load(const double *tire, double A, double g, double e0, double p, double lo, double hi,
-                     int moment, double res[4])
+                     int moment, int deck, double emin, double res[4])
 {
     double r0 = tire[T_R0];
     double r2 = r0 * r0;
     double Ktr = tire[T_KTR];
     double CT = tire[T_CT];
-    double ratio = CT / Ktr;
     double I1[4], I2[4];
-    if (!chord_line_interval(r0, A, g, I1))
-        return 0;
-    if (!chord_line_interval(r0, A + ratio * e0, g + ratio * p, I2))
-        return 0;
     double alpha = lo, beta = hi, da = 0.0, db = 0.0;
-    if (I2[0] > alpha)
-        alpha = I2[0];
-    if (I1[0] > alpha) {
-        alpha = I1[0];
-        da = I1[2];
-    }
-    if (I2[1] < beta)
-        beta = I2[1];
-    if (I1[1] < beta) {
-        beta = I1[1];
-        db = I1[3];
+    if (!deck) {
+        double ratio = CT / Ktr;
+        if (!chord_line_interval(r0, A, g, I1))
+            return 0;
+        if (!chord_line_interval(r0, A + ratio * e0, g + ratio * p, I2))
+            return 0;
+        if (I2[0] > alpha)
+            alpha = I2[0];
+        if (I1[0] > alpha) {
+            alpha = I1[0];
+            da = I1[2];
+        }
+        if (I2[1] < beta)
+            beta = I2[1];
+        if (I1[1] < beta) {
+            beta = I1[1];
+            db = I1[3];
+        }
+    } else {
+        if (!chord_line_interval(r0, A - emin, g, I1))
+            return 0;
+        if (I1[0] > alpha) {
+            alpha = I1[0];
+            if (e0 > 0.0)
+                da = I1[2];
+        }
+        if (I1[1] < beta) {
+            beta = I1[1];
+            if (e0 > 0.0)
+                db = I1[3];
+        }
     }
     if (beta <= alpha)
         return 0;
@@ -83,7 +99,7 @@ static void bridge(const double *tire, double c, double ydot_w, const double *ga
     double r[4];
     for (int k = 0; k < 6; k++)
         res[k] = 0.0;
-    if (!line_load(tire, A, g, e0, p, lo, hi, 1, r))
+    if (!line_load(tire, A, g, e0, p, lo, hi, 1, 0, 0.0, r))
         return;
     double q = r[0], dq = r[1], mom = r[2], dm = r[3];
     double bw = tire[T_BW];
@@ -315,7 +331,7 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
                 dQ += Ktr * run_L;
             }
             if (d + ul > emin || d + ur > emin || (inner && d + m > emin)) {
-                if (line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, 0, r)) {
+                if (line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, 0, 1, emin, r)) {
                     Q += r[0];
                     dQ += r[1];
                 }

@@ -107,10 +107,46 @@ static long road_cell(const VehicleRoad *road, double zk, double xi)
     return j;
 }
 
-/* PythonBackend._road_pieces: the pieces (lo, hi, wa, g) of track v over the deck part [lo, hi] of a deck
- * at offset dh, appended at ramps + 4 *nr (never more than NRAMP_MAX in all: vehicle_road_new's dx) */
-static void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi, double dh, double *ramps,
-                        int *nr)
+/* PythonBackend._road_level: whether track t is level over the deck part [lo, hi] (*w: that level) and an
+ * upper bound of it there (*top) */
+static int road_level(const VehicleRoad *road, int t, double zk, double lo, double hi, double *w, double *top)
+{
+    double x0 = road->x0, dx = road->dx;
+    long n = road->n;
+    const double *v = road->track[t], *slope = road->slope[t];
+    double t0 = x0 - zk;
+    double tn = (x0 + (double)(n - 1) * dx) - zk;
+    int off = lo < t0 || hi > tn;
+    if (!(lo < tn && hi > t0)) {
+        *w = 0.0;
+        *top = 0.0;
+        return 1;
+    }
+    long ja = road_cell(road, zk, lo > t0 ? lo : t0);
+    double e = hi < tn ? hi : tn;
+    long jb = road_cell(road, zk, e);
+    if (!((x0 + (double)jb * dx) - zk < e))
+        jb--;
+    int level = 1;
+    double tp = off ? 0.0 : -INFINITY;
+    for (long j = ja; j <= jb; j++) {
+        if (slope[j] != 0.0)
+            level = 0;
+        tp = v[j] > tp ? v[j] : tp;
+        tp = v[j + 1] > tp ? v[j + 1] : tp;
+    }
+    if (off && v[ja] != 0.0)
+        level = 0;
+    *w = v[ja];
+    *top = tp;
+    return level;
+}
+
+/* PythonBackend._road_pieces: the pieces (lo, hi, wa, g) of track t over the deck part [lo, hi] of a deck
+ * at offset dh that reach into |xi| < rho, appended at ramps + 4 *nr (never more than NRAMP_MAX in all:
+ * vehicle_road_new's dx) */
+static void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi, double dh, double rho,
+                        double *ramps, int *nr)
 {
     const double *v = road->track[t], *slope = road->slope[t];
     double x0 = road->x0, dx = road->dx;
@@ -119,34 +155,41 @@ static void road_pieces(const VehicleRoad *road, int t, double zk, double lo, do
     double tn = (x0 + (double)(n - 1) * dx) - zk;
     double x = lo;
     int k = *nr;
-    if (x < t0 && k < NRAMP_MAX) {
+    if (x < t0) {
         double end = hi < t0 ? hi : t0;
-        double *o = ramps + 4 * k++;
-        o[0] = x;
-        o[1] = end;
-        o[2] = dh;
-        o[3] = 0.0;
+        if (end > -rho && x < rho && k < NRAMP_MAX) {
+            double *o = ramps + 4 * k++;
+            o[0] = x;
+            o[1] = end;
+            o[2] = dh;
+            o[3] = 0.0;
+        }
         x = end;
     }
-    if (x < hi && x < tn) {
-        long j = road_cell(road, zk, x);
-        while (x < hi && j < n - 1 && k < NRAMP_MAX) {
-            double tj = (x0 + (double)j * dx) - zk;
+    if (x < hi && x < tn && x < rho) {
+        long j = road_cell(road, zk, x > -rho ? x : -rho);
+        double tj = (x0 + (double)j * dx) - zk;
+        if (tj > x)
+            x = tj;
+        while (x < hi && j < n - 1 && x < rho) {
+            tj = (x0 + (double)j * dx) - zk;
             double tj1 = (x0 + (double)(j + 1) * dx) - zk;
             double g = slope[j];
             double end = hi < tj1 ? hi : tj1;
             if (end > x) {
-                double *o = ramps + 4 * k++;
-                o[0] = x;
-                o[1] = end;
-                o[2] = dh + (v[j] + g * (x - tj));
-                o[3] = g;
+                if (end > -rho && k < NRAMP_MAX) {
+                    double *o = ramps + 4 * k++;
+                    o[0] = x;
+                    o[1] = end;
+                    o[2] = dh + (v[j] + g * (x - tj));
+                    o[3] = g;
+                }
                 x = end;
             }
             j++;
         }
     }
-    if (x < hi && k < NRAMP_MAX) {
+    if (x < hi && x < rho && hi > -rho && k < NRAMP_MAX) {
         double *o = ramps + 4 * k++;
         o[0] = x;
         o[1] = hi;
@@ -164,33 +207,6 @@ static double road_at(const VehicleRoad *road, int t, double zk, double xi)
         return 0.0;
     long j = road_cell(road, zk, xi);
     return road->track[t][j] + road->slope[t][j] * (xi - ((x0 + (double)j * dx) - zk));
-}
-
-/* PythonBackend._crop: keep of the pieces n0 .. *nr - 1 those the tread can touch, |xi| < rho, h(rho) = c + top */
-static void road_crop(double r0, double *ramps, int n0, int *nr, double c)
-{
-    double top = -INFINITY;
-    for (int k = n0; k < *nr; k++) {
-        const double *p = ramps + 4 * k;
-        double wa = p[2], wb = p[2] + p[3] * (p[1] - p[0]);
-        top = wa > top ? wa : top;
-        top = wb > top ? wb : top;
-    }
-    double e = c + top;
-    if (e <= 0.0) {
-        *nr = n0;
-        return;
-    }
-    double rho = e < r0 ? sqrt(e * (2.0 * r0 - e)) : r0;
-    int m = n0;
-    for (int k = n0; k < *nr; k++)
-        if (ramps[4 * k + 1] > -rho && ramps[4 * k] < rho) {
-            if (m != k)
-                for (int i = 0; i < 4; i++)
-                    ramps[4 * m + i] = ramps[4 * k + i];
-            m++;
-        }
-    *nr = m;
 }
 
 /* PythonBackend._surface (surface_of, _gaps): the segments, gaps and road pieces under tire w at zk */
@@ -212,20 +228,20 @@ void vehicle_surface(const double *V, const VehicleRoad *road, int w, double zk,
         lo_k = lo_k < -r0 ? -r0 : lo_k;
         hi_k = hi_k > r0 ? r0 : hi_k;
         if (i < 0 && v) {
-            int n0 = nr, level = 1;
-            road_pieces(road, t, zk, lo_k, hi_k, dh, ramps, &nr);
-            for (int k = n0; k < nr; k++)
-                if (ramps[4 * k + 3] != 0.0 || ramps[4 * k + 2] != ramps[4 * n0 + 2]) {
-                    level = 0;
-                    break;
+            double w_level, top;
+            if (road_level(road, t, zk, lo_k, hi_k, &w_level, &top)) {
+                dh = dh + w_level; /* the profile is level on this deck part: one flat segment */
+            } else {
+                double rho = r0;
+                if (!isnan(c)) {
+                    double e = c + (dh + top);
+                    if (e <= 0.0)
+                        continue;
+                    rho = e < r0 ? sqrt(e * (2.0 * r0 - e)) : r0;
                 }
-            if (!level) {
-                if (!isnan(c))
-                    road_crop(r0, ramps, n0, &nr, c);
+                road_pieces(road, t, zk, lo_k, hi_k, dh, rho, ramps, &nr);
                 continue;
             }
-            dh = ramps[4 * n0 + 2]; /* the profile is level on this deck part: one flat segment */
-            nr = n0;
         }
         double *o = segs + 4 * n;
         o[0] = lo_k;
