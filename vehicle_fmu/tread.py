@@ -100,11 +100,13 @@ def ramp_prep(r0, ramps):
     out = []
     M = -_INF
     r2 = r0 * r0
+    prev = sr = None
     for lo, hi, wa, g in ramps:
         L = hi - lo
         wb = wa + g * L
-        sl = math.sqrt(r2 - lo * lo)
+        sl = sr if lo == prev else math.sqrt(r2 - lo * lo)  # consecutive pieces share their end
         sr = math.sqrt(r2 - hi * hi)
+        prev = hi
         ul = wa - (r0 - sl)
         ur = wb - (r0 - sr)
         inner = g * sl > lo and g * sr < hi  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g

@@ -181,13 +181,15 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
 {
     double M = -INFINITY;
     double r2 = r0 * r0;
+    double prev = NAN, sr = 0.0;
     for (int k = 0; k < nramp; k++) {
         const double *rp = ramps + 4 * k;
         double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
         double L = hi - lo;
         double wb = wa + g * L;
-        double sl = sqrt(r2 - lo * lo);
-        double sr = sqrt(r2 - hi * hi);
+        double sl = lo == prev ? sr : sqrt(r2 - lo * lo); /* consecutive pieces share their end */
+        sr = sqrt(r2 - hi * hi);
+        prev = hi;
         double ul = wa - (r0 - sl);
         double ur = wb - (r0 - sr);
         int inner = g * sl > lo && g * sr < hi;
