@@ -36,7 +36,7 @@ def test_a_flat_road_or_one_of_zero_amplitude_is_today_s_run_to_the_bit():
     h0, p0 = _summary_numbers(base)
     h1, p1 = _summary_numbers(build_scenario({"road": {"profile": "custom", "Gd_n0": 0.0, "seed": 5}}))
     assert np.array_equal(h0.F_tire, h1.F_tire) and np.array_equal(h0.y_mon, h1.y_mon)
-    assert np.array_equal(p0.F_peak, p1.F_peak)
+    assert np.array_equal(p0.F_tire, p1.F_tire)
 
 
 def test_a_rough_road_reaches_the_vehicle_and_moves_the_tire_loads_before_the_joint():
@@ -48,7 +48,7 @@ def test_a_rough_road_reaches_the_vehicle_and_moves_the_tire_loads_before_the_jo
     flat = Monolithic().run(build_scenario({"run": {"d_in": 12.0}}))
     before = h.z_front < -2.0   # on the rough stretch, before the joint, past the run-in
     assert before.sum() > 100
-    F, F0 = h.F_tire[before, 0], flat.F_tire[before, 0]
+    F, F0 = h.F_tire[before, 0], flat.F_tire[flat.z_front < -2.0, 0]
     assert np.all(np.isfinite(F))
     # the flat approach: the truck in equilibrium, constant tire loads; the rough one: loads that vary
     # by a part of the static load (class B at 60 km/h: several percent), not by nothing
@@ -67,7 +67,8 @@ def test_run_out_writes_the_profile_it_used_and_the_summary_records_its_road(tmp
     rc, _, err, _ = cli("run", "--monolithic", "--scenario", str(scen), "--out", str(out), "--json", "--no-fatigue")
     assert rc == 0, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["road"]["spec"]["profile"] == "B" and summary["road"]["generator"] == "splitmix64"
+    assert summary["road"]["profile"] == "B" and summary["road"]["seed"] == 11
+    assert summary["road"]["generator"] == "splitmix64"
     with open(out / "road_profile.csv") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == ["z_m", "left_m", "right_m"]

@@ -42,10 +42,11 @@ from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c")),
+PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c",
+                                          "road_deck.c")),
                    *PMATH_SOURCES)  # asin: our own (cosim_common/c/pmath.h), the same bits on every platform
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
-HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h")), *PMATH_HEADERS)
+HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h", "road_deck.h")), *PMATH_HEADERS)
 GENERATED = "vehicle_generated.h"
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno",
