@@ -126,3 +126,14 @@ def test_a_rough_road_in_the_co_simulation_is_refused_before_any_fmu_loads(tmp_p
     rc, _, err, _ = cli("run", "--scenario", str(scen))
     assert rc == 2, err
     assert "[road] profile = 'A'" in err and "--monolithic" in err and "Traceback" not in err
+
+
+def test_a_fit_s_optimum_file_keeps_the_road():
+    """`fit`'s optimum.toml (`master.fit.report.scenario_toml`) builds the same scenario, its road too."""
+    import tomllib
+
+    from master.fit.report import scenario_toml
+
+    for tables in (ROUGH, {}):
+        sc = build_scenario(tables)
+        assert build_scenario(tomllib.loads(scenario_toml(sc))) == sc

@@ -38,9 +38,17 @@ def scenario_toml(sc, header=""):
         lines.append(f"[{table}]")
         lines += [f"{f.name} = {fmt(getattr(obj, f.name))}" for f in dataclasses.fields(obj)]
         lines.append("")
+    if sc.road.rough:  # the road's keys as resolved (a measured profile: its file and the cut's lengths)
+        lines.append("[road]")
+        spec = sc.road.spec
+        keep = ("length_before", "length_after", "taper", "dx") if sc.road.file else [f.name for f in dataclasses.fields(spec)]
+        lines += [f"{name} = {fmt(getattr(spec, name))}" for name in keep]
+        if sc.road.file:
+            lines.append(f"file = {fmt(sc.road.file)}")
+        lines.append("")
     lines.append("[run]")
     for f in dataclasses.fields(sc):
-        if f.name in ("vehicle", "joint", "fatigue"):
+        if f.name in ("vehicle", "joint", "fatigue", "road"):
             continue
         v = getattr(sc, f.name)
         if v is None:
