@@ -137,3 +137,20 @@ def test_a_fit_s_optimum_file_keeps_the_road():
     for tables in (ROUGH, {}):
         sc = build_scenario(tables)
         assert build_scenario(tomllib.loads(scenario_toml(sc))) == sc
+
+
+def test_on_a_rough_road_mu_counts_the_peaks_of_the_basic_crossing_s_stretch_only():
+    """A tire's peak on the rough stretch far before the joint is the road's, not the joint's: μ takes
+    each tire's peak while its axle is within the basic run's stretch (Scenario.tire_window)."""
+    assert build_scenario({}).tire_window is None
+    found = False
+    for seed in range(12):
+        sc = build_scenario({"road": {**ROUGH["road"], "seed": seed}, "run": ROUGH["run"]})
+        lo, hi = sc.tire_window
+        assert (lo, hi) == (-1.0, sc.W + 3.0)
+        h = Monolithic().run(sc)
+        whole, windowed = peaks(h, sc.W, None), peaks(h, sc.W, None, sc.tire_window)
+        assert np.all(windowed.F_tire <= whole.F_tire)
+        assert np.all((windowed.z_tire >= lo) & (windowed.z_tire <= hi))
+        found |= bool(np.any((whole.z_tire < lo) | (whole.z_tire > hi)))
+    assert found  # some profile's peak lies outside: the window decides something

@@ -136,7 +136,7 @@ def beam_loads(t, F_beam, masks, G_mon):
     return out
 
 
-def peaks(h: History, W, G_mon=None) -> Peaks:
+def peaks(h: History, W, G_mon=None, tire_window=None) -> Peaks:
     """Peak tire forces and peak downward CB deflections of each axle event, where each tire's
     peak acted and, given ``G_mon`` (the static flexibility of the crossing's joint at its wheel paths
     and monitor point, `master.engines.static_reference.monitor_flexibility`, handed on with the
@@ -144,7 +144,9 @@ def peaks(h: History, W, G_mon=None) -> Peaks:
     ours: our joint's flexibility does not describe it).
 
     The front-axle event ends and the rear event begins when z_F + z_R = W (axles symmetric
-    about the joint centre)."""
+    about the joint centre).  ``tire_window`` (lo, hi) [m]: each tire's peak only while its axle is
+    within it (a rough road's: the stretch of the basic crossing, `Scenario.tire_window`; the road's
+    own peaks farther away are not the joint's); None: the whole run."""
     masks = event_masks(h.z_front, h.z_rear, W)
     down = -h.y_mon  # positive downward
 
@@ -154,15 +156,21 @@ def peaks(h: History, W, G_mon=None) -> Peaks:
         return down[mask].max(axis=0)
 
     z_tire = None
+    F = h.F_tire
+    if tire_window is not None and len(h.t):
+        lo, hi = tire_window
+        z_axle = np.stack([h.z_front, h.z_front, h.z_rear, h.z_rear], axis=1)
+        F = np.where((z_axle >= lo) & (z_axle <= hi), F, -np.inf)
     if len(h.t):
-        k = np.argmax(h.F_tire, axis=0)
+        k = np.argmax(F, axis=0)
         z_tire = np.array([(h.z_front if w < 2 else h.z_rear)[k[w]] if np.isfinite(h.F_tire[:, w]).all()
                            else np.nan for w in range(4)], float)
     beam = None
     ours = not h.missing and not h.info.get("missing")  # a foreign FMU: our joint's flexibility does not describe it
     if G_mon is not None and len(h.t) and ours and np.isfinite(h.F_beam).all():
         beam = beam_loads(h.t, h.F_beam, masks, G_mon)
-    return Peaks(h.F_tire.max(axis=0), {ev: event_max(masks[ev]) for ev in EVENTS}, h.F_static, z_tire, beam)
+    F_peak = h.F_tire.max(axis=0) if tire_window is None or not len(h.t) else F.max(axis=0)
+    return Peaks(F_peak, {ev: event_max(masks[ev]) for ev in EVENTS}, h.F_static, z_tire, beam)
 
 
 def _num(x):

@@ -91,7 +91,7 @@ def crossing_summary(c, fatigue=_UNSET):
     ok = c.error is None and cut is None  # a part cut by Ctrl-C gives no impact factors
     h, ref = c.history, c.reference_history
     sc = c.scenario
-    summary = run_summary(sc, c.engine.label, peaks(h, W, c.flexibility) if ok else None,
+    summary = run_summary(sc, c.engine.label, peaks(h, W, c.flexibility, sc.tire_window) if ok else None,
                           peaks(ref, W, c.flexibility) if ok and ref is not None else None, h.steps, h.wall_time, h.info,
                           c.error, c.static, fatigue)
     if c.static is None and c.static_error is not None:

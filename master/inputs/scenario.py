@@ -221,6 +221,15 @@ class Scenario:
                          dt=self.internal_step if dt is None else dt,
                          bridging=self.bridging, patch_supported=(self.patch_length == "supported"))
 
+    @property
+    def tire_window(self):
+        """Where a tire's peak counts for μ: None on a flat road (the whole run); on a rough road the
+        axle positions of the basic crossing's run, from the default d_in before the joint to the
+        default d_out past it [m] (peaks of the road alone, farther away, are not the joint's)."""
+        if not self.road.rough:
+            return None
+        return -_D_IN_DEFAULT, self.W + _D_OUT_DEFAULT
+
     def at_reference_speed(self):
         """The same scenario at the reference speed (10 km/h): the run that gives y_s for IM.  On a
         rough road the reference runs on flat decks from the default start: y_s is the joint's
@@ -236,7 +245,8 @@ class Scenario:
 
 
 TABLES = ("vehicle", "joint", "run", "fatigue", "road")
-_D_IN_DEFAULT = Scenario.__dataclass_fields__["d_in"].default
+_D_IN_DEFAULT = Scenario.__dataclass_fields__["d_in"].default    # [m]
+_D_OUT_DEFAULT = Scenario.__dataclass_fields__["d_out"].default  # [m]
 RUN_KEYS = ("speed_kmh", "wheel_x", "position", "belt", "patch", "dz", "dt", "d_in", "d_out", "x_monitor",
             "ref_speed_kmh", "reference", "bridging", "patch_length", "dh", *OFFSETS)
 STRING_KEYS = ("patch", "patch_length", "reference")

@@ -164,7 +164,7 @@ def compute_crossing(sc, engine: EngineSpec, fmus=None):
            "extra": h.info, "error": h.error, "F_static": [float(x) for x in h.F_static]}
     if h.error is None:
         from master.engines.static_reference import monitor_flexibility  # (the joint model, once per design)
-        rec.update(peaks(h, sc.W, monitor_flexibility(sc)).to_json())  # with the per-beam loads
+        rec.update(peaks(h, sc.W, monitor_flexibility(sc), sc.tire_window).to_json())  # with the per-beam loads
         fat = fatigue_of(h, sc)
         if fat is not None:
             rec["fatigue"] = fat
