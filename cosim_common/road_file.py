@@ -112,7 +112,8 @@ def read_profile_csv(path, W, *, length_before=20.0, length_after=10.0, taper=3.
                                      f"{float(z[r])!r} m after {float(z[r - 1])!r} m")
     if step.size and step.max() > max_spacing:
         r = int(np.argmax(step)) + 1
-        raise ProfileFileError(path, f"too coarse: {step[r - 1]:g} m between z = {float(z[r - 1])!r} and {float(z[r])!r} m "
+        raise ProfileFileError(path, f"too coarse: {step[r - 1]:g} m between z = {float(z[r - 1])!r} and "
+                                     f"{float(z[r])!r} m "
                                      f"(line {lines[r + 1][0]}), more than {max_spacing:g} m")
     need = (-float(length_before), float(W) + float(length_after))
     if z[0] > need[0] or z[-1] < need[1]:

@@ -166,9 +166,9 @@ class PlotWorker:
 
 def write_run_files(out_dir, c):
     """A crossing's histories into ``out_dir``, one file at a time, so that a file that cannot be
-    written costs only itself: crossing.csv, reference.csv, on a rough road road_profile.csv (the plots are `PlotWorker`'s,
-    summary.json the job's last file, `write_json_file`).  Returns (paths written, [(what, reason)]
-    not written)."""
+    written costs only itself: crossing.csv, reference.csv, on a rough road road_profile.csv (the
+    plots are `PlotWorker`'s, summary.json the job's last file, `write_json_file`).  Returns (paths
+    written, [(what, reason)] not written)."""
     from master.evaluation import report
 
     out = Path(out_dir)

@@ -41,7 +41,8 @@ def scenario_toml(sc, header=""):
     if sc.road.rough:  # the road's keys as resolved (a measured profile: its file and the cut's lengths)
         lines.append("[road]")
         spec = sc.road.spec
-        keep = ("length_before", "length_after", "taper", "dx") if sc.road.file else [f.name for f in dataclasses.fields(spec)]
+        keep = (("length_before", "length_after", "taper", "dx") if sc.road.file
+                else [f.name for f in dataclasses.fields(spec)])
         lines += [f"{name} = {fmt(getattr(spec, name))}" for name in keep]
         if sc.road.file:
             lines.append(f"file = {fmt(sc.road.file)}")

@@ -8,8 +8,8 @@ crossing is one task; points that differ only in speed share their reference, a 
 *is* its reference, and the basic point shared by the speed, gap and k1 studies runs once.
 
 Tasks are submitted by joint design, the longest first within a few designs at a time
-(`schedule`: each design's modal basis computed once, the workers busy to the end); a point is complete, and is stored, when its crossing and its reference are both done.  A
-worker returns only the peaks of its crossing (`compute_crossing`), not the history; the impact
+(`schedule`: each design's modal basis computed once, the workers busy to the end); a point is
+complete, and is stored, when its crossing and its reference are both done.  A worker returns only the peaks of its crossing (`compute_crossing`), not the history; the impact
 factors are evaluated here from the peaks (`master.evaluation.summary.run_summary`).
 """
 from __future__ import annotations
