@@ -28,6 +28,7 @@ from vehicle_fmu import kernel
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
 from vehicle_fmu.tire import FlexibleRollerTire
+from tests.vehicle_pair_helpers import cross_side_by_side, worst_differences
 
 RTOL = 1e-12  # the bound, relative to each quantity's scale
 VP = VehicleParams()
@@ -189,27 +190,7 @@ def test_advance_and_state_equal_python_over_a_crossing(kw):
     rp = RunParams(z_start=-0.6, **kw)
     py, c = _pair(rp)
     scale = {"X": 0.0, "V": 0.0, "F_tire": F_S.max(), "F_beam": F_S.max()}
-    hist = {k: ([], []) for k in scale}
-    for k in range(1800):
-        t = 2 * k * rp.dt
-        y = 1e-3 * np.sin(60 * t + np.arange(20).reshape(4, 5))
-        v = 60e-3 * np.cos(60 * t + np.arange(20).reshape(4, 5))
-        for j, veh in enumerate((py, c)):
-            veh.set_beam(y, v)
-            veh.advance(2)
-            veh.evaluate()
-            for key in hist:
-                hist[key][j].append(np.array(getattr(veh, key)))
-        if k % 50 == 49:  # a state of either implementation restores into the other
-            s = c.get_state()
-            c.set_state(py.get_state())
-            py.set_state(s)
-            py.set_state(c.get_state())
-    worst = {}
-    for key, (a, b) in hist.items():
-        a, b = np.array(a), np.array(b)
-        s = scale[key] or float(np.max(np.abs(a)))
-        worst[key] = _worst(b, a, s)
+    worst = worst_differences(cross_side_by_side(py, c, 1800, scale), scale)
     assert py.n_steps == c.n_steps == 3600
     print(f"\nvehicle crossing {kw}: worst difference / max |value| " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
     assert max(worst.values()) <= RTOL, worst

@@ -29,6 +29,7 @@ from scipy.optimize import brentq, minimize_scalar
 from vehicle_fmu import kernel, layout
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
+from tests.vehicle_pair_helpers import cross_side_by_side, worst_differences
 
 RTOL = 1e-12  # tests/test_kernel.py's bound; the contact is in fact equal to the bit
 VP = VehicleParams()
@@ -162,26 +163,8 @@ def test_rough_crossing_equals_python(kw):
     for veh in (py, c):
         veh.set_road(*road)
         veh.reset()
-    hist = {k: ([], []) for k in ("X", "F_tire", "F_beam")}
-    for k in range(1500):
-        t = 2 * k * rp.dt
-        y = 1e-3 * np.sin(60 * t + np.arange(20).reshape(4, 5))
-        v = 60e-3 * np.cos(60 * t + np.arange(20).reshape(4, 5))
-        for j, veh in enumerate((py, c)):
-            veh.set_beam(y, v)
-            veh.advance(2)
-            veh.evaluate()
-            for key in hist:
-                hist[key][j].append(np.array(getattr(veh, key)))
-        if k % 50 == 49:
-            s = c.get_state()
-            c.set_state(py.get_state())
-            py.set_state(s)
-            py.set_state(c.get_state())
-    worst = {}
-    for key, (a, b) in hist.items():
-        a, b = np.array(a), np.array(b)
-        worst[key] = _worst(b, a, float(np.max(np.abs(a))))
+    hist = cross_side_by_side(py, c, 1500, ("X", "F_tire", "F_beam"))
+    worst = worst_differences(hist)
     F = np.array(hist["F_tire"][0])
     print(f"\nrough crossing {kw}: worst difference / max |value| " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
           + f"; F_tire range / F_static {np.ptp(F, axis=0) / F_S}")
