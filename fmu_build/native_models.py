@@ -74,11 +74,13 @@ class NativeModel:
 VEHICLE = NativeModel(
     "vehicle-native", "MbejVehicleNative", "MbejVehicleNative", "vehicle_fmu.interface", "vehicle_fmu.layout",
     "vehicle_fmu.kernel_build", "vehicle.h",
-    # the road profile (vehicle.h VehicleRoad) is not wired into the FMU yet: NULL, flat decks
-    hooks={"INIT(v, d)": "vehicle_init(v)", "SETUP(v, d, msg, n)": "vehicle_setup(v, NULL, msg, n)",
-           "RESET(v, d, msg, n)": "vehicle_reset(v, NULL, msg, n)", "INPUTS_SET(v, d)": "vehicle_beams_set(v)",
-           "EVALUATE(v, d, msg, n)": "vehicle_evaluate(v, NULL, msg, n)",
-           "ADVANCE(v, d, n, last, msg, len)": "vehicle_advance_span(v, NULL, n, last, msg, len)",
+    # the instance's data: the road of its parameters (road_params.c), remade by each setup
+    hooks={"OPEN(d, res, token, msg, n)": "vehicle_slot_open(d, msg, n)", "CLOSE(d)": "vehicle_slot_close(d)",
+           "INIT(v, d)": "vehicle_init(v)", "SETUP(v, d, msg, n)": "vehicle_slot_setup(v, d, msg, n)",
+           "RESET(v, d, msg, n)": "vehicle_reset(v, vehicle_slot_road(d), msg, n)",
+           "INPUTS_SET(v, d)": "vehicle_beams_set(v)",
+           "EVALUATE(v, d, msg, n)": "vehicle_evaluate(v, vehicle_slot_road(d), msg, n)",
+           "ADVANCE(v, d, n, last, msg, len)": "vehicle_advance_span(v, vehicle_slot_road(d), n, last, msg, len)",
            "TIME(v)": "vehicle_time(v)", "STEP(v)": "vehicle_step(v)",
            "STATE_CHECK(v, d, msg, n)": "vehicle_state_check(v, msg, n)"})
 

@@ -57,7 +57,7 @@ def test_model_descriptions_declare_the_pythonfmu_vehicles_interface(native_fmus
             assert n.valueReference == r.valueReference, name
             assert (n.causality, n.variability, n.initial, n.unit, n.description) == \
                 (r.causality, r.variability, r.initial, r.unit, r.description), name
-            assert n.type == ({"Real": "Float64"}.get(r.type, r.type) if key == "fmi3" else r.type), name
+            assert n.type == ({"Real": "Float64", "Integer": "Int32"}.get(r.type, r.type) if key == "fmi3" else r.type), name
             if r.start is None or n.start is None:
                 assert r.start is None and n.start is None, name
             elif r.type == "Boolean":

@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 from vehicle_fmu import kernel, layout
 from vehicle_fmu.assembly import static_tire_loads
 from vehicle_fmu.model import Vehicle
-from vehicle_fmu.params import PARAMETERS, RunParams, SurfaceParams, VehicleParams
+from vehicle_fmu.params import PARAMETERS, RoadParams, RunParams, SurfaceParams, VehicleParams
 from vehicle_fmu.tire import FlexibleRollerTire
 
 pytestmark = pytest.mark.skipif(not kernel.status()["available"],
@@ -146,16 +146,25 @@ def _bad_values():
         {"m_C": -1.0, "B": 0.0, "dt": 0.0},                                        # several: the first
         {"r0": 0.1, "dh_5": 1.0},
         {"m_C": -0.30000000000000004}, {"dh_2": 0.1 + 0.2},                     # shown to 12 digits (0.3)
+        # the road (issue 28): whole numbers, its own conditions, then with the vehicle
+        {"road_class": 2.5}, {"road_seed": 3.0000001}, {"road_n_harmonics": 0.0}, {"road_class": 7.0},
+        {"road_Gd_n0": 1e-5}, {"road_class": 3, "road_Gd_n0": 1e-5}, {"road_n_min": 3.0}, {"road_n_min": 2.83},
+        {"road_dx": 0.1}, {"road_n_max": 10.0, "road_dx": 0.03},
+        {"road_class": 2},                                                         # starts on the rough stretch
+        {"road_class": 6, "road_Gd_n0": 1e-6, "z_start": -19.9},
+        {"road_class": 2, "z_start": -20.0, "road_dx": 0.008},                   # finer than a patch holds
+        {"road_class": 2, "z_start": -20.0, "r0": 3.5, "a_s": 0.2},              # the default spacing too fine
+        {"road_class": 1, "z_start": -2.0, "road_length_before": 2.0, "road_n_max": 40.0, "road_dx": 0.00625},
     ]
     return cases
 
 
 def _python_message(over):
     kw = {cls: {f.name: over[f.name] for f in fields(cls) if f.name in over}
-          for cls in (VehicleParams, SurfaceParams, RunParams)}
+          for cls in (VehicleParams, SurfaceParams, RunParams, RoadParams)}
     try:
         Vehicle(VehicleParams(**kw[VehicleParams]), SurfaceParams(**kw[SurfaceParams]), RunParams(**kw[RunParams]),
-                impl="python")
+                impl="python", road=RoadParams(**kw[RoadParams]))
     except ValueError as e:
         return str(e)
     return None
@@ -171,7 +180,9 @@ def test_c_and_python_refuse_the_same_parameters_with_the_same_message():
         py, c = _python_message(over), _c_message(over)
         assert py is not None and py == c, (over, py, c)
     for ok in ({"a_s": 0.12}, {"dh_3": 0.119}, {"B": 0.25, "patch_supported": True, "patch_variable": False,
-                                                "bridging": 1.0}, {"v": 0.0}, {"dt": 1e-3}):
+                                                "bridging": 1.0}, {"v": 0.0}, {"dt": 1e-3},
+               {"road_class": 2, "z_start": -20.0}, {"road_class": 6, "road_Gd_n0": 0.0},
+               {"road_class": 5, "z_start": -5.0, "road_length_before": 5.0, "road_dx": 0.009}):
         assert _python_message(ok) is None and _c_message(ok) is None, ok   # the boundaries that are allowed
     print(f"\n{len(cases)} bad parameter sets: the same message from C and Python, e.g. {_c_message(cases[0])!r}")
 

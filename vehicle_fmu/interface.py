@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from cosim_common.fmi_table import STATUS_NOTES, Interface, Var, dataclass_rows, family
 
-from .params import N_CB, WHEELS, RunParams, SurfaceParams, VehicleParams
+from .params import N_CB, WHEELS, RoadParams, RunParams, SurfaceParams, VehicleParams
 
 CB = range(1, N_CB + 1)
 _RP, _VP, _SP = RunParams(), VehicleParams(), SurfaceParams()
@@ -68,6 +68,8 @@ ROWS = [
     *family("F_static_<W>", "calculatedParameter", "N",
             "static load of tire <W> on flat rigid ground (from the mass and axle parameters)",
             lambda W: ("F_static", W), variability="fixed", W=WHEELS),
+    # the road (issue 28; after the rows of earlier builds, whose value references stay)
+    *dataclass_rows(RoadParams),
 ]
 
 INTERFACE = Interface(
@@ -84,4 +86,10 @@ contact at the current time (lazily, at the next getReal or doStep); over a step
 displacement is extrapolated as `y_beam + v_beam (t - t_set)`, and a step without new inputs
 continues that extrapolation.  The surface parameters `B`, `BZ`, `HZ` must equal the MBEJ
 FMU's.
+
+The road (`road_*`): `road_class` 0 is flat (the default); 1..5 an ISO 8608 class A..E, 6 a custom
+one of PSD `road_Gd_n0`, generated from `road_seed` (SplitMix64: the same profile on every platform
+and in both implementations), rough over `road_length_before` before the joint and
+`road_length_after` after it, zero over the joint and at its edges; both wheel tracks follow it.
+The front axle must start before it (`z_start <= -road_length_before`).
 """ + STATUS_NOTES)

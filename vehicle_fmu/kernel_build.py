@@ -38,15 +38,16 @@ from cosim_common.ckernel import (PMATH_DIR, PMATH_HEADERS, PMATH_SOURCES, compi
                                  compiler_command, find_compiler, required_compiler)
 
 from . import layout
-from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, rule_text
+from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, field_rule
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
 PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c",
-                                          "road_deck.c")),
-                   *PMATH_SOURCES)  # asin: our own (cosim_common/c/pmath.h), the same bits on every platform
+                                          "road_deck.c", "road_params.c")),
+                   *PMATH_SOURCES, PMATH_DIR / "road.c")  # asin: our own (cosim_common/c/pmath.h), the same bits on every platform
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
-HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h", "road_deck.h")), *PMATH_HEADERS)
+HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h", "road_deck.h")), *PMATH_HEADERS,
+           PMATH_DIR / "road.h")
 GENERATED = "vehicle_generated.h"
 LIBRARY = "_kernel.so"  # name of the library in a source tree and in an FMU's resources
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno",
@@ -84,8 +85,9 @@ def generated_header():
     out += ["", "#ifdef VEHICLE_PARAM_TABLE",
             "typedef struct {",
             "    const char *name, *unit; /* unit \"\" for Booleans and dimensionless values */",
-            "    int group;               /* 0 VehicleParams, 1 SurfaceParams, 2 RunParams: checked in this order */",
+            "    int group;               /* 0 VehicleParams, 1 SurfaceParams, 2 RunParams, 3 RoadParams: checked in this order */",
             "    int boolean, ranged;     /* a Boolean; a range to check */",
+            "    int integer;             /* an Integer: a whole number in its range, shown without a fraction */",
             "    double lo, hi;",
             "    int lo_open, hi_open;",
             "    const char *rule;        /* the range as the error message says it */",
@@ -95,12 +97,13 @@ def generated_header():
         unit = f.metadata.get("unit") or ""
         rng = f.metadata.get("range")
         boolean = isinstance(f.default, bool)
+        integer = bool(f.metadata.get("integer"))
         if rng is None:
             lo, hi, lo_open, hi_open, rule, ranged = -math.inf, math.inf, 1, 1, "", 0
         else:
-            (lo, hi, lo_open, hi_open), rule, ranged = rng, rule_text(rng, unit), 1
+            (lo, hi, lo_open, hi_open), rule, ranged = rng, field_rule(f), 1
         out.append(f"    {{{_c_string(f.name)}, {_c_string('' if unit == '1' else unit)}, {groups[cls]}, "
-                   f"{int(boolean)}, {ranged}, {_c_double(lo)}, {_c_double(hi)}, {int(lo_open)}, {int(hi_open)}, "
+                   f"{int(boolean)}, {ranged}, {int(integer)}, {_c_double(lo)}, {_c_double(hi)}, {int(lo_open)}, {int(hi_open)}, "
                    f"{_c_string(rule)}}},")
     out += ["};", "#endif", "", "#endif", ""]
     return "\n".join(out)

@@ -14,14 +14,12 @@ the details of the last error.  No numpy here: the build imports it in a bare en
 """
 from __future__ import annotations
 
-from .params import N_CB, PARAMETERS
+from .params import N_CB, NRAMP_MAX, PARAMETERS
 
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 N_DOF = 7        # vehicle degrees of freedom [-]
 NSEG_MAX = 7     # surface segments under a tire: approach deck, 5 centre-beam tops, exit deck
-# sloped road pieces under a tire (both decks together): the grid points within the patch |xi| <= r0
-# plus 2, so a road profile must have dx >= 2 r0 / (NRAMP_MAX - 4) (8.75 mm for r0 = 0.5425 m)
-NRAMP_MAX = 128
+# NRAMP_MAX: sloped road pieces under a tire (vehicle_fmu/params.py, where the road's checks need it)
 N_PARAMS = len(PARAMETERS)
 
 # one tire's calibrated constants (FlexibleRollerTire's attributes): the contact reads the first ten

@@ -46,8 +46,9 @@ from . import kernel as _kernel
 from .assembly import static_tire_loads, vehicle_matrices, wheel_paths  # noqa: F401  (the public API)
 from .compiled import CompiledBackend
 from .layout import N_DOF, NRAMP_MAX  # noqa: F401
-from .params import N_CB, RunParams, SurfaceParams, VehicleParams, parameter_vector
+from .params import N_CB, RoadParams, RunParams, SurfaceParams, VehicleParams, parameter_vector
 from .python_backend import PythonBackend
+from .road_params import check_road_fits, road_profile
 from .state import VehicleState
 
 # both imported here, not when first needed: in an FMU the package's folder may be gone by then (fmpy
@@ -118,11 +119,13 @@ class Vehicle:
         The array and its named views.
     """
 
-    def __init__(self, vp: VehicleParams, sp: SurfaceParams, rp: RunParams, impl=None):
+    def __init__(self, vp: VehicleParams, sp: SurfaceParams, rp: RunParams, impl=None, road: RoadParams | None = None):
         self.vp, self.sp, self.rp = vp, sp, rp
+        self.road_params = RoadParams() if road is None else road
+        check_road_fits(vp, sp, rp, self.road_params)
         self.impl = _kernel.select(impl)
         self.state = VehicleState()
-        self.state.params[:] = parameter_vector(vp, sp, rp)
+        self.state.params[:] = parameter_vector(vp, sp, rp, self.road_params)
         self._backend = BACKENDS[self.impl](self.state, vp, sp, rp)
         self.tires = self._backend.tires
         self.wheelbase = vp.l1 + vp.l2  # [m]
@@ -132,6 +135,9 @@ class Vehicle:
         self.C, self.K, self.T = self.state.C, self.state.K, self.state.T
         self.M = np.diag(self.state.M_diag)
         self.road = None  # (x0, dx, left, right) as set_road was given it, or None
+        prof = road_profile(self.road_params, sp.W)   # (road.c makes the same bits in the native FMU)
+        if prof is not None:
+            self.set_road(prof.x0, prof.dx, prof.left, prof.right)
         self.reset()
 
     X = _View("DOF displacements (7,) [m, rad] (a view updated in place)")
@@ -359,10 +365,10 @@ class Vehicle:
     def __getstate__(self):
         """Pickle and deepcopy: the parameters, the implementation and the state (the backend is rebuilt)."""
         return {"params": (self.vp, self.sp, self.rp), "impl": self.impl, "state": self.get_state(),
-                "road": self.road}
+                "road": self.road, "road_params": self.road_params}
 
     def __setstate__(self, d):
-        self.__init__(*d["params"], impl=d["impl"])
+        self.__init__(*d["params"], impl=d["impl"], road=d.get("road_params"))
         road = d.get("road")
         if road is not None:
             self.set_road(*road)

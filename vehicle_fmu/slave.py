@@ -22,7 +22,7 @@ from pythonfmu.enums import Fmi2Status
 from vehicle_fmu import kernel
 from vehicle_fmu.interface import INTERFACE
 from vehicle_fmu.model import Vehicle
-from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams
+from vehicle_fmu.params import RoadParams, RunParams, SurfaceParams, VehicleParams
 
 
 class MbejVehicle(Fmi2Slave):
@@ -32,9 +32,9 @@ class MbejVehicle(Fmi2Slave):
     FEEDTHROUGH = True  # contact forces follow the beam inputs at once
 
     def _build(self):
-        vp, sp, rp = (INTERFACE.parameters_of(cls, self.par)
-                      for cls in (VehicleParams, SurfaceParams, RunParams))
-        self.physics = Vehicle(vp, sp, rp)
+        vp, sp, rp, road = (INTERFACE.parameters_of(cls, self.par)
+                            for cls in (VehicleParams, SurfaceParams, RunParams, RoadParams))
+        self.physics = Vehicle(vp, sp, rp, road=road)
         # which implementation runs the physics: the compiled kernel shipped in resources/ where it
         # loads (linux64), else pure Python; $MBEJ_VEHICLE_KERNEL = python | c forces one
         self.log(f"{self.instance_name}: {kernel.describe(self.physics.impl)}", Fmi2Status.ok)

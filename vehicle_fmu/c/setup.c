@@ -10,10 +10,13 @@
 #include <string.h>
 
 #define VEHICLE_PARAM_TABLE
+#include "road.h"
 #include "tire.h"
 #include "vehicle.h"
 
 static const char *const WHEEL_NAMES[4] = VEHICLE_WHEELS;
+
+void vehicle_road_spec(const double *P, road_spec *s); /* road_params.c: the road.c spec of the parameters */
 
 /* ---------------------------------------------------------------------------- messages */
 void vehicle_repr(double x, char *out, size_t n)
@@ -94,8 +97,11 @@ void vehicle_repr(double x, char *out, size_t n)
 static int param_error(const double *V, int k, const char *rule, int *bad, char *msg, size_t n)
 {
     char value[64];
+    double x = V[V_PARAMS + k];
     if (PARAM_INFO[k].boolean)
-        snprintf(value, sizeof value, "%s", V[V_PARAMS + k] != 0.0 ? "True" : "False");
+        snprintf(value, sizeof value, "%s", x != 0.0 ? "True" : "False");
+    else if (PARAM_INFO[k].integer && isfinite(x) && x == floor(x) && fabs(x) < 1e18)
+        snprintf(value, sizeof value, "%.0f", x); /* a whole number, as Python shows an int */
     else {
         vehicle_repr(V[V_PARAMS + k], value, sizeof value);
         if (strlen(value) > 12) /* cosim_common.parameters._shown: 12 digits, no float noise */
@@ -124,9 +130,51 @@ static int check_ranges(const double *V, int group, int *bad, char *msg, size_t 
         if (p->group != group || !p->ranged)
             continue;
         double v = V[V_PARAMS + k];
-        int ok = isfinite(v) && (p->lo_open ? v > p->lo : v >= p->lo) && (p->hi_open ? v < p->hi : v <= p->hi);
+        int ok = isfinite(v) && (p->lo_open ? v > p->lo : v >= p->lo) && (p->hi_open ? v < p->hi : v <= p->hi) &&
+                 (!p->integer || v == floor(v));
         if (!ok)
             return param_error(V, k, p->rule, bad, msg, n);
+    }
+    return 0;
+}
+
+/* a rough road with the vehicle (vehicle_fmu.params.check_road_fits): the front axle starts before the
+ * rough stretch, and the grid is no finer than a tire's patch can hold */
+static int road_fits(const double *V, int *bad, char *msg, size_t n)
+{
+    const double *P = V + V_PARAMS;
+    char rule[320], r[64], r2[64];
+    if (!vehicle_road_rough(P))
+        return 0;
+    if (!(P[P_road_length_before] <= -P[P_z_start])) {
+        vehicle_repr(-P[P_z_start], r, sizeof r);
+        snprintf(rule, sizeof rule, "<= -z_start = %s m on a rough road (the front axle starts before the rough "
+                 "stretch, in static equilibrium on flat ground)", r);
+        return param_error(V, P_road_length_before, rule, bad, msg, n);
+    }
+    road_spec spec;
+    road_grid grid;
+    vehicle_road_spec(P, &spec);
+    double dx_min = 2.0 * P[P_r0] / (NRAMP_MAX - 4);
+    /* the spacing asked for first (a fine one would make a grid too large to make), then the grid's */
+    double dx = spec.dx != 0.0 ? spec.dx : (0.25 / spec.n_max < ROAD_DX_MAX ? 0.25 / spec.n_max : ROAD_DX_MAX);
+    int ok = dx >= dx_min;
+    if (ok) {
+        double W = (N_CB + 1) * P[P_B] + N_CB * P[P_BZ];
+        if (road_make_grid(&spec, W, &grid) != ROAD_OK) {
+            snprintf(rule, sizeof rule, "large enough for at most %d grid nodes over the rough stretches and the "
+                     "joint", ROAD_MAX_NODES);
+            return param_error(V, P_road_dx, rule, bad, msg, n);
+        }
+        ok = grid.dx >= dx_min;
+        dx = grid.dx;
+    }
+    if (!ok) {
+        vehicle_repr(dx, r, sizeof r);
+        vehicle_repr(dx_min, r2, sizeof r2);
+        snprintf(rule, sizeof rule, "such that the profile's grid spacing (%s m) is >= 2 r0 / %d = %s m (at most %d "
+                 "road pieces under a tire)", r, NRAMP_MAX - 4, r2, NRAMP_MAX);
+        return param_error(V, P_road_dx, rule, bad, msg, n);
     }
     return 0;
 }
@@ -149,7 +197,25 @@ static int check_parameters(const double *V, int *bad, char *msg, size_t n)
         if (!(fabs(P[offsets[k]]) < P[P_HZ]))
             return param_error(V, offsets[k], rule_with(rule, sizeof rule, "of magnitude < HZ = ", P[P_HZ], "m"),
                                bad, msg, n);
-    return check_ranges(V, 2, bad, msg, n);
+    if ((rc = check_ranges(V, 2, bad, msg, n)))
+        return rc;
+    if ((rc = check_ranges(V, 3, bad, msg, n)))
+        return rc;
+    /* RoadParams.__post_init__ */
+    if (!(P[P_road_class] == 6.0 || P[P_road_Gd_n0] == 0.0))
+        return param_error(V, P_road_Gd_n0, "0 unless road_class = 6 (custom; classes 1..5 have their own)", bad, msg, n);
+    if (!(P[P_road_n_min] < P[P_road_n_max]))
+        return param_error(V, P_road_n_min, rule_with(rule, sizeof rule, "< road_n_max = ", P[P_road_n_max], "1/m"),
+                           bad, msg, n);
+    double quarter = 0.25 / P[P_road_n_max];
+    if (!(P[P_road_dx] <= quarter)) {
+        char r[64];
+        vehicle_repr(quarter, r, sizeof r);
+        snprintf(rule, sizeof rule, "<= 1/(4 road_n_max) = %s m (four grid points per shortest wavelength; 0: the "
+                 "default)", r);
+        return param_error(V, P_road_dx, rule, bad, msg, n);
+    }
+    return road_fits(V, bad, msg, n);
 }
 
 /* ---------------------------------------------------------------------------- setup (assembly.py) */

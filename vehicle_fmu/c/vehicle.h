@@ -41,6 +41,18 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
                               char *msg, size_t len);
 void vehicle_road_free(VehicleRoad *road);
 
+/* The road of the parameters (RoadParams, road_params.c): whether it is rough (a class, or custom with
+ * Gd(n0) > 0); *out the profile of cosim_common/c/road.c (NULL for a flat road), to be freed with
+ * vehicle_road_free; 0, or VEHICLE_EPARAM and a message (out of memory) */
+int vehicle_road_rough(const double *P);
+int vehicle_road_of_params(const double *V, VehicleRoad **out, char *msg, size_t n);
+/* The native FMU's per-instance data (fmu_build/native_models.py's hooks): a slot for the road of the
+ * parameters, made at instantiation, remade by vehicle_slot_setup (vehicle_setup, then the road) */
+int vehicle_slot_open(void **d, char *msg, size_t n);
+void vehicle_slot_close(void *d);
+int vehicle_slot_setup(double *V, void *d, char *msg, size_t n);
+const VehicleRoad *vehicle_slot_road(const void *d);
+
 /* A blank array of this layout (zeros, the layout version) */
 void vehicle_init(double *V);
 /* Check the parameters (ranges, then the cross-field conditions) and derive every constant; on
