@@ -8,7 +8,8 @@ and macOS binaries export every function of fmpy's ``fmi2Functions.h`` and ``fmi
 read from their export tables with pefile and lief (the macOS FMI 2.0 one is a universal binary:
 both slices are read); where wine is installed, the same C host cross-compiled with zig for
 Windows runs the win64 DLL and its peak force equals the Linux one to 1e-12 relative (another libm,
-the UCRT's, rounds its sin/asin within an ulp; measured 1.2e-15 apart).
+the UCRT's, rounds its sin/asin within an ulp; measured 1.2e-15 apart).  A rough road (issue 28), which
+the FMU generates from its parameters, gives the Linux bits on Windows (wine) and aarch64 Linux (qemu).
 """
 from __future__ import annotations
 
@@ -186,6 +187,51 @@ def test_win64_dll_runs_in_a_windows_c_host_under_wine(host, native_fmus, unzipp
     np.testing.assert_array_equal(w, l_)   # every point of the history (%.17g: the double's exact value)
     print(f"\nwin64 DLL under wine: peak F_RL {win[key]!r} N, Linux {lin[key]!r} N "
           f"({abs(win[key] / lin[key] - 1):.1e} apart)")
+
+
+def _qemu():
+    return shutil.which("qemu-aarch64") if Path("/usr/aarch64-linux-gnu").is_dir() else None
+
+
+@pytest.mark.slow  # wine and qemu, as above
+@pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
+def test_other_platforms_generate_a_rough_road_as_the_linux_binary_does(host, native_fmus, unzipped, tmp_path,
+                                                                        platform):
+    """Issue 28: the native vehicle makes its road profile from its parameters (class B, seed 4) with
+    ``cosim_common/c/road.c`` on pmath's exp, log and cos: the win64 DLL (under wine, the UCRT's libm)
+    and the aarch64 binary (under qemu-user) drive the same road as the x86_64 Linux binary, every
+    point of the history to the bit."""
+    from fmu_build.platforms import zig_command
+    runner = _wine() if platform == "win64" else _qemu()
+    if runner is None:
+        pytest.skip("needs wine64" if platform == "win64" else "needs qemu-user and libc6-arm64-cross")
+    zig = zig_command()
+    if zig is None:
+        pytest.skip("no zig (the ziglang wheel) to cross-compile the host")
+    md, vr = _vr(native_fmus["fmi2"])
+    ident = md.coSimulation.modelIdentifier
+    if platform == "win64":
+        exe, lib = tmp_path / "native_host.exe", unzipped["fmi2"] / "binaries" / "win64" / f"{ident}.dll"
+        _run([*zig, "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(exe), str(HERE / "c_host" / "native_host.c")])
+        cmd = [runner, str(exe), str(lib)]
+    else:   # the FMI 3.0 FMU's aarch64 library exports the fmi2 functions too
+        exe, lib = tmp_path / "native_host_arm64", unzipped["fmi3"] / "binaries" / "aarch64-linux" / f"{ident}.so"
+        _run([*zig, "cc", "-target", "aarch64-linux-gnu.2.17", "-O2", "-o", str(exe),
+              str(HERE / "c_host" / "native_host.c"), "-ldl"])
+        cmd = [runner, "-L", "/usr/aarch64-linux-gnu", str(exe), str(lib)]
+    road = [f"r{vr['z_start']}=-6", f"r{vr['road_length_before']}=6", f"i{vr['road_class']}=2", f"i{vr['road_seed']}=4"]
+    outs = [str(vr[n]) for n in ("F_RL", "F_FL", "y_C")]
+    args = [md.guid, "", repr(STOP), repr(STEP)]
+    _run([*cmd, *args, str(tmp_path / "o.txt"), "0", *road, "--", *outs], env=dict(os.environ, WINEDEBUG="-all"))
+    so = str(unzipped["fmi2"] / "binaries" / "linux64" / f"{ident}.so")
+    _run([str(host), so, *args, str(tmp_path / "l.txt"), "0", *road, "--", *outs])
+    _run([str(host), so, *args, str(tmp_path / "f.txt"), "0", f"r{vr['z_start']}=-6", "--", *outs])   # flat
+    o, l_, f = (np.loadtxt(tmp_path / n, ndmin=2) for n in ("o.txt", "l.txt", "f.txt"))
+    assert o.shape == l_.shape == f.shape and o.shape[0] > 100
+    np.testing.assert_array_equal(o, l_)
+    rel = np.abs(l_[:, 2] - f[:, 2]).max() / f[0, 2]
+    assert rel > 0.01, rel   # the front tire felt the road before the joint
+    print(f"\nclass B road, {platform} = x86_64 Linux to the bit over {len(o)} points; F_FL off flat by {rel:.1%}")
 
 
 @pytest.mark.slow  # valgrind runs the host ~50x slower

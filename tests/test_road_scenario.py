@@ -120,14 +120,6 @@ def test_bad_profile_files_are_refused_naming_the_file(tmp_path, text, problem):
     assert str(path) in str(err.value) and problem in str(err.value)
 
 
-def test_a_rough_road_in_the_co_simulation_is_refused_before_any_fmu_loads(tmp_path):
-    scen = tmp_path / "rough.toml"
-    scen.write_text('[road]\nprofile = "A"\nlength_before = 5.0\n[run]\nd_in = 5.0\n')
-    rc, _, err, _ = cli("run", "--scenario", str(scen))
-    assert rc == 2, err
-    assert "[road] profile = 'A'" in err and "--monolithic" in err and "Traceback" not in err
-
-
 def test_a_fit_s_optimum_file_keeps_the_road():
     """`fit`'s optimum.toml (`master.fit.report.scenario_toml`) builds the same scenario, its road too."""
     import tomllib

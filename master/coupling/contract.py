@@ -31,7 +31,9 @@ import numpy as np
 
 from mbej_fmu import interface as joint_table
 from vehicle_fmu import interface as vehicle_table
-from vehicle_fmu.params import N_CB, WHEELS  # noqa: F401  (the layout of every exchanged array, for the master)
+from vehicle_fmu.params import N_CB, WHEELS, RoadParams  # noqa: F401  (N_CB, WHEELS: the exchanged arrays' layout)
+
+ROAD_PARAMETERS = tuple(f.name for f in dataclasses.fields(RoadParams))  # a generated road's, on the vehicle FMU
 
 VEHICLE_TABLE = vehicle_table.INTERFACE
 JOINT_TABLE = joint_table.INTERFACE
@@ -175,11 +177,22 @@ def expected_variables(role):
 # ---------------------------------------------------------------------------- parameters
 def vehicle_parameters(sc, speed_kmh=None, dt=None):
     """FMU parameters of the vehicle for a scenario (name -> SI value); ``dt``: the internal step
-    (default the scenario's)."""
+    (default the scenario's).  A generated rough road adds its `ROAD_PARAMETERS` (a flat road sets
+    none: the FMU's default is flat, and a foreign FMU without them still runs it)."""
     p = dataclasses.asdict(sc.vehicle)
     p.update(dataclasses.asdict(sc.surface))
     p.update(dataclasses.asdict(sc.run_params(speed_kmh, dt)))
+    if sc.road.rough and sc.road.file is None:
+        p.update(dataclasses.asdict(RoadParams.of_spec(sc.road.spec)))
     return p
+
+
+def missing_road_parameters(sc, names):
+    """The `ROAD_PARAMETERS` a vehicle FMU with variables ``names`` lacks for the scenario's road ([]
+    on a flat road: it needs none)."""
+    if not sc.road.rough:
+        return []
+    return [n for n in ROAD_PARAMETERS if n not in names]
 
 
 def joint_parameters(sc, dt=None):

@@ -25,7 +25,7 @@ from threadpoolctl import threadpool_limits
 from cosim_common.parameters import ParameterError, in_range, integer, one_of, positive, require
 
 from master.coupling.algorithms import ALGORITHMS
-from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+from master.coupling.contract import expected_variables, joint_parameters, missing_road_parameters, vehicle_parameters
 from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, read_static_loads, simulate
 from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
@@ -70,10 +70,10 @@ class CosimOptions:
         """The communication step fits the scenario: a multiple of a given dt, and short enough that
         the coupling exchanges at least `scenario.MIN_EXCHANGES` times while a tire patch is on the
         joint, at the crossing's and the reference run's speed; returns self."""
-        if sc.road.rough:  # (issue 28: the FMUs' interface has no road yet; the monolithic engine has it)
-            what = f"file = {sc.road.file!r}" if sc.road.file else f"profile = {sc.road.spec.profile!r}"
-            raise ScenarioError(f"[road] {what}: the vehicle FMUs do not carry a road profile yet; run a rough "
-                                f"road with --monolithic")
+        if sc.road.file is not None:  # the vehicle FMUs generate their road from parameters (road_*)
+            raise ScenarioError(f"[road] file = {sc.road.file!r}: the vehicle FMU generates its road from its road_* "
+                                f"parameters (an ISO 8608 class and seed) and takes no measured profile; run a "
+                                f"measured road with --monolithic")
         sc.internal_step_within(self.step)
         for kmh in sc.speeds:
             check_exchanges(sc, self.step, "step", kmh)
@@ -159,6 +159,11 @@ class CoSimulation:
         t_init = time.perf_counter()
         try:
             try:
+                lacking = missing_road_parameters(sc, vehicle.vars)
+                if lacking:
+                    raise InterfaceError(f"vehicle: the FMU has no road parameters ({', '.join(lacking)}), so it cannot "
+                                         f"drive the scenario's rough road ([road] profile = "
+                                         f"{sc.road.spec.profile!r}); use fmus/vehicle-native.fmu or fmus/vehicle.fmu")
                 vehicle.instantiate(vehicle_parameters(sc, dt=dt))
                 joint.instantiate(joint_parameters(sc, dt=dt))
                 F_static = read_static_loads(vehicle)

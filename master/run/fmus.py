@@ -133,13 +133,19 @@ def try_fmu(role, path, sc, opts):
     """The dry run's check of one FMU: instantiated and initialised with the scenario's parameters (``opts``:
     the co-simulation's, for the step), then freed; ScenarioError with the FMU's own message if that
     fails."""
-    from master.coupling.contract import expected_variables, joint_parameters, vehicle_parameters
+    from master.coupling.contract import (expected_variables, joint_parameters, missing_road_parameters,
+                                          vehicle_parameters)
     from master.inputs.scenario import ScenarioError
     from master.coupling.simulator import SimulatorError
     from master.coupling.fmus import open_simulator
 
     dt = sc.internal_step_within(opts.step)
     sim = open_simulator(path, role, expected_variables(role))
+    lacking = missing_road_parameters(sc, sim.vars) if role == "vehicle" else []
+    if lacking:
+        sim.free()
+        raise ScenarioError(f"the vehicle FMU {str(path)!r} has no road parameters ({', '.join(lacking)}), so it "
+                            f"cannot drive the scenario's rough road")
     try:
         sim.instantiate(vehicle_parameters(sc, dt=dt) if role == "vehicle" else joint_parameters(sc, dt=dt))
     except SimulatorError as exc:

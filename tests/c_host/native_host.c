@@ -5,6 +5,9 @@
  *
  *   native_host LIBRARY GUID RESOURCES STOP STEP RESULTS [REPEATS VR_IN...] -- VR_OUT...
  *
+ * Among VR_IN, an argument rVR=VALUE or iVR=VALUE is no input but a parameter, set with fmi2SetReal
+ * or fmi2SetInteger right after instantiation (a scenario: a rough road's class and seed).
+ *
  * Instantiates the FMU (logging on; RESOURCES: its fmuResourceLocation URI, "" if it needs none), runs from 0 to STOP in communication steps of STEP with the
  * inputs at their start values (the vehicle: a rigid joint) and writes RESULTS: one line per
  * communication point, t and the VR_OUT values, %.17g.  With REPEATS > 0 and input value
@@ -76,12 +79,21 @@ int main(int argc, char **argv)
     double stop = atof(argv[4]), h = atof(argv[5]);
     const char *results = argv[6];
     int repeats = 0, k = 7;
-    fmi2ValueReference vin[MAX_VR], vout[MAX_VR];
-    size_t nin = 0, nout = 0;
+    fmi2ValueReference vin[MAX_VR], vout[MAX_VR], vpar[MAX_VR];
+    double par[MAX_VR];
+    char ptype[MAX_VR];
+    size_t nin = 0, nout = 0, npar = 0;
     if (strcmp(argv[k], "--") != 0)
         repeats = atoi(argv[k++]);
-    for (; k < argc && strcmp(argv[k], "--") != 0 && nin < MAX_VR; k++)
-        vin[nin++] = (fmi2ValueReference)strtoul(argv[k], NULL, 10);
+    for (; k < argc && strcmp(argv[k], "--") != 0 && nin < MAX_VR && npar < MAX_VR; k++) {
+        const char *eq = strchr(argv[k], '=');
+        if (eq && (argv[k][0] == 'r' || argv[k][0] == 'i')) { /* a parameter: rVR=VALUE, iVR=VALUE */
+            ptype[npar] = argv[k][0];
+            vpar[npar] = (fmi2ValueReference)strtoul(argv[k] + 1, NULL, 10);
+            par[npar++] = atof(eq + 1);
+        } else
+            vin[nin++] = (fmi2ValueReference)strtoul(argv[k], NULL, 10);
+    }
     for (k++; k < argc && nout < MAX_VR; k++)
         vout[nout++] = (fmi2ValueReference)strtoul(argv[k], NULL, 10);
 
@@ -102,12 +114,14 @@ int main(int argc, char **argv)
     fmi2Status (*getReal)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]) = symbol(lib, "fmi2GetReal");
     fmi2Status (*setReal)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]) =
         symbol(lib, "fmi2SetReal");
+    fmi2Status (*setInteger)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[]) =
+        symbol(lib, "fmi2SetInteger");
     fmi2Status (*doStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean) = symbol(lib, "fmi2DoStep");
     fmi2Status (*getState)(fmi2Component, fmi2FMUstate *) = symbol(lib, "fmi2GetFMUstate");
     fmi2Status (*setState)(fmi2Component, fmi2FMUstate) = symbol(lib, "fmi2SetFMUstate");
     fmi2Status (*freeState)(fmi2Component, fmi2FMUstate *) = symbol(lib, "fmi2FreeFMUstate");
     if (!instantiate || !freeInstance || !setup || !enterInit || !exitInit || !terminate || !getReal || !setReal ||
-        !doStep || !getState || !setState || !freeState) {
+        !setInteger || !doStep || !getState || !setState || !freeState) {
         fprintf(stderr, "host: a required fmi2 function is not exported\n");
         return 2;
     }
@@ -117,6 +131,13 @@ int main(int argc, char **argv)
     if (!c) {
         fprintf(stderr, "host: fmi2Instantiate returned NULL\n");
         return 2;
+    }
+    for (size_t i = 0; i < npar; i++) {
+        if (ptype[i] == 'i') {
+            fmi2Integer v = (fmi2Integer)par[i];
+            CALL(setInteger(c, &vpar[i], 1, &v), "fmi2SetInteger");
+        } else
+            CALL(setReal(c, &vpar[i], 1, &par[i]), "fmi2SetReal");
     }
     CALL(setup(c, 0, 0.0, 0.0, 1, stop), "fmi2SetupExperiment");
     CALL(enterInit(c), "fmi2EnterInitializationMode");
