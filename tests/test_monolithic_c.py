@@ -144,17 +144,17 @@ def test_the_c_far_step_rule_decides_as_farsteps_does_at_its_edges():
     """The rule is repeated in C (c/pair_loop.c far_rule): at points whose axles, tire forces and monitor
     deflections sit on and one bit either side of each of its edges, it takes the same step as
     `FarSteps` and keeps the same running peak and loud window."""
-    limits = FarStepLimits(reach=0.2, v=16.5, W=0.76, z_start=-3.0, wheelbase=4.7)
     h, far, n_total = 2e-4, 80, 4000
     F_static = np.array([3.1e4, 3.1e4, 5.3e4, 5.3e4])
     rng = np.random.default_rng(26)
     lib = pair_loop.library()
-    for tire_peaks in (True, False):
+    for tire_peaks, window in ((True, None), (False, None), (True, (-1.0, 3.76))):   # a rough road's window
+        limits = FarStepLimits(reach=0.2, v=16.5, W=0.76, z_start=-3.0, wheelbase=4.7, tire_window=window)
         rule = FarSteps(limits, h, far, n_total, F_static, None, tire_peaks)
         s = pair_loop.PairLoop()
         pair_loop.set_rule(s, rule)
         travel, reach, W = rule.v * rule.far * rule.h, rule.reach, rule.W
-        edges = [-travel - reach, W + reach, -reach, 0.0]
+        edges = [-travel - reach, W + reach, -reach, 0.0] + ([] if window is None else [window[0] - travel, window[1]])
         zs = [z for e in edges for z in (np.nextafter(e, -1.0), e, np.nextafter(e, 1.0))] + [-9.0, -5.0, 3.0, 9.0]
         tol = FarSteps.F_TOL * np.abs(F_static)
         answers = []
@@ -174,7 +174,7 @@ def test_the_c_far_step_rule_decides_as_farsteps_does_at_its_edges():
                                 joint_out={"y_mon": y_mon})
             s.n = n
             m = lib.pair_loop_far_rule(ctypes.byref(s), row.ctypes.data)
-            assert m == rule(n, t, c), (tire_peaks, n, zf, zr, F - F_static)
+            assert m == rule(n, t, c), (tire_peaks, window, n, zf, zr, F - F_static)
             assert (s.y_peak, s.loud_until) == (rule.y_peak, rule.loud_until)
             answers.append(m)
         assert answers.count(far) > 10 and answers.count(1) > 10

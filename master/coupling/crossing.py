@@ -74,8 +74,10 @@ class FarStepLimits:
     """What the far-step rule needs of a crossing, handed in by the engine
     (`master.engines.far_steps.far_step_limits`): the
     reach of a tire patch from its axle (1.5 a_s + 5 cm) [m], the speed [m/s], the joint's width W
-    [m], the axles' start and wheelbase [m] (for a vehicle without axle outputs), and half the S-N
-    curve's cut-off [Pa] (a weld stress range below it does no damage; None: no fatigue)."""
+    [m], the axles' start and wheelbase [m] (for a vehicle without axle outputs), half the S-N
+    curve's cut-off [Pa] (a weld stress range below it does no damage; None: no fatigue), and the
+    axle positions where a tire's peak counts for mu (`Scenario.tire_window`: a rough road's; None,
+    everywhere)."""
 
     reach: float
     v: float
@@ -83,6 +85,7 @@ class FarStepLimits:
     z_start: float
     wheelbase: float
     sigma_limit: float | None = None
+    tire_window: tuple | None = None  # (lo, hi) [m]: a tire's peak counts only while its axle is there
 
     def axles(self, t):
         """(z_front, z_rear) [m] at t of the constant-speed drive."""
@@ -102,7 +105,10 @@ class FarSteps:
     * with ``tire_peaks`` (a run whose mu counts, not a reference run that gives y_s only): every tire
       force within 1e-4 of its static load (the wheel hop and the body's motion after a tire left the
       joint have died down: at 100 km/h the largest tire force came 0.28 m past the joint's exit,
-      in the first rebound; in practice only the approach);
+      in the first rebound; in practice only the approach), unless its axle stays out of the limits'
+      ``tire_window`` over the whole step (a rough road's tires never rest, but their peaks count
+      only in the window: on the rough approach every point the step skips is one whose peak does
+      not count);
     * with the weld stresses recorded: every weld stress within half the S-N curve's cut-off (a range
       skipped is below the cut-off: no damage).
 
@@ -123,6 +129,7 @@ class FarSteps:
         self.loud_until = 0.0  # the joint is quiet only from WINDOW after its last loud point [s]
         self.last_sigma = last_sigma  # () -> the weld stresses of the last point recorded, or None
         self.sigma_limit = limits.sigma_limit if last_sigma is not None else None
+        self.tire_lo, self.tire_hi = limits.tire_window if limits.tire_window is not None else (-np.inf, np.inf)
 
     def _quiet(self, t, c):
         if "y_mon" in c.joint_out:
@@ -137,9 +144,21 @@ class FarSteps:
             return False
         if self.F_tol is not None:
             out = c.vehicle_out
-            if "F_tire" not in out or not np.all(np.abs(out["F_tire"] - self.F_static) <= self.F_tol):
+            if "F_tire" not in out:
                 return False
+            loud = ~(np.abs(out["F_tire"] - self.F_static) <= self.F_tol)
+            if loud.any():   # a tire not at rest: it counts if its axle can be in the tire window in the step
+                travel = self.v * self.far * self.h
+                for z, tires in zip(self._axles(t, c), (loud[:2], loud[2:])):
+                    if tires.any() and z + travel >= self.tire_lo and z <= self.tire_hi:
+                        return False
         return self.stresses_quiet()
+
+    def _axles(self, t, c):
+        """(z_front, z_rear) [m] at the point: the vehicle's outputs, else the constant-speed drive."""
+        if "z_front" in c.vehicle_out:
+            return float(c.vehicle_out["z_front"]), float(c.vehicle_out["z_rear"])
+        return self.axles(t)
 
     def stresses_quiet(self):
         """The last test of the quiet joint: every weld stress of the last point recorded within half the
@@ -155,10 +174,7 @@ class FarSteps:
         quiet = self._quiet(t, c)  # at every point: the joint's running peak and window are kept up
         if n + self.far > self.n_total or not quiet:
             return 1
-        if "z_front" in c.vehicle_out:
-            zf, zr = float(c.vehicle_out["z_front"]), float(c.vehicle_out["z_rear"])
-        else:
-            zf, zr = self.axles(t)
+        zf, zr = self._axles(t, c)
         travel, reach, W = self.v * self.far * self.h, self.reach, self.W
         for z in (zf, zr):
             if z + travel + reach > 0.0 and z - reach < W:

@@ -53,7 +53,7 @@ from master.coupling.simulator import SimulatorError
 from master.engines.pair_build import BUILD
 
 ENV = "MBEJ_PAIR_LOOP"  # auto | c | python
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 CHUNK = 2048  # points per call at most: 10-25 ms over the joint, so that Ctrl-C answers within 0.1 s [-]
 _MSG = 1024   # message buffer [bytes]
 DONE, FAR, MORE, FAIL_CONTACT, FAIL_STEP, EKERNEL = range(6)  # pair_loop_run's answers
@@ -87,6 +87,7 @@ class PairLoop(ctypes.Structure):
                 ("wout", _p), ("n_weld", _i),
                 ("h", _d), ("n_total", _i), ("far", _i), ("tire_peaks", _i), ("reach", _d), ("speed", _d),
                 ("W", _d), ("y_tol", _d), ("window", _d), ("F_static", _d * 4), ("F_tol", _d * 4),
+                ("tire_lo", _d), ("tire_hi", _d),
                 ("n", _i), ("joint_n", _i), ("last_m", _i), ("has_prev", _i), ("observed", _i), ("steps", _i),
                 ("y_peak", _d), ("loud_until", _d), ("F_prev", _d * NF),
                 ("rows", _i), ("rc", _i), ("msg", _p), ("msg_len", _i)]
@@ -146,6 +147,7 @@ def set_rule(s, rule):
         s.reach, s.speed, s.W, s.y_tol, s.window = rule.reach, rule.v, rule.W, rule.Y_TOL, rule.WINDOW
         s.F_static[:] = rule.F_static
         s.F_tol[:] = rule.F_tol if rule.F_tol is not None else np.zeros(4)
+        s.tire_lo, s.tire_hi = rule.tire_lo, rule.tire_hi
         s.y_peak, s.loud_until = rule.y_peak, rule.loud_until
 
 

@@ -34,7 +34,7 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
-#define LAYOUT_VERSION 1
+#define LAYOUT_VERSION 2
 #define N_WHEELS 4
 #define N_CB 5
 #define NF (N_WHEELS * N_CB) /* wheel forces and beam inputs, [w, i] wheel-major */
@@ -80,6 +80,7 @@ typedef struct {
     double reach, speed, W;  /* a patch's reach [m], the speed [m/s], the joint's width [m] */
     double y_tol, window;    /* FarSteps.Y_TOL [-], WINDOW [s] */
     double F_static[4], F_tol[4]; /* static tire loads and |F - F_static| allowed [N] */
+    double tire_lo, tire_hi;      /* axle positions where a tire's peak counts [m] (-inf, inf: everywhere) */
     /* carried from call to call */
     int64_t n;          /* the current point */
     int64_t joint_n;    /* the joint's step count (its flush) */
@@ -126,7 +127,8 @@ static const struct {
     FIELD(o_apatch), FIELD(plan), FIELD(f), FIELD(out), FIELD(n_out), FIELD(flush_every), FIELD(tiny),
     FIELD(wout), FIELD(n_weld), FIELD(h),
     FIELD(n_total), FIELD(far), FIELD(tire_peaks), FIELD(reach), FIELD(speed), FIELD(W), FIELD(y_tol),
-    FIELD(window), FIELD(F_static), FIELD(F_tol), FIELD(n), FIELD(joint_n), FIELD(last_m), FIELD(has_prev),
+    FIELD(window), FIELD(F_static), FIELD(F_tol), FIELD(tire_lo), FIELD(tire_hi), FIELD(n), FIELD(joint_n),
+    FIELD(last_m), FIELD(has_prev),
     FIELD(observed), FIELD(steps), FIELD(y_peak), FIELD(loud_until), FIELD(F_prev), FIELD(rows), FIELD(rc),
     FIELD(msg), FIELD(msg_len),
 };
@@ -213,13 +215,16 @@ static int64_t far_rule(PairLoop *s, const double *row)
     if (y > s->y_tol * s->y_peak)
         s->loud_until = t + s->window;
     int quiet = !(t < s->loud_until);
+    double travel = s->speed * (double)s->far * s->h;
     if (quiet && s->tire_peaks)
-        for (int w = 0; w < N_WHEELS; w++)
-            if (!(fabs(row[COL_FTIRE + w] - s->F_static[w]) <= s->F_tol[w]))
-                quiet = 0;
+        for (int w = 0; w < N_WHEELS; w++) /* a tire not at rest counts if its axle can be in the window */
+            if (!(fabs(row[COL_FTIRE + w] - s->F_static[w]) <= s->F_tol[w])) {
+                double z = row[w < 2 ? COL_ZF : COL_ZR];
+                if (z + travel >= s->tire_lo && z <= s->tire_hi)
+                    quiet = 0;
+            }
     if (s->n + s->far > s->n_total || !quiet)
         return 1;
-    double travel = s->speed * (double)s->far * s->h;
     for (int a = 0; a < 2; a++) {
         double z = row[a ? COL_ZR : COL_ZF];
         if (z + travel + s->reach > 0.0 && z - s->reach < s->W)
