@@ -118,6 +118,8 @@ def test_a_flat_road_sets_no_road_parameter_and_a_generated_one_all(rough):
     assert missing_road_parameters(rough, set(p)) == []
     assert missing_road_parameters(rough, {"m_C"}) == list(ROAD_PARAMETERS)
     assert missing_road_parameters(build_scenario(), {"m_C"}) == []
+    from master.ssp.common import component_parameters
+    assert component_parameters(rough)["vehicle"]["road_seed"] == 4   # an exported SSP carries the road
 
 
 def test_a_vehicle_fmu_without_road_parameters_fails_the_rough_crossing_with_a_message(rough, vehicles, joint,
