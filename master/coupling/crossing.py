@@ -20,6 +20,8 @@ starting in static equilibrium on the flat approach deck, as ours does).
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +127,7 @@ class FarSteps:
         self.axles = limits.axles
         self.F_static = np.asarray(F_static, float)
         self.F_tol = self.F_TOL * np.abs(self.F_static) if tire_peaks else None
+        self._F_static, self._F_tol = self.F_static.tolist(), None if self.F_tol is None else self.F_tol.tolist()
         self.y_peak = 0.0
         self.loud_until = 0.0  # the joint is quiet only from WINDOW after its last loud point [s]
         self.last_sigma = last_sigma  # () -> the weld stresses of the last point recorded, or None
@@ -132,8 +135,14 @@ class FarSteps:
         self.tire_lo, self.tire_hi = limits.tire_window if limits.tire_window is not None else (-np.inf, np.inf)
 
     def _quiet(self, t, c):
+        # plain floats, not numpy's reductions: a few values at every point (each numpy call on them costs
+        # more than the arithmetic); the same IEEE operations and comparisons, NaN included
         if "y_mon" in c.joint_out:
-            y = float(np.abs(c.joint_out["y_mon"]).max())
+            ys = c.joint_out["y_mon"].tolist()
+            y = max(map(abs, ys))
+            s = sum(ys)
+            if s != s and any(v != v for v in ys):
+                y = math.nan   # np.abs(y_mon).max(): a NaN wins
             if y > self.y_peak:
                 self.y_peak = y
             if y > self.Y_TOL * self.y_peak:
@@ -146,11 +155,12 @@ class FarSteps:
             out = c.vehicle_out
             if "F_tire" not in out:
                 return False
-            loud = ~(np.abs(out["F_tire"] - self.F_static) <= self.F_tol)
-            if loud.any():   # a tire not at rest: it counts if its axle can be in the tire window in the step
+            F = out["F_tire"].tolist()
+            loud = [not abs(F[w] - self._F_static[w]) <= self._F_tol[w] for w in range(4)]
+            if any(loud):   # a tire not at rest: it counts if its axle can be in the tire window in the step
                 travel = self.v * self.far * self.h
                 for z, tires in zip(self._axles(t, c), (loud[:2], loud[2:])):
-                    if tires.any() and z + travel >= self.tire_lo and z <= self.tire_hi:
+                    if any(tires) and z + travel >= self.tire_lo and z <= self.tire_hi:
                         return False
         return self.stresses_quiet()
 
