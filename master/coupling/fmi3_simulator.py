@@ -17,9 +17,9 @@ from __future__ import annotations
 import copy
 import ctypes
 
-from fmpy import extract
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
+from master.coupling import unpacked
 from master.coupling.simulator import (FMUError, FMUInstance, FMUSimulator, InterfaceError, _RealBuffer, check_interface,
                         check_runnable, model_description, read_archive)
 
@@ -74,7 +74,7 @@ class FMU3Simulator(FMUInstance):
         """Load, instantiate (logging on, no event mode, no early return), set parameters by name,
         initialise."""
         try:
-            unzip = extract(self._path, unzipdir=self._tmp)
+            self._tmp = unzip = unpacked.acquire(self._path, prefix=f"mbej-{self.name}-")
             self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=unzip,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         except Exception as exc:  # noqa: BLE001 - fmpy raises OSError (dlopen: a garbage binary), zip errors, ...

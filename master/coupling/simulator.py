@@ -14,16 +14,15 @@ that returns error or fatal raises `FMUError` with the FMU's own logged messages
 from __future__ import annotations
 
 import os
-import shutil
 from typing import Protocol
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
                        fmi2ValueReference)
 
-from master.process import tempdirs
+from master.coupling import unpacked
 from master.coupling.contract import Layout, SignalBuffer
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -248,7 +247,7 @@ class FMUInstance:
         self.messages = []
         self.failed = False
         self.fmu = None
-        self._tmp = tempdirs.mkdtemp(prefix=f"mbej-{name}-")
+        self._tmp = None   # the folder it is unpacked into (`unpacked.acquire`), shared by the file's instances
         self._path = str(path)
 
     def _call(self, what, fn, *args):
@@ -337,7 +336,9 @@ class FMUInstance:
             except Exception as exc:  # noqa: BLE001
                 self.messages.append(f"[master] unloading the FMU's library failed: {exc}")
             self.fmu = None
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        if self._tmp is not None:
+            unpacked.release(self._tmp)
+            self._tmp = None
 
     def __enter__(self):
         return self
@@ -375,7 +376,7 @@ class FMUSimulator(FMUInstance):
         """Load, instantiate (logging on), set parameters by name, initialise."""
         cs = self.md.coSimulation
         try:
-            unzip = extract(self._path, unzipdir=self._tmp)
+            self._tmp = unzip = unpacked.acquire(self._path, prefix=f"mbej-{self.name}-")
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=cs.modelIdentifier,
                                  instanceName=self.name)
         except Exception as exc:  # noqa: BLE001 - fmpy raises OSError (dlopen: a garbage binary), zip errors, ...
