@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from cosim_common.blas_threads import single_blas_thread
 from cosim_common.parameters import one_of, require
@@ -54,10 +55,7 @@ def modal_basis(model, f_cut, method="auto"):
 
 def _solve(model, f_cut, method):
     """The computed part of a basis (what the cache stores): eigen-solutions and products."""
-    if np.isfinite(f_cut):
-        w2, phi = sla.eigh(model.K, model.M, subset_by_value=[-np.inf, (2 * np.pi * f_cut) ** 2])
-    else:
-        w2, phi = sla.eigh(model.K, model.M)
+    w2, phi = _modes(model.K, model.M, f_cut)
     require(len(w2) > 0, "f_cut", f_cut, "above the first natural frequency (no mode below it)", "")
     m = len(w2)
     Cr = phi.T @ model.C @ phi
@@ -75,6 +73,75 @@ def _solve(model, f_cut, method):
             b.update(lam=lam[keep], Vz=V[:, keep] * weight, Vinv_f=Vinv[keep][:, m:], Vinv_q=Vinv[keep][:, :m])
     b["weld_modal"] = _weld_full(model) @ phi
     return b
+
+
+def _modes(K, M, f_cut):
+    """The undamped modes below ``f_cut`` (all of them for ``np.inf``): ``w2`` (m,) ascending and
+    ``phi`` (ndof, m) mass-normalised, the solutions of ``K phi = M phi w2``.
+
+    The steps of ``scipy.linalg.eigh(K, M, subset_by_value=...)`` (LAPACK dsygvx: Cholesky of M,
+    reduction to ``L^-1 K L^-T``, tridiagonal form, bisection and inverse iteration for the modes
+    below the cut, back-transformation), each done the cheaper way this problem allows:
+
+    * M is the consistent mass of beams, banded (bandwidth 3: a node's two DOFs beside its
+      neighbours'), so its Cholesky factor L is banded too and ``L^-1 K L^-T`` costs two banded
+      triangular solves (pbtrf, tbtrs), not a dense n^3 reduction (potrf, sygst); ``phi = L^-T y``
+      one more.
+    * The tridiagonal problem is solved whole by divide and conquer (stevd: every eigenvalue and
+      vector of the tridiagonal matrix, cheap) and cut at f_cut; only the kept vectors are
+      transformed back (ormqr on the reflectors of sytrd, as ormtr does).  Inverse iteration on the
+      305 modes of the defaults cost more than all of that, and bisection stops at an absolute
+      tolerance of the machine's precision times the largest eigenvalue (~2e12 rad^2/s^2, the
+      rotations' modes): the lowest modes' w2 were ~2e-9 off (relative), divide and conquer's ~7e-11
+      (against the same problem reduced with the Cholesky factor of K, whose error is relative to the
+      lowest eigenvalue instead).
+
+    The same modes to round-off, a mode to its sign (and to a rotation inside a degenerate pair,
+    which the reduced model does not see); benchmarks/bench_basis.py measures the parts.
+    """
+    n = len(M)
+    L, info = lapack.dpbtrf(_lower_band(M), lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"the mass matrix is not positive definite (pbtrf info {info})")
+    X, info = lapack.dtbtrs(L, K, uplo="L")                        # L^-1 K
+    _check(info, "tbtrs")
+    Kt, info = lapack.dtbtrs(L, X.T, uplo="L", overwrite_b=1)      # L^-1 (L^-1 K)^T = L^-1 K L^-T
+    _check(info, "tbtrs")
+    lwork, info = lapack.dsytrd_lwork(n, lower=1)
+    _check(info, "sytrd_lwork")
+    c, d, e, tau, info = lapack.dsytrd(Kt, lower=1, lwork=int(lwork), overwrite_a=1)  # Kt = Q T Q^T
+    _check(info, "sytrd")
+    w2, Z, info = lapack.dstevd(d, e, overwrite_d=1, overwrite_e=1)                   # T = Z w2 Z^T
+    _check(info, "stevd")
+    m = int(np.count_nonzero(w2 <= (2 * np.pi * f_cut) ** 2)) if np.isfinite(f_cut) else n
+    w2, y = w2[:m], np.asfortranarray(Z[:, :m])
+    if m == 0:
+        return w2, y
+    if n > 1:  # y = Q z: Q's reflectors act on rows 1.. (sytrd's lower form; LAPACK's ormtr)
+        reflectors = c[1:, :n - 1]
+        _, work, info = lapack.dormqr("L", "N", reflectors, tau, y[1:], -1)
+        _check(info, "ormqr lwork")
+        y[1:], _, info = lapack.dormqr("L", "N", reflectors, tau, y[1:], int(work[0]), overwrite_c=1)
+        _check(info, "ormqr")
+    phi, info = lapack.dtbtrs(L, y, uplo="L", trans="T", overwrite_b=1)   # L^-T y
+    _check(info, "tbtrs")
+    return w2, phi
+
+
+def _check(info, what):
+    if info != 0:
+        raise np.linalg.LinAlgError(f"LAPACK {what} failed (info {info})")
+
+
+def _lower_band(M):
+    """The lower band of the symmetric ``M`` in LAPACK's storage: ``ab[d, j] = M[j + d, j]``."""
+    n = len(M)
+    rows, cols = np.nonzero(M)
+    kd = int((rows - cols).max(initial=0))
+    ab = np.zeros((kd + 1, n))
+    for d in range(kd + 1):
+        ab[d, :n - d] = np.diagonal(M, -d)
+    return ab
 
 
 def _state_matrix(w2, Cr):
