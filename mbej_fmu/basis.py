@@ -58,7 +58,7 @@ def _solve(model, f_cut, method):
     w2, phi = _modes(model.K, model.M, f_cut)
     require(len(w2) > 0, "f_cut", f_cut, "above the first natural frequency (no mode below it)", "")
     m = len(w2)
-    Cr = phi.T @ model.C @ phi
+    Cr = _reduced(model.C, phi)
     b = {"w2": w2, "phi": phi, "Cr": Cr, "method": method, "cond_V": float("nan")}
     if method in ("auto", "diag"):
         lam, V = sla.eig(_state_matrix(w2, Cr))
@@ -142,6 +142,14 @@ def _lower_band(M):
     for d in range(kd + 1):
         ab[d, :n - d] = np.diagonal(M, -d)
     return ab
+
+
+def _reduced(C, phi):
+    """``phi.T @ C @ phi`` over the DOFs that C touches: the bearings' dashpots (120 of the 1070 at
+    the defaults) unless the steel's modal damping fills it.  The same sum without its zero terms."""
+    dofs = np.flatnonzero(np.any(C != 0, axis=0) | np.any(C != 0, axis=1))
+    p = phi[dofs]
+    return p.T @ C[np.ix_(dofs, dofs)] @ p
 
 
 def _state_matrix(w2, Cr):
