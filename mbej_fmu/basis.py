@@ -61,11 +61,12 @@ def _solve(model, f_cut, method):
     Cr = _reduced(model.C, phi)
     b = {"w2": w2, "phi": phi, "Cr": Cr, "method": method, "cond_V": float("nan")}
     if method in ("auto", "diag"):
-        lam, V = sla.eig(_state_matrix(w2, Cr))
-        b["cond_V"] = float(np.linalg.cond(V))
+        lam, V = sla.eig(_state_matrix(w2, Cr), check_finite=False, overwrite_a=True)
+        R, pair = _real_form(lam, V)
+        b["cond_V"] = _cond_of_real_form(R, pair)
         b["method"] = "dense" if (method == "auto" and not b["cond_V"] < COND_MAX) else "diag"
         if b["method"] == "diag":
-            Vinv = np.linalg.inv(V)
+            Vinv = _inverse_of_real_form(R, pair)
             # keep one eigenvalue of each conjugate pair (and every real one); z = Re(Vk @ eta)
             real = np.abs(lam.imag) <= 1e-12 * np.abs(lam)
             keep = real | (lam.imag > 0)
@@ -150,6 +151,51 @@ def _reduced(C, phi):
     dofs = np.flatnonzero(np.any(C != 0, axis=0) | np.any(C != 0, axis=1))
     p = phi[dofs]
     return p.T @ C[np.ix_(dofs, dofs)] @ p
+
+
+def _real_form(lam, V):
+    """``V`` as LAPACK's real geev computed it: ``R`` (2m, 2m) real and ``pair``, the first columns
+    of its conjugate pairs.  ``scipy.linalg.eig`` makes ``V[:, k] = R[:, k] + 1j R[:, k + 1]`` and
+    ``V[:, k + 1]`` its conjugate from geev's real columns ``(Re v, Im v)``, so R holds V's bits.
+    ``pair`` is None if V is not laid out that way (then R is V, complex, and used as it is).
+
+    With a pair's two columns of R scaled by sqrt(2), ``Rs = V U`` for the unitary U that is
+    ``[[1, -1j], [1, 1j]] / sqrt(2)`` on each pair (1 on a real eigenvalue): V's singular values are
+    Rs's and ``V^-1 = U Rs^-1``, computed in real arithmetic, a quarter of the complex flops
+    (benchmarks/bench_basis.py: cond(V) and inv(V) each ~3x cheaper)."""
+    pair = np.flatnonzero(lam.imag > 0)
+    laid_out = (not len(pair) or pair[-1] + 1 < len(lam)) and 2 * len(pair) == np.count_nonzero(lam.imag)
+    if not (laid_out and np.array_equal(lam[pair + 1], lam[pair].conj())
+            and np.array_equal(V[:, pair + 1], V[:, pair].conj())):
+        return V, None
+    R = V.real.copy()
+    R[:, pair + 1] = V[:, pair].imag
+    return R, pair
+
+
+def _cond_of_real_form(R, pair):
+    """``np.linalg.cond(V)`` (2-norm: the ratio of V's extreme singular values) from V's real form
+    (`_real_form`): the singular values of ``Rs = V U``."""
+    if pair is None:
+        return float(np.linalg.cond(R))
+    Rs = R.copy()
+    Rs[:, np.concatenate([pair, pair + 1])] *= np.sqrt(2.0)
+    s = sla.svd(Rs, compute_uv=False, overwrite_a=True, check_finite=False)
+    with np.errstate(divide="ignore"):
+        return float(s[0] / s[-1])
+
+
+def _inverse_of_real_form(R, pair):
+    """``V^-1`` (2m, 2m) complex from V's real form (`_real_form`): ``V^-1 = U Rs^-1 = T R^-1`` with
+    ``T = [[1, -1j], [1, 1j]] / 2`` on each pair, i.e. a pair's rows are ``(r_k -+ 1j r_{k+1}) / 2``
+    from R^-1's rows r."""
+    if pair is None:
+        return np.linalg.inv(R)
+    Ri = sla.inv(R, check_finite=False)
+    Vinv = Ri.astype(complex)
+    Vinv[pair] = (Ri[pair] - 1j * Ri[pair + 1]) / 2
+    Vinv[pair + 1] = Vinv[pair].conj()
+    return Vinv
 
 
 def _state_matrix(w2, Cr):
