@@ -130,6 +130,30 @@ class MBEJModel:
         """Global index of the deflection DOF of XB j (0-based) at mesh node ``node``."""
         return N_CB * self.ndof_cb + j * self.ndof_xb + 2 * node
 
+    def mirrors(self):
+        """The two mirror images of the mesh as signed permutations of the DOFs, ``{"z": (perm,
+        sign), "x": (perm, sign)}``: the image v of a displacement u is ``v[perm] = sign * u``.
+
+        "z" mirrors across the joint (z -> W - z): CB i and CB 6 - i swap, each XB's nodes run the
+        other way and its slopes dw/dz change sign.  "x" mirrors along it (x -> L_Z - x): each CB's
+        nodes run the other way and its slopes dw/dx change sign, XB j and XB n_xb + 1 - j swap.
+        The mesh maps onto itself under "z" always (equal beams, bearings at mirrored places: the
+        axes z_i = W - z_{6-i}, the boxes at -c_box and W + c_box); under "x" when the crossbeams lie
+        symmetrically on the CBs (``x_xb1 + (n_xb - 1) s_xb = L_Z - x_xb1``, the defaults).  Whether
+        M, C and K are invariant is for the caller to check (`basis._symmetry_classes`)."""
+        n_cb, n_xb = len(self.x_nodes_cb), len(self.z_nodes_xb)
+        cb = np.arange(N_CB * self.ndof_cb).reshape(N_CB, n_cb, 2)   # [CB i, node, (w, theta)]
+        xb = N_CB * self.ndof_cb + np.arange(self.p.n_xb * self.ndof_xb).reshape(self.p.n_xb, n_xb, 2)
+
+        def signed(cb_image, xb_image, cb_slopes, xb_slopes):
+            perm = np.empty(self.ndof, dtype=np.intp)
+            perm[cb.ravel()], perm[xb.ravel()] = cb_image.ravel(), xb_image.ravel()
+            sign = np.ones(self.ndof)
+            sign[cb[..., 1].ravel()] = cb_slopes
+            sign[xb[..., 1].ravel()] = xb_slopes
+            return perm, sign
+        return {"z": signed(cb[::-1], xb[:, ::-1], 1.0, -1.0), "x": signed(cb[:, ::-1], xb[::-1], -1.0, 1.0)}
+
     # ------------------------------------------------------------------ loads and outputs
     def influence(self, x):
         """Interpolation matrix of the centre-beam deflections at lateral positions x.

@@ -1,8 +1,9 @@
 """The modal basis of the joint: the expensive part of a `stepper.ModalStepper` (plain numpy/scipy).
 
 The undamped modes below f_cut, the reduced damping and the eigen-decomposition of the reduced
-state matrix, the weld rows on the modes: about a second at the defaults, and a function of the
-joint's parameters only.  :func:`modal_basis` computes each once per process and keeps it
+state matrix, the weld rows on the modes: ~0.1 s at the defaults (solved per symmetry class of the
+joint, `_solve`; 0.87 s as one problem with scipy's drivers: benchmarks/bench_basis.py), and a
+function of the joint's parameters only.  :func:`modal_basis` computes each once per process and keeps it
 (read-only), and keeps it on disk for the next process (``basis_cache.py``).
 """
 from __future__ import annotations
@@ -17,6 +18,11 @@ from cosim_common.parameters import one_of, require
 from . import basis_cache
 
 COND_MAX = 1e8     # largest cond(V) accepted by method="auto" for the diagonal form [-]
+# largest asymmetry of M, C and K under a mirror taken for round-off (_symmetry_classes), relative to the
+# matrix's largest entry: a symmetric joint's K and M are mirror images to their mesh's round-off
+# (measured <= 6e-15), its C to the round-off of the full eigen-solution of the steel's damping (<=
+# 4e-12 with zeta_s > 0; the dashpots alone: 0); a crossbeam moved by a micrometre is ~1e-6 [-]
+SYMMETRY_RTOL = (1e-13, 1e-13, 1e-10)
 _BASES = {}        # (MBEJParams, f_cut, method) -> the modal basis (see modal_basis)
 _BASES_MAX = 4     # bases kept per process
 BASIS_CACHE_ENV = basis_cache.ENV
@@ -54,19 +60,50 @@ def modal_basis(model, f_cut, method="auto"):
 
 
 def _solve(model, f_cut, method):
-    """The computed part of a basis (what the cache stores): eigen-solutions and products."""
-    w2, phi = _modes(model.K, model.M, f_cut)
+    """The computed part of a basis (what the cache stores): eigen-solutions and products.
+
+    Solved per symmetry class of the joint (`_symmetry_classes`): the modes of a mirror-symmetric
+    joint are symmetric or antisymmetric under each mirror and its damping couples no two classes,
+    so the undamped modes, C_r and the eigen-decomposition of the state matrix fall apart into one
+    problem per class, each a fraction of the whole (at the defaults 4 classes of 308, 227, 308 and
+    227 DOFs, 90, 65, 87 and 63 of the 305 modes: an eigen-solution costs n^3, so ~1/14 of the whole
+    one's flops).  The basis is the whole problem's to round-off, its modes in ascending order as
+    before; ``Cr`` and V hold exact zeros between classes where the whole solution has round-off,
+    and the kept eigenvalues ``lam`` (with ``Vz``, ``Vinv_f``, ``Vinv_q``) come class by class.
+    Without a symmetry (crossbeams placed unevenly along the CBs: still the mirror across the
+    joint) or with none, fewer and larger classes, down to the DOFs themselves.
+    """
+    classes = []    # per class: w2 (m_c,) ascending, phi (ndof, m_c), Cr (m_c, m_c)
+    for cls, K, M, C in _symmetry_classes(model):
+        w2, y = _modes(K, M, f_cut)
+        classes.append((w2, _in_dofs(cls, y), _reduced(C, y)))
+    w2 = np.concatenate([c[0] for c in classes])
     require(len(w2) > 0, "f_cut", f_cut, "above the first natural frequency (no mode below it)", "")
     m = len(w2)
-    Cr = _reduced(model.C, phi)
+    order = np.argsort(w2, kind="stable")
+    at = np.empty(m, dtype=np.intp)
+    at[order] = np.arange(m)                       # the place in the basis of each class's modes
+    ends = np.cumsum([len(c[0]) for c in classes])
+    places = [at[e - len(c[0]):e] for c, e in zip(classes, ends)]
+    w2 = w2[order]
+    if len(classes) == 1:
+        phi, Cr = classes[0][1], classes[0][2]
+    else:
+        phi = np.empty((model.ndof, m))
+        Cr = np.zeros((m, m))
+        for (_, phi_c, Cr_c), i in zip(classes, places):
+            phi[:, i] = phi_c
+            Cr[np.ix_(i, i)] = Cr_c
     b = {"w2": w2, "phi": phi, "Cr": Cr, "method": method, "cond_V": float("nan")}
     if method in ("auto", "diag"):
-        lam, V = sla.eig(_state_matrix(w2, Cr), check_finite=False, overwrite_a=True)
-        R, pair = _real_form(lam, V)
-        b["cond_V"] = _cond_of_real_form(R, pair)
+        # the state matrix of each class (in its own mode order), its eigenvalues, V in real form
+        eigs = [(i, *_eig(w2_c, Cr_c)) for (w2_c, _, Cr_c), i in zip(classes, places) if len(i)]
+        s = [_singular_values(R, pair) for _, _, _, R, pair in eigs]
+        with np.errstate(divide="ignore"):   # V of all classes is block-diagonal: its singular values are theirs
+            b["cond_V"] = float(max(v[0] for v in s) / min(v[-1] for v in s))
         b["method"] = "dense" if (method == "auto" and not b["cond_V"] < COND_MAX) else "diag"
         if b["method"] == "diag":
-            Vinv = _inverse_of_real_form(R, pair)
+            lam, V, Vinv = _assembled(m, eigs)
             # keep one eigenvalue of each conjugate pair (and every real one); z = Re(Vk @ eta)
             real = np.abs(lam.imag) <= 1e-12 * np.abs(lam)
             keep = real | (lam.imag > 0)
@@ -74,6 +111,101 @@ def _solve(model, f_cut, method):
             b.update(lam=lam[keep], Vz=V[:, keep] * weight, Vinv_f=Vinv[keep][:, m:], Vinv_q=Vinv[keep][:, :m])
     b["weld_modal"] = _weld_full(model) @ phi
     return b
+
+
+def _symmetry_classes(model):
+    """The joint's symmetry classes: ``[(basis, K_c, M_c, C_c)]`` with ``A_c = Q^T A Q`` (n_c x n_c)
+    for the class's orthonormal basis Q (ndof x n_c) of displacements, given as ``(col, coef)``
+    (ndof,): DOF d is ``coef[d]`` in column ``col[d]`` of Q (`_in_dofs`); or ``[(None, K, M, C)]``
+    (one class: the DOFs themselves) for a joint without a mirror symmetry.
+
+    A mirror of the mesh (`MBEJModel.mirrors`, a signed permutation P of the DOFs) is a symmetry
+    when it maps M, C and K onto themselves: ``P A P^T = A`` to round-off (`SYMMETRY_RTOL`, of A's
+    largest entry).  The mirrors commute and are their own inverses, so k symmetries make a group
+    of 2^k elements and 2^k classes, the displacements that each symmetry maps onto +-themselves.
+    A DOF and its images are an orbit; a class's Q has a column for each orbit on which it is not
+    zero, the orbit's first DOF's unit vector projected onto the class, normalised (entries
+    +-1/sqrt(2), +-1/2 or 1): each DOF is in one column of each class at most, and the columns
+    follow the DOFs' order, so a class's mass matrix stays banded (bandwidth 3).  An invariant A
+    has ``Q_c^T A Q_d = 0`` between classes.  The products are sums over A's nonzeros (banded
+    beams and the bearings: ~6000 of 1.1 million at the defaults).
+    """
+    n = model.ndof
+    mats = [_nonzeros(a) for a in (model.K, model.M, model.C)]
+    group = [(np.arange(n), np.ones(n), 0)]        # elements: (perm, sign, which symmetries, as bits)
+    k = 0
+    for perm, sign in model.mirrors().values():
+        if all(_invariant(perm, sign, *a, rtol) for a, rtol in zip(mats, SYMMETRY_RTOL)) and all(
+                np.array_equal(perm[p], p[perm]) and np.array_equal(sign[p] * s, s[perm] * sign) for p, s, _ in group):
+            group += [(perm[p], s * sign[p], bits | 1 << k) for p, s, bits in group]   # it, after each element
+            k += 1
+    if len(group) == 1:
+        return [(None, model.K, model.M, model.C)]
+    first = np.unique(np.min([p for p, _, _ in group], axis=0))    # the first DOF of each orbit
+    orbit = np.empty(n, dtype=np.intp)
+    for p, _, _ in group:
+        orbit[p[first]] = np.arange(len(first))
+    classes = []
+    for c in range(len(group)):                    # class c: symmetry i maps it onto (-1)^(bit i of c)
+        raw = np.zeros(n)                          # sum over the group of character x image of e_first
+        for p, s, bits in group:
+            np.add.at(raw, p[first], (-1.0) ** bin(bits & c).count("1") * s[first])
+        norm = np.sqrt(np.bincount(orbit, raw * raw, minlength=len(first)))
+        on = norm > 0
+        col = np.maximum(np.cumsum(on) - 1, 0)[orbit]   # (a DOF off the class: coef 0, any column)
+        coef = np.divide(raw, norm[orbit], out=np.zeros(n), where=on[orbit])
+        m_c = int(on.sum())
+        projected = [np.bincount(col[r] * m_c + col[cc], coef[r] * coef[cc] * v, minlength=m_c * m_c).reshape(m_c, m_c)
+                     for _, r, cc, v, _ in mats]
+        classes.append(((col, coef), *projected))
+    assert sum(len(cl[1]) for cl in classes) == n
+    return classes
+
+
+def _in_dofs(cls, y):
+    """``Q y`` (ndof, k): the class's displacements ``y`` (n_c, k) on the DOFs (`_symmetry_classes`)."""
+    if cls is None:
+        return y
+    col, coef = cls
+    return coef[:, None] * y[col]
+
+
+def _nonzeros(a):
+    """(a, rows, cols, values, largest magnitude) of the nonzeros of the square ``a``."""
+    at = np.flatnonzero(a != 0)
+    rows = at // len(a)
+    return a, rows, at - rows * len(a), a.ravel()[at], max(a.max(initial=0.0), -a.min(initial=0.0))
+
+
+def _invariant(perm, sign, a, rows, cols, values, scale, rtol):
+    """Whether the signed permutation (perm, sign) maps ``a`` (of these nonzeros) onto itself to
+    ``rtol * scale``: ``a[perm[r], perm[c]] = sign[r] sign[c] a[r, c]``.  The nonzeros are enough
+    for an involution (a zero mapped onto a nonzero is that nonzero mapped onto the zero)."""
+    return bool(np.all(np.abs(a[perm[rows], perm[cols]] - sign[rows] * sign[cols] * values) <= rtol * scale))
+
+
+def _eig(w2, Cr):
+    """Eigenvalues, V and V's real form (`_real_form`) of the state matrix of (w2, Cr)."""
+    lam, V = sla.eig(_state_matrix(w2, Cr), check_finite=False, overwrite_a=True)
+    return (lam, V, *_real_form(lam, V))
+
+
+def _assembled(m, eigs):
+    """The eigenvalues (2m,), V and V^-1 (2m, 2m) of the whole state matrix from those of its
+    classes, ``eigs`` [(places of the class's modes in the basis, lam, V, R, pair)]: each class's
+    eigenvectors on its own modal displacements and velocities, zero elsewhere."""
+    if len(eigs) == 1 and np.array_equal(eigs[0][0], np.arange(m)):
+        _, lam, V, R, pair = eigs[0]
+        return lam, V, _inverse_of_real_form(R, pair)
+    V = np.zeros((2 * m, 2 * m), complex)
+    Vinv = np.zeros((2 * m, 2 * m), complex)
+    start = 0
+    for i, lam_c, V_c, R, pair in eigs:
+        rows, cols = np.concatenate([i, m + i]), np.arange(start, start + len(lam_c))
+        V[np.ix_(rows, cols)] = V_c
+        Vinv[np.ix_(cols, rows)] = _inverse_of_real_form(R, pair)
+        start += len(lam_c)
+    return np.concatenate([e[1] for e in eigs]), V, Vinv
 
 
 def _modes(K, M, f_cut):
@@ -173,16 +305,14 @@ def _real_form(lam, V):
     return R, pair
 
 
-def _cond_of_real_form(R, pair):
-    """``np.linalg.cond(V)`` (2-norm: the ratio of V's extreme singular values) from V's real form
-    (`_real_form`): the singular values of ``Rs = V U``."""
+def _singular_values(R, pair):
+    """V's singular values, descending, from its real form (`_real_form`): those of ``Rs = V U``
+    (``np.linalg.cond(V)`` is the first over the last)."""
     if pair is None:
-        return float(np.linalg.cond(R))
+        return np.linalg.svd(R, compute_uv=False)
     Rs = R.copy()
     Rs[:, np.concatenate([pair, pair + 1])] *= np.sqrt(2.0)
-    s = sla.svd(Rs, compute_uv=False, overwrite_a=True, check_finite=False)
-    with np.errstate(divide="ignore"):
-        return float(s[0] / s[-1])
+    return sla.svd(Rs, compute_uv=False, overwrite_a=True, check_finite=False)
 
 
 def _inverse_of_real_form(R, pair):
