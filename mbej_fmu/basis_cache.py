@@ -1,8 +1,9 @@
 """Modal bases kept on disk: each is computed once per machine, not once per process.
 
-A basis (`basis.modal_basis`, ~0.9 s of eigen-solution at the defaults) is written to a file the
-first time it is computed and read back, bit for bit, by every later process that needs the same
-one: an FMU instantiated again in a new host, a study's workers, the next run of the command line.
+A basis (`basis.modal_basis`, ~0.1 s of eigen-solution at the defaults, 0.9 s before it was solved
+per symmetry class; a joint without the symmetries costs more) is written to a file the first time
+it is computed and read back, bit for bit, by every later process that needs the same one: an FMU
+instantiated again in a new host, a study's workers, the next run of the command line.
 
 Folder (:func:`folder`): ``$MBEJ_BASIS_CACHE`` if set (``off`` turns the cache off), else
 ``$XDG_CACHE_HOME/mbej-cosim``, else ``~/.cache/mbej-cosim``.
