@@ -225,9 +225,9 @@ def _modes(K, M, f_cut):
       transformed back (ormqr on the reflectors of sytrd, as ormtr does).  Inverse iteration on the
       305 modes of the defaults cost more than all of that, and bisection stops at an absolute
       tolerance of the machine's precision times the largest eigenvalue (~2e12 rad^2/s^2, the
-      rotations' modes): the lowest modes' w2 were ~2e-9 off (relative), divide and conquer's ~7e-11
-      (against the same problem reduced with the Cholesky factor of K, whose error is relative to the
-      lowest eigenvalue instead).
+      rotations' modes): eigh's lowest w2 were up to 2e-9 off (relative; 1e-8 with 7 crossbeams),
+      these are a few 1e-10 off, the median mode 1e-13 instead of 2e-12 (against the Rayleigh
+      quotients of the modes in extended precision).
 
     The same modes to round-off, a mode to its sign (and to a rotation inside a degenerate pair,
     which the reduced model does not see); benchmarks/bench_basis.py measures the parts.
