@@ -14,6 +14,13 @@ arithmetic, so the numbers must come out as they were, to within what the machin
   ratios, near 0 for some beams) at `ATOL` absolute: 10x the largest measured.
 * The compiled kernel runs the same algorithm with the 7x7 products summed in another order than
   numpy's BLAS (measured 1.6e-13 relative): within the same bounds.
+* The joint's modal basis has been solved per symmetry class since issue 26 (``mbej_fmu/basis.py``:
+  banded Cholesky, divide and conquer): its modes are closer to the exact ones (against Rayleigh
+  quotients in extended precision, eigh's lowest w2 were up to 2e-9 off, these a few 1e-10), and
+  the values of these files, which carry eigh's error, moved by up to 1.5e-9 relative (physical) and
+  1.2e-9 (impact factors); with the CPU kernels' 2.3e-10 that is still within the bounds, with a
+  margin of ~3e-10 rather than 10x.  (With w2 set to the extended-precision quotients the new
+  runs are 1.3e-10 from that reference on the impact factors, 0dec72c's 1.05e-9.)
 
 A coupling or algorithm change moves these values by 1e-7 and more (the test below checks that
 such a change is caught).  Wall times are not compared; keys added since are allowed, keys

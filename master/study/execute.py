@@ -255,9 +255,9 @@ def plan_points(named_params, base: ScenarioInput, engine: EngineSpec):
 def schedule(todo, engine, group=4):
     """The order in which to submit the crossings ``todo`` (key -> scenario).
 
-    A crossing of a joint design a worker has not met costs the design's modal basis first (~0.8 s
-    of eigen-solution, then kept in the process and on disk, `mbej_fmu.basis_cache`: 16 designs),
-    an order of magnitude more than the crossing's own time loop.  A fit's batch has dozens of
+    A crossing of a joint design a worker has not met costs the design's modal basis first (~0.1 s
+    of eigen-solution since it is solved per symmetry class, 0.8 s before: about the crossing's own
+    time loop; then kept in the process and on disk, `mbej_fmu.basis_cache`: 16 designs).  A fit's batch has dozens of
     designs, 11 crossings each; sorted by length alone their crossings were spread over the whole
     batch, so that the disk's 16 were gone before a design's next crossing came and a fit computed
     each basis ~3 times (fit 5: 265 s of set-up in 1150 crossings, against 85 s for one basis per
