@@ -140,3 +140,12 @@ def test_a_measured_road_in_the_co_simulation_is_refused_before_any_fmu_loads(tm
     with pytest.raises(ScenarioError) as err:
         CosimOptions().check(sc)
     assert "[road] file" in str(err.value) and "--monolithic" in str(err.value)
+
+
+def test_a_road_the_fmus_cannot_take_is_refused_before_any_fmu_loads_naming_the_key():
+    """The FMU's road_seed is an FMI Integer (< 2^31); [road] seed takes up to 2^63 (monolithic)."""
+    sc = build_scenario({"road": {"profile": "B", "seed": 2 ** 40, "length_before": 6.0}, "run": {"d_in": 6.0}})
+    with pytest.raises(ValueError) as err:
+        CosimOptions().check(sc)
+    assert str(err.value).startswith("parameter road.seed = 1099511627776 is out of range") and \
+        "road_seed" in str(err.value), str(err.value)

@@ -183,8 +183,14 @@ def vehicle_parameters(sc, speed_kmh=None, dt=None):
     p.update(dataclasses.asdict(sc.surface))
     p.update(dataclasses.asdict(sc.run_params(speed_kmh, dt)))
     if sc.road.rough and sc.road.file is None:
-        p.update(dataclasses.asdict(RoadParams.of_spec(sc.road.spec)))
+        p.update(road_parameters(sc.road.spec))
     return p
+
+
+def road_parameters(spec):
+    """The vehicle FMU's `ROAD_PARAMETERS` for a generated road (a `cosim_common.road.RoadSpec`):
+    name -> value; ParameterError naming the FMU's parameter where its range is narrower."""
+    return dataclasses.asdict(RoadParams.of_spec(spec))
 
 
 def missing_road_parameters(sc, names):

@@ -25,7 +25,8 @@ from threadpoolctl import threadpool_limits
 from cosim_common.parameters import ParameterError, in_range, integer, one_of, positive, require
 
 from master.coupling.algorithms import ALGORITHMS
-from master.coupling.contract import expected_variables, joint_parameters, missing_road_parameters, vehicle_parameters
+from master.coupling.contract import (expected_variables, joint_parameters, missing_road_parameters, road_parameters,
+                                      vehicle_parameters)
 from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, read_static_loads, simulate
 from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
@@ -74,6 +75,13 @@ class CosimOptions:
             raise ScenarioError(f"[road] file = {sc.road.file!r}: the vehicle FMU generates its road from its road_* "
                                 f"parameters (an ISO 8608 class and seed) and takes no measured profile; run a "
                                 f"measured road with --monolithic")
+        if sc.road.rough:  # the FMU's road_* take a narrower range than [road] (an FMI Integer seed, ...)
+            try:
+                road_parameters(sc.road.spec)
+            except ParameterError as exc:
+                raise ParameterError("road." + exc.name.removeprefix("road_"), exc.value,
+                                     f"{exc.rule} in a co-simulation (the vehicle FMU's {exc.name}; the monolithic "
+                                     f"engine takes more)") from None
         sc.internal_step_within(self.step)
         for kmh in sc.speeds:
             check_exchanges(sc, self.step, "step", kmh)
