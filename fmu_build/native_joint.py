@@ -74,7 +74,7 @@ def design_interface(p, starts):
     """The interface table with the start values of an FMU of design ``p``: the fixed parameters at
     the design's values, the tunable parameters and inputs at ``starts`` {vr: (name, value)}."""
     from cosim_common.fmi_table import Interface
-    from mbej_fmu.basis_file import FIXED
+    from mbej_fmu.design import FIXED
     from mbej_fmu.interface import INTERFACE
     rows = []
     for vr, r in enumerate(INTERFACE.rows):
@@ -89,7 +89,7 @@ def design_interface(p, starts):
 
 
 def _design_token(base_token, p, starts):
-    from mbej_fmu.basis_file import design_digest
+    from mbej_fmu.design import design_digest
     text = json.dumps([base_token, design_digest(p), sorted(starts.items())], sort_keys=True)
     d = hashlib.sha256(text.encode()).hexdigest()
     return "{" + f"{d[:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
@@ -106,7 +106,7 @@ def source_info(source):
 def _source_info(path, size, mtime):
     import xml.etree.ElementTree as ET
 
-    from mbej_fmu.basis_file import FIXED
+    from mbej_fmu.design import FIXED
     with zipfile.ZipFile(path) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     v2 = root.get("fmiVersion", "").startswith("2")
@@ -177,7 +177,7 @@ def design_fmu(p, source):
     where it was made for ``p``, else ``designs/mbej-native-<digest>.fmu`` beside it, exported once and
     reused (a study's points of one design share it; workers writing it at once each rename a whole
     file).  The digest covers the source's token (its binaries and build) and the design."""
-    from mbej_fmu.basis_file import FIXED, design_digest
+    from mbej_fmu.design import FIXED, design_digest
     token, version, fixed = source_info(source)
     if all(fixed.get(name) == float(getattr(p, name)) for name in FIXED):
         return Path(source)

@@ -196,8 +196,45 @@ def inputs_digest(model: NativeModel, built):
     headers, the model descriptions, the joint's basis module with scipy)."""
     key = (model.name, json.dumps(sorted(built)), json.dumps(_compilers_text(built)), _tree_stamp())
     if key not in _DIGESTS:
-        _DIGESTS[key] = _inputs_digest(model, built)
+        _DIGESTS[key] = _stored_digest(key) or _store_digest(key, _inputs_digest(model, built))
     return _DIGESTS[key]
+
+
+def _digest_file(key):
+    """Where the digest of ``key`` is kept between processes: the user's cache folder (the modal bases',
+    `mbej_fmu.basis_cache.folder`; None when it is off), a file named by the key's hash, the key made of
+    the source tree's stamp and fmpy's FMI headers' (a source edited, a new fmpy: another file)."""
+    from mbej_fmu.basis_cache import folder
+    top = folder()
+    if top is None:
+        return None
+    heads = [(p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(fmi_headers().glob("fmi[23]*.h"))]
+    name = hashlib.sha256(repr((FORMAT, key, heads)).encode()).hexdigest()[:32]
+    return Path(top) / "native-digests" / f"{name}.txt"
+
+
+def _stored_digest(key):
+    """The digest a previous process computed for ``key`` (a warm ``run`` need not import the joint's
+    basis module, with scipy, to know that its FMUs are fresh: 0.5-0.7 s), or None."""
+    try:
+        path = _digest_file(key)
+        text = path.read_text().strip() if path is not None else ""
+    except OSError:
+        return None
+    return text if len(text) == 64 and all(c in "0123456789abcdef" for c in text) else None
+
+
+def _store_digest(key, digest):
+    try:
+        path = _digest_file(key)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(digest + "\n")
+            os.replace(tmp, path)
+    except OSError:
+        pass   # no cache folder to write: computed again by the next process
+    return digest
 
 
 def _inputs_digest(model, built):
@@ -327,9 +364,6 @@ def build_native_fmus(out_dir="fmus", force=False, log=None, model: NativeModel 
 
 
 def _build_native_fmus(out_dir, force, log, model, host_only):
-    from fmpy.validation import validate_fmu
-
-    from .model_description import native_model_description
     dests = native_fmu_paths(out_dir, model)
     if not force and host_only and not native_stale(out_dir, host_only=True, model=model):
         return dests
@@ -346,6 +380,9 @@ def _build_native_fmus(out_dir, force, log, model, host_only):
         if others:  # FMUs for other machines too, made of other inputs (a source or a compiler changed)
             log(f"{model.name}: rebuilt for this platform only (the FMUs there also had {', '.join(others)}: "
                 f"mbej-cosim build makes every platform)")
+    from fmpy.validation import validate_fmu   # (here, not above: a fresh FMU needs neither)
+
+    from .model_description import native_model_description
     token, build_id = _token(digest), digest[:16]
     iface = importlib.import_module(model.interface).INTERFACE
     with tempfile.TemporaryDirectory(prefix=f"mbej_native_{model.name}_") as tmp:

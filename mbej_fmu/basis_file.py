@@ -23,17 +23,16 @@ checksum), one whose dimensions or names are not what it expects, and one made f
 """
 from __future__ import annotations
 
-import hashlib
 import struct
 import sys
 import zlib
-from dataclasses import fields
 
 import numpy as np
 import scipy.linalg as sla
 
 from .assembly import MBEJModel
 from .basis import modal_basis
+from .design import FIXED, TUNABLE, design_digest  # noqa: F401  (the file's design: re-exported)
 from .params import N_CB, MBEJParams
 
 MAGIC = b"MBEJBSIS"
@@ -41,10 +40,6 @@ FORMAT = 1         # layout of the file [-]
 MODEL_VERSION = 1  # what the arrays mean (ARRAYS); the C model is compiled with it [-]
 HEAD = 8 + 6 * 4 + 8 + 128 + 64
 FILE_NAME = "mbej_joint_basis.bin"  # in the FMU's resources/
-# parameters a host may still set in a native joint: they do not enter the basis (the weld section
-# and its stress, the monitor point, the internal step); every other parameter is fixed by the design
-TUNABLE = ("HZ", "W_Z", "A_weld", "x_monitor", "dt")
-FIXED = tuple(f.name for f in fields(MBEJParams) if f.name not in TUNABLE)
 KIND_FIXED, KIND_START, KIND_DIM = 0, 1, 2
 # the arrays, in file order: (name, rows, cols) in the dimensions m (modes), mk (kept eigenvalues),
 # nn (CB mesh nodes), ncb (CB DOFs of all five beams: N_CB * 2 nn), nxb (crossbeams), nw (nxb * N_CB)
@@ -70,12 +65,6 @@ def _complex_rows(a):
     """A complex 2-D array as rows of (re, im) pairs."""
     a = np.atleast_2d(np.asarray(a, complex))
     return np.ascontiguousarray(a).view(np.float64).reshape(a.shape[0], 2 * a.shape[1])
-
-
-def design_digest(p: MBEJParams):
-    """SHA-256 (hex) of the fixed parameters' values (repr, exact): the design a basis is for."""
-    text = ";".join(f"{name}={getattr(p, name)!r}" for name in FIXED)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def arrays_of(p: MBEJParams):
