@@ -218,9 +218,9 @@ int joint_lazy(double *v, void *joint, char *msg, size_t n)
     }
     /* bearing forces of the modal state: q = Re(Vq eta), qdot = Re(Vv eta), u = phi q at the bearings */
     const double *z = v + J_Z, *Vq = A(J, Vq), *Vv = A(J, Vv);
-    for (int j = 0; j < m; j++) {
+    for (int j = 0; j < m; j++) { /* (the terms outside qspan are exact zeros: skipped, the same sums) */
         double a = 0.0, b = 0.0;
-        for (long k = 0; k < N; k += 2) {
+        for (long k = (long)J->qspan[2 * j], hi = (long)J->qspan[2 * j + 1]; k < hi; k += 2) {
             a += Vq[(size_t)j * N + k] * z[k] - Vq[(size_t)j * N + k + 1] * z[k + 1];
             b += Vv[(size_t)j * N + k] * z[k] - Vv[(size_t)j * N + k + 1] * z[k + 1];
         }

@@ -291,8 +291,26 @@ int joint_open(void **joint, const char *resources, const char *token, char *msg
     J->acc = jt_block(J, N);
     J->q = jt_block(J, J->m);
     J->qd = jt_block(J, J->m);
+    J->qspan = jt_block(J, (size_t)2 * J->m);
     int ok = J->L && J->G0 && J->adv && J->gt && J->rout && J->rw && J->dw && J->out && J->wout && J->tmp && J->acc &&
-             J->q && J->qd;
+             J->q && J->qd && J->qspan;
+    if (ok) { /* each mode's eigenvectors with a nonzero in Vq or Vv: a contiguous run for a basis solved per symmetry
+               * class (mbej_fmu/basis.py), all of them otherwise; the products skip exact zeros only */
+        const double *Vq = A(J, Vq), *Vv = A(J, Vv);
+        for (int j = 0; j < J->m; j++) {
+            long lo = N, hi = 0;
+            for (long k = 0; k < N; k += 2) {
+                const double *a = Vq + (size_t)j * N + k, *b = Vv + (size_t)j * N + k;
+                if (a[0] != 0.0 || a[1] != 0.0 || b[0] != 0.0 || b[1] != 0.0) {
+                    if (k < lo)
+                        lo = k;
+                    hi = k + 2;
+                }
+            }
+            J->qspan[2 * j] = (double)(lo < hi ? lo : 0);
+            J->qspan[2 * j + 1] = (double)(lo < hi ? hi : 0);
+        }
+    }
     for (int k = 0; k < JOINT_H_CACHE && ok; k++) {
         J->cache[k].adv = jt_block(J, N);
         J->cache[k].gt = jt_block(J, (size_t)N_F * ld);

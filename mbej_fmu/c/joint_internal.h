@@ -80,6 +80,7 @@ struct Joint {
     double *L;    /* (N_F + N_CB) x m: the CB deflection under each wheel [w, i] and at the monitor [i] on the modes */
     double *G0;   /* N_F x N: the eta load of a unit downward force of each wheel on each CB (complex pairs) */
     double *adv, *gt, *rout, *rw, *dw, *out, *wout, *tmp, *acc, *q, *qd;
+    double *qspan; /* m x 2: the [lo, hi) of each mode's row of Vq and Vv outside which both are exact zeros */
     double f[N_F];
     Transition cache[JOINT_H_CACHE];
     int cache_next;
