@@ -236,12 +236,16 @@ def test_other_platforms_generate_a_rough_road_as_the_linux_binary_does(host, na
 
 @pytest.mark.slow  # valgrind runs the host ~50x slower
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_native_fmu_in_the_c_host_is_valgrind_clean(host, native_fmus, unzipped, tmp_path):
+@pytest.mark.parametrize("road", ["flat", "class B"])
+def test_native_fmu_in_the_c_host_is_valgrind_clean(host, native_fmus, unzipped, tmp_path, road):
     """Instantiate, initialise, 250 steps, 20 state restores with exchanges, terminate, free: no invalid
-    access, no uninitialised value used, nothing leaked (valgrind's memcheck, errors fail the run)."""
+    access, no uninitialised value used, nothing leaked (valgrind's memcheck, errors fail the run); on
+    a rough road too (the profile the instance generates and frees, issue 28)."""
     md, vr = _vr(native_fmus["fmi2"])
     lib = unzipped["fmi2"] / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     ins = [str(vr[f"{q}_{w}_{i}"]) for q in ("y_beam", "v_beam") for w in ("FL", "FR", "RL", "RR") for i in range(1, 6)]
+    if road != "flat":
+        ins += [f"r{vr['z_start']}=-6", f"r{vr['road_length_before']}=6", f"i{vr['road_class']}=2"]
     run = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=definite",
                           "-q", str(host), str(lib), md.guid, "", "0.05", repr(STEP), str(tmp_path / "v.txt"), "20",
                           *ins, "--", str(vr["F_RL"])], capture_output=True, text=True, timeout=600)
