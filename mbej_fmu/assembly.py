@@ -187,7 +187,11 @@ class MBEJModel:
         """Static displacement (ndof,) [m, rad] under downward forces F (p, N_CB) [N] at x (p,) [m]."""
         if self._chol is None:
             self._chol = sla.cho_factor(self.K)
-        return sla.cho_solve(self._chol, self.load_vector(F, x))
+        b = self.load_vector(F, x)
+        if not np.isfinite(b).all():
+            raise ValueError("array must not contain infs or NaNs")   # (as cho_solve's own check says it)
+        # the factor is ours and finite: its check, 1.1 million values at every solve, is left out
+        return sla.cho_solve(self._chol, b, check_finite=False)
 
     def natural_frequencies(self, n):
         """The n lowest undamped natural frequencies (n,) [Hz] (``scipy.linalg.eigh(K, M)``)."""

@@ -93,14 +93,28 @@ class Flexibility:
         return (_rows_wi(self.model, self.x_wheels) @ u).reshape(4, N_CB)
 
 
+_FLEX = {}  # (MBEJParams, wheel paths, monitor) -> Flexibility: the same for every parked position of a crossing
+
+
 def flexibility(joint_params: MBEJParams, x_wheels, x_monitor):
-    """The modal static flexibility (Phi Omega^-2 Phi^T) of the joint at the wheels and the monitor."""
-    model, w2, phi = joint_modes(joint_params)
-    Lw = _rows_wi(model, x_wheels) @ phi
-    Lm = _rows_wi(model, [x_monitor]) @ phi
-    Lw_s = Lw / w2
-    return Flexibility(G=Lw_s @ Lw.T, G_mon=(Lm / w2) @ Lw.T, model=model,
-                       x_wheels=np.asarray(x_wheels, float).copy(), x_monitor=float(x_monitor))
+    """The modal static flexibility (Phi Omega^-2 Phi^T) of the joint at the wheels and the monitor
+    (read-only arrays, kept per process: a static reference parks the vehicle at 10 and more positions
+    with the same joint and paths, and the products over the modes were a third of its time)."""
+    key = (joint_params, tuple(float(x) for x in np.atleast_1d(x_wheels)), float(x_monitor))
+    flex = _FLEX.get(key)
+    if flex is None:
+        model, w2, phi = joint_modes(joint_params)
+        Lw = _rows_wi(model, x_wheels) @ phi
+        Lm = _rows_wi(model, [x_monitor]) @ phi
+        Lw_s = Lw / w2
+        flex = Flexibility(G=Lw_s @ Lw.T, G_mon=(Lm / w2) @ Lw.T, model=model,
+                           x_wheels=np.asarray(x_wheels, float).copy(), x_monitor=float(x_monitor))
+        for a in (flex.G, flex.G_mon, flex.x_wheels):
+            a.setflags(write=False)
+        if len(_FLEX) >= _CACHE_MAX:
+            _FLEX.pop(next(iter(_FLEX)))
+        _FLEX[key] = flex
+    return flex
 
 
 def monitor_flexibility(sc):
