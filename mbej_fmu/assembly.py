@@ -193,6 +193,14 @@ class MBEJModel:
         # the factor is ours and finite: its check, 1.1 million values at every solve, is left out
         return sla.cho_solve(self._chol, b, check_finite=False)
 
+    def static_solve_columns(self, x):
+        """``K^-1 L^T`` (ndof, N_CB p): the static displacement under a unit upward force on each CB at
+        each position x (p,) [m], columns in `load_vector`'s row order (CB-major): one solve with all
+        of them at once (a fifth of the time of as many single solves)."""
+        if self._chol is None:
+            self._chol = sla.cho_factor(self.K)
+        return sla.cho_solve(self._chol, self.influence(x).T, check_finite=False)
+
     def natural_frequencies(self, n):
         """The n lowest undamped natural frequencies (n,) [Hz] (``scipy.linalg.eigh(K, M)``)."""
         w2 = sla.eigh(self.K, self.M, eigvals_only=True, subset_by_index=[0, n - 1])

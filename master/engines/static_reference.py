@@ -29,10 +29,12 @@ Imports only the physics packages (vehicle_fmu, mbej_fmu, cosim_common) and nump
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
 from cosim_common.parameters import ParameterError
+from mbej_fmu.assembly import wi_to_rows
 from mbej_fmu.model import MBEJModel, modal_basis
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.model import Vehicle, wheel_paths
@@ -83,9 +85,19 @@ class Flexibility:
     x_monitor: float
 
     def full_mon(self, F_beam):
-        """Monitor deflection (5,) [m, up +] of the unreduced FE model under F_beam (4, 5) [N, down]."""
-        u = self.model.static_solve(np.asarray(F_beam, float), self.x_wheels)
-        return _rows_wi(self.model, [self.x_monitor]) @ u
+        """Monitor deflection (5,) [m, up +] of the unreduced FE model under F_beam (4, 5) [N, down]:
+        ``-(R_mon K^-1 L^T) F`` with the matrix made once per flexibility (`_full_mon_rows`), the
+        static solve under these forces to round-off (a static reference asks at 10 positions)."""
+        F = np.asarray(F_beam, float)
+        if not np.isfinite(F).all():
+            raise ValueError("array must not contain infs or NaNs")   # (as the solve's own check says it)
+        return -(self._full_mon_rows @ wi_to_rows(F))
+
+    @cached_property
+    def _full_mon_rows(self):
+        """(5, 20): the full FE model's monitor deflection per unit upward force on each CB under each
+        wheel, columns CB-major (`mbej_fmu.assembly.wi_to_rows`)."""
+        return _rows_wi(self.model, [self.x_monitor]) @ self.model.static_solve_columns(self.x_wheels)
 
     def full_wheels(self, F_beam):
         """Deflection under the wheels (4, 5) [m, up +] of the unreduced FE model under F_beam."""
