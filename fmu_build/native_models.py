@@ -51,6 +51,7 @@ CORE_SOURCES = tuple(NATIVE_DIR / f for f in ("fmu_core.c", "fmu_step.c", "fmu_s
 CORE_HEADERS = (NATIVE_DIR / "fmu_core.h",)
 BUILD_MODULES = tuple(HERE / f for f in ("native_models.py", "model_description.py"))
 FORMAT = 1  # of the stamp
+DIGESTS_KEPT = 64  # input digests kept in the cache folder (`_store_digest`) [-]
 
 
 @dataclass(frozen=True)
@@ -232,6 +233,9 @@ def _store_digest(key, digest):
             tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
             tmp.write_text(digest + "\n")
             os.replace(tmp, path)
+            kept = sorted(path.parent.glob("*.txt"), key=lambda f: f.stat().st_mtime_ns)
+            for old in kept[:-DIGESTS_KEPT]:   # one file per state of the sources: the most recent stay
+                old.unlink(missing_ok=True)
     except OSError:
         pass   # no cache folder to write: computed again by the next process
     return digest

@@ -44,3 +44,17 @@ def test_a_damaged_file_or_no_cache_computes_it(cache, monkeypatch):
     monkeypatch.setenv("MBEJ_BASIS_CACHE", "off")
     monkeypatch.setattr(nm, "_DIGESTS", {})
     assert nm.inputs_digest(nm.VEHICLE, built) == digest
+
+
+def test_the_cache_keeps_the_most_recent_digests_only(cache, monkeypatch):
+    import os
+    import time
+    monkeypatch.setattr(nm, "DIGESTS_KEPT", 3)
+    base = time.time_ns() - 100 * 10 ** 9
+    for k in range(5):
+        nm._store_digest(("key", k), "0" * 64)
+        path = nm._digest_file(("key", k))
+        if path.exists():   # the order of writing, whatever the clock's granularity: k seconds after base
+            os.utime(path, ns=(base + k * 10 ** 9, base + k * 10 ** 9))
+    assert len(list((cache / "native-digests").glob("*.txt"))) == 3
+    assert nm._stored_digest(("key", 4)) == "0" * 64 and nm._stored_digest(("key", 0)) is None
