@@ -28,7 +28,8 @@ from vehicle_fmu import kernel
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
 from vehicle_fmu.tire import FlexibleRollerTire
-from tests.vehicle_pair_helpers import cross_side_by_side, worst_differences
+from tests.vehicle_pair_helpers import (contact_worst, cross_side_by_side, tread_force_worst, worst as _worst,
+                                     worst_differences)
 
 RTOL = 1e-12  # the issue's bound, relative to each quantity's scale
 VP = VehicleParams()
@@ -45,13 +46,6 @@ def _tire(w, belt=True, pv=True, bw=0.0, sup=False):
     K_T = VP.K_T1 if w < 2 else VP.K_T2
     C_T = VP.C_T1 if w < 2 else VP.C_T2
     return FlexibleRollerTire(F_S[w], K_T, C_T, VP.r0, VP.a_s, belt, pv, bw, sup)
-
-
-def _worst(a, b, scale):
-    """Largest |a - b| / scale over arrays (scale > 0)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    assert a.shape == b.shape
-    return float(np.max(np.abs(a - b), initial=0.0)) / scale
 
 
 def _surfaces(sp, n, seed):
@@ -84,17 +78,7 @@ def test_tread_force_equals_python_over_a_sweep(pv, sup, bw):
             for dc in (-0.03, -0.006, 0.0, 0.004, 0.04):
                 for ydot in (-0.4, 0.0, 0.35):
                     c = tire.y_Ts - tire.f_b_static + dc
-                    out, dout = [0.0] * len(segs), [0.0] * len(segs)
-                    g = gaps or []
-                    gout, dgout = [[0.0, 0.0] for _ in g], [[0.0, 0.0] for _ in g]
-                    ref = tire._tread_force(c, ydot, segs, out, dout, gaps, gout, dgout)
-                    got = kernel.tread_force(tire, c, ydot, segs, gaps)
-                    for key, a, b, s in (("F", got[0], ref[0], scale_F), ("dF", got[1], ref[1], scale_d),
-                                         ("f", got[2], ref[2], VP.r0), ("a", got[3], ref[3], VP.r0),
-                                         ("seg", got[4], out, scale_F), ("dseg", got[5], dout, scale_d),
-                                         ("gap", got[6].reshape(-1), np.ravel(gout), scale_F),
-                                         ("dgap", got[7].reshape(-1), np.ravel(dgout), scale_d)):
-                        worst[key] = max(worst.get(key, 0.0), _worst(a, b, s))
+                    tread_force_worst(worst, tire, c, ydot, segs, gaps, scale_F, scale_d)
                     n += 1
     print(f"\n{n} tread-force evaluations (pv={pv}, sup={sup}, bw={bw}): worst difference / scale "
           + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
@@ -119,16 +103,7 @@ def test_contact_and_belt_root_equal_python(belt, pv, sup, bw):
             for y_w in (-0.006, -0.002, 0.0, 0.003, 0.012, 0.05):
                 ydot = float(rng.uniform(-0.5, 0.5))
                 for guess in (tire.f_b_static, float(rng.uniform(0.0, 0.04))):
-                    out = [0.0] * len(segs)
-                    gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
-                    F, fb, a = tire.contact(y_w, ydot, segs, guess, out, gaps, gout)
-                    Fk, fbk, ak, outk, goutk = kernel.contact(tire, y_w, ydot, segs, guess, gaps)
-                    worst["F"] = max(worst["F"], _worst(Fk, F, F_S[w]))
-                    worst["f_b"] = max(worst["f_b"], _worst(fbk, fb, max(tire.f_b_static, 1e-3)))
-                    worst["a"] = max(worst["a"], _worst(ak, a, VP.r0))
-                    worst["seg"] = max(worst["seg"], _worst(outk, out, F_S[w]))
-                    if gout:
-                        worst["gap"] = max(worst["gap"], _worst(goutk.reshape(-1), np.ravel(gout), F_S[w]))
+                    contact_worst(worst, tire, y_w, ydot, segs, guess, gaps, F_S[w])
                     n += 1
     print(f"\n{n} contacts (belt={belt}, pv={pv}, sup={sup}, bw={bw}): worst difference / scale "
           + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))

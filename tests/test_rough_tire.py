@@ -29,7 +29,8 @@ from scipy.optimize import brentq, minimize_scalar
 from vehicle_fmu import kernel, layout
 from vehicle_fmu.model import Vehicle, static_tire_loads
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
-from tests.vehicle_pair_helpers import cross_side_by_side, worst_differences
+from tests.vehicle_pair_helpers import (contact_worst, cross_side_by_side, tread_force_worst, worst as _worst,
+                                     worst_differences)
 
 RTOL = 1e-12  # tests/test_kernel.py's bound; the contact is in fact equal to the bit
 VP = VehicleParams()
@@ -40,12 +41,6 @@ Z5 = np.zeros(N_CB)
 
 needs_kernel = pytest.mark.skipif(not kernel.status()["available"],
                                   reason=f"no compiled kernel: {kernel.status()['reason']}")
-
-
-def _worst(a, b, scale):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    assert a.shape == b.shape
-    return float(np.max(np.abs(a - b), initial=0.0)) / scale
 
 
 def _rough(rng, sp=SP, dx=0.05, sigma=2e-3, start=-3.0):
@@ -94,18 +89,7 @@ def test_rough_surface_and_tread_force_equal_python(pv, sup, bw):
                 for dc in (-0.03, -0.006, 0.0, 0.004, 0.03):
                     for ydot in (-0.4, 0.0, 0.35):
                         cc = tire.y_Ts - tire.f_b_static + dc
-                        out, dout = [0.0] * len(segs), [0.0] * len(segs)
-                        g = gaps or []
-                        gout, dgout = [[0.0, 0.0] for _ in g], [[0.0, 0.0] for _ in g]
-                        ref = tire._tread_force(cc, ydot, segs, out, dout, gaps, gout, dgout, ramps)
-                        got = kernel.tread_force(tire, cc, ydot, segs, gaps, ramps)
-                        sF, sd = F_S[w], F_S[w] / 1e-3
-                        for key, a, b, s in (("F", got[0], ref[0], sF), ("dF", got[1], ref[1], sd),
-                                             ("f", got[2], ref[2], VP.r0), ("a", got[3], ref[3], VP.r0),
-                                             ("seg", got[4], out, sF), ("dseg", got[5], dout, sd),
-                                             ("gap", got[6].reshape(-1), np.ravel(gout), sF),
-                                             ("dgap", got[7].reshape(-1), np.ravel(dgout), sd)):
-                            worst[key] = max(worst.get(key, 0.0), _worst(a, b, s))
+                        tread_force_worst(worst, tire, cc, ydot, segs, gaps, F_S[w], F_S[w] / 1e-3, ramps)
                         n += 1
     print(f"\n{n} rough tread forces (pv={pv}, sup={sup}, bw={bw}, up to {n_ramps} pieces): worst difference "
           "/ scale " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
@@ -135,16 +119,7 @@ def test_rough_contact_and_belt_root_equal_python(belt, pv, sup, bw):
             for y_w in (-0.006, 0.0, 0.004, 0.012, 0.05):
                 ydot = float(rng.uniform(-0.5, 0.5))
                 for guess in (tire.f_b_static, float(rng.uniform(0.0, 0.04))):
-                    out = [0.0] * len(segs)
-                    gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
-                    F, fb, a = tire.contact(y_w, ydot, segs, guess, out, gaps, gout, ramps)
-                    Fk, fbk, ak, outk, goutk = kernel.contact(tire, y_w, ydot, segs, guess, gaps, ramps)
-                    worst["F"] = max(worst["F"], _worst(Fk, F, F_S[w]))
-                    worst["f_b"] = max(worst["f_b"], _worst(fbk, fb, max(tire.f_b_static, 1e-3)))
-                    worst["a"] = max(worst["a"], _worst(ak, a, VP.r0))
-                    worst["seg"] = max(worst["seg"], _worst(outk, out, F_S[w]))
-                    if gout:
-                        worst["gap"] = max(worst["gap"], _worst(goutk.reshape(-1), np.ravel(gout), F_S[w]))
+                    contact_worst(worst, tire, y_w, ydot, segs, guess, gaps, F_S[w], ramps)
                     A, B = py.tire_contact(w, z, y_w, ydot, by, bv, guess), c.tire_contact(w, z, y_w, ydot, by, bv, guess)
                     worst["F_beam"] = max(worst["F_beam"], _worst(B[1], A[1], F_S[w]), _worst(B[0], A[0], F_S[w]))
     print(f"\nrough contacts (belt={belt}, pv={pv}, sup={sup}, bw={bw}): worst difference / scale "

@@ -39,3 +39,42 @@ def worst_differences(hist, scale=None):
         assert a.shape == b.shape
         out[key] = float(np.max(np.abs(a - b), initial=0.0)) / s
     return out
+
+
+# --------------------------------------------------------------------------- one tire, C against Python
+def worst(a, b, scale):
+    """Largest |a - b| / scale over arrays (scale > 0)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape
+    return float(np.max(np.abs(a - b), initial=0.0)) / scale
+
+
+def tread_force_worst(found, tire, c, ydot, segs, gaps, scale_F, scale_d, ramps=None):
+    """The C tread force (`vehicle_fmu.kernel.tread_force`) against Python's at one compression, every
+    output: the largest differences / scale so far in ``found`` (key -> value), updated."""
+    from vehicle_fmu import kernel
+    out, dout = [0.0] * len(segs), [0.0] * len(segs)
+    g = gaps or []
+    gout, dgout = [[0.0, 0.0] for _ in g], [[0.0, 0.0] for _ in g]
+    ref = tire._tread_force(c, ydot, segs, out, dout, gaps, gout, dgout, ramps)
+    got = kernel.tread_force(tire, c, ydot, segs, gaps, ramps)
+    for key, a, b, s in (("F", got[0], ref[0], scale_F), ("dF", got[1], ref[1], scale_d),
+                         ("f", got[2], ref[2], tire.r0), ("a", got[3], ref[3], tire.r0),
+                         ("seg", got[4], out, scale_F), ("dseg", got[5], dout, scale_d),
+                         ("gap", got[6].reshape(-1), np.ravel(gout), scale_F),
+                         ("dgap", got[7].reshape(-1), np.ravel(dgout), scale_d)):
+        found[key] = max(found.get(key, 0.0), worst(a, b, s))
+
+
+def contact_worst(found, tire, y_w, ydot, segs, guess, gaps, scale_F, ramps=None):
+    """The C contact with its belt root (`vehicle_fmu.kernel.contact`) against Python's: the largest
+    differences / scale of F, f_b, a and the segment and gap loads so far in ``found``, updated."""
+    from vehicle_fmu import kernel
+    out = [0.0] * len(segs)
+    gout = None if gaps is None else [[0.0, 0.0] for _ in gaps]
+    F, fb, a = tire.contact(y_w, ydot, segs, guess, out, gaps, gout, ramps)
+    Fk, fbk, ak, outk, goutk = kernel.contact(tire, y_w, ydot, segs, guess, gaps, ramps)
+    for key, value in (("F", worst(Fk, F, scale_F)), ("f_b", worst(fbk, fb, max(tire.f_b_static, 1e-3))),
+                       ("a", worst(ak, a, tire.r0)), ("seg", worst(outk, out, scale_F)),
+                       ("gap", worst(goutk.reshape(-1), np.ravel(gout), scale_F) if gout else 0.0)):
+        found[key] = max(found.get(key, 0.0), value)
