@@ -1,6 +1,7 @@
 """Build step beyond pyproject.toml: the compiled kernels of the vehicle (its C model,
-vehicle_fmu/c/) and of the joint (mbej_fmu/c/kernel.c), and the monolithic engine's C time loop
-(master/engines/c/pair_loop.c, which calls the two kernels).
+vehicle_fmu/c/) and of the joint (mbej_fmu/c/kernel.c), and the C time loops
+(master/engines/c/pair_loop.c: the monolithic engine's, which calls the two kernels, and the co-simulation's,
+which calls two FMUs' FMI functions).
 
 Each is a plain C library (no Python API) that its package's kernel.py loads with ctypes; each is
 declared as an *optional* extension so that ``pip install .`` compiles it where there is a

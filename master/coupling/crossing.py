@@ -225,16 +225,23 @@ def simulate(sc: Scenario, vehicle, joint, algorithm, step, n_total, F_static, w
         The rows recorded (all of them on a failure or a stop: ``error``, ``interrupted``), with
         ``steps`` and ``wall_time`` of the loop; the outcome has the iterations.
     """
-    missing_v, missing_j = set(getattr(vehicle, "missing", ())), set(getattr(joint, "missing", ()))
-    n_xb = sc.joint.n_xb if weld_stresses and not set(JOINT_SIGMA["sigma"].names) & missing_j else None
-    rec = Recording(n_total + 1, F_static, kinematics(sc), n_xb)
-    c = Coupling(vehicle, joint, F_static, _present(VEHICLE_OUT, missing_v), _present(JOINT_OUT, missing_j))
+    rec, keys_v, keys_j = recording(sc, vehicle, joint, n_total, F_static, weld_stresses)
+    c = Coupling(vehicle, joint, F_static, keys_v, keys_j)
     if far > 1 and far_limits is None:
         raise ValueError("far steps need their limits (far_limits)")
-    schedule = (FarSteps(far_limits, step, far, n_total, F_static, rec.last_sigma if n_xb else None, tire_peaks)
+    schedule = (FarSteps(far_limits, step, far, n_total, F_static, rec.last_sigma if rec.n_xb else None, tire_peaks)
                 if far > 1 else None)
     out = Execution(c, algorithm, step, n_total, [rec, *observers], schedule).run()
     return rec.history(steps=out.steps, wall_time=out.wall_time, error=out.error, interrupted=out.stopped), out
+
+
+def recording(sc: Scenario, vehicle, joint, n_total, F_static, weld_stresses):
+    """(the `Recording` of a crossing, the vehicle's and the joint's output signals it exchanges): the
+    outputs the simulators have, the weld stresses if asked for and the joint has them."""
+    missing_v, missing_j = set(getattr(vehicle, "missing", ())), set(getattr(joint, "missing", ()))
+    n_xb = sc.joint.n_xb if weld_stresses and not set(JOINT_SIGMA["sigma"].names) & missing_j else None
+    rec = Recording(n_total + 1, F_static, kinematics(sc), n_xb)
+    return rec, _present(VEHICLE_OUT, missing_v), _present(JOINT_OUT, missing_j)
 
 
 def _present(layout: Layout, missing):

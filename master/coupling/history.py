@@ -136,6 +136,25 @@ class Recorder:
             rows[n] = sources[j][key]
         self.n = n + 1
 
+    def record_rows(self, t, *blocks, sigma=None):
+        """Rows at times t (k,) at once, as `record` would record them one by one: ``blocks`` are
+        (source, rows (k, its buffer's size)) pairs, the sources `contract.SignalBuffer` objects in
+        the order `record` is given them (a loop that runs many points per call: the co-simulation's C
+        loop, `master.engines.fmi_loop`); ``sigma`` (k, n_xb, 5) if the recorder keeps the stresses."""
+        k, n = len(t), self.n
+        if self._plan is None:
+            self._make_plan([src for src, _ in blocks])
+        if self._plan:
+            raise ValueError("record_rows takes signal buffers only")
+        while n + k > self.capacity:
+            self._grow()
+        if self.sigma is not None:
+            self.sigma[n:n + k] = sigma
+        self.t[n:n + k] = t
+        for rows, j, _, _ in self._flat:
+            rows[n:n + k] = blocks[j][1]
+        self.n = n + k
+
     def history(self, **meta):
         """The rows recorded so far as a `History` (``meta``: steps, wall_time, error, info); the
         recorder's own rows are released (call it once, at the end of the run)."""

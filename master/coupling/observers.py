@@ -62,6 +62,13 @@ class Recording:
     def finished(self, outcome):
         pass
 
+    def observe_rows(self, t, vehicle_rows, joint_rows, sigma=None):
+        """A chunk of points at once (a loop that runs many per call, `master.engines.fmi_loop`): their
+        times t (k,), (the vehicle's output buffer, its rows (k, size)), the same of the joint, and the weld
+        stresses (k, n_xb, 5) when recorded; the rows `observe` would have recorded (a vehicle with
+        the axle positions)."""
+        self.recorder.record_rows(t, vehicle_rows, joint_rows, sigma=sigma)
+
     def last_sigma(self):
         """The weld stresses of the last point recorded (n_xb, 5) [Pa], or None (none recorded yet)."""
         rec = self.recorder

@@ -27,6 +27,7 @@ from cosim_common.parameters import ParameterError, in_range, integer, one_of, p
 from master.coupling.algorithms import ALGORITHMS
 from master.coupling.contract import (expected_variables, joint_parameters, missing_road_parameters, road_parameters,
                                       vehicle_parameters)
+from master.engines import fmi_loop
 from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, read_static_loads, simulate
 from master.inputs.files import MAX_ARCHIVE_BYTES, check_input_file
@@ -124,6 +125,7 @@ class CoSimulation:
     fmus: dict = None
     weld_stresses: bool = False  # read the joint's weld stresses (sigma_<j>_<i>) at every communication point
     tire_peaks: bool = True  # the run's peak tire forces count (False: a reference run, y_s only; far steps)
+    time_loop: str | None = None  # auto | c | python (None: $MBEJ_COSIM_LOOP, else auto): `_time_loop`
 
     @property
     def label(self):
@@ -182,9 +184,13 @@ class CoSimulation:
             else:
                 init_time = time.perf_counter() - t_init
                 n_total = int(math.ceil(sc.stop_time / opts.step - 1e-9))
-                history, outcome = simulate(sc, vehicle, joint, opts.make_algorithm(), opts.step, n_total, F_static,
-                                            self.weld_stresses, observers, far_multiple(opts.step_far, opts.step),
-                                            self.tire_peaks, far_step_limits(sc))
+                algorithm = opts.make_algorithm()
+                loop = self._time_loop(vehicle, joint, algorithm, observers)
+                run = fmi_loop.simulate if loop == "c" else simulate
+                history, outcome = run(sc, vehicle, joint, algorithm, opts.step, n_total, F_static, self.weld_stresses,
+                                       observers, far_multiple(opts.step_far, opts.step), self.tire_peaks,
+                                       far_step_limits(sc))
+                history.info["time_loop"] = loop
                 iterations = outcome.iterations
         finally:
             messages = {"vehicle": list(vehicle.messages), "mbej": list(joint.messages)}
@@ -197,6 +203,18 @@ class CoSimulation:
             history.info["missing"] = {k: v for k, v in missing.items() if v}
         history.messages = messages
         return history
+
+    def _time_loop(self, vehicle, joint, algorithm, observers):
+        """"c" or "python": the C loop (`master.engines.fmi_loop`: the same history to the bit) where it can
+        run this co-simulation, unless ``time_loop`` (else ``$MBEJ_COSIM_LOOP``) says "python"; "c" asks
+        for it (a RuntimeError saying why it cannot run)."""
+        want = fmi_loop.requested(self.time_loop)
+        if want == "python":
+            return "python"
+        why = fmi_loop.why_not(vehicle, joint, algorithm, observers)
+        if why and want == "c":
+            raise RuntimeError(f"the C co-simulation loop was asked for but cannot run: {why}")
+        return "python" if why else "c"
 
 
 def options_info(o: CosimOptions):

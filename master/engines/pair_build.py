@@ -1,4 +1,5 @@
-"""How the monolithic engine's C time loop (``c/pair_loop.c``) is built (`cosim_common.ckernel.KernelBuild`:
+"""How the C time loops (``c/pair_loop.c``: the monolithic engine's, and the co-simulation's over two FMUs'
+FMI calls, `master.engines.fmi_loop`) are built (`cosim_common.ckernel.KernelBuild`:
 the flags of the two physics kernels, ``-ffp-contract=off`` among them, recorded in the library and
 checked on loading).
 
@@ -8,7 +9,7 @@ tree has none) and by hand::
     python -m master.engines.pair_build          # writes master/engines/_pair_loop.so beside the source
 
 The library holds no physics: it calls the vehicle's and the joint's kernels through function pointers
-(`master.engines.pair_loop`).  No numpy: ``setup.py`` runs this in a bare build environment.
+(`master.engines.pair_loop`), or two FMUs' FMI functions (`master.engines.fmi_loop`).  No numpy: ``setup.py`` runs this in a bare build environment.
 """
 from __future__ import annotations
 
