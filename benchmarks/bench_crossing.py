@@ -1,11 +1,12 @@
 """Wall time of a basic-condition crossing's time loop: monolithic (with the default far steps and
-without), its 10 km/h reference, and co-simulated as `mbej-cosim run` does it (the native vehicle,
-the PythonFMU joint; default options, then without far steps), and with the PythonFMU vehicle.
+without), its 10 km/h reference, and co-simulated as `mbej-cosim run` does it (both native FMUs;
+default options, then without far steps), each through the C time loop (`master.engines.fmi_loop`, the run's default) and through the
+Python loop, and with the PythonFMU vehicle.
 
     python benchmarks/bench_crossing.py [--repeats 5] [--skip-reference]
 
 Prints medians of the repeats (wall time [s], steps taken, per internal step [us]) and, for the
-co-simulation, the master's own overhead per communication step: the loop's wall time minus the
+co-simulation's Python loop, the master's own overhead per communication step: the loop's wall time minus the
 time spent inside the FMU calls (doStep, setReal, getReal, state calls), divided by the steps.
 A fixed numpy workload measured between the repeats is printed as the reference (this machine's
 speed drifts 2x between moments).
@@ -36,6 +37,7 @@ class _Timed:
     and the raw C functions the exchange calls use (``Simulator._raw``)."""
 
     total = 0.0
+    active = False  # wrap the raw calls of the instances made while true (the Python loop's runs)
 
     @classmethod
     def install(cls):
@@ -51,6 +53,8 @@ class _Timed:
 
         def instantiate(self, *a, **k):  # initialisation is timed apart from the loop
             original_inst(self, *a, **k)
+            if not cls.active:  # (the C loop calls the FMUs' functions themselves: not wrapped)
+                return
 
             def timed_raw(fn):
                 def call(*args):
@@ -109,22 +113,26 @@ def main():
     _Timed.install()
     native = fmu_paths("fmus")
     python = dict(native, vehicle=build_fmus("fmus", only=["vehicle"])["vehicle"])
-    for label, opts, paths in (("co-sim (run's defaults)", CosimOptions(), native),
-                               ("co-sim, no far steps", CosimOptions(step_far=0), native),
-                               ("co-sim, PythonFMU vehicle", CosimOptions(), python)):
+    for label, opts, paths, loop in (("co-sim (run's defaults), C loop", CosimOptions(), native, "c"),
+                                     ("co-sim (run's defaults), Python", CosimOptions(), native, "python"),
+                                     ("co-sim, no far steps, C loop", CosimOptions(step_far=0), native, "c"),
+                                     ("co-sim, no far steps, Python", CosimOptions(step_far=0), native, "python"),
+                                     ("co-sim, PythonFMU vehicle, C loop", CosimOptions(), python, "c")):
         walls, overheads, inits, steps = [], [], [], 0
+        _Timed.active = loop == "python"
         for _ in range(args.repeats):
             workload()
-            run = CoSimulation(opts, paths).run(sc)
+            run = CoSimulation(opts, paths, time_loop=loop).run(sc)
             assert run.error is None, run.error
+            assert run.info["time_loop"] == loop, run.info["time_loop"]
             walls.append(run.wall_time)
             inits.append(run.info["init_time_s"])
             overheads.append((run.wall_time - _Timed.total) / run.steps)
             steps = run.steps
         w = statistics.median(walls)
-        print(f"{label:<34}median {w:7.3f} s   {steps:6d} steps   {w / m:5.2f} x monolithic   master overhead "
-              f"{statistics.median(overheads) * 1e6:5.1f} us/step   (+{statistics.median(inits):.2f} s to load and "
-              f"initialise the FMUs)")
+        extra = (f"   master overhead {statistics.median(overheads) * 1e6:5.1f} us/step" if loop == "python" else "")
+        print(f"{label:<38}median {w:7.3f} s   {steps:6d} steps   {w / m:5.2f} x monolithic{extra}   "
+              f"(+{statistics.median(inits):.2f} s to load and initialise the FMUs)")
     print(f"reference: numpy workload (200 products of 300 x 300, one thread) median {statistics.median(REFS):.3f} s "
           f"(min {min(REFS):.3f}, max {max(REFS):.3f})")
 
