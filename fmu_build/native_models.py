@@ -97,7 +97,7 @@ JOINT = NativeModel(
            "SETUP(v, d, msg, n)": "joint_setup(v, d, msg, n)", "RESET(v, d, msg, n)": "joint_reset(v, d, msg, n)",
            "INPUTS_SET(v, d)": "joint_inputs_set(v, d)", "EVALUATE(v, d, msg, n)": "joint_evaluate(v, d, msg, n)",
            "ADVANCE(v, d, n, last, msg, len)": "joint_advance(v, d, n, last, msg, len)",
-           "LAZY(v, d, msg, n)": "joint_lazy(v, d, msg, n)", "TIME(v)": "joint_time(v)", "STEP(v)": "joint_step(v)",
+           "LAZY(v, d, groups, msg, n)": "joint_lazy(v, d, groups, msg, n)", "TIME(v)": "joint_time(v)", "STEP(v)": "joint_step(v)",
            "STATE_CHECK(v, d, msg, n)": "joint_state_check(v, d, msg, n)"},
     resources="fmu_build.native_joint:default_resources", flags=("OWN_TOKEN",))
 MODELS = (VEHICLE, JOINT)

@@ -78,6 +78,13 @@ def offset_of(source):
     raise KeyError(f"no place in the joint array for source {source!r}")
 
 
+# the native joint's lazy groups (bits): a get of one output computes its group only, the weld stresses
+# (and moments) from the kernel's weld rows, the bearing forces from the modal coordinates (~6x the work:
+# a crossing recording the stresses paid for both)
+LAZY_GROUP = {"M": 1, "sigma": 1, "F_H": 2, "F_box": 2}
+
+
 def is_lazy(source):
-    """Whether the output of this source is computed only when a get asks for it."""
-    return source[0] in LAZY
+    """The lazy group (a bit, `LAZY_GROUP`) of the output of this source if it is computed only when a get
+    asks for one of its group, else 0."""
+    return LAZY_GROUP.get(source[0], 0) if source[0] in LAZY else 0

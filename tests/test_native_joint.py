@@ -178,6 +178,39 @@ def test_a_design_fmu_steps_as_the_python_stepper_does(native_joint, tmp_path):
     j.close()
 
 
+def test_each_lazy_group_read_alone_gives_the_bits_of_all_read_at_once(native_joint):
+    """The weld stresses and moments, and the bearing forces, are computed only for the group a get asks
+    for (mbej_fmu/layout.py LAZY_GROUP): read one group, then the other, then all, after each step and
+    after a state set back; the same bits as all read at once by a second instance."""
+    a, b = Joint(native_joint["fmi2"], "a").start(), Joint(native_joint["fmi2"], "b").start()
+    groups = [[r.name for r in INTERFACE.outputs if r.source[0] in keys] for keys in (("sigma",), ("M",),
+                                                                                      ("F_H", "F_box"))]
+    rng = np.random.default_rng(3)
+    saved, n = None, 0
+    for k in range(12):
+        F = np.zeros(20)
+        F[rng.integers(0, 20, 4)] = rng.uniform(0, 5e4, 4)
+        for j in (a, b):
+            j.set_forces(F)
+            j.fmu.doStep(n * 2e-4, 2e-4)
+        n += 1
+        if k == 5:
+            saved = (a.fmu.getFMUstate(), b.fmu.getFMUstate(), n)
+        if k == 9:   # back to step 5's state: every group stale again
+            a.fmu.setFMUstate(saved[0])
+            b.fmu.setFMUstate(saved[1])
+            n = saved[2]
+        whole = b.outputs()
+        order = groups if k % 2 else groups[::-1]
+        alone = {n: v for names in order for n, v in zip(names, a.fmu.getReal([a.vr[n] for n in names]))}
+        assert np.array_equal(a.outputs(), whole)
+        assert np.array_equal([alone[r.name] for r in INTERFACE.outputs if r.name in alone],
+                              [v for r, v in zip(INTERFACE.outputs, whole) if r.name in alone])
+    assert np.abs(whole).max() > 0
+    for j in (a, b):
+        j.close()
+
+
 def test_fixed_parameters_refuse_another_value_and_name_the_command(native_joint, capsys):
     j = Joint(native_joint["fmi2"])
     j.fmu.instantiate(loggingOn=True)

@@ -31,7 +31,7 @@ static void start_values(Instance *inst)
     MODEL_STARTS(inst->values, inst->model); /* start values of the model's own (an FMU made for a design) */
     memset(inst->published, 0, sizeof inst->published);
     inst->built = inst->dirty = inst->failed = 0;
-    inst->lazy_stale = 1;
+    inst->lazy_stale = LAZY_ALL;
     inst->applied_at = NAN;
     inst->reason[0] = 0;
     inst->t0 = 0.0;
@@ -200,40 +200,42 @@ int core_publish(Instance *inst, const char *fn, const char *when)
         if (v->published >= 0 && !v->lazy)
             inst->published[v->published] = inst->values[v->offset];
     }
-    inst->lazy_stale = 1;
+    inst->lazy_stale = LAZY_ALL;
     return 1;
 }
 
-/* the lazy outputs of the current state into published (MODEL_LAZY), if one of vr[] is lazy and they
- * are stale; 0, or 1 with the reason logged (the last finite values are kept) */
+/* the lazy outputs of the current state into published (MODEL_LAZY), those of the stale groups of vr[]'s
+ * lazy variables; 0, or 1 with the reason logged (the last finite values are kept) */
 static int lazy_outputs(Instance *inst, const char *fn, const unsigned vr[], size_t n)
 {
 #ifdef MODEL_LAZY
     if (!inst->lazy_stale || !inst->built)
         return 0;
     int wants = 0;
-    for (size_t k = 0; k < n && !wants; k++)
-        wants = vr[k] < N_VARIABLES && VARIABLES[vr[k]].lazy;
-    if (!wants)
+    for (size_t k = 0; k < n; k++)
+        if (vr[k] < N_VARIABLES)
+            wants |= VARIABLES[vr[k]].lazy;
+    int need = wants & inst->lazy_stale;
+    if (!need)
         return 0;
     char msg[1024] = "";
-    if (MODEL_LAZY(inst->values, inst->model, msg, sizeof msg)) {
+    if (MODEL_LAZY(inst->values, inst->model, need, msg, sizeof msg)) {
         core_log(inst, ST_ERROR, "%s: %s; the last finite values are kept", fn, msg);
         return 1;
     }
     for (int k = 0; k < N_VARIABLES; k++) {
         const Variable *v = &VARIABLES[k];
-        if (v->lazy && !isfinite(inst->values[v->offset])) {
+        if ((v->lazy & need) && !isfinite(inst->values[v->offset])) {
             core_log(inst, ST_ERROR, "%s: %s is not finite; the last finite values are kept", fn, v->name);
             return 1;
         }
     }
     for (int k = 0; k < N_VARIABLES; k++) {
         const Variable *v = &VARIABLES[k];
-        if (v->lazy && v->published >= 0)
+        if ((v->lazy & need) && v->published >= 0)
             inst->published[v->published] = inst->values[v->offset];
     }
-    inst->lazy_stale = 0;
+    inst->lazy_stale &= ~need;
 #else
     (void)inst, (void)fn, (void)vr, (void)n;
 #endif

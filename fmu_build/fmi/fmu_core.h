@@ -39,10 +39,13 @@ typedef struct {
     int published;   /* index in the published values (outputs, calculated parameters), else -1 */
     int parameter;   /* index among the parameters, else -1 */
     double start;    /* start value (parameters, inputs) */
-    int lazy;        /* an output computed only when a get asks for it (MODEL_LAZY) */
+    int lazy;        /* an output computed only when a get asks for one of its group: the group's bit
+                        (MODEL_LAZY computes the groups asked for); 0: not lazy */
 } Variable;
 
 #include "config.h" /* generated: MODEL_*, VARIABLES, N_VARIABLES, N_PUBLISHED, N_PARAMETERS, BUILD_ID */
+
+#define LAZY_ALL (~0) /* every lazy group stale */
 
 typedef struct Instance Instance;
 typedef void (*LogFn)(Instance *inst, Status status, const char *category, const char *message);
@@ -61,7 +64,7 @@ struct Instance {
     int built;                /* the model was set up for built_params */
     int dirty;                /* an input was written since the outputs were computed */
     int failed;               /* a step failed: steps refused until a state is set */
-    int lazy_stale;           /* the lazy outputs are not those of the current state */
+    int lazy_stale;           /* the lazy groups (bits) whose outputs are not those of the current state */
     double applied_at;        /* the model time the inputs were last applied at (MODEL_INPUTS_SET); NaN: never */
     void *model;              /* the model's own data (MODEL_OPEN), or NULL */
     char reason[1024];        /* why (for the refusals) */

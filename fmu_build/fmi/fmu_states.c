@@ -82,7 +82,7 @@ Status core_set_state(Instance *inst, const void *state)
     memcpy(inst->built_params, s->built_params, sizeof s->built_params);
     memcpy(inst->published, s->published, sizeof s->published);
     memcpy(inst->values, s->values, sizeof s->values);
-    inst->lazy_stale = 1;
+    inst->lazy_stale = LAZY_ALL;
     return ST_OK;
 }
 

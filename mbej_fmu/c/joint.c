@@ -197,25 +197,28 @@ int joint_advance(double *v, void *joint, long n, double last, char *msg, size_t
     return 0;
 }
 
-int joint_lazy(double *v, void *joint, char *msg, size_t n)
+int joint_lazy(double *v, void *joint, int groups, char *msg, size_t n)
 {
     Joint *J = joint;
     if (apply_paths(J, v, msg, n))
         return 1;
     int m = J->m, nw = J->nw, nxb = J->nxb;
     long N = J->N;
-    /* weld moments and the bearing forces they use: kernel rows plus the static share */
-    mbej_joint_rows(J->plan, 0, 2 * nw, 1);
-    double W = jt_section_modulus(v), Aw = jt_par(v, JP_A_weld);
-    memset(v + J_M, 0, N_XB_OUT * N_CB * sizeof *v);
-    memset(v + J_SIGMA, 0, N_XB_OUT * N_CB * sizeof *v);
-    for (int r = 0; r < nw; r++) {
-        double M = J->wout[r], s = M / W;
-        if (Aw > 0)
-            s = s - J->wout[nw + r] / Aw;
-        v[J_M + r] = M;
-        v[J_SIGMA + r] = s;
+    if (groups & 1) { /* weld moments and the bearing forces they use: kernel rows plus the static share */
+        mbej_joint_rows(J->plan, 0, 2 * nw, 1);
+        double W = jt_section_modulus(v), Aw = jt_par(v, JP_A_weld);
+        memset(v + J_M, 0, N_XB_OUT * N_CB * sizeof *v);
+        memset(v + J_SIGMA, 0, N_XB_OUT * N_CB * sizeof *v);
+        for (int r = 0; r < nw; r++) {
+            double M = J->wout[r], s = M / W;
+            if (Aw > 0)
+                s = s - J->wout[nw + r] / Aw;
+            v[J_M + r] = M;
+            v[J_SIGMA + r] = s;
+        }
     }
+    if (!(groups & 2))
+        return 0;
     /* bearing forces of the modal state: q = Re(Vq eta), qdot = Re(Vv eta), u = phi q at the bearings */
     const double *z = v + J_Z, *Vq = A(J, Vq), *Vv = A(J, Vv);
     for (int j = 0; j < m; j++) { /* (the terms outside qspan are exact zeros: skipped, the same sums) */

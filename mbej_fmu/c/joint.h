@@ -32,8 +32,9 @@ void joint_inputs_set(double *v, void *joint);
 int joint_evaluate(double *v, void *joint, char *msg, size_t n);
 /* n steps of dt and one of last (0 <= last < dt): exactly, under the forces held over them */
 int joint_advance(double *v, void *joint, long n, double last, char *msg, size_t len);
-/* the lazy outputs: bearing forces, weld moments and stresses of the current state */
-int joint_lazy(double *v, void *joint, char *msg, size_t n);
+/* the lazy outputs of the current state, of the groups asked for (mbej_fmu/layout.py LAZY_GROUP): 1 the
+ * weld moments and stresses, 2 the bearing forces */
+int joint_lazy(double *v, void *joint, int groups, char *msg, size_t n);
 double joint_time(const double *v);
 double joint_step(const double *v);
 /* whether an array restored from bytes belongs to this basis and can be stepped */
