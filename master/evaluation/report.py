@@ -151,10 +151,12 @@ WHEEL_STYLE = {"FL": "-", "FR": (0, (4, 3)), "RL": "-", "RR": (0, (4, 3))}
 
 def _save(fig, path, left, bottom, top, right=0.98, hspace=None):
     """Write ``fig`` with these margins (figure fractions): fixed, not tight_layout's, which draws a
-    figure once more to measure it (0.8 s of a run's 1.9 s of plots, over lines of ~10 000 points)."""
+    figure once more to measure it (0.8 s of a run's 1.9 s of plots, over lines of ~10 000 points).
+    The PNG's zlib level 1, not Pillow's 6: a run's six plots 1.0 -> 0.7 s, their files 15-20 %
+    larger (the same pixels)."""
     import matplotlib.pyplot as plt
     fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top, hspace=hspace)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, pil_kwargs={"compress_level": 1})
     plt.close(fig)
 
 
