@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
-from mbej_build import build_fmus  # noqa: E402
+from fmu_build import build_fmus  # noqa: E402
 from master.cli import main  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
