@@ -68,7 +68,18 @@ def _complex_rows(a):
 
 
 def arrays_of(p: MBEJParams):
-    """The named arrays (`ARRAYS`) and dimensions of the design ``p``'s basis (diagonal form)."""
+    """The named arrays (`ARRAYS`) and dimensions of the design ``p``'s basis (diagonal form), computed
+    with BLAS on one thread: the weld rows' products and Cholesky solve gave other bits (1e-12 of the
+    stresses) on two threads than on one, so an FMU's resources depended on the building process's
+    threads; on one they are the same in every build, and those the PythonFMU joint computes in our
+    master, which runs BLAS on one thread (`master.engines.cosim`)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _arrays_of(p)
+
+
+def _arrays_of(p: MBEJParams):
     model = MBEJModel(p)
     b = modal_basis(model, p.f_cut)
     if b["method"] != "diag":

@@ -393,3 +393,22 @@ def test_a_design_without_a_native_fmu_fails_its_crossing_with_the_reason(native
     h = CoSimulation(CosimOptions(), {"vehicle": native_fmus["fmi2"], "mbej": JointForDesigns("unused.fmu")}).run(
         _scenario())
     assert "not diagonalisable" in h.error and "--joint-fmu fmus/mbej.fmu" in h.error and len(h.t) == 0
+
+
+ROWS_DIGEST = """
+import hashlib, numpy as np
+from mbej_fmu import basis_file
+from mbej_fmu.params import MBEJParams
+a, _ = basis_file.arrays_of(MBEJParams())
+print(hashlib.sha256(b"".join(np.ascontiguousarray(a[k]).tobytes() for k in sorted(a))).hexdigest())
+"""
+
+
+def test_the_resources_do_not_depend_on_the_building_process_s_blas_threads():
+    """The weld rows (a product and a Cholesky solve) gave other bits on two BLAS threads than on one: the
+    native joint's stresses moved by 1e-12 between two builds of the same sources."""
+    import os
+    digests = {n: subprocess.run([sys.executable, "-c", ROWS_DIGEST], capture_output=True, text=True, check=True,
+                                 env=dict(os.environ, OPENBLAS_NUM_THREADS=str(n), OMP_NUM_THREADS=str(n))).stdout
+               for n in (1, 2)}
+    assert digests[1] == digests[2] and len(digests[1].strip()) == 64
