@@ -11,8 +11,9 @@ them at every study point).
 in-process physics for `master.engines.monolithic.Monolithic`) with an algorithm, records every
 communication point and returns the `history.History`; the caller's observers (progress, the
 stop request) watch the same loop (`master.coupling.execution`).  The monolithic engine's runs on
-the compiled kernels go through its C loop instead (`master.engines.pair_loop`), which repeats the
-`FarSteps` rule in C with this class's parameters and gives the same history.
+the compiled kernels go through its C loop instead (`master.engines.pair_loop`), and the
+co-simulation's Jacobi runs through theirs (`master.engines.fmi_loop`): each repeats the `FarSteps`
+rule in C with this class's parameters and gives the same history.
 
 The static tire loads come from the vehicle simulator (`read_static_loads`): its calculated
 parameters ``F_static_<W>``, or, for a vehicle without them, its tire forces at t = 0 (a vehicle

@@ -1,7 +1,9 @@
 """The one time loop of every run, libcosim-style: the execution owns the loop, an algorithm
-moves values and steps the simulators, observers watch.  (One exception, with the same results: the
-monolithic engine's runs on two compiled kernels take the internal steps in C between observation
-points, `master.engines.pair_loop`, and tell their observers the points a chunk at a time.)
+moves values and steps the simulators, observers watch.  (Two exceptions, with the same results to the
+bit: the monolithic engine's runs on two compiled kernels take the internal steps in C between
+observation points, `master.engines.pair_loop`, and the co-simulation's Jacobi runs take the
+communication steps in C through the FMUs' own FMI functions, `master.engines.fmi_loop`; both tell
+their observers the points a chunk at a time.)
 
 `Execution` runs a `algorithms.Coupling` (two simulators behind the `simulator.Simulator`
 protocol: FMUs, the in-process physics of the monolithic engine, or fakes in the tests) with an
