@@ -19,17 +19,15 @@ def half_chord(r0, e):
     return math.sqrt(e * (2.0 * r0 - e))
 
 
-def line_interval(r0, A, g):
+def line_span(r0, A, g):
     """Where the line A + g xi lies above the tread's circle cap h(xi) = r0 - sqrt(r0^2 - xi^2), |xi| <= r0.
 
-    ``Delta(xi) = A + g xi - h(xi)`` is concave, so the set is one interval.  Returns
-    ``(lo, hi, dlo, dhi)`` with ``dlo, dhi`` the derivatives of its ends with respect to A
-    (0 where an end is the rim xi = +-r0 rather than a crossing of the cap), or None.
+    ``Delta(xi) = A + g xi - h(xi)`` is concave, so the set is one interval: ``(lo, hi)``, or None.
     """
     m = r0 - A
     D = g * g * r0 * r0 + A * (2.0 * r0 - A)  # quarter discriminant, written without cancellation
     if D <= 0.0:
-        return (-r0, r0, 0.0, 0.0) if A >= r0 else None
+        return (-r0, r0) if A >= r0 else None
     sD = math.sqrt(D)
     mg = m * g
     den = 1.0 + g * g
@@ -52,11 +50,22 @@ def line_interval(r0, A, g):
         slope = g - x / math.sqrt(max(r0 * r0 - x * x, 0.0))
         lo, hi = (-r0, x) if slope < 0.0 else (x, r0)
     else:
-        return (-r0, r0, 0.0, 0.0)
+        return (-r0, r0)
     lo = max(lo, -r0)
     hi = min(hi, r0)
     if hi <= lo:
         return None
+    return lo, hi
+
+
+def line_interval(r0, A, g):
+    """`line_span` with the derivatives of its ends with respect to A: ``(lo, hi, dlo, dhi)``
+    (0 where an end is the rim xi = +-r0 rather than a crossing of the cap), or None.
+    """
+    span = line_span(r0, A, g)
+    if span is None:
+        return None
+    lo, hi = span
     dlo = dhi = 0.0
     if -r0 < lo:  # dxi/dA = -1 / Delta'(xi) at a crossing
         sq = math.sqrt(r0 * r0 - lo * lo)
@@ -98,6 +107,11 @@ def line_contact(r0, A, g, lo, hi):
 def S_int(r2, r0, x):
     """Integral of sqrt(r0^2 - xi^2) from 0 to x."""
     return 0.5 * (x * math.sqrt(r2 - x * x) + r2 * asin(x / r0))
+
+
+def S_of(r2, r0, x, sq):
+    """`S_int` with sq = sqrt(r2 - x^2) known (the same bits)."""
+    return 0.5 * (x * sq + r2 * asin(x / r0))
 
 
 def T_int(r2, x):

@@ -8,8 +8,8 @@ tests (a source tree has none) and by hand in a source tree::
 
     python -m vehicle_fmu.kernel_build          # writes vehicle_fmu/_kernel.so beside the sources
 
-The sources: the physics (`PHYSICS_SOURCES`: chord, tread, tire, brentq, setup, vehicle; no FMI, no
-Python), and ``kernel.c``, the ctypes face of the library.  ``vehicle_generated.h`` is written at
+The sources: the physics (`PHYSICS_SOURCES`: chord, tread, tread_road, tire, brentq, setup, vehicle, road_deck,
+road_params; no FMI, no Python), and ``kernel.c``, the ctypes face of the library.  ``vehicle_generated.h`` is written at
 build time from ``vehicle_fmu/layout.py`` (the array layout) and ``vehicle_fmu/params.py`` (each
 parameter's name, unit and range): the C model's range table is the Python one, not a copy.
 No import of numpy: ``setup.py`` runs this in a bare build environment.
@@ -42,8 +42,8 @@ from .params import G, N_CB, PARAMETER_CLASSES, WHEELS, field_rule
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
-PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tire.c", "brentq.c", "setup.c", "vehicle.c",
-                                          "road_deck.c", "road_params.c")),
+PHYSICS_SOURCES = (*(C_DIR / f for f in ("chord.c", "tread.c", "tread_road.c", "tire.c", "brentq.c", "setup.c",
+                                          "vehicle.c", "road_deck.c", "road_params.c")),
                    *PMATH_SOURCES, PMATH_DIR / "road.c")  # asin: our own (cosim_common/c/pmath.h), the same bits on every platform
 KERNEL_SOURCE = C_DIR / "kernel.c"  # the ctypes API (not in the native FMU)
 HEADERS = (*(C_DIR / f for f in ("brentq.h", "chord.h", "tire.h", "vehicle.h", "road_deck.h")), *PMATH_HEADERS,

@@ -158,9 +158,7 @@ class FlexibleRollerTire:
             for gap in gaps:
                 top = max(top, gap[4], gap[6])
         if ramps:
-            for lo_r, hi_r, wa, g in ramps:  # a piece's highest point is one of its ends
-                wb = wa + g * (hi_r - lo_r)
-                top = max(top, wa, wb)
+            top = max(top, prep[1])  # the pieces' highest end (`ramp_prep`)
         hi = c + top
         if hi <= 0.0:
             clear(out, None, gout, None)

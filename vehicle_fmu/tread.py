@@ -73,8 +73,9 @@ import math
 
 from cosim_common.pmath import asin  # the C model's own (pm_asin): the same bits
 
-from .chord import S_int, line_cap_max
-from .tread_lines import bridge, line_load, supported_length  # noqa: F401  (bridge: the public API too)
+from .chord import line_cap_max
+from .tread_lines import bridge, line_load, supported_length  # noqa: F401  (bridge, line_load: the public API too)
+from .tread_road import ramp_prep, road_load  # noqa: F401  (ramp_prep: tire.py's)
 
 _INF = float("inf")
 
@@ -91,31 +92,6 @@ def clear(out, dout, gout, dgout):
             gout[k][0] = gout[k][1] = 0.0
             if dgout is not None:
                 dgout[k][0] = dgout[k][1] = 0.0
-
-
-def ramp_prep(r0, ramps):
-    """What the tread force needs of the road pieces that does not depend on the compression: per
-    piece (L, W, ul, ur, m, inner): its length, the integral of its elevation, w - h at its ends,
-    the largest w - h on it and whether that lies inside (h'(lo) < g < h'(hi)); and M, the largest m.
-    Once per contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration."""
-    out = []
-    M = -_INF
-    r2 = r0 * r0
-    prev = sr = None
-    for lo, hi, wa, g in ramps:
-        L = hi - lo
-        wb = wa + g * L
-        sl = sr if lo == prev else math.sqrt(r2 - lo * lo)  # consecutive pieces share their end
-        sr = math.sqrt(r2 - hi * hi)
-        prev = hi
-        ul = wa - (r0 - sl)
-        ur = wb - (r0 - sr)
-        inner = g * sl > lo and g * sr < hi  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g
-        m = line_cap_max(r0, wa, g, lo, lo, hi) if inner else (ul if ul > ur else ur)
-        out.append((L, 0.5 * L * (wa + wb), ul, ur, m, inner))
-        if m > M:
-            M = m
-    return M, out
 
 
 def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=None, dgout=None, ramps=None,
@@ -243,35 +219,10 @@ def tread_force(tire, c_minus_fb, ydot_w, segs, out, dout=None, gaps=None, gout=
         # sloped road pieces, the deck at rest (dDelta/dt = e0): loaded where Delta > emin (as on a flat
         # segment).  Delta is concave on a piece: a piece loaded at both ends is loaded all along, and
         # consecutive ones (a run) integrate to K ((d - r0) L + int w + S(end) - S(start)) + C e0 L; a
-        # piece loaded in part is the line minus the cap of `line_load`; one loaded nowhere is skipped
+        # piece loaded in part is the line minus the cap of `line_load` (`tread_road`); one loaded nowhere is skipped
         e0 = -ydot_w
         emin = -ratio * e0 if e0 < 0.0 else 0.0
-        d = c_minus_fb
-        run = False
-        run_lo = run_hi = run_L = run_W = 0.0
-        for k, (lo, hi, wa, g) in enumerate(ramps):
-            L, W, ul, ur, m, inner = prep[1][k]
-            if d + ul > emin and d + ur > emin:
-                if not run:
-                    run, run_lo, run_L, run_W = True, lo, 0.0, 0.0
-                run_L += L
-                run_W += W
-                run_hi = hi
-                continue
-            if run:
-                run = False
-                q = Ktr * ((d - r0) * run_L + run_W + S_int(r2, r0, run_hi) - S_int(r2, r0, run_lo)) + CT * e0 * run_L
-                Q += q if q > 0.0 else 0.0
-                dQ += Ktr * run_L
-            if d + ul > emin or d + ur > emin or (inner and d + m > emin):
-                r = line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, False, emin)
-                if r is not None:
-                    Q += r[0]
-                    dQ += r[1]
-        if run:
-            q = Ktr * ((d - r0) * run_L + run_W + S_int(r2, r0, run_hi) - S_int(r2, r0, run_lo)) + CT * e0 * run_L
-            Q += q if q > 0.0 else 0.0
-            dQ += Ktr * run_L
+        Q, dQ = road_load(tire, c_minus_fb, e0, emin, ramps, prep, Q, dQ)
     if use_gaps and bw > 0.0:
         for k, gap in enumerate(gaps):
             q, dq, Pa, Pb, dPa, dPb = bridge(tire, c_minus_fb, ydot_w, gap)

@@ -1,8 +1,9 @@
 """The tread on a sloped line (docs/model.md §3, `vehicle_fmu.tread`): a line minus the circle cap,
 Delta(xi) = A + g xi - h(xi), concave, so its loaded part is one interval with elementary force and
 moment integrals.  The bridged gaps' virtual surfaces (`bridge`) and the road's pieces under the decks
-(issue 28) both take this closed form (`line_load`); `supported_length` is the supported patch of the
-"supported" patch-length reading.  ``vehicle_fmu/c/tread.c`` is the same in C.
+(issue 28, `vehicle_fmu.tread_road.piece_load`) both take this closed form (`line_load`);
+`supported_length` is the supported patch of the "supported" patch-length reading.
+``vehicle_fmu/c/tread.c`` is the same in C.
 """
 from __future__ import annotations
 
@@ -41,49 +42,35 @@ def bridge(tire, c_minus_fb, ydot_w, gap):
     return bw * q, bw * dq, Pa, Pb, dPa, dPb
 
 
-def line_load(tire, A, g, e0, p, lo, hi, moment, emin=None):
+def line_load(tire, A, g, e0, p, lo, hi, moment):
     """Tread load over [lo, hi] on a sloped surface, per unit 1/(2a): Delta(xi) = A + g xi - h(xi),
     dDelta/dt = e0 + p xi, a line minus the circle cap and a line (a bridged gap's virtual surface,
-    `bridge`, or a sloped road piece, `tread_force`).  The loaded set (Delta > 0 and
-    K Delta + C dDelta/dt > 0) is the intersection of two line-above-cap intervals and [lo, hi].
-    Returns None if it is empty, else (q, dq/dd, m, dm/dd): the force, its first moment about
-    xi = 0 and their derivatives with respect to A (m and dm/dd are 0.0 unless ``moment``).
-    With ``emin`` (a surface at rest, p = 0: a road piece) the two sets are one, Delta > emin,
-    emin = max(0, -(C/K) e0), as on a flat segment: one line-circle interval instead of two."""
+    `bridge`).  The loaded set (Delta > 0 and K Delta + C dDelta/dt > 0) is the intersection of two
+    line-above-cap intervals and [lo, hi].  Returns None if it is empty, else (q, dq/dd, m, dm/dd):
+    the force, its first moment about xi = 0 and their derivatives with respect to A (m and dm/dd
+    are 0.0 unless ``moment``).  A road piece, a surface at rest (p = 0), is loaded where
+    Delta > emin, one interval: `vehicle_fmu.tread_road.piece_load`, this closed form for it."""
     r0 = tire.r0
     r2 = r0 * r0
     Ktr = tire.K_tr
     CT = tire.C_T
     alpha, beta = lo, hi
     da = db = 0.0  # moving ends set by Delta = 0 (the integrand jumps there by C dDelta/dt)
-    if emin is None:
-        ratio = CT / Ktr
-        I1 = line_interval(r0, A, g)                           # Delta > 0
-        if I1 is None:
-            return None
-        I2 = line_interval(r0, A + ratio * e0, g + ratio * p)  # K Delta + C dDelta/dt > 0
-        if I2 is None:
-            return None
-        if I2[0] > alpha:
-            alpha = I2[0]
-        if I1[0] > alpha:
-            alpha, da = I1[0], I1[2]
-        if I2[1] < beta:
-            beta = I2[1]
-        if I1[1] < beta:
-            beta, db = I1[1], I1[3]
-    else:
-        I1 = line_interval(r0, A - emin, g)                    # Delta > emin
-        if I1 is None:
-            return None
-        if I1[0] > alpha:
-            alpha = I1[0]
-            if e0 > 0.0:  # an end where Delta = 0 and the integrand jumps by C e0
-                da = I1[2]
-        if I1[1] < beta:
-            beta = I1[1]
-            if e0 > 0.0:
-                db = I1[3]
+    ratio = CT / Ktr
+    I1 = line_interval(r0, A, g)                           # Delta > 0
+    if I1 is None:
+        return None
+    I2 = line_interval(r0, A + ratio * e0, g + ratio * p)  # K Delta + C dDelta/dt > 0
+    if I2 is None:
+        return None
+    if I2[0] > alpha:
+        alpha = I2[0]
+    if I1[0] > alpha:
+        alpha, da = I1[0], I1[2]
+    if I2[1] < beta:
+        beta = I2[1]
+    if I1[1] < beta:
+        beta, db = I1[1], I1[3]
     if beta <= alpha:
         return None
     L = beta - alpha

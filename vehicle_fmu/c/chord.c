@@ -5,14 +5,14 @@
 
 #include "chord.h"
 
-/* _line_interval: where the line A + g xi lies above the cap h(xi); returns 0 for None */
-int chord_line_interval(double r0, double A, double g, double iv[4])
+/* line_span: where the line A + g xi lies above the cap h(xi), iv = (lo, hi); returns 0 for None */
+int chord_line_span(double r0, double A, double g, double iv[2])
 {
     double m = r0 - A;
     double D = g * g * r0 * r0 + A * (2.0 * r0 - A);
     if (D <= 0.0) {
         if (A >= r0) {
-            iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
+            iv[0] = -r0; iv[1] = r0;
             return 1;
         }
         return 0;
@@ -49,7 +49,7 @@ int chord_line_interval(double r0, double A, double g, double iv[4])
             hi = r0;
         }
     } else {
-        iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
+        iv[0] = -r0; iv[1] = r0;
         return 1;
     }
     if (-r0 > lo)
@@ -58,6 +58,16 @@ int chord_line_interval(double r0, double A, double g, double iv[4])
         hi = r0;
     if (hi <= lo)
         return 0;
+    iv[0] = lo; iv[1] = hi;
+    return 1;
+}
+
+/* _line_interval: line_span and the derivatives of its ends by A (0 at the rim); returns 0 for None */
+int chord_line_interval(double r0, double A, double g, double iv[4])
+{
+    if (!chord_line_span(r0, A, g, iv))
+        return 0;
+    double lo = iv[0], hi = iv[1];
     double dlo = 0.0, dhi = 0.0;
     if (-r0 < lo) {
         double sq = sqrt(r0 * r0 - lo * lo);
@@ -105,6 +115,11 @@ int chord_line_contact(double r0, double A, double g, double lo, double hi, doub
 double chord_S(double r2, double r0, double x)
 {
     return 0.5 * (x * sqrt(r2 - x * x) + r2 * pm_asin(x / r0));
+}
+
+double chord_S_of(double r2, double r0, double x, double sq)
+{
+    return 0.5 * (x * sq + r2 * pm_asin(x / r0));
 }
 
 double chord_T(double r2, double x)

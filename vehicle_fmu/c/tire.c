@@ -14,7 +14,7 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
                    const double *gaps, int nramp, const double *ramps, double f_b_guess, double res[3], double *out,
                    double *gout)
 {
-    double dout[NSEG_MAX], dgout[2 * NGAP_MAX], tr[6], prep[6 * NRAMP_MAX + 1];
+    double dout[NSEG_MAX], dgout[2 * NGAP_MAX], tr[6], prep[TIRE_PREP_SIZE];
     double c = tire[T_YTS] - y_w;
     if (nramp > 0)
         tire_ramp_prep(tire[T_R0], nramp, ramps, prep);
@@ -37,14 +37,8 @@ int tire_contact(const double *tire, double y_w, double ydot_w, int nseg, const 
         if (gaps[8 * k + 6] > top)
             top = gaps[8 * k + 6];
     }
-    for (int k = 0; k < nramp; k++) { /* a piece's highest point is one of its ends */
-        const double *rp = ramps + 4 * k;
-        double wa = rp[2], wb = rp[2] + rp[3] * (rp[1] - rp[0]);
-        if (wa > top)
-            top = wa;
-        if (wb > top)
-            top = wb;
-    }
+    if (nramp > 0 && prep[TIRE_PREP_N * nramp + 1] > top) /* the pieces' highest end (ramp_prep) */
+        top = prep[TIRE_PREP_N * nramp + 1];
     double hi = c + top;
     if (hi <= 0.0) {
         for (int k = 0; k < nseg; k++)

@@ -8,10 +8,10 @@
 #include "tire.h"
 
 /* line_load: the tread load over [lo, hi] on Delta = A + g xi - h(xi), dDelta/dt = e0 + p xi, per
- * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded.
- * deck (a surface at rest, p = 0: a road piece): the loaded set is Delta > emin, one interval */
+ * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded (a road
+ * piece, a surface at rest: tread_road.c's piece_load) */
 static int line_load(const double *tire, double A, double g, double e0, double p, double lo, double hi,
-                     int moment, int deck, double emin, double res[4])
+                     int moment, double res[4])
 {
     double r0 = tire[T_R0];
     double r2 = r0 * r0;
@@ -19,37 +19,22 @@ static int line_load(const double *tire, double A, double g, double e0, double p
     double CT = tire[T_CT];
     double I1[4], I2[4];
     double alpha = lo, beta = hi, da = 0.0, db = 0.0;
-    if (!deck) {
-        double ratio = CT / Ktr;
-        if (!chord_line_interval(r0, A, g, I1))
-            return 0;
-        if (!chord_line_interval(r0, A + ratio * e0, g + ratio * p, I2))
-            return 0;
-        if (I2[0] > alpha)
-            alpha = I2[0];
-        if (I1[0] > alpha) {
-            alpha = I1[0];
-            da = I1[2];
-        }
-        if (I2[1] < beta)
-            beta = I2[1];
-        if (I1[1] < beta) {
-            beta = I1[1];
-            db = I1[3];
-        }
-    } else {
-        if (!chord_line_interval(r0, A - emin, g, I1))
-            return 0;
-        if (I1[0] > alpha) {
-            alpha = I1[0];
-            if (e0 > 0.0)
-                da = I1[2];
-        }
-        if (I1[1] < beta) {
-            beta = I1[1];
-            if (e0 > 0.0)
-                db = I1[3];
-        }
+    double ratio = CT / Ktr;
+    if (!chord_line_interval(r0, A, g, I1))
+        return 0;
+    if (!chord_line_interval(r0, A + ratio * e0, g + ratio * p, I2))
+        return 0;
+    if (I2[0] > alpha)
+        alpha = I2[0];
+    if (I1[0] > alpha) {
+        alpha = I1[0];
+        da = I1[2];
+    }
+    if (I2[1] < beta)
+        beta = I2[1];
+    if (I1[1] < beta) {
+        beta = I1[1];
+        db = I1[3];
     }
     if (beta <= alpha)
         return 0;
@@ -99,7 +84,7 @@ static void bridge(const double *tire, double c, double ydot_w, const double *ga
     double r[4];
     for (int k = 0; k < 6; k++)
         res[k] = 0.0;
-    if (!line_load(tire, A, g, e0, p, lo, hi, 1, 0, 0.0, r))
+    if (!line_load(tire, A, g, e0, p, lo, hi, 1, r))
         return;
     double q = r[0], dq = r[1], mom = r[2], dm = r[3];
     double bw = tire[T_BW];
@@ -176,44 +161,13 @@ static void supported_length(const double *tire, double c, int nseg, const doubl
     res[1] = dL;
 }
 
-/* ramp_prep: per piece (L, W, ul, ur, m, inner) into prep[6 k ..], M (the largest m) into prep[6 nramp] */
-void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
-{
-    double M = -INFINITY;
-    double r2 = r0 * r0;
-    double prev = NAN, sr = 0.0;
-    for (int k = 0; k < nramp; k++) {
-        const double *rp = ramps + 4 * k;
-        double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
-        double L = hi - lo;
-        double wb = wa + g * L;
-        double sl = lo == prev ? sr : sqrt(r2 - lo * lo); /* consecutive pieces share their end */
-        sr = sqrt(r2 - hi * hi);
-        prev = hi;
-        double ul = wa - (r0 - sl);
-        double ur = wb - (r0 - sr);
-        int inner = g * sl > lo && g * sr < hi;
-        double m = inner ? chord_line_cap_max(r0, wa, g, lo, lo, hi) : (ul > ur ? ul : ur);
-        double *p = prep + 6 * k;
-        p[0] = L;
-        p[1] = 0.5 * L * (wa + wb);
-        p[2] = ul;
-        p[3] = ur;
-        p[4] = m;
-        p[5] = inner ? 1.0 : 0.0;
-        if (m > M)
-            M = m;
-    }
-    prep[6 * nramp] = M;
-}
-
 /* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
-                        const double *gaps, int nramp, const double *ramps, const double *prep, double res[6], double *out,
+                        const double *gaps, int nramp, const double *ramps, double *prep, double res[6], double *out,
                         double *dout, double *gout, double *dgout)
 {
     double r0 = tire[T_R0];
-    double local[6 * NRAMP_MAX + 1];
+    double local[TIRE_PREP_SIZE];
     if (nramp > 0 && !prep) {
         tire_ramp_prep(r0, nramp, ramps, local);
         prep = local;
@@ -228,7 +182,7 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
             f = df;
     }
     if (nramp > 0) {
-        double df = c + prep[6 * nramp]; /* the largest deflection on the road pieces */
+        double df = c + prep[TIRE_PREP_N * nramp]; /* the largest deflection on the road pieces */
         if (df > f)
             f = df;
     }
@@ -301,50 +255,11 @@ void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, con
         dout[k] = dq;
     }
     if (nramp > 0) {
-        /* sloped road pieces, the deck at rest: runs of pieces loaded all along, pieces loaded in part
-         * by line_load, the others skipped (tread.py) */
-        double e0 = -ydot_w, r[4];
+        /* sloped road pieces, the deck at rest: runs of pieces loaded all along, pieces loaded in part,
+         * the others skipped (tread_road.c) */
+        double e0 = -ydot_w;
         double emin = e0 < 0.0 ? -ratio * e0 : 0.0;
-        double d = c;
-        int run = 0;
-        double run_lo = 0.0, run_hi = 0.0, run_L = 0.0, run_W = 0.0;
-        for (int k = 0; k < nramp; k++) {
-            const double *rp = ramps + 4 * k, *p = prep + 6 * k;
-            double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
-            double L = p[0], W = p[1], ul = p[2], ur = p[3], m = p[4];
-            int inner = p[5] != 0.0;
-            if (d + ul > emin && d + ur > emin) {
-                if (!run) {
-                    run = 1;
-                    run_lo = lo;
-                    run_L = 0.0;
-                    run_W = 0.0;
-                }
-                run_L += L;
-                run_W += W;
-                run_hi = hi;
-                continue;
-            }
-            if (run) {
-                run = 0;
-                double q = Ktr * ((d - r0) * run_L + run_W + chord_S(r2, r0, run_hi) - chord_S(r2, r0, run_lo))
-                           + CT * e0 * run_L;
-                Q += q > 0.0 ? q : 0.0;
-                dQ += Ktr * run_L;
-            }
-            if (d + ul > emin || d + ur > emin || (inner && d + m > emin)) {
-                if (line_load(tire, d + wa - g * lo, g, e0, 0.0, lo, hi, 0, 1, emin, r)) {
-                    Q += r[0];
-                    dQ += r[1];
-                }
-            }
-        }
-        if (run) {
-            double q = Ktr * ((d - r0) * run_L + run_W + chord_S(r2, r0, run_hi) - chord_S(r2, r0, run_lo))
-                       + CT * e0 * run_L;
-            Q += q > 0.0 ? q : 0.0;
-            dQ += Ktr * run_L;
-        }
+        tire_road_load(tire, c, e0, emin, nramp, ramps, prep, &Q, &dQ);
     }
     if (use_gaps && bw > 0.0) {
         double b[6];
