@@ -73,7 +73,7 @@ def generated_header():
            "#ifndef VEHICLE_GENERATED_H", "#define VEHICLE_GENERATED_H", "", "#include <math.h>", "",
            f"#define LAYOUT_VERSION {layout.LAYOUT_VERSION}", f"#define N_DOF {layout.N_DOF}",
            f"#define N_CB {N_CB}", f"#define NSEG_MAX {layout.NSEG_MAX}", f"#define NRAMP_MAX {layout.NRAMP_MAX}",
-           f"#define TIRE_N {layout.TIRE_N}", f"#define N_PARAMS {layout.N_PARAMS}",
+           f"#define ROAD_LEVELS {layout.ROAD_LEVELS}", f"#define TIRE_N {layout.TIRE_N}", f"#define N_PARAMS {layout.N_PARAMS}",
            f"#define VEHICLE_G {G!r} /* gravitational acceleration [m/s^2] */",
            "#define VEHICLE_WHEELS {" + ", ".join(_c_string(w) for w in WHEELS) + "}",
            f"#define VEHICLE_LAYOUT_TEXT {_c_string(layout.layout_text())}", ""]

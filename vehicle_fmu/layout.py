@@ -20,6 +20,7 @@ LAYOUT_VERSION = 3
 N_DOF = 7        # vehicle degrees of freedom [-]
 NSEG_MAX = 7     # surface segments under a tire: approach deck, 5 centre-beam tops, exit deck
 # NRAMP_MAX: sloped road pieces under a tire (vehicle_fmu/params.py, where the road's checks need it)
+ROAD_LEVELS = 6  # a road's range-maximum tables (the highest grid value under a tire): 2^6 points a look-up
 N_PARAMS = len(PARAMETERS)
 
 # one tire's calibrated constants (FlexibleRollerTire's attributes): the contact reads the first ten

@@ -23,6 +23,7 @@ from cosim_common import clock
 from cosim_common.zhai import zhai_update, zhai_update_ratio
 
 from . import layout
+from .layout import ROAD_LEVELS
 from .assembly import (check_frozen_patch, make_tires, static_tire_loads, surface_segments, vehicle_matrices,
                        wheel_paths)
 from .params import N_CB, WHEELS
@@ -45,7 +46,8 @@ class PythonBackend:
         self._segments = surface_segments(sp)
         # the gaps between consecutive segments are needed for bridging and the supported patch
         self._use_gaps = rp.bridging > 0.0 or rp.patch_supported
-        self._road = None  # (x0, dx, n, (left, right)) or None: flat decks
+        # (x0, dx, n, (left, right), slopes, 1 / dx, sloped, upper) (`set_road`) or None: flat decks
+        self._road = None
         self._write_constants()
 
     def _write_constants(self):
@@ -130,13 +132,27 @@ class PythonBackend:
 
     def set_road(self, road):
         """The road profile under the decks: (x0, dx, n, (left, right)) (checked by `Vehicle.set_road`)
-        or None (flat decks).  Kept with each track's slope per cell, (v[j+1] - v[j]) / dx."""
+        or None (flat decks).  Kept with each track's slope per cell, (v[j+1] - v[j]) / dx, and the
+        tables of `_road_level` (as vehicle_fmu/c/road_deck.c's vehicle_road_new)."""
         if road is None:
             self._road = None
             return
         x0, dx, n, tracks = road
         slopes = tuple([(v[j + 1] - v[j]) / dx for j in range(n - 1)] for v in tracks)
-        self._road = (x0, dx, n, tracks, slopes)
+        sloped = []  # per track: the cells before j with a slope != 0 (a deck part's level in one look-up)
+        upper = []   # per track: level k, the largest of v[j .. j + 2^(k+1) - 1] (`_road_max`)
+        for v, slope in zip(tracks, slopes):
+            acc = [0.0]
+            for g in slope:
+                acc.append(acc[-1] + (1.0 if g != 0.0 else 0.0))
+            sloped.append(acc)
+            levels, below, h = [], v, 1
+            while len(levels) < ROAD_LEVELS and 2 * h <= n:
+                below = [below[j + h] if below[j + h] > below[j] else below[j] for j in range(n - 2 * h + 1)]
+                levels.append(below)
+                h *= 2
+            upper.append(levels)
+        self._road = (x0, dx, n, tracks, slopes, 1.0 / dx, tuple(sloped), tuple(upper))
 
     def surface(self, zk, by, bv, tau=0.0):
         """See `vehicle_fmu.model.Vehicle.surface`."""
@@ -148,7 +164,8 @@ class PythonBackend:
         if road is None:
             return self._surface(zk, by, bv, tau, None)
         c = None if y_w is None else self.tires[w].y_Ts - y_w
-        return self._surface(zk, by, bv, tau, (road[3][w & 1], road[4][w & 1]), c)
+        t = w & 1
+        return self._surface(zk, by, bv, tau, (road[3][t], road[4][t], road[6][t], road[7][t]), c)
 
     def _surface(self, zk, by, bv, tau, v, c=None):
         """The surface under a tire at zk on the road track v = (values, slopes) (None: flat decks);
@@ -194,22 +211,44 @@ class PythonBackend:
 
     def _cell(self, zk, xi):
         """The grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk (the last
-        cell for xi at or past its end)."""
-        x0, dx, n = self._road[:3]
-        j = int(math.floor(((xi + zk) - x0) / dx))
-        j = 0 if j < 0 else (n - 2 if j > n - 2 else j)
+        cell for xi at or past its end): a guess by 1 / dx, then the grid points themselves decide."""
+        x0, dx, n, _, _, inv_dx = self._road[:6]
+        u = ((xi + zk) - x0) * inv_dx
+        j = (int(u) if u < n - 2 else n - 2) if u > 0.0 else 0  # floor, clipped to 0 .. n - 2
         while j < n - 2 and (x0 + (j + 1) * dx) - zk <= xi:
             j += 1
         while j > 0 and (x0 + j * dx) - zk > xi:
             j -= 1
         return j
 
+    @staticmethod
+    def _road_max(vals, upper, a, b):
+        """The largest of the grid values vals[a .. b] (a <= b): two look-ups of the range-maximum
+        tables (more for over 2^(ROAD_LEVELS + 1) values)."""
+        count = b - a + 1
+        k = 0
+        while k < len(upper) and (2 << k) <= count:
+            k += 1
+        if k == 0:
+            return vals[a]
+        up = upper[k - 1]
+        h = 1 << k
+        m = up[a]
+        j = a + h
+        while j + h - 1 < b:
+            if up[j] > m:
+                m = up[j]
+            j += h
+        if up[b - h + 1] > m:
+            m = up[b - h + 1]
+        return m
+
     def _road_level(self, v, zk, lo, hi):
         """Whether the profile is level over the deck part [lo, hi] (every cell it covers of slope 0,
         and 0 if it reaches off the grid), that level, and an upper bound of the profile there (the
         covered cells' grid values, and 0 off the grid)."""
         x0, dx, n = self._road[:3]
-        vals, slope = v
+        vals, _, sloped, upper = v
         t0 = x0 - zk
         tn = (x0 + (n - 1) * dx) - zk
         off = lo < t0 or hi > tn
@@ -222,11 +261,12 @@ class PythonBackend:
             jb -= 1
         level = True
         top = 0.0 if off else -math.inf
-        for j in range(ja, jb + 1):
-            if slope[j] != 0.0:
+        if jb >= ja:  # the cells ja .. jb: their slopes, and the grid values ja .. jb + 1
+            if sloped[jb + 1] != sloped[ja]:
                 level = False
-            top = vals[j] if vals[j] > top else top
-            top = vals[j + 1] if vals[j + 1] > top else top
+            m = self._road_max(vals, upper, ja, jb + 1)
+            if m > top:
+                top = m
         if off and vals[ja] != 0.0:
             level = False
         return level, vals[ja], top
@@ -236,7 +276,7 @@ class PythonBackend:
         [lo, hi] (patch coordinates) of a deck at offset dh that reach into |xi| < rho: elevation wa
         at lo, slope g; 0 (the offset alone) outside the grid."""
         x0, dx, n = self._road[:3]
-        v, slope = v
+        v, slope = v[:2]
         t0 = x0 - zk
         tn = (x0 + (n - 1) * dx) - zk
         x = lo
@@ -251,8 +291,7 @@ class PythonBackend:
             if tj > x:  # the cells before -rho are out of reach
                 x = tj
             while x < hi and j < n - 1 and x < rho:
-                tj = (x0 + j * dx) - zk
-                tj1 = (x0 + (j + 1) * dx) - zk
+                tj1 = (x0 + (j + 1) * dx) - zk  # the next cell's tj
                 g = slope[j]
                 end = hi if hi < tj1 else tj1
                 if end > x:
@@ -260,13 +299,14 @@ class PythonBackend:
                         out.append((x, end, dh + (v[j] + g * (x - tj)), g))
                     x = end
                 j += 1
+                tj = tj1
         if x < hi and x < rho and hi > -rho:
             out.append((x, hi, dh, 0.0))
 
     def _road_at(self, v, zk, xi):
         """The profile v at patch coordinate xi [m] (0 outside the grid)."""
         x0, dx, n = self._road[:3]
-        v, slope = v
+        v, slope = v[:2]
         if not (x0 - zk <= xi <= (x0 + (n - 1) * dx) - zk):
             return 0.0
         j = self._cell(zk, xi)

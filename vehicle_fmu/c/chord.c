@@ -5,63 +5,6 @@
 
 #include "chord.h"
 
-/* line_span: where the line A + g xi lies above the cap h(xi), iv = (lo, hi); returns 0 for None */
-int chord_line_span(double r0, double A, double g, double iv[2])
-{
-    double m = r0 - A;
-    double D = g * g * r0 * r0 + A * (2.0 * r0 - A);
-    if (D <= 0.0) {
-        if (A >= r0) {
-            iv[0] = -r0; iv[1] = r0;
-            return 1;
-        }
-        return 0;
-    }
-    double sD = sqrt(D);
-    double mg = m * g;
-    double den = 1.0 + g * g;
-    double prod = -A * (2.0 * r0 - A);
-    double q, x_hi, x_lo;
-    if (mg >= 0.0) {
-        q = mg + sD;
-        x_hi = q / den;
-        x_lo = prod / q;
-    } else {
-        q = mg - sD;
-        x_lo = q / den;
-        x_hi = prod / q;
-    }
-    int lo_cap = m - g * x_lo >= 0.0;
-    int hi_cap = m - g * x_hi >= 0.0;
-    double lo, hi;
-    if (lo_cap && hi_cap) {
-        lo = x_lo;
-        hi = x_hi;
-    } else if (hi_cap || lo_cap) {
-        double x = hi_cap ? x_hi : x_lo;
-        double u = r0 * r0 - x * x;
-        double slope = g - x / sqrt(0.0 > u ? 0.0 : u);
-        if (slope < 0.0) {
-            lo = -r0;
-            hi = x;
-        } else {
-            lo = x;
-            hi = r0;
-        }
-    } else {
-        iv[0] = -r0; iv[1] = r0;
-        return 1;
-    }
-    if (-r0 > lo)
-        lo = -r0;
-    if (r0 < hi)
-        hi = r0;
-    if (hi <= lo)
-        return 0;
-    iv[0] = lo; iv[1] = hi;
-    return 1;
-}
-
 /* _line_interval: line_span and the derivatives of its ends by A (0 at the rim); returns 0 for None */
 int chord_line_interval(double r0, double A, double g, double iv[4])
 {
@@ -115,11 +58,6 @@ int chord_line_contact(double r0, double A, double g, double lo, double hi, doub
 double chord_S(double r2, double r0, double x)
 {
     return 0.5 * (x * sqrt(r2 - x * x) + r2 * pm_asin(x / r0));
-}
-
-double chord_S_of(double r2, double r0, double x, double sq)
-{
-    return 0.5 * (x * sq + r2 * pm_asin(x / r0));
 }
 
 double chord_T(double r2, double x)

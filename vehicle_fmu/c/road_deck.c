@@ -58,7 +58,13 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
                 road_refused(msg, len, name, src[t][j], "a finite number m");
                 return NULL;
             }
-    VehicleRoad *road = malloc(sizeof *road + (4 * (size_t)n - 2) * sizeof(double));
+    int levels = 0;
+    while (levels < ROAD_LEVELS && (2L << levels) <= n)
+        levels++;
+    size_t size = 4 * (size_t)n - 2 + 2 * (size_t)n;
+    for (int k = 0; k < levels; k++)
+        size += 2 * (size_t)(n - (2L << k) + 1);
+    VehicleRoad *road = malloc(sizeof *road + size * sizeof(double));
     if (!road) {
         if (msg)
             snprintf(msg, len, "out of memory for a road profile of %ld points", n);
@@ -67,15 +73,36 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
     road->x0 = x0;
     road->dx = dx;
     road->n = n;
-    road->track[0] = (double *)(road + 1);
-    road->track[1] = road->track[0] + n;
-    road->slope[0] = road->track[1] + n;
-    road->slope[1] = road->slope[0] + (n - 1);
-    memcpy(road->track[0], left, (size_t)n * sizeof(double));
-    memcpy(road->track[1], right, (size_t)n * sizeof(double));
-    for (int t = 0; t < 2; t++)
+    road->inv_dx = 1.0 / dx;
+    road->levels = levels;
+    double *next = (double *)(road + 1);
+    for (int t = 0; t < 2; t++) {
+        road->track[t] = next;
+        next += n;
+        road->slope[t] = next;
+        next += n - 1;
+        road->sloped[t] = next;
+        next += n;
+        for (int k = 0; k < levels; k++) {
+            road->upper[t][k] = next;
+            next += n - (2L << k) + 1;
+        }
+        memcpy(road->track[t], src[t], (size_t)n * sizeof(double));
+        const double *v = road->track[t];
+        double *slope = road->slope[t], *sloped = road->sloped[t];
         for (long j = 0; j + 1 < n; j++)
-            road->slope[t][j] = (road->track[t][j + 1] - road->track[t][j]) / dx;
+            slope[j] = (v[j + 1] - v[j]) / dx;
+        sloped[0] = 0.0;
+        for (long j = 0; j + 1 < n; j++)
+            sloped[j + 1] = sloped[j] + (slope[j] != 0.0 ? 1.0 : 0.0);
+        for (int k = 0; k < levels; k++) { /* upper[k][j] = max(upper[k-1][j], upper[k-1][j + 2^k]) */
+            const double *below = k ? road->upper[t][k - 1] : v;
+            long h = 1L << k;
+            double *up = road->upper[t][k];
+            for (long j = 0; j + (2 * h) <= n; j++)
+                up[j] = below[j + h] > below[j] ? below[j + h] : below[j];
+        }
+    }
     return road;
 }
 
@@ -84,18 +111,39 @@ void vehicle_road_free(VehicleRoad *road)
     free(road);
 }
 
-/* PythonBackend._cell: the grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk */
+/* PythonBackend._cell: the grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk
+ * (the guess by 1 / dx, then the grid points themselves decide) */
 static long road_cell(const VehicleRoad *road, double zk, double xi)
 {
     double x0 = road->x0, dx = road->dx;
     long n = road->n;
-    long j = (long)floor(((xi + zk) - x0) / dx);
-    j = j < 0 ? 0 : (j > n - 2 ? n - 2 : j);
+    double u = ((xi + zk) - x0) * road->inv_dx;
+    long j = u > 0.0 ? (u < (double)(n - 2) ? (long)u : n - 2) : 0; /* floor, clipped to 0 .. n - 2 */
     while (j < n - 2 && (x0 + (double)(j + 1) * dx) - zk <= xi)
         j++;
     while (j > 0 && (x0 + (double)j * dx) - zk > xi)
         j--;
     return j;
+}
+
+/* PythonBackend._road_max: the largest of the grid values v[a .. b] (a <= b) of track t */
+static double road_max(const VehicleRoad *road, int t, long a, long b)
+{
+    long count = b - a + 1;
+    int k = 0;
+    while (k < road->levels && (2L << k) <= count)
+        k++;
+    if (k == 0)
+        return road->track[t][a];
+    const double *up = road->upper[t][k - 1];
+    long h = 1L << k;
+    double m = up[a];
+    for (long j = a + h; j + h - 1 < b; j += h) /* only for more than 2^(ROAD_LEVELS + 1) values */
+        if (up[j] > m)
+            m = up[j];
+    if (up[b - h + 1] > m)
+        m = up[b - h + 1];
+    return m;
 }
 
 /* PythonBackend._road_level: whether track t is level over the deck part [lo, hi] (*w: that level) and an
@@ -104,7 +152,7 @@ int road_level(const VehicleRoad *road, int t, double zk, double lo, double hi, 
 {
     double x0 = road->x0, dx = road->dx;
     long n = road->n;
-    const double *v = road->track[t], *slope = road->slope[t];
+    const double *v = road->track[t], *sloped = road->sloped[t];
     double t0 = x0 - zk;
     double tn = (x0 + (double)(n - 1) * dx) - zk;
     int off = lo < t0 || hi > tn;
@@ -120,11 +168,12 @@ int road_level(const VehicleRoad *road, int t, double zk, double lo, double hi, 
         jb--;
     int level = 1;
     double tp = off ? 0.0 : -INFINITY;
-    for (long j = ja; j <= jb; j++) {
-        if (slope[j] != 0.0)
+    if (jb >= ja) { /* the cells ja .. jb: their slopes, and the grid values ja .. jb + 1 */
+        if (sloped[jb + 1] != sloped[ja])
             level = 0;
-        tp = v[j] > tp ? v[j] : tp;
-        tp = v[j + 1] > tp ? v[j + 1] : tp;
+        double m = road_max(road, t, ja, jb + 1);
+        if (m > tp)
+            tp = m;
     }
     if (off && v[ja] != 0.0)
         level = 0;
@@ -163,8 +212,7 @@ void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi
         if (tj > x)
             x = tj;
         while (x < hi && j < n - 1 && x < rho) {
-            tj = (x0 + (double)j * dx) - zk;
-            double tj1 = (x0 + (double)(j + 1) * dx) - zk;
+            double tj1 = (x0 + (double)(j + 1) * dx) - zk; /* the next cell's tj */
             double g = slope[j];
             double end = hi < tj1 ? hi : tj1;
             if (end > x) {
@@ -178,6 +226,7 @@ void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi
                 x = end;
             }
             j++;
+            tj = tj1;
         }
     }
     if (x < hi && x < rho && hi > -rho && k < NRAMP_MAX) {

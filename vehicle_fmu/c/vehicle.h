@@ -32,6 +32,11 @@ typedef struct {
     long n;        /* grid points (>= 2) */
     double *track[2]; /* left, right: n values each (owned by the road) */
     double *slope[2]; /* their slopes per cell, (v[j+1] - v[j]) / dx: n - 1 values each */
+    double inv_dx;    /* 1 / dx: the first guess of a grid cell (road_deck.c's road_cell) */
+    int levels;       /* range-maximum levels, min(ROAD_LEVELS, floor(log2 n)) */
+    double *sloped[2]; /* the cells before j with a slope != 0, j = 0 .. n - 1: n values each */
+    double *upper[2][ROAD_LEVELS]; /* level k: the largest of v[j .. j + 2^(k+1) - 1], n - 2^(k+1) + 1 each
+                                    * (ROAD_LEVELS: vehicle_fmu/layout.py) */
 } VehicleRoad;
 
 /* A copy of the profile (left, right: n values each) for tires of free radius r0; NULL and a message
