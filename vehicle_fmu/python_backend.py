@@ -46,7 +46,7 @@ class PythonBackend:
         self._segments = surface_segments(sp)
         # the gaps between consecutive segments are needed for bridging and the supported patch
         self._use_gaps = rp.bridging > 0.0 or rp.patch_supported
-        # (x0, dx, n, (left, right), slopes, 1 / dx, sloped, upper) (`set_road`) or None: flat decks
+        # (x0, dx, n, (left, right), slopes, 1 / dx, sloped, upper, grid) (`set_road`) or None: flat decks
         self._road = None
         self._write_constants()
 
@@ -152,7 +152,8 @@ class PythonBackend:
                 levels.append(below)
                 h *= 2
             upper.append(levels)
-        self._road = (x0, dx, n, tracks, slopes, 1.0 / dx, tuple(sloped), tuple(upper))
+        grid = [x0 + j * dx for j in range(n)]  # the grid points, as the contact computes them
+        self._road = (x0, dx, n, tracks, slopes, 1.0 / dx, tuple(sloped), tuple(upper), grid)
 
     def surface(self, zk, by, bv, tau=0.0):
         """See `vehicle_fmu.model.Vehicle.surface`."""
@@ -212,12 +213,16 @@ class PythonBackend:
     def _cell(self, zk, xi):
         """The grid cell j (0 <= j <= n - 2) with t_j <= xi < t_j+1, t_j = x0 + j dx - zk (the last
         cell for xi at or past its end): a guess by 1 / dx, then the grid points themselves decide."""
-        x0, dx, n, _, _, inv_dx = self._road[:6]
-        u = ((xi + zk) - x0) * inv_dx
+        road = self._road
+        n, grid = road[2], road[8]
+        u = ((xi + zk) - road[0]) * road[5]
         j = (int(u) if u < n - 2 else n - 2) if u > 0.0 else 0  # floor, clipped to 0 .. n - 2
-        while j < n - 2 and (x0 + (j + 1) * dx) - zk <= xi:
+        if j < n - 2 and grid[j + 1] - zk <= xi:
             j += 1
-        while j > 0 and (x0 + j * dx) - zk > xi:
+            while j < n - 2 and grid[j + 1] - zk <= xi:
+                j += 1
+            return j  # t_j <= xi: no step back
+        while j > 0 and grid[j] - zk > xi:
             j -= 1
         return j
 
@@ -247,17 +252,17 @@ class PythonBackend:
         """Whether the profile is level over the deck part [lo, hi] (every cell it covers of slope 0,
         and 0 if it reaches off the grid), that level, and an upper bound of the profile there (the
         covered cells' grid values, and 0 off the grid)."""
-        x0, dx, n = self._road[:3]
+        x0, n, grid = self._road[0], self._road[2], self._road[8]
         vals, _, sloped, upper = v
         t0 = x0 - zk
-        tn = (x0 + (n - 1) * dx) - zk
+        tn = grid[n - 1] - zk
         off = lo < t0 or hi > tn
         if not (lo < tn and hi > t0):
             return True, 0.0, 0.0
         ja = self._cell(zk, lo if lo > t0 else t0)
         e = hi if hi < tn else tn
         jb = self._cell(zk, e)
-        if not (x0 + jb * dx) - zk < e:
+        if not grid[jb] - zk < e:
             jb -= 1
         level = True
         top = 0.0 if off else -math.inf
@@ -275,10 +280,10 @@ class PythonBackend:
         """Append to ``out`` the linear pieces (lo, hi, wa, g) of the profile v over the deck part
         [lo, hi] (patch coordinates) of a deck at offset dh that reach into |xi| < rho: elevation wa
         at lo, slope g; 0 (the offset alone) outside the grid."""
-        x0, dx, n = self._road[:3]
+        x0, n, grid = self._road[0], self._road[2], self._road[8]
         v, slope = v[:2]
         t0 = x0 - zk
-        tn = (x0 + (n - 1) * dx) - zk
+        tn = grid[n - 1] - zk
         x = lo
         if x < t0:
             end = hi if hi < t0 else t0
@@ -287,11 +292,11 @@ class PythonBackend:
             x = end
         if x < hi and x < tn and x < rho:
             j = self._cell(zk, x if x > -rho else -rho)
-            tj = (x0 + j * dx) - zk
+            tj = grid[j] - zk
             if tj > x:  # the cells before -rho are out of reach
                 x = tj
             while x < hi and j < n - 1 and x < rho:
-                tj1 = (x0 + (j + 1) * dx) - zk  # the next cell's tj
+                tj1 = grid[j + 1] - zk  # the next cell's tj
                 g = slope[j]
                 end = hi if hi < tj1 else tj1
                 if end > x:
@@ -305,12 +310,12 @@ class PythonBackend:
 
     def _road_at(self, v, zk, xi):
         """The profile v at patch coordinate xi [m] (0 outside the grid)."""
-        x0, dx, n = self._road[:3]
+        x0, n, grid = self._road[0], self._road[2], self._road[8]
         v, slope = v[:2]
-        if not (x0 - zk <= xi <= (x0 + (n - 1) * dx) - zk):
+        if not (x0 - zk <= xi <= grid[n - 1] - zk):
             return 0.0
         j = self._cell(zk, xi)
-        return v[j] + slope[j] * (xi - ((x0 + j * dx) - zk))
+        return v[j] + slope[j] * (xi - (grid[j] - zk))
 
     def _gaps(self, zk, by, bv, tau, v=None):
         """The gaps reaching into the patch of a tire at zk, in patch coordinates, for the tire's

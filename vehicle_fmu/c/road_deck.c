@@ -61,7 +61,7 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
     int levels = 0;
     while (levels < ROAD_LEVELS && (2L << levels) <= n)
         levels++;
-    size_t size = 4 * (size_t)n - 2 + 2 * (size_t)n;
+    size_t size = 4 * (size_t)n - 2 + 2 * (size_t)n + (size_t)n;
     for (int k = 0; k < levels; k++)
         size += 2 * (size_t)(n - (2L << k) + 1);
     VehicleRoad *road = malloc(sizeof *road + size * sizeof(double));
@@ -76,6 +76,10 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
     road->inv_dx = 1.0 / dx;
     road->levels = levels;
     double *next = (double *)(road + 1);
+    road->grid = next;
+    next += n;
+    for (long j = 0; j < n; j++)
+        road->grid[j] = x0 + (double)j * dx;
     for (int t = 0; t < 2; t++) {
         road->track[t] = next;
         next += n;
@@ -115,13 +119,17 @@ void vehicle_road_free(VehicleRoad *road)
  * (the guess by 1 / dx, then the grid points themselves decide) */
 static long road_cell(const VehicleRoad *road, double zk, double xi)
 {
-    double x0 = road->x0, dx = road->dx;
+    const double *grid = road->grid;
     long n = road->n;
-    double u = ((xi + zk) - x0) * road->inv_dx;
+    double u = ((xi + zk) - road->x0) * road->inv_dx;
     long j = u > 0.0 ? (u < (double)(n - 2) ? (long)u : n - 2) : 0; /* floor, clipped to 0 .. n - 2 */
-    while (j < n - 2 && (x0 + (double)(j + 1) * dx) - zk <= xi)
-        j++;
-    while (j > 0 && (x0 + (double)j * dx) - zk > xi)
+    if (j < n - 2 && grid[j + 1] - zk <= xi) {
+        do
+            j++;
+        while (j < n - 2 && grid[j + 1] - zk <= xi);
+        return j; /* t_j <= xi: no step back */
+    }
+    while (j > 0 && grid[j] - zk > xi)
         j--;
     return j;
 }
@@ -150,11 +158,11 @@ static double road_max(const VehicleRoad *road, int t, long a, long b)
  * upper bound of it there (*top) */
 int road_level(const VehicleRoad *road, int t, double zk, double lo, double hi, double *w, double *top)
 {
-    double x0 = road->x0, dx = road->dx;
+    double x0 = road->x0;
     long n = road->n;
     const double *v = road->track[t], *sloped = road->sloped[t];
     double t0 = x0 - zk;
-    double tn = (x0 + (double)(n - 1) * dx) - zk;
+    double tn = road->grid[n - 1] - zk;
     int off = lo < t0 || hi > tn;
     if (!(lo < tn && hi > t0)) {
         *w = 0.0;
@@ -164,7 +172,7 @@ int road_level(const VehicleRoad *road, int t, double zk, double lo, double hi, 
     long ja = road_cell(road, zk, lo > t0 ? lo : t0);
     double e = hi < tn ? hi : tn;
     long jb = road_cell(road, zk, e);
-    if (!((x0 + (double)jb * dx) - zk < e))
+    if (!(road->grid[jb] - zk < e))
         jb--;
     int level = 1;
     double tp = off ? 0.0 : -INFINITY;
@@ -189,10 +197,10 @@ void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi
                  double *ramps, int *nr)
 {
     const double *v = road->track[t], *slope = road->slope[t];
-    double x0 = road->x0, dx = road->dx;
+    double x0 = road->x0;
     long n = road->n;
     double t0 = x0 - zk;
-    double tn = (x0 + (double)(n - 1) * dx) - zk;
+    double tn = road->grid[n - 1] - zk;
     double x = lo;
     int k = *nr;
     if (x < t0) {
@@ -208,11 +216,11 @@ void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi
     }
     if (x < hi && x < tn && x < rho) {
         long j = road_cell(road, zk, x > -rho ? x : -rho);
-        double tj = (x0 + (double)j * dx) - zk;
+        double tj = road->grid[j] - zk;
         if (tj > x)
             x = tj;
         while (x < hi && j < n - 1 && x < rho) {
-            double tj1 = (x0 + (double)(j + 1) * dx) - zk; /* the next cell's tj */
+            double tj1 = road->grid[j + 1] - zk; /* the next cell's tj */
             double g = slope[j];
             double end = hi < tj1 ? hi : tj1;
             if (end > x) {
@@ -242,11 +250,11 @@ void road_pieces(const VehicleRoad *road, int t, double zk, double lo, double hi
 /* PythonBackend._road_at: track v at patch coordinate xi (0 outside the grid) */
 double road_at(const VehicleRoad *road, int t, double zk, double xi)
 {
-    double x0 = road->x0, dx = road->dx;
-    if (!(x0 - zk <= xi && xi <= (x0 + (double)(road->n - 1) * dx) - zk))
+    double x0 = road->x0;
+    if (!(x0 - zk <= xi && xi <= road->grid[road->n - 1] - zk))
         return 0.0;
     long j = road_cell(road, zk, xi);
-    return road->track[t][j] + road->slope[t][j] * (xi - ((x0 + (double)j * dx) - zk));
+    return road->track[t][j] + road->slope[t][j] * (xi - (road->grid[j] - zk));
 }
 
 /* PythonBackend._surface (surface_of, _gaps): the segments, gaps and road pieces under tire w at zk */

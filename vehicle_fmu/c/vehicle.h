@@ -33,6 +33,7 @@ typedef struct {
     double *track[2]; /* left, right: n values each (owned by the road) */
     double *slope[2]; /* their slopes per cell, (v[j+1] - v[j]) / dx: n - 1 values each */
     double inv_dx;    /* 1 / dx: the first guess of a grid cell (road_deck.c's road_cell) */
+    double *grid;     /* the grid points x0 + j dx, j = 0 .. n - 1 (as the contact computed them) */
     int levels;       /* range-maximum levels, min(ROAD_LEVELS, floor(log2 n)) */
     double *sloped[2]; /* the cells before j with a slope != 0, j = 0 .. n - 1: n values each */
     double *upper[2][ROAD_LEVELS]; /* level k: the largest of v[j .. j + 2^(k+1) - 1], n - 2^(k+1) + 1 each
