@@ -355,3 +355,37 @@ def test_a_short_harmonic_is_enveloped(impl, lam):
           f"against K_tr A = {tire.K_tr * amp:.1f} N")
     assert abs(factor - s * s * H) <= 2e-3
     assert abs(factor) < 0.3
+
+
+@pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
+def test_a_run_of_loaded_pieces_ends_at_the_joint(impl):
+    """On a joint narrower than the patch (B = BZ = 0.01 m: W = 0.11 m) a deep tread loads the road
+    pieces of both decks all along: the pieces before and after the joint are two runs, not one (a run's
+    closed form integrates over its whole span).  The road pieces' force, alone (no segments, the
+    tread at rest), is the penetration integral over the pieces by quadrature, to 1e-9."""
+    sp = SurfaceParams(B=0.01, BZ=0.01)
+    veh = Vehicle(VP, sp, RunParams(), impl=impl)
+    rng = np.random.default_rng(4)
+    veh.set_road(*_rough(rng, sp=sp, dx=0.05, sigma=1e-3))
+    tire, r0 = veh.tires[0], VP.r0
+    d = tire.y_Ts - tire.f_b_static + 0.01
+    spans = 0
+    for zk in np.linspace(0.0, sp.W, 12):
+        ramps = veh.surface_of(0, zk, Z5, Z5)[4]
+        if impl == "c":
+            F, _, _, a = kernel.tread_force(tire, d, 0.0, [], None, ramps)[:4]
+        else:
+            F, _, _, a = tire._tread_force(d, 0.0, [], None, None, None, None, None, ramps)
+        exact = 0.0
+        for lo, hi, wa, g in ramps:  # on each piece the set Delta > 0 by brentq about its top, then quad
+            def delta(x, lo=lo, wa=wa, g=g):
+                return d + wa + g * (x - lo) - (r0 - math.sqrt(r0 * r0 - x * x))
+            xm = min(max(g * r0 / math.sqrt(1.0 + g * g), lo), hi)
+            if delta(xm) <= 0.0:
+                continue
+            a_ = lo if delta(lo) >= 0.0 else brentq(delta, lo, xm, xtol=1e-15)
+            b_ = hi if delta(hi) >= 0.0 else brentq(delta, xm, hi, xtol=1e-15)
+            exact += quad(delta, a_, b_, epsabs=1e-16, epsrel=1e-13)[0]
+        spans += any(ramps[k][1] < 0.0 < sp.W - zk <= ramps[k + 1][0] for k in range(len(ramps) - 1))
+        assert abs(F * 2.0 * a / tire.K_tr - exact) <= 1e-9 * exact, zk
+    assert spans >= 10  # the patch reaches over the joint onto both decks

@@ -119,8 +119,9 @@ def piece_load(tire, A, g, e0, lo, hi, emin, ramps, prep, k):
 
 def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
     """Q and dQ/dd (per unit 1/(2a)) with the road pieces' loads added, d = c - f_b, the deck at rest
-    (dDelta/dt = e0, loaded where Delta > emin): runs of pieces loaded all along in one closed form,
-    pieces loaded in part by `piece_load`, the others skipped."""
+    (dDelta/dt = e0, loaded where Delta > emin): runs of consecutive pieces loaded all along in one
+    closed form (a run ends where the next piece does not start at its end: the decks on either side
+    of the joint), pieces loaded in part by `piece_load`, the others skipped."""
     r0 = tire.r0
     r2 = r0 * r0
     Ktr = tire.K_tr
@@ -131,6 +132,12 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
     run_L = run_W = 0.0
     for k, (lo, hi, wa, g) in enumerate(ramps):
         L, W, ul, ur, m, inner, _, _ = rows[k]
+        if run and lo != ramps[k - 1][1]:  # not where the run ends (the other deck): the run ends there
+            run = False
+            q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, ramps, prep, k1, 1)
+                       - piece_S(r2, r0, ramps, prep, k0, 0)) + CT * e0 * run_L
+            Q += q if q > 0.0 else 0.0
+            dQ += Ktr * run_L
         if d + ul > emin and d + ur > emin:
             if not run:
                 run, k0, run_L, run_W = True, k, 0.0, 0.0

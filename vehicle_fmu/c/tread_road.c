@@ -125,7 +125,8 @@ static int piece_load(const double *tire, double A, double g, double e0, double 
 }
 
 /* road_load: *Q, *dQ with the road pieces' loads added (d = c - f_b, the deck at rest, dDelta/dt = e0,
- * loaded where Delta > emin): runs of pieces loaded all along, pieces loaded in part, the others skipped */
+ * loaded where Delta > emin): runs of consecutive pieces loaded all along (a run ends where the next piece
+ * does not start at its end: the other deck), pieces loaded in part, the others skipped */
 void tire_road_load(const double *tire, double d, double e0, double emin, int nramp, const double *ramps,
                     double *prep, double *Q, double *dQ)
 {
@@ -139,6 +140,13 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
     for (int k = 0; k < nramp; k++) {
         const double *rp = ramps + 4 * k, *p = prep + TIRE_PREP_N * k;
         double ul = p[P_UL], ur = p[P_UR];
+        if (run && rp[0] != rp[-3]) { /* not where the run ends (the other deck): the run ends there */
+            run = 0;
+            double q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, nramp, ramps, prep, k1, 1)
+                              - piece_S(r2, r0, nramp, ramps, prep, k0, 0)) + CT * e0 * run_L;
+            q_sum += q > 0.0 ? q : 0.0;
+            dq_sum += Ktr * run_L;
+        }
         if (d + ul > emin && d + ur > emin) {
             if (!run) {
                 run = 1;
