@@ -5,59 +5,12 @@
 
 #include "chord.h"
 
-/* _line_interval: where the line A + g xi lies above the cap h(xi); returns 0 for None */
+/* _line_interval: line_span and the derivatives of its ends by A (0 at the rim); returns 0 for None */
 int chord_line_interval(double r0, double A, double g, double iv[4])
 {
-    double m = r0 - A;
-    double D = g * g * r0 * r0 + A * (2.0 * r0 - A);
-    if (D <= 0.0) {
-        if (A >= r0) {
-            iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
-            return 1;
-        }
+    if (!chord_line_span(r0, A, g, iv))
         return 0;
-    }
-    double sD = sqrt(D);
-    double mg = m * g;
-    double den = 1.0 + g * g;
-    double prod = -A * (2.0 * r0 - A);
-    double q, x_hi, x_lo;
-    if (mg >= 0.0) {
-        q = mg + sD;
-        x_hi = q / den;
-        x_lo = prod / q;
-    } else {
-        q = mg - sD;
-        x_lo = q / den;
-        x_hi = prod / q;
-    }
-    int lo_cap = m - g * x_lo >= 0.0;
-    int hi_cap = m - g * x_hi >= 0.0;
-    double lo, hi;
-    if (lo_cap && hi_cap) {
-        lo = x_lo;
-        hi = x_hi;
-    } else if (hi_cap || lo_cap) {
-        double x = hi_cap ? x_hi : x_lo;
-        double u = r0 * r0 - x * x;
-        double slope = g - x / sqrt(0.0 > u ? 0.0 : u);
-        if (slope < 0.0) {
-            lo = -r0;
-            hi = x;
-        } else {
-            lo = x;
-            hi = r0;
-        }
-    } else {
-        iv[0] = -r0; iv[1] = r0; iv[2] = 0.0; iv[3] = 0.0;
-        return 1;
-    }
-    if (-r0 > lo)
-        lo = -r0;
-    if (r0 < hi)
-        hi = r0;
-    if (hi <= lo)
-        return 0;
+    double lo = iv[0], hi = iv[1];
     double dlo = 0.0, dhi = 0.0;
     if (-r0 < lo) {
         double sq = sqrt(r0 * r0 - lo * lo);
