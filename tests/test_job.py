@@ -34,7 +34,7 @@ def test_the_reference_run_beside_the_crossing_gives_the_same_results_to_the_bit
     eng = (CoSimulation(CosimOptions(step=5e-4), {"vehicle": fmus_built["vehicle"], "mbej": fmus_built["mbej"]})
            if engine == "cosim" else Monolithic())
     serial = run_job(sc, eng, parallel=False)
-    beside = run_job(sc, eng, tmp_path, parallel=True)
+    beside = run_job(sc, eng, tmp_path, parallel=True, beside=True)
     assert beside.exit_status == 0 and serial.exit_status == 0, (beside.crossing.error, serial.crossing.error)
     _same_history(serial.crossing.history, beside.crossing.history)
     _same_history(serial.crossing.reference_history, beside.crossing.reference_history)
@@ -85,7 +85,7 @@ def test_a_stop_request_while_waiting_ends_the_reference_between_two_steps_in_it
 
 def test_a_reference_process_that_dies_is_the_reference_runs_failure_and_the_crossing_is_kept():
     sc = build_scenario(**SHORT)
-    res = run_job(sc, DiesInAnotherProcess(), parallel=True)
+    res = run_job(sc, DiesInAnotherProcess(), parallel=True, beside=True)
     c = res.crossing
     assert c.history.ok and len(c.history.t) > 100
     assert "its process ended without a result (it crashed or was killed)" == c.reference_history.error

@@ -29,18 +29,20 @@ def test_ctrl_c_during_run_ends_it_between_steps_every_time(short, fmu_dir, tmp_
     KeyboardInterrupt()', or a segfault about one time in four.)"""
     codes = []
     # where: the phase's bar at 0 % (its FMUs starting: instantiate, initialise) or past it (the time loop);
-    # the reference runs in its own process beside the crossing (its bar shown once the crossing is done):
-    # at 2 km/h and 2.5e-4 s steps (~50 000 exchanges; at 5 km/h, ~20 000, ~4 s with the PythonFMU joint, it
-    # finished beside the crossing with the native one) it is still under way then, so that the Ctrl-C sent
-    # after its bar moved lands in its loop (the bar lags the loop by up to 0.25 s)
+    # the crossing at 10 km/h and the reference at 2 km/h in 5e-5 s steps (~50 000 and ~250 000 exchanges:
+    # ~1.2 s with the weld stresses and ~2.5 s without through the C loop here; at 30 km/h and 2.5e-4 s the
+    # crossing's 3 400 took 30 ms, done before its bar showed it under way), so that the Ctrl-C sent after a
+    # bar moved lands in its loop (the bar lags the loop by up to 0.25 s); the reference runs beside the
+    # crossing (`job.reference_beside`: expected longer than a worker's start) and is still under way once
+    # the crossing and the static reference are done
     slow_ref = tmp_path / "slow_ref.toml"
     slow_ref.write_text(SHORT.replace("ref_speed_kmh = 20.0", "ref_speed_kmh = 2.0"))
     plan = [("crossing", False), ("crossing", True), ("reference run", True), ("reference run", False),
             ("crossing", True)]
     for i, (part, in_loop) in enumerate(plan):
         out = tmp_path / f"run{i}"
-        t = Terminal("run", "--scenario", slow_ref, "--dt", "2.5e-4", "--step", "2.5e-4", "--step-far", "0", "--speed",
-                     "30", "--fmu-dir", fmu_dir, "--out", out)
+        t = Terminal("run", "--scenario", slow_ref, "--dt", "5e-5", "--step", "5e-5", "--step-far", "0", "--speed",
+                     "10", "--fmu-dir", fmu_dir, "--out", out)
         percent = rb"[1-9][0-9]?%" if in_loop else rb"0%"
         assert t.wait_for(part.encode() + rb"[^:]*: +" + percent), t.err.decode(errors="replace")
         time.sleep(random.Random(i).uniform(0.0, 0.2))

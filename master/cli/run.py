@@ -68,9 +68,9 @@ def cmd_run(args):
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
     parallel = spare_core()  # decided once, for the plan and the run
-    plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out, parallel),
-                    beside=reference_beside(sc, parallel),
-                    step_far=monolithic_step_far(args.step_far) if args.monolithic else None).check(args.force)
+    how = (args.monolithic, opts, monolithic_step_far(args.step_far) if args.monolithic else None)
+    plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out, parallel, *how),
+                    beside=reference_beside(sc, parallel, *how), step_far=how[2]).check(args.force)
     stale = [] if args.monolithic else check_fmus(args.fmu_dir, args.vehicle_fmu, args.joint_fmu)
     if sc.reference == "run" and sc.ref_speed_kmh == sc.speed_kmh:
         log(f"warning: the crossing runs at its reference speed ({sc.speed_kmh:g} km/h): its IM is 0 by definition "

@@ -18,6 +18,16 @@ def c_time_loop():
         return False
 
 
+def c_cosim_loop():
+    """Whether a co-simulation's jacobi runs here take the C time loop (`master.engines.fmi_loop`: its
+    library loads and ``$MBEJ_COSIM_LOOP`` does not ask for the Python loop)."""
+    from master.engines import fmi_loop
+    try:
+        return fmi_loop.requested() != "python" and fmi_loop.status()["available"]
+    except ValueError:  # a bad variable: said when it runs
+        return False
+
+
 def compiled_kernel():
     """Whether the vehicle's compiled kernel runs here (a monolithic run's cost depends on it)."""
     from vehicle_fmu.validity import compiled_kernel as available

@@ -316,36 +316,52 @@ class RunResult:
         return 1 if self.crossing.error is not None or self.failed else 0
 
 
-def reference_beside(sc: Scenario, parallel=None):
-    """Whether `run_job` runs the reference run in a second process beside the crossing
-    (``parallel``: default where a CPU is free for it, `side.spare_core`)."""
+def reference_beside(sc: Scenario, parallel=None, monolithic=True, options=None, step_far=None):
+    """Whether `run_job` runs the reference run in a second process beside the crossing: where a CPU
+    is free for it (``parallel``: default `side.spare_core`) and its time loop is expected to take
+    longer than a worker's start (`master.run.plan.reference_loop_seconds` of the engine,
+    ``monolithic`` or co-simulated with `cosim.CosimOptions` ``options``, against
+    `COSTS`'s ``worker_start``): else the worker costs more than it saves.  (The basic run's
+    reference through the C loops takes 0.1-0.2 s here after the static reference; beside, the run
+    took 0.34 s longer: 2.77 against 2.43 s, medians of 5 interleaved runs, workload 0.25 s.)"""
     from master.process import side as side_process
+    from master.run.plan import COSTS, reference_loop_seconds
 
     if parallel is None:
         parallel = side_process.spare_core()
-    return bool(parallel) and sc.reference == "run"
+    if not (parallel and sc.reference == "run"):
+        return False
+    return reference_loop_seconds(sc, monolithic, options, step_far) > COSTS["worker_start"]
 
 
-def run_processes(sc: Scenario, out=None, parallel=None):
+def engine_plan(engine):
+    """(monolithic, options, step_far) of an engine, as `reference_beside` and `master.run.plan` take them."""
+    options = getattr(engine, "options", None)
+    return options is None, options, getattr(engine, "step_far", None) if options is None else None
+
+
+def run_processes(sc: Scenario, out=None, parallel=None, monolithic=True, options=None, step_far=None):
     """The processes `run_job` uses: its own and, where a CPU is free for them (``parallel``: default
-    `side.spare_core`), the reference run's beside it and the plot worker's (``out``)."""
+    `side.spare_core`), the reference run's beside it (`reference_beside`) and the plot worker's
+    (``out``)."""
     from master.process import side as side_process
 
     if parallel is None:
         parallel = side_process.spare_core()
-    return 1 + reference_beside(sc, parallel) + (bool(parallel) and out is not None)
+    return 1 + reference_beside(sc, parallel, monolithic, options, step_far) + (bool(parallel) and out is not None)
 
 
-def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None) -> RunResult:
+def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None, beside=None) -> RunResult:
     """The crossing of ``sc`` with ``engine`` and its references, the summary with the wall time
     of every part, and (with ``out``, a folder checked writable beforehand) its files: the
     histories as CSV and the plots, then summary.json, once, with the timings of everything
     before it.
 
     ``started``: when the command began (``time.perf_counter()``), for the total wall time and
-    the part spent outside the runs (default: now).  ``parallel``: the reference run in a second
-    process beside the crossing (`ReferenceRun`; the same results to the bit); default: where this
-    process may use two CPUs or more."""
+    the part spent outside the runs (default: now).  ``parallel``: the plots, and the reference run
+    where it pays (`reference_beside`; ``beside`` True or False says it instead), in second processes
+    (`PlotWorker`, `ReferenceRun`; the same results to the bit); default: where this process may use
+    two CPUs or more."""
     from master.evaluation.outputs import PlotWorker, write_json_file, write_run_files
     from master.evaluation.summary import crossing_fatigue, crossing_summary, json_safe
 
@@ -354,7 +370,9 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     started = time.perf_counter() if started is None else started
     if parallel is None:  # decided once: the reference's worker, once started, is a runnable process too
         parallel = side_process.spare_core()
-    beside = ReferenceRun(sc, engine) if reference_beside(sc, parallel) else None
+    if beside is None:
+        beside = reference_beside(sc, parallel, *engine_plan(engine))
+    beside = ReferenceRun(sc, engine) if beside and parallel and sc.reference == "run" else None
     if beside is not None and not beside.started:
         beside = None
     plots = PlotWorker(parallel) if out is not None else None  # draws the crossing's plots while the references run

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 from master.coupling.history import CHANNELS
-from master.engines.costs import c_time_loop, compiled_kernel, slowest_decay
+from master.engines.costs import c_cosim_loop, c_time_loop, compiled_kernel, slowest_decay
 from master.inputs.scenario import Scenario, ScenarioError
 
 MAX_HISTORY_BYTES = 1 << 30
@@ -37,8 +37,8 @@ MAX_STUDY_POINTS = 2000  # points of a study (or grid) run without --force: `stu
 # doStep, get), more with the weld stresses read and recorded at every point (fatigue), plus each
 # internal step of the vehicle (dt; inside doStep co-simulated); the set-up of a run (monolithic:
 # the joint model and its basis from the cache, the vehicle; co-simulated: loading, instantiating
-# and initialising both FMUs in a fresh process, as `run`'s timings give it, 0.59 s: the bench's
-# process has the libraries imported already).  Without the compiled vehicle kernel add
+# and initialising both FMUs in a fresh process, as `run`'s timings give it: the bench's process
+# has the libraries imported already).  Without the compiled vehicle kernel add
 # `python_vehicle_step` per internal step.  Another machine or load scales them all (under a load
 # of 2-3, with the reference workload at 0.30 s, they measured 0.9-2.3x these).
 COSTS = {
@@ -47,9 +47,15 @@ COSTS = {
     # workload to these quiet figures: 5.0 and 11.0 us with the workload at 0.282 s), internal steps included
     "monolithic_point_c": 3.1e-6, "monolithic_point_c_fatigue": 6.9e-6,
     "monolithic_setup": 0.3,
-    "cosim_exchange": 57e-6, "cosim_exchange_fatigue": 98e-6, "cosim_internal": 1.2e-6, "cosim_setup": 0.6,
+    # co-simulated through the Python loop (gauss-seidel, iterative, foreign FMUs; measured with the
+    # PythonFMU joint: an upper bound with the native one), and through the C loop (master.engines.fmi_loop,
+    # jacobi: 7 and 19 us with bench_limits.py's workload at 0.248 s, 2026-12-25, both native FMUs); the
+    # set-up as `run`'s timings give it with the native FMUs (fmu_startup_s 0.14 s, workload 0.26 s)
+    "cosim_exchange": 57e-6, "cosim_exchange_fatigue": 98e-6, "cosim_internal": 1.2e-6, "cosim_setup": 0.1,
+    "cosim_exchange_c": 5e-6, "cosim_exchange_c_fatigue": 13.5e-6,
     "python_vehicle_step": 70e-6,
-    "static_reference": 0.15,  # the parked vehicle's equilibrium, one process alone
+    "static_reference": 0.3,   # the parked vehicle's equilibrium, one process alone (scipy.linalg's import
+                               # included since a warm command no longer pays it earlier: 0.35-0.55 s, workload 0.25 s)
     "worker_start": 0.6,       # a spawned worker's interpreter and imports before the reference run begins
 }
 
@@ -260,7 +266,8 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
             base = options.step
             dt = s.internal_step_within(base)
             far = far_multiple(options.step_far, base)
-            per_point = c["cosim_exchange_fatigue" if fatigue_here else "cosim_exchange"]
+            loop = "_c" if options.algorithm == "jacobi" and c_cosim_loop() else ""
+            per_point = c[f"cosim_exchange{loop}_fatigue" if fatigue_here else f"cosim_exchange{loop}"]
             per_internal, setup = c["cosim_internal"], c["cosim_setup"]
         n_base = int(math.ceil(s.stop_time / base - 1e-9))
         n_int = n_base * max(1, round(base / dt))
@@ -269,6 +276,15 @@ def plan_run(sc: Scenario, monolithic=True, options=None, fatigue=False, referen
         plan.parts.append(Part(name, s.speed_kmh, s.stop_time, dt, base, steps + 1, n_int,
                                (steps + 1) * row_bytes(s, fatigue_here), seconds, n_base + 1))
     return plan
+
+
+def reference_loop_seconds(sc: Scenario, monolithic=True, options=None, step_far=None):
+    """Expected wall time of the reference run's time loop [s] (its part of `plan_run` without the set-up:
+    the command's process has the physics, or the FMUs loaded, already); 0 without a reference run."""
+    plan = plan_run(sc, monolithic, options, False, True, step_far)
+    if len(plan.parts) < 2:
+        return 0.0
+    return max(0.0, plan.parts[1].seconds - COSTS["monolithic_setup" if monolithic else "cosim_setup"])
 
 
 def check_study_size(n_points, base: Scenario, monolithic, options, fatigue, workers, force=False):
