@@ -94,10 +94,11 @@ def compile_library(command, dest, what):
     return dest
 
 
+@functools.lru_cache(maxsize=None)
 def tool_version(cmd):
     """The first line a compiler prints of its version (``cmd`` a tuple, e.g. ``("gcc", "--version")``),
-    once per process (every staleness check digests it; starting zig costs ~30 ms); None if it cannot
-    be told."""
+    once per process (every staleness check digests it; starting zig costs ~30 ms: a warm ``run`` asked
+    8 times, 75 ms, before this cache); None if it cannot be told."""
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.TimeoutExpired):

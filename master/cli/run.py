@@ -53,12 +53,8 @@ def timings_line(parts):
 
 
 def cmd_run(args):
-    from master.process import progress
-    from master.run.job import reference_beside, run_job, run_processes
     from master.process.side import spare_core
-    from master.run.plan import ANNOUNCE_S, duration, plan_run
-    from master.evaluation.outputs import check_output_dir
-    from master.evaluation.report import format_run_table
+    from master.evaluation.outputs import PlotWorker, check_output_dir
 
     # every check first: options, scenario, output folder, size, FMU files; nothing is loaded yet
     refuse_inert(args, args.monolithic, args.fatigue)
@@ -68,6 +64,22 @@ def cmd_run(args):
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
     parallel = spare_core()  # decided once, for the plan and the run
+    # the plot worker started now: its interpreter and matplotlib (~0.8 s) load while the plan, the FMUs'
+    # freshness and the crossing run, not after; closed by run_job, or below if the command ends before it
+    plots = PlotWorker(parallel) if args.out is not None and not args.dry_run else None
+    try:
+        return _run(args, sc, opts, parallel, plots)
+    finally:
+        if plots is not None:
+            plots.close()
+
+
+def _run(args, sc, opts, parallel, plots):
+    from master.process import progress
+    from master.run.job import reference_beside, run_job, run_processes
+    from master.run.plan import ANNOUNCE_S, duration, plan_run
+    from master.evaluation.report import format_run_table
+
     how = (args.monolithic, opts, monolithic_step_far(args.step_far) if args.monolithic else None)
     plan = plan_run(sc, args.monolithic, opts, args.fatigue, processes=run_processes(sc, args.out, parallel, *how),
                     beside=reference_beside(sc, parallel, *how), step_far=how[2]).check(args.force)
@@ -86,7 +98,7 @@ def cmd_run(args):
     if plan.seconds > ANNOUNCE_S:
         log(f"expected wall time about {duration(plan.seconds)} ({', '.join(f'{p.name} {duration(p.seconds)}' for p in plan.parts)}; "
             f"estimate of master/run/plan.py); Ctrl-C stops it between two steps and keeps what is done")
-    res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0], parallel=parallel)
+    res = run_job(sc, engine, args.out, progress.for_terminal(), STARTED[0], parallel=parallel, plots=plots)
     c, summary = res.crossing, res.summary
     if args.json:
         print(json.dumps(summary, allow_nan=False))

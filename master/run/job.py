@@ -351,7 +351,8 @@ def run_processes(sc: Scenario, out=None, parallel=None, monolithic=True, option
     return 1 + reference_beside(sc, parallel, monolithic, options, step_far) + (bool(parallel) and out is not None)
 
 
-def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None, beside=None) -> RunResult:
+def run_job(sc: Scenario, engine, out=None, progress=None, started=None, parallel=None, beside=None,
+            plots=None) -> RunResult:
     """The crossing of ``sc`` with ``engine`` and its references, the summary with the wall time
     of every part, and (with ``out``, a folder checked writable beforehand) its files: the
     histories as CSV and the plots, then summary.json, once, with the timings of everything
@@ -361,7 +362,8 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     the part spent outside the runs (default: now).  ``parallel``: the plots, and the reference run
     where it pays (`reference_beside`; ``beside`` True or False says it instead), in second processes
     (`PlotWorker`, `ReferenceRun`; the same results to the bit); default: where this process may use
-    two CPUs or more."""
+    two CPUs or more.  ``plots``: a `PlotWorker` the caller started already (its interpreter and
+    matplotlib load meanwhile), closed here; default one started here with ``out``."""
     from master.evaluation.outputs import PlotWorker, write_json_file, write_run_files
     from master.evaluation.summary import crossing_fatigue, crossing_summary, json_safe
 
@@ -375,7 +377,8 @@ def run_job(sc: Scenario, engine, out=None, progress=None, started=None, paralle
     beside = ReferenceRun(sc, engine) if beside and parallel and sc.reference == "run" else None
     if beside is not None and not beside.started:
         beside = None
-    plots = PlotWorker(parallel) if out is not None else None  # draws the crossing's plots while the references run
+    if plots is None and out is not None:
+        plots = PlotWorker(parallel)  # draws the crossing's plots while the references run
 
     fatigue = {}  # the crossing's, evaluated once: for its plots and its summary
 
