@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from .params import N_CB, NRAMP_MAX, PARAMETERS
 
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 N_DOF = 7        # vehicle degrees of freedom [-]
 NSEG_MAX = 7     # surface segments under a tire: approach deck, 5 centre-beam tops, exit deck
 # NRAMP_MAX: sloped road pieces under a tire (vehicle_fmu/params.py, where the road's checks need it)
@@ -64,6 +64,9 @@ BLOCKS = (
     ("ACC", N_DOF, "DOF accelerations of the last evaluation"),
     ("APREV", N_DOF, "accelerations of the step before"),
     ("FB", 4, "belt displacement of each tire [m]"),
+    ("FBH", 4 * 3, "each tire's belt displacement at the last three steps taken, the newest first (4 x 3) [m]"),
+    ("NFBH", 1, "how many of them there are (0 to 3)"),
+    ("FBNOW", 1, "1 if FB is of the current time (the contact was evaluated since the last step)"),
     ("BY", 4 * N_CB, "beam displacement under each wheel (4 x 5) [m]"),
     ("BV", 4 * N_CB, "beam velocity under each wheel (4 x 5) [m/s]"),
     # results of the last evaluation

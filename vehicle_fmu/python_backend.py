@@ -48,6 +48,7 @@ class PythonBackend:
         self._use_gaps = rp.bridging > 0.0 or rp.patch_supported
         # (x0, dx, n, (left, right), slopes, 1 / dx, sloped, upper, grid) (`set_road`) or None: flat decks
         self._road = None
+        self._rough = False  # the road has a sloped cell (`_belt_guess`)
         self._write_constants()
 
     def _write_constants(self):
@@ -94,15 +95,17 @@ class PythonBackend:
         a_patch = np.empty(4)
         X, V, fb = s.X, s.V, s.fb
         beam_y, beam_v = s.beam_y.tolist(), s.beam_v.tolist()
+        guess = self._belt_guess()
         for w in range(4):
             zk = zf if w < 2 else zr
-            F, fbw, a = self.tire(w, zk, X.item(3 + w), V.item(3 + w), beam_y[w], beam_v[w], tau, fb.item(w),
+            F, fbw, a = self.tire(w, zk, X.item(3 + w), V.item(3 + w), beam_y[w], beam_v[w], tau, guess[w],
                                   F_beam[w])
             if not math.isfinite(F):
                 raise FloatingPointError(f"tire {WHEELS[w]}: non-finite contact force at t = {t!r} s")
             fb[w] = fbw
             F_tire[w] = F
             a_patch[w] = a
+        s.array[layout.OFFSET["FBNOW"]] = 1.0
         s.F_beam[...] = F_beam
         s.F_tire[:] = F_tire
         s.a_patch[:] = a_patch
@@ -110,6 +113,16 @@ class PythonBackend:
         R = np.zeros(layout.N_DOF)
         R[3:7] = F_tire - self.F_static
         s.A[:] = self.Minv * (R - self.C @ V - self.K @ X)
+
+    def _belt_guess(self):
+        """The start values of the four belt roots: the last roots, or on a rough road (one with a sloped
+        cell: there they move by more than the Newton's acceptance step from one step to the next) at
+        the first evaluation after a step, once three steps are known, the last three steps' roots
+        extrapolated, 3 f1 - 3 f2 + f3 (as vehicle_fmu/c/vehicle.c's belt_guess)."""
+        s = self.state
+        if not self._rough or s.fb_now or s.n_fb_hist < 3:
+            return s.fb.tolist()
+        return [3.0 * f1 - 3.0 * f2 + f3 for f1, f2, f3 in s.fb_hist.tolist()]
 
     def tire(self, w, zk, y_w, ydot_w, by, bv, tau, f_b_guess, F_beam_row):
         """Contact of tire w at position zk [m]: beam elevations by + bv tau (+ dh) [m], velocities bv
@@ -136,6 +149,7 @@ class PythonBackend:
         tables of `_road_level` (as vehicle_fmu/c/road_deck.c's vehicle_road_new)."""
         if road is None:
             self._road = None
+            self._rough = False
             return
         x0, dx, n, tracks = road
         slopes = tuple([(v[j + 1] - v[j]) / dx for j in range(n - 1)] for v in tracks)
@@ -154,6 +168,7 @@ class PythonBackend:
             upper.append(levels)
         grid = [x0 + j * dx for j in range(n)]  # the grid points, as the contact computes them
         self._road = (x0, dx, n, tracks, slopes, 1.0 / dx, tuple(sloped), tuple(upper), grid)
+        self._rough = sloped[0][-1] > 0.0 or sloped[1][-1] > 0.0  # a level road is the flat decks
 
     def surface(self, zk, by, bv, tau=0.0):
         """See `vehicle_fmu.model.Vehicle.surface`."""
@@ -360,6 +375,7 @@ class PythonBackend:
             s.A_prev[:] = A
             s.n_steps += 1
             s.stale = True
+            s.step_taken()
 
     def advance_span(self, n, last):
         """n steps of dt, then one of ``last`` (see `vehicle_fmu.model.Vehicle.advance_span`)."""
@@ -391,3 +407,4 @@ class PythonBackend:
             s.t_part = clock.add(s.t_part, h)
             s.h_prev = h
         s.stale = True
+        s.step_taken()

@@ -2,8 +2,9 @@
 
 Both implementations (`vehicle_fmu.python_backend`, `vehicle_fmu.compiled`) work on the same array,
 so a state saved by one restores into the other and the native FMU's variables are its offsets.
-Array views (``X``, ``V``, ``A``, ``A_prev``, ``fb``, ``beam_y``, ...) are numpy views into it, updated
-in place; the scalars (``n_steps``, ``first``, ``stale``, ``t_set``, ``t_part``, ``h_prev``) are stored
+Array views (``X``, ``V``, ``A``, ``A_prev``, ``fb``, ``fb_hist``, ``beam_y``, ...) are numpy views into it, updated
+in place; the scalars (``n_steps``, ``first``, ``stale``, ``t_set``, ``t_part``, ``h_prev``, ``n_fb_hist``,
+``fb_now``) are stored
 as doubles and read and written through the properties below.
 """
 from __future__ import annotations
@@ -15,13 +16,14 @@ from .params import N_CB
 
 _NSTEPS, _FIRST, _STALE, _TSET = L.OFFSET["NSTEPS"], L.OFFSET["FIRST"], L.OFFSET["STALE"], L.OFFSET["TSET"]
 _TPART, _HPREV = L.OFFSET["TPART"], L.OFFSET["HPREV"]
+_NFBH, _FBNOW = L.OFFSET["NFBH"], L.OFFSET["FBNOW"]
 _VIEWS = {
     # attribute: (block, shape)
     "params": ("PARAMS", None), "tires": ("TIRES", (4, L.TIRE_N)), "segs": ("SEGS", (L.NSEG_MAX, 4)),
     "F_static": ("FSTATIC", None), "x_wheels": ("XWHEELS", None), "M_diag": ("MDIAG", None),
     "Minv": ("MINV", None), "C": ("CMAT", (L.N_DOF, L.N_DOF)), "K": ("KMAT", (L.N_DOF, L.N_DOF)),
     "T": ("TMAT", (4, L.N_DOF)), "X": ("X", None), "V": ("VEL", None), "A": ("ACC", None),
-    "A_prev": ("APREV", None), "fb": ("FB", None), "beam_y": ("BY", (4, N_CB)), "beam_v": ("BV", (4, N_CB)),
+    "A_prev": ("APREV", None), "fb": ("FB", None), "fb_hist": ("FBH", (4, 3)), "beam_y": ("BY", (4, N_CB)), "beam_v": ("BV", (4, N_CB)),
     "F_beam": ("FBEAM", (4, N_CB)), "F_tire": ("FTIRE", None), "a_patch": ("APATCH", None),
     "axles": ("ZAXLES", None),
 }
@@ -89,6 +91,27 @@ class VehicleState:
     @h_prev.setter
     def h_prev(self, h):
         self.array[_HPREV] = 0.0 if h is None else h
+
+    @property
+    def n_fb_hist(self):
+        """How many steps' belt displacements ``fb_hist`` holds (0 to 3)."""
+        return int(self.array.item(_NFBH))
+
+    @property
+    def fb_now(self):
+        """``fb`` is of the current time: the contact was evaluated since the last step."""
+        return self.array.item(_FBNOW) != 0.0
+
+    def step_taken(self):
+        """A step was taken: ``fb`` (the roots at its start) joins the last steps' ``fb_hist``, and is
+        no longer of the current time (as vehicle_fmu/c/vehicle.c's roots_step)."""
+        h, a = self.fb_hist, self.array
+        h[:, 2] = h[:, 1]
+        h[:, 1] = h[:, 0]
+        h[:, 0] = self.fb
+        if a.item(_NFBH) < 3.0:
+            a[_NFBH] += 1.0
+        a[_FBNOW] = 0.0
 
     def time(self, dt):
         """Time since reset: ``n_steps dt`` plus the steps of other lengths [s] (as the C model reads it)."""

@@ -107,6 +107,7 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
                 up[j] = below[j + h] > below[j] ? below[j + h] : below[j];
         }
     }
+    road->rough = road->sloped[0][n - 1] > 0.0 || road->sloped[1][n - 1] > 0.0;
     return road;
 }
 

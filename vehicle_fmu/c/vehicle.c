@@ -134,18 +134,43 @@ int vehicle_tire(double *V, const VehicleRoad *road, int w, double zk, double y_
     return 0;
 }
 
+/* PythonBackend._belt_guess: the start values of the belt roots, the last roots or, on a rough road at the
+ * first evaluation after a step, once three steps are known, their quadratic extrapolation 3 f1 - 3 f2 + f3 */
+static void belt_guess(const double *V, const VehicleRoad *road, double guess[4])
+{
+    const double *h = V + V_FBH;
+    int extrapolate = road != NULL && road->rough && V[V_FBNOW] == 0.0 && V[V_NFBH] >= 3.0;
+    for (int w = 0; w < 4; w++)
+        guess[w] = extrapolate ? 3.0 * h[3 * w] - 3.0 * h[3 * w + 1] + h[3 * w + 2] : V[V_FB + w];
+}
+
+/* VehicleState.step_taken: the roots at the start of the step taken join the last steps' */
+static void roots_step(double *V)
+{
+    double *h = V + V_FBH;
+    for (int w = 0; w < 4; w++) {
+        h[3 * w + 2] = h[3 * w + 1];
+        h[3 * w + 1] = h[3 * w];
+        h[3 * w] = V[V_FB + w];
+    }
+    if (V[V_NFBH] < 3.0)
+        V[V_NFBH] += 1.0;
+    V[V_FBNOW] = 0.0;
+}
+
 /* PythonBackend.contact(t): contact of the four tires and the accelerations */
 int vehicle_contact(double *V, const VehicleRoad *road, double t)
 {
     double zf = V[V_ZSTART] + V[V_SPEED] * t;
     double zr = zf - V[V_WHEELBASE];
     double tau = t - V[V_TSET];
-    double F_beam[4 * N_CB], F_tire[4], a_patch[4], res[3];
+    double F_beam[4 * N_CB], F_tire[4], a_patch[4], res[3], guess[4];
     double *X = V + V_X, *Vel = V + V_VEL;
+    belt_guess(V, road, guess);
     for (int w = 0; w < 4; w++) {
         double zk = w < 2 ? zf : zr;
         int rc = vehicle_tire(V, road, w, zk, X[3 + w], Vel[3 + w], V + V_BY + N_CB * w, V + V_BV + N_CB * w, tau,
-                              V[V_FB + w], res, F_beam + N_CB * w);
+                              guess[w], res, F_beam + N_CB * w);
         if (rc) {
             V[V_ERR_TIRE] = w;
             V[V_ERR_T] = t;
@@ -162,6 +187,7 @@ int vehicle_contact(double *V, const VehicleRoad *road, double t)
         F_tire[w] = res[0];
         a_patch[w] = res[2];
     }
+    V[V_FBNOW] = 1.0;
     for (int k = 0; k < 4 * N_CB; k++)
         V[V_FBEAM + k] = F_beam[k];
     for (int w = 0; w < 4; w++) {
@@ -298,6 +324,7 @@ int vehicle_advance(double *V, const VehicleRoad *road, long n, char *msg, size_
             Ap[i] = A[i];
         V[V_NSTEPS] += 1.0;
         V[V_STALE] = 1.0;
+        roots_step(V);
     }
     return 0;
 }
@@ -337,6 +364,7 @@ static int step_of(double *V, const VehicleRoad *road, double h, char *msg, size
         V[V_HPREV] = h;
     }
     V[V_STALE] = 1.0;
+    roots_step(V);
     return 0;
 }
 

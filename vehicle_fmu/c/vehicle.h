@@ -36,6 +36,7 @@ typedef struct {
     double *grid;     /* the grid points x0 + j dx, j = 0 .. n - 1 (as the contact computed them) */
     int levels;       /* range-maximum levels, min(ROAD_LEVELS, floor(log2 n)) */
     double *sloped[2]; /* the cells before j with a slope != 0, j = 0 .. n - 1: n values each */
+    int rough;         /* 1 if a cell of either track is sloped (a level road is the flat decks') */
     double *upper[2][ROAD_LEVELS]; /* level k: the largest of v[j .. j + 2^(k+1) - 1], n - 2^(k+1) + 1 each
                                     * (ROAD_LEVELS: vehicle_fmu/layout.py) */
 } VehicleRoad;
