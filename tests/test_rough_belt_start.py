@@ -141,17 +141,19 @@ def test_c_and_python_start_from_the_same_value():
         py.set_beam(*_beams(k))
         py.advance(1)
     saved = py.get_state()
-    for now, shift in ((0.0, 0.0), (0.0, 3e-7), (1.0, 3e-7)):   # extrapolated (from a moved history), last root
+    # extrapolated (from a moved history), the last root (evaluated since the step; a count not a number)
+    for now, shift, count in ((0.0, 0.0, 3.0), (0.0, 3e-7, 3.0), (1.0, 3e-7, 3.0), (0.0, 3e-7, np.nan)):
         found = []
         for veh in (py, c):
             veh.set_state(saved)
             veh.state.fb_hist[:, 2] += shift
             veh.state.array[layout.OFFSET["FBNOW"]] = now
+            veh.state.array[layout.OFFSET["NFBH"]] = count
             veh.state.stale = True
             veh.evaluate()
             found.append(np.concatenate([veh.f_b, veh.F_tire, veh.F_beam.ravel(), veh.a_patch]))
-        assert np.array_equal(found[0], found[1]), (now, shift)
-        if shift and not now:
+        assert np.array_equal(found[0], found[1]), (now, shift, count)
+        if shift and not now and count == 3.0:
             assert not np.array_equal(found[0], unmoved)   # the history is what the start is made of
         unmoved = found[0]
 

@@ -120,7 +120,7 @@ class PythonBackend:
         the first evaluation after a step, once three steps are known, the last three steps' roots
         extrapolated, 3 f1 - 3 f2 + f3 (as vehicle_fmu/c/vehicle.c's belt_guess)."""
         s = self.state
-        if not self._rough or s.fb_now or s.n_fb_hist < 3:
+        if not self._rough or s.fb_now or not s.array.item(layout.OFFSET["NFBH"]) >= 3.0:  # (any restored value)
             return s.fb.tolist()
         return [3.0 * f1 - 3.0 * f2 + f3 for f1, f2, f3 in s.fb_hist.tolist()]
 
