@@ -65,7 +65,7 @@ def _figure(path, x_name, pts, title):
     # fixed margins, not tight_layout: the labels are known, and tight_layout draws the figure once
     # more to measure them (0.35 of a figure's 1.1 s)
     fig.subplots_adjust(left=0.045 if with_fatigue else 0.06, right=0.995, bottom=0.12, top=0.86, wspace=0.28)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, pil_kwargs={"compress_level": 1})  # as the run's plots (report._save)
     plt.close(fig)
     return path
 

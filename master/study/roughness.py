@@ -167,7 +167,7 @@ def plot_distributions(out_dir, points, ch):
         fig.suptitle(f"road roughness: {entry['profiles']} profiles" + ("" if name == "all" else f" ({name})"))
         fig.subplots_adjust(left=0.05, right=0.99, bottom=0.13, top=0.86, wspace=0.25)
         path = Path(out_dir) / ("roughness.png" if name == "all" else f"roughness_{len(paths)}.png")
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, pil_kwargs={"compress_level": 1})  # as the run's plots (report._save)
         plt.close(fig)
         paths.append(path)
     return paths
