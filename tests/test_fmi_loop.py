@@ -132,8 +132,10 @@ def test_a_stop_request_ends_the_run_after_a_chunk_with_the_points_so_far(native
 
 FAILING = """
 import json, sys
+from master.engines import pair_loop
 from master.engines.cosim import CoSimulation
 from master.inputs.scenario import build_scenario
+pair_loop.load(sys.argv[3])  # this session's library (a fresh clone's source tree has none beside its sources)
 out = {}
 for loop in ("c", "python"):
     h = CoSimulation(fmus={"vehicle": sys.argv[1], "mbej": sys.argv[2]}, time_loop=loop).run(build_scenario())
@@ -153,8 +155,9 @@ def test_a_failing_fmu_ends_the_run_with_the_python_loop_s_message_and_rows(nati
     faulty = _patched(fmus_built["mbej"], tmp_path / "faulty.fmu",
                       edit_file={slave: lambda s: s.replace("    def _advance(self, n, last, inputs):\n", inject, 1)})
     # a fresh interpreter: this one may run the intact joint slave, whose module names the patched one has
-    proc = subprocess.run([sys.executable, "-c", FAILING, str(native_fmus["fmi2"]), str(faulty)], capture_output=True,
-                          text=True, timeout=600)
+    from master.engines import pair_loop
+    proc = subprocess.run([sys.executable, "-c", FAILING, str(native_fmus["fmi2"]), str(faulty),
+                           pair_loop.status()["path"]], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     c, p = out["c"], out["python"]
