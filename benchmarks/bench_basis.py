@@ -98,21 +98,8 @@ def new_parts(model, f_cut, clock, symmetry=True):
         clock.lap("modes")
         classes.append((w2, phi, basis._reduced(C, y)))
         clock.lap("C_r")
-    w2 = np.concatenate([c[0] for c in classes])
+    w2, places, phi, _ = basis._put_together(classes, model.ndof)
     m = len(w2)
-    order = np.argsort(w2, kind="stable")
-    at = np.empty(m, dtype=np.intp)
-    at[order] = np.arange(m)
-    ends = np.cumsum([len(c[0]) for c in classes])
-    places = [at[e - len(c[0]):e] for c, e in zip(classes, ends)]
-    if len(classes) == 1:
-        phi = classes[0][1]
-    else:
-        phi = np.empty((model.ndof, m))
-        Cr = np.zeros((m, m))
-        for (_, phi_c, Cr_c), i in zip(classes, places):
-            phi[:, i] = phi_c
-            Cr[np.ix_(i, i)] = Cr_c
     clock.lap("rest")
     eigs = [(i, *basis._eig(w2_c, Cr_c)) for (w2_c, _, Cr_c), i in zip(classes, places) if len(i)]
     clock.lap("eig(A)")

@@ -59,6 +59,26 @@ def modal_basis(model, f_cut, method="auto"):
     return _keep(key, _complete(model, b))
 
 
+def _put_together(classes, ndof):
+    """The whole joint's modes from its symmetry classes' (w2, phi, C_r): (w2 (m,) ascending, the place in
+    them of each class's modes, phi (ndof, m), C_r (m, m); the class's own arrays where there is one)."""
+    w2 = np.concatenate([c[0] for c in classes])
+    m = len(w2)
+    order = np.argsort(w2, kind="stable")
+    at = np.empty(m, dtype=np.intp)
+    at[order] = np.arange(m)                       # the place in the basis of each class's modes
+    ends = np.cumsum([len(c[0]) for c in classes])
+    places = [at[e - len(c[0]):e] for c, e in zip(classes, ends)]
+    if len(classes) == 1:
+        return w2[order], places, classes[0][1], classes[0][2]
+    phi = np.empty((ndof, m))
+    Cr = np.zeros((m, m))
+    for (_, phi_c, Cr_c), i in zip(classes, places):
+        phi[:, i] = phi_c
+        Cr[np.ix_(i, i)] = Cr_c
+    return w2[order], places, phi, Cr
+
+
 def _solve(model, f_cut, method):
     """The computed part of a basis (what the cache stores): eigen-solutions and products.
 
@@ -77,23 +97,9 @@ def _solve(model, f_cut, method):
     for cls, K, M, C in _symmetry_classes(model):
         w2, y = _modes(K, M, f_cut)
         classes.append((w2, _in_dofs(cls, y), _reduced(C, y)))
-    w2 = np.concatenate([c[0] for c in classes])
+    w2, places, phi, Cr = _put_together(classes, model.ndof)
     require(len(w2) > 0, "f_cut", f_cut, "above the first natural frequency (no mode below it)", "")
     m = len(w2)
-    order = np.argsort(w2, kind="stable")
-    at = np.empty(m, dtype=np.intp)
-    at[order] = np.arange(m)                       # the place in the basis of each class's modes
-    ends = np.cumsum([len(c[0]) for c in classes])
-    places = [at[e - len(c[0]):e] for c, e in zip(classes, ends)]
-    w2 = w2[order]
-    if len(classes) == 1:
-        phi, Cr = classes[0][1], classes[0][2]
-    else:
-        phi = np.empty((model.ndof, m))
-        Cr = np.zeros((m, m))
-        for (_, phi_c, Cr_c), i in zip(classes, places):
-            phi[:, i] = phi_c
-            Cr[np.ix_(i, i)] = Cr_c
     b = {"w2": w2, "phi": phi, "Cr": Cr, "method": method, "cond_V": float("nan")}
     if method in ("auto", "diag"):
         # the state matrix of each class (in its own mode order), its eigenvalues, V in real form

@@ -151,10 +151,7 @@ def why_not(vehicle, joint, algorithm, observers):
         return f"the vehicle lacks outputs the loop reads ({', '.join(lacking)})"
     if _names(joint, "y_mon"):
         return "the joint lacks its monitor outputs (y_mon)"
-    lacking = [type(o).__name__ for o in observers if not hasattr(o, "observe_points")]
-    if lacking:
-        return f"observers that take no chunks ({', '.join(lacking)})"
-    return ""
+    return pair_loop.without_chunks(observers)
 
 
 def _names(sim, key):

@@ -131,10 +131,13 @@ def why_not(vehicle, joint, observers):
         return "the joint runs in numpy"
     if stepper.static_correction:
         return "the joint's outputs have the static correction"
+    return without_chunks(observers)
+
+
+def without_chunks(observers):
+    """Why a C loop cannot tell these observers its points ("" if each has ``observe_points``)."""
     lacking = [type(o).__name__ for o in observers if not hasattr(o, "observe_points")]
-    if lacking:
-        return f"observers that take no chunks ({', '.join(lacking)})"
-    return ""
+    return f"observers that take no chunks ({', '.join(lacking)})" if lacking else ""
 
 
 def set_rule(s, rule):

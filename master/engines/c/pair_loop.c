@@ -128,10 +128,21 @@ EXPORT const char *pair_loop_build_flags(void)
 #define FIELD(name) {#name, (int)offsetof(PairLoop, name)}
 #define RULE(name) {#name, (int)offsetof(PairLoop, rule.name)}
 
-static const struct {
+/* a struct's field and its byte offset, for the layout texts the Python side checks */
+typedef struct {
     const char *name;
     int offset;
-} FIELDS[] = {
+} Field;
+
+/* the fields " name=offset" appended to a layout text begun with k characters; the text */
+static const char *with_fields(char *text, size_t size, int k, const Field *fields, size_t n)
+{
+    for (size_t i = 0; i < n && k > 0 && (size_t)k < size; i++)
+        k += snprintf(text + k, size - k, " %s=%d", fields[i].name, fields[i].offset);
+    return text;
+}
+
+static const Field FIELDS[] = {
     FIELD(evaluate), FIELD(advance_span), FIELD(joint_step), FIELD(joint_rows), FIELD(V), FIELD(o_dt),
     FIELD(o_zstart), FIELD(o_speed), FIELD(o_wheelbase), FIELD(o_nsteps), FIELD(o_stale), FIELD(o_tset),
     FIELD(o_tpart), FIELD(o_x), FIELD(o_acc), FIELD(o_by), FIELD(o_bv), FIELD(o_fbeam), FIELD(o_ftire),
@@ -153,9 +164,7 @@ EXPORT const char *pair_loop_layout(void)
                      "acc_w=%d a_patch=%d y_mon=%d",
                      LAYOUT_VERSION, (int)sizeof(PairLoop), N_CB, ROW, COL_T, COL_ZF, COL_ZR, COL_FTIRE, COL_FBEAM,
                      COL_YW, COL_ACCW, COL_APATCH, COL_YMON);
-    for (size_t i = 0; i < sizeof FIELDS / sizeof FIELDS[0] && k > 0 && (size_t)k < sizeof text; i++)
-        k += snprintf(text + k, sizeof text - k, " %s=%d", FIELDS[i].name, FIELDS[i].offset);
-    return text;
+    return with_fields(text, sizeof text, k, FIELDS, sizeof FIELDS / sizeof FIELDS[0]);
 }
 
 /* Vehicle.t: n_steps dt + the compensated sum of the other steps [s] */
@@ -384,10 +393,7 @@ typedef struct {
 #define FFIELD(name) {#name, (int)offsetof(FmiLoop, name)}
 #define FRULE(name) {#name, (int)offsetof(FmiLoop, rule.name)}
 
-static const struct {
-    const char *name;
-    int offset;
-} FMI_FIELDS[] = {
+static const Field FMI_FIELDS[] = {
     FFIELD(vehicle), FFIELD(joint), FFIELD(joint_out), FFIELD(vehicle_in), FFIELD(vehicle_out), FFIELD(joint_in),
     FFIELD(sigma), FFIELD(beam_src), FFIELD(o_fbeam), FFIELD(o_ftire), FFIELD(o_zf), FFIELD(o_zr), FFIELD(o_ymon),
     FFIELD(n_sigma), FFIELD(sigma_limit), FFIELD(extrapolation), FFIELD(h), FFIELD(n_total), FRULE(far),
@@ -402,9 +408,7 @@ EXPORT const char *fmi_loop_layout(void)
 {
     static char text[2048];
     int k = snprintf(text, sizeof text, "version=%d size=%d nf=%d", FMI_LAYOUT_VERSION, (int)sizeof(FmiLoop), NF);
-    for (size_t i = 0; i < sizeof FMI_FIELDS / sizeof FMI_FIELDS[0] && k > 0 && (size_t)k < sizeof text; i++)
-        k += snprintf(text + k, sizeof text - k, " %s=%d", FMI_FIELDS[i].name, FMI_FIELDS[i].offset);
-    return text;
+    return with_fields(text, sizeof text, k, FMI_FIELDS, sizeof FMI_FIELDS / sizeof FMI_FIELDS[0]);
 }
 
 static int fmi_get(const FmiSide *f, const FmiBuf *b)
