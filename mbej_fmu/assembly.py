@@ -17,7 +17,6 @@ Array conventions used throughout
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from . import hermite, welds
 from .params import N_CB, MBEJParams
@@ -107,6 +106,7 @@ class MBEJModel:
             C[d, d] += p.c2
         if p.zeta_s > 0:
             # steel damping: C_s = M Phi diag(2 zeta_s omega) Phi^T M (Phi mass-normalised)
+            import scipy.linalg as sla
             w2, phi = sla.eigh(K, M)
             mphi = M @ phi
             C += (mphi * (2 * p.zeta_s * np.sqrt(w2))) @ mphi.T
@@ -185,6 +185,7 @@ class MBEJModel:
 
     def static_solve(self, F, x):
         """Static displacement (ndof,) [m, rad] under downward forces F (p, N_CB) [N] at x (p,) [m]."""
+        import scipy.linalg as sla
         if self._chol is None:
             self._chol = sla.cho_factor(self.K)
         b = self.load_vector(F, x)
@@ -196,13 +197,15 @@ class MBEJModel:
     def static_solve_columns(self, x):
         """``K^-1 L^T`` (ndof, N_CB p): the static displacement under a unit upward force on each CB at
         each position x (p,) [m], columns in `load_vector`'s row order (CB-major): one solve with all
-        of them at once (a fifth of the time of as many single solves)."""
-        if self._chol is None:
-            self._chol = sla.cho_factor(self.K)
-        return sla.cho_solve(self._chol, self.influence(x).T, check_finite=False)
+        of them at once (a fifth of the time of as many single solves).  numpy's LU solve, not
+        scipy's Cholesky: this is the static reference's one full solve (its check of the modal
+        truncation), and the import of scipy.linalg (0.16 s) was a tenth of a warm ``run``; the
+        two agree to 1.2e-12 of the largest value."""
+        return np.linalg.solve(self.K, self.influence(x).T)
 
     def natural_frequencies(self, n):
         """The n lowest undamped natural frequencies (n,) [Hz] (``scipy.linalg.eigh(K, M)``)."""
+        import scipy.linalg as sla
         w2 = sla.eigh(self.K, self.M, eigvals_only=True, subset_by_index=[0, n - 1])
         return np.sqrt(w2) / (2 * np.pi)
 

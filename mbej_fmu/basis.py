@@ -9,8 +9,6 @@ function of the joint's parameters only.  :func:`modal_basis` computes each once
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
-from scipy.linalg import lapack
 
 from cosim_common.blas_threads import single_blas_thread
 from cosim_common.parameters import one_of, require
@@ -192,6 +190,7 @@ def _invariant(perm, sign, a, rows, cols, values, scale, rtol):
 
 def _eig(w2, Cr):
     """Eigenvalues, V and V's real form (`_real_form`) of the state matrix of (w2, Cr)."""
+    import scipy.linalg as sla
     lam, V = sla.eig(_state_matrix(w2, Cr), check_finite=False, overwrite_a=True)
     return (lam, V, *_real_form(lam, V))
 
@@ -238,6 +237,7 @@ def _modes(K, M, f_cut):
     The same modes to round-off, a mode to its sign (and to a rotation inside a degenerate pair,
     which the reduced model does not see); benchmarks/bench_basis.py measures the parts.
     """
+    from scipy.linalg import lapack
     n = len(M)
     L, info = lapack.dpbtrf(_lower_band(M), lower=1)
     if info != 0:
@@ -314,6 +314,7 @@ def _real_form(lam, V):
 def _singular_values(R, pair):
     """V's singular values, descending, from its real form (`_real_form`): those of ``Rs = V U``
     (``np.linalg.cond(V)`` is the first over the last)."""
+    import scipy.linalg as sla
     if pair is None:
         return np.linalg.svd(R, compute_uv=False)
     Rs = R.copy()
@@ -325,6 +326,7 @@ def _inverse_of_real_form(R, pair):
     """``V^-1`` (2m, 2m) complex from V's real form (`_real_form`): ``V^-1 = U Rs^-1 = T R^-1`` with
     ``T = [[1, -1j], [1, 1j]] / 2`` on each pair, i.e. a pair's rows are ``(r_k -+ 1j r_{k+1}) / 2``
     from R^-1's rows r."""
+    import scipy.linalg as sla
     if pair is None:
         return np.linalg.inv(R)
     Ri = sla.inv(R, check_finite=False)

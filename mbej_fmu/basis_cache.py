@@ -13,7 +13,8 @@ Key (:func:`key_text`).  Everything the stored numbers depend on: every joint pa
 in an FMU their text with the build's module names taken out, so that an FMU and the source tree
 share a basis), the numpy and scipy versions, and the BLAS libraries' kind, version and CPU kernel
 (OpenBLAS picks its kernel by the CPU, each with its own summation order: a basis from one CPU
-type differs from another's in the last bits, and a cache folder may be shared between machines).
+type differs from another's in the last bits, and a cache folder may be shared between machines;
+scipy's by its build's BLAS, `_blas`).
 The basis is always computed on one BLAS thread (`basis.modal_basis`: with two threads the bits
 differ), so the caller's thread setting is not part of it.  The file is named by a digest of the
 key and holds the key itself, which is compared on reading.
@@ -101,15 +102,29 @@ _BLAS = None  # the BLAS fingerprint, found on first use
 
 
 def _blas():
+    """The BLAS fingerprint: kind, version and CPU kernel of each BLAS library loaded but scipy's
+    own, and scipy's build-time BLAS (name, version).  Not scipy's runtime library: it is loaded
+    with scipy.linalg, which a run reading its basis from here no longer imports (0.16 s), so
+    listing it made the key depend on the order of the imports (a process that had not imported it
+    looked for another file).  Its kernel is chosen by the same CPU detection as numpy's (both
+    OpenBLAS), and its version is fixed by scipy's."""
     global _BLAS
     if _BLAS is None:
         try:
             from threadpoolctl import threadpool_info
+            scipy_dir = os.path.dirname(os.path.abspath(scipy.__file__))
+            own = (scipy_dir + os.sep, scipy_dir + ".libs" + os.sep)
             _BLAS = sorted((d.get("internal_api"), d.get("version"), d.get("architecture"))
-                           for d in threadpool_info() if d.get("user_api") == "blas")
+                           for d in threadpool_info() if d.get("user_api") == "blas"
+                           and not os.path.abspath(d.get("filepath", "")).startswith(own))
         except Exception:  # noqa: BLE001 (threadpoolctl absent or failing: the machine instead)
             _BLAS = [("unknown BLAS", platform.machine(), platform.processor(),
                       os.environ.get("OPENBLAS_CORETYPE", ""))]
+        try:
+            built = scipy.__config__.CONFIG["Build Dependencies"]["blas"]
+            _BLAS.append(("scipy's", str(built.get("name")), str(built.get("version"))))
+        except (AttributeError, KeyError, TypeError):
+            _BLAS.append(("scipy's", "unknown", ""))
     return _BLAS
 
 

@@ -13,6 +13,9 @@ paths (feedthrough from ``x_<W>``, applied lazily before a getReal).
 from __future__ import annotations
 
 import numpy as np
+# with the slave, not at its first use (the stepper's, lazy for the master's sake): its OpenBLAS is then
+# loaded when the FMU's BLAS guard looks the libraries up at instantiation (cosim_common/blas_threads.py)
+import scipy.linalg  # noqa: F401
 
 from cosim_common.parameters import in_range, positive, require
 # pythonfmu's wrapper finds the slave class by the text "class X(Fmi2Slave):", hence the name

@@ -8,7 +8,6 @@ verification: ``mbej_fmu/README.md``.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from cosim_common import clock
 from cosim_common.parameters import positive, require
@@ -130,6 +129,7 @@ class ModalStepper:
         aug = np.zeros((3 * m, 3 * m))
         aug[:2 * m, :2 * m] = self._A
         aug[m:2 * m, 2 * m:] = np.eye(m)
+        import scipy.linalg as sla  # here: its import is 0.16 s, and a run's master needs no stepper
         E = sla.expm(aug * h)
         return E[:2 * m, :2 * m], E[:2 * m, 2 * m:]
 
@@ -160,6 +160,7 @@ class ModalStepper:
         # monitor, columns wheel forces; used only with static_correction=True
         Lw_full = self._rows_wi(x_wheels)
         Lo_full = np.vstack([Lw_full, self._rows_wi([self._x_monitor])])
+        import scipy.linalg as sla
         if self.model._chol is None:
             self.model._chol = sla.cho_factor(self.model.K)
         Kinv_Lt = sla.cho_solve(self.model._chol, Lw_full.T)
