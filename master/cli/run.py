@@ -64,7 +64,7 @@ def cmd_run(args):
     if args.out is not None:
         check_output_dir(args.out)  # an empty --out is refused, not taken for none
     parallel = spare_core()  # decided once, for the plan and the run
-    # the plot worker started now: its interpreter and matplotlib (~0.8 s) load while the plan, the FMUs'
+    # the plot worker started now (forked: matplotlib's import, ~0.45 s) while the plan, the FMUs'
     # freshness and the crossing run, not after; closed by run_job, or below if the command ends before it
     plots = PlotWorker(parallel) if args.out is not None and not args.dry_run else None
     try:

@@ -90,19 +90,46 @@ def _attempt(out, written, failed, what, fn, *args):
     return result
 
 
-def plot_files(out_dir, history, scenario, fatigue):
+# the plot worker's figures in two halves of about the same cost (drawn in two processes, `plot_files_in_two`;
+# ~0.45 s each for the basic crossing)
+HALVES = (("tire_loads", "wheels", "beam_contact_forces"),
+          ("beam_displacements", "fatigue_damage", "fatigue_governing_stress"))
+
+
+def plot_files(out_dir, history, scenario, fatigue, figures=None):
     """The crossing's plots into ``out_dir`` (`report.plot_crossing`, and `report.plot_fatigue` with a
-    fatigue result): returns (paths written, [(what, reason)] not written)."""
+    fatigue result; ``figures``: only these of their names): returns (paths written, [(what,
+    reason)] not written)."""
     from master.evaluation import report
 
     written, failed = [], []
     if len(history.t) > 1:
         title = f"{scenario.speed_kmh:g} km/h, B = {scenario.joint.B * 1e3:g} mm"
-        _attempt(out_dir, written, failed, "plots", report.plot_crossing, Path(out_dir), history, scenario.W, title)
-        if fatigue is not None:
+        crossing = [f for f in report.CROSSING_FIGURES if figures is None or f in figures]
+        if crossing:
+            _attempt(out_dir, written, failed, "plots", report.plot_crossing, Path(out_dir), history, scenario.W,
+                     title, crossing)
+        tired = [f for f in report.FATIGUE_FIGURES if figures is None or f in figures]
+        if fatigue is not None and tired:
             _attempt(out_dir, written, failed, "fatigue plots", report.plot_fatigue, Path(out_dir), history, fatigue,
-                     title)
+                     title, tired)
     return written, failed
+
+
+def plot_files_in_two(out_dir, history, scenario, fatigue):
+    """`plot_files`, its `HALVES` drawn at once in this process and a forked child of it
+    (`side.ForkedCall`; in this process after the first half where none can be forked): the plot
+    worker's figures on both cores once the command's own work is done (the basic crossing's six,
+    0.95 s in one process).  The same files and answer as `plot_files`."""
+    from master.evaluation import report
+    from master.process import side as side_process
+
+    second = side_process.ForkedCall(plot_files, out_dir, history, scenario, fatigue, HALVES[1])
+    written, failed = plot_files(out_dir, history, scenario, fatigue, HALVES[0])
+    more, more_failed = second.result()
+    order = {name: k for k, name in enumerate((*report.CROSSING_FIGURES, *report.FATIGUE_FIGURES))}
+    written = sorted([*written, *more], key=lambda p: order.get(Path(p).stem, len(order)))
+    return written, [*failed, *(f for f in more_failed if f not in failed)]
 
 
 def _plot_worker_init():
@@ -112,11 +139,13 @@ def _plot_worker_init():
 
 
 class PlotWorker:
-    """The crossing's plots drawn in a second process while this one runs the references (the
-    plots take ~1.5 s, about as long as the references; on two cores they overlap): started with
-    the command (`side.start`: its interpreter and matplotlib load while the crossing
-    runs), given the crossing when it is done (`submit`), waited for at the end (`result`).  Where
-    a process cannot be started (or no CPU is free for it) the plots are drawn here, at `result`."""
+    """The crossing's plots drawn in a second process while this one runs the references (six
+    figures, ~0.95 s in one process): started with the command (`side.start`, forked where it can
+    be, `side.fork_safe`: with this process's modules, matplotlib alone to import while the
+    crossing runs), given the crossing when it is done (`submit`: drawn in two halves, the second
+    in a child forked from the worker, `plot_files_in_two`, so that both cores draw once the
+    references are done), waited for at the end (`result`).  Where a process cannot be started (or
+    no CPU is free for it) the plots are drawn here, at `result`."""
 
     def __init__(self, parallel=None):
         """``parallel``: draw in a second process (default: where a CPU is free for it,
@@ -126,7 +155,7 @@ class PlotWorker:
         self._future = self._args = None
         if parallel is None:
             parallel = side_process.spare_core()
-        self._pool = side_process.start(_plot_worker_init)[0] if parallel else None
+        self._pool = side_process.start(_plot_worker_init, fork=True)[0] if parallel else None
 
     def submit(self, out_dir, history, scenario, fatigue):
         """Draw the plots of ``history`` (the crossing) into ``out_dir``."""
@@ -137,7 +166,7 @@ class PlotWorker:
             pass  # write_run_files says why
         if self._pool is not None:
             try:
-                self._future = self._pool.submit(plot_files, *self._args)
+                self._future = self._pool.submit(plot_files_in_two, *self._args)
             except RuntimeError:  # the pool broke (its process died): draw here
                 self._future = None
 

@@ -160,12 +160,16 @@ def _save(fig, path, left, bottom, top, right=0.98, hspace=None):
     plt.close(fig)
 
 
-def plot_crossing(out_dir, h: History, W, title=""):
+CROSSING_FIGURES = ("tire_loads", "wheels", "beam_displacements", "beam_contact_forces")
+FATIGUE_FIGURES = ("fatigue_damage", "fatigue_governing_stress")
+
+
+def plot_crossing(out_dir, h: History, W, title="", figures=CROSSING_FIGURES):
     """Plots against vehicle position: tire loads with the joint marked, wheel displacements and
-    accelerations, centre-beam displacements, contact force on each centre beam.  Returns paths."""
+    accelerations, centre-beam displacements, contact force on each centre beam; ``figures``: those
+    of `CROSSING_FIGURES` to draw (each is ``<name>.png``).  Returns paths."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
     paths = []
@@ -174,6 +178,19 @@ def plot_crossing(out_dir, h: History, W, title=""):
     def joint(ax):
         ax.axvspan(0.0, W, color="0.85", zorder=0, label="joint")
 
+    if "tire_loads" in figures:
+        _tire_loads(out_dir, h, W, title, paths, joint, z_of)
+    if "wheels" in figures:
+        _wheels(out_dir, h, W, paths, joint, z_of)
+    if "beam_displacements" in figures:
+        _beam_displacements(out_dir, h, paths)
+    if "beam_contact_forces" in figures:
+        _beam_contact_forces(out_dir, h, paths)
+    return paths
+
+
+def _tire_loads(out_dir, h, W, title, paths, joint, z_of):
+    import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8, 4.5))
     joint(ax)
     for k, w in enumerate(WHEELS):
@@ -186,6 +203,9 @@ def plot_crossing(out_dir, h: History, W, title=""):
     paths.append(out_dir / "tire_loads.png")
     _save(fig, paths[-1], left=0.08, bottom=0.11, top=0.93)
 
+
+def _wheels(out_dir, h, W, paths, joint, z_of):
+    import matplotlib.pyplot as plt
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for k, w in enumerate(WHEELS):
         axes[0].plot(z_of[k], h.y_w[:, k] * 1e3, label=w, lw=1, ls=WHEEL_STYLE[w])
@@ -200,6 +220,9 @@ def plot_crossing(out_dir, h: History, W, title=""):
     paths.append(out_dir / "wheels.png")
     _save(fig, paths[-1], left=0.09, bottom=0.08, top=0.98, hspace=0.06)
 
+
+def _beam_displacements(out_dir, h, paths):
+    import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i in range(N_CB):
         ax.plot(h.t, -h.y_mon[:, i] * 1e3, label=f"CB{i + 1}", lw=1)
@@ -209,6 +232,9 @@ def plot_crossing(out_dir, h: History, W, title=""):
     paths.append(out_dir / "beam_displacements.png")
     _save(fig, paths[-1], left=0.095, bottom=0.11, top=0.98)
 
+
+def _beam_contact_forces(out_dir, h, paths):
+    import matplotlib.pyplot as plt
     fig, axes = plt.subplots(N_CB, 1, figsize=(8, 9), sharex=True)
     for i in range(N_CB):
         for k, w in enumerate(WHEELS):
@@ -219,25 +245,35 @@ def plot_crossing(out_dir, h: History, W, title=""):
     fig.suptitle("Contact force on each centre beam")
     paths.append(out_dir / "beam_contact_forces.png")
     _save(fig, paths[-1], left=0.09, bottom=0.06, top=0.95, hspace=0.08)
+
+
+def plot_fatigue(out_dir, h: History, fat, title="", figures=FATIGUE_FIGURES):
+    """Heat map (CB x crossbeam) of the damage per crossing, and the stress history of the
+    governing weld; ``figures``: those of `FATIGUE_FIGURES` to draw.  Returns the paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+
+    out_dir = Path(out_dir)
+    paths = []
+    g = fat["governing"]
+    if "fatigue_damage" in figures:
+        paths.append(_fatigue_damage(out_dir, fat, g, title))
+    if "fatigue_governing_stress" in figures:
+        paths.append(_governing_stress(out_dir, h, g))
     return paths
 
 
-def plot_fatigue(out_dir, h: History, fat, title=""):
-    """Heat map (CB x crossbeam) of the damage per crossing, and the stress history of the
-    governing weld.  Returns the paths."""
-    import matplotlib
-    matplotlib.use("Agg")
+def _fatigue_damage(out_dir, fat, g, title):
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
     from matplotlib.patches import Patch
 
-    out_dir = Path(out_dir)
     dmg = np.array(fat["damage"])                     # (n_xb, 5)
     fig, ax = plt.subplots(figsize=(8, 3.8))
     positive = dmg[dmg > 0]
     if positive.size:
-        cmap = plt.get_cmap("magma_r").copy()
-        cmap.set_bad("0.85")   # a weld with no damage (a log scale has no 0): grey, and said in the legend
+        # a weld with no damage (a log scale has no 0): grey, and said in the legend
+        cmap = plt.get_cmap("magma_r").with_extremes(bad="0.85")
         im = ax.imshow(np.ma.masked_less_equal(dmg.T, 0.0), aspect="auto", origin="lower", cmap=cmap,
                        norm=LogNorm(vmin=max(positive.min(), positive.max() * 1e-6), vmax=positive.max()))
         fig.colorbar(im, ax=ax, label="damage per crossing [-]")
@@ -250,18 +286,21 @@ def plot_fatigue(out_dir, h: History, fat, title=""):
     ax.set_xticks(range(dmg.shape[0]), [str(j + 1) for j in range(dmg.shape[0])])
     ax.set_yticks(range(dmg.shape[1]), [f"CB{i + 1}" for i in range(dmg.shape[1])])
     ax.set_xlabel("crossbeam (support bar)")
-    g = fat["governing"]
     ax.plot(g["xb"] - 1, g["cb"] - 1, "o", mfc="none", mec="tab:blue", ms=14)
     ax.set_title(f"Weld damage per crossing {title}")
-    paths = [out_dir / "fatigue_damage.png"]
-    _save(fig, paths[-1], left=0.08, right=1.0, bottom=0.13, top=0.92)
+    path = out_dir / "fatigue_damage.png"
+    _save(fig, path, left=0.08, right=1.0, bottom=0.13, top=0.92)
+    return path
 
+
+def _governing_stress(out_dir, h, g):
+    import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(h.t, h.sigma[:, g["xb"] - 1, g["cb"] - 1] / 1e6, lw=1)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("nominal weld stress [MPa, tension +]")
     ax.set_title(f"Governing weld XB {g['xb']} / CB {g['cb']}: range {g['max_stress_range'] / 1e6:.1f} MPa")
     ax.grid(True, lw=0.3)
-    paths.append(out_dir / "fatigue_governing_stress.png")
-    _save(fig, paths[-1], left=0.09, bottom=0.12, top=0.92)
-    return paths
+    path = out_dir / "fatigue_governing_stress.png"
+    _save(fig, path, left=0.09, bottom=0.12, top=0.92)
+    return path

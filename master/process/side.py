@@ -1,7 +1,8 @@
 """Processes beside the command's: the crossing's plots (`outputs.PlotWorker`), the reference run
 (`job.ReferenceRun`), a study's workers (`study.executors.PoolExecutor`).
 
-`pool` gives a process pool, spawned (no forked FMUs, threads or BLAS state), whose workers ignore
+`pool` gives a process pool, spawned (no forked FMUs, threads or BLAS state), or forked where asked
+and safe (`fork_safe`: Linux, this process on its main thread alone), whose workers ignore
 SIGINT from their first instruction (a terminal's Ctrl-C reaches the whole process group: the
 command decides what Ctrl-C does, and a worker stopped in its imports would print a traceback),
 run BLAS on one thread (their products are small; threads would fight over the cores) and end
@@ -9,7 +10,8 @@ when their parent ends, however it ends (`die_with_parent`: SIGKILL too).  They 
 command's temporary root (`master.process.tempdirs`), the basis cache and its compiled kernels
 (`kernel_choices`: a worker computing with another kernel than its parent gives other last
 bits).  `start` is a one-worker pool with its first task; `stop` ends a pool without waiting for
-it.
+it.  `ForkedCall` computes a function in a forked child of a worker while the worker does other
+work (the plot worker's figures drawn on both cores).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import threading
 import time
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+WATCH_THREAD = "mbej-parent-watch"
 
 
 def die_with_parent(parent_pid):
@@ -43,7 +46,7 @@ def die_with_parent(parent_pid):
             if os.getppid() != parent_pid:
                 os._exit(1)
 
-    threading.Thread(target=watch, name="mbej-parent-watch", daemon=True).start()
+    threading.Thread(target=watch, name=WATCH_THREAD, daemon=True).start()
 
 
 # the physics' compiled kernels, and the monolithic engine's C time loop (a worker without it would run
@@ -85,14 +88,28 @@ def _use_kernels(choices):
         mod.set_default(want)
 
 
-def worker_init(parent_pid=None, then=None, args=(), kernels=()):
+def worker_init(parent_pid=None, then=None, args=(), kernels=(), forked=False):
     """A worker process: SIGINT ignored, its parent's life, one BLAS thread, its parent's compiled
-    kernels (`kernel_choices`), then ``then(*args)``."""
+    kernels (`kernel_choices`), then ``then(*args)``.  ``forked``: the stop signals' handlers
+    the command installed (`interrupt.install`: SIGTERM raising KeyboardInterrupt) put back to the
+    default, as a spawned worker has them (the pool's terminate must end the worker), and the
+    command's ``--out`` lock let go (`study.lock`: an flock is shared with a forked child)."""
     import signal
 
     from threadpoolctl import threadpool_limits
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if forked:
+        from master.process.interrupt import OTHER_STOPS
+        for sig in OTHER_STOPS:
+            signal.signal(sig, signal.SIG_DFL)
+        held = getattr(sys.modules.get("master.study.lock"), "_HELD", {})
+        for fd, _ in held.values():  # the command's --out lock is the command's: a worker would hold it on
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        held.clear()
     if parent_pid is not None:
         die_with_parent(parent_pid)
     threadpool_limits(limits=1)
@@ -146,11 +163,88 @@ def spare_core():
     return load <= n - 1
 
 
-def pool(workers, then=None, args=()):
+def fork_safe():
+    """Whether a worker may be forked from this process rather than spawned: on Linux (macOS's
+    system libraries are not fork-safe, Windows has no fork) and with this thread the process's only
+    Python thread but a worker's parent watch (`die_with_parent`: it only sleeps; a thread holding
+    a lock at the fork would leave the child's copy locked; BLAS's own threads are OpenBLAS's,
+    which re-makes them after a fork).  A forked worker starts with this process's modules imported
+    (a plot worker ready 0.4 s sooner: no interpreter, numpy or master modules to load)."""
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        return False
+    here = threading.current_thread()
+    return all(t is here or t.name == WATCH_THREAD for t in threading.enumerate())
+
+
+class ForkedCall:
+    """``fn(*args)`` computed in a forked child of this process while the caller goes on; `result`
+    returns it.  The child lives as long as this process (`die_with_parent`), ignores SIGINT as a
+    worker does, and hands its result back pickled through a pipe.  Where no child can be forked
+    (`fork_safe`), or the child fails in any way (an exception, a signal, a result that does not
+    pickle), `result` computes ``fn(*args)`` here: the same answer, or the same failure, as a call
+    in this process.  For a pure function of its arguments whose side effects are files (the plot
+    worker's figures)."""
+
+    def __init__(self, fn, *args):
+        import signal
+
+        self._call, self._pid, self._fd = (fn, args), None, None
+        if not fork_safe():
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        parent = os.getpid()
+        try:
+            r, w = os.pipe()
+        except OSError:
+            return
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(r)
+            os.close(w)
+            return
+        if pid == 0:  # the child: its result or nothing, then out without the parent's exit handlers
+            status = 1
+            try:
+                os.close(r)
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                die_with_parent(parent)
+                import pickle
+                data = pickle.dumps(fn(*args))
+                with os.fdopen(w, "wb") as out:
+                    out.write(data)
+                status = 0
+            finally:
+                os._exit(status)
+        os.close(w)
+        self._pid, self._fd = pid, r
+
+    def result(self):
+        """``fn(*args)``: the child's, or computed here if it had none."""
+        if self._pid is not None:
+            import pickle
+
+            with os.fdopen(self._fd, "rb") as pipe:
+                data = pipe.read()
+            _, status = os.waitpid(self._pid, 0)
+            self._pid = None
+            if status == 0:
+                try:
+                    return pickle.loads(data)
+                except Exception:  # noqa: BLE001 - a result that does not unpickle: computed here
+                    pass
+        fn, args = self._call
+        return fn(*args)
+
+
+def pool(workers, then=None, args=(), fork=False):
     """A pool of ``workers`` spawned processes (`worker_init`, then ``then(*args)``), all started
     now with SIGINT ignored meanwhile, so that it is ignored in each worker from its first
     instruction on (an ignored signal survives exec; the pool spawns its workers lazily, at the
-    submits, where the caller's handler would not be).  Raises what starting a process raises."""
+    submits, where the caller's handler would not be).  ``fork``: forked instead where `fork_safe`
+    (for a worker started before any FMU is loaded: it inherits this process's memory).  Raises
+    what starting a process raises."""
     import multiprocessing
     import signal
     from concurrent.futures import ProcessPoolExecutor
@@ -161,9 +255,12 @@ def pool(workers, then=None, args=()):
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     executor = None
+    forked = fork and fork_safe()
     try:
-        executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=worker_init, initargs=(os.getpid(), then, args, kernel_choices()))
+        executor = ProcessPoolExecutor(max_workers=workers,
+                                       mp_context=multiprocessing.get_context("fork" if forked else "spawn"),
+                                       initializer=worker_init,
+                                       initargs=(os.getpid(), then, args, () if forked else kernel_choices(), forked))
         for _ in range(workers):  # each submit spawns a worker while none is idle yet
             executor.submit(int)
         return executor
@@ -176,13 +273,13 @@ def pool(workers, then=None, args=()):
             signal.signal(signal.SIGINT, previous)
 
 
-def start(then=None, args=(), first=None, first_args=()):
+def start(then=None, args=(), first=None, first_args=(), fork=False):
     """A one-worker `pool` whose worker is initialised with ``then(*args)``, and ``first(*first_args)``
     submitted to it at once (its future is returned with the pool; ``first`` None: nothing more,
-    the worker's start-up then overlaps the caller's work).  Returns (pool, future), or (None,
-    None) where no process can be started."""
+    the worker's start-up then overlaps the caller's work; ``fork`` as `pool`'s).  Returns (pool,
+    future), or (None, None) where no process can be started."""
     try:
-        executor = pool(1, then, args)
+        executor = pool(1, then, args, fork)
     except (OSError, RuntimeError, ImportError):
         return None, None
     try:
