@@ -202,3 +202,25 @@ def test_the_master_of_a_run_reads_its_basis_without_scipy_linalg():
         print("scipy.linalg" in sys.modules)
     """)
     assert again.split()[-1] == "False"
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: every BLAS runs one thread anyway")
+def test_a_blas_library_loaded_inside_the_command_runs_one_thread_too():
+    """scipy's OpenBLAS, loaded with scipy.linalg inside `one_blas_thread` (the command's, the
+    monolithic engine's), runs one thread; threadpoolctl's limit alone left it on every core (a
+    study's Cholesky factorisations 5x slower on two workers).  The variables are put back after."""
+    out = _python("""
+        import json, os
+        for v in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+            os.environ.pop(v, None)
+        import numpy
+        from threadpoolctl import threadpool_info, threadpool_limits
+        from master.process.side import one_blas_thread
+        with one_blas_thread():
+            import scipy.linalg
+        scipy_libs = [d["num_threads"] for d in threadpool_info() if "scipy" in d["filepath"].split("site-packages")[-1][:12]]
+        print(json.dumps({"scipy": scipy_libs, "env": os.environ.get("OPENBLAS_NUM_THREADS")}))
+    """)
+    got = json.loads(out)
+    assert got["env"] is None
+    assert got["scipy"] and set(got["scipy"]) == {1}, got

@@ -74,22 +74,22 @@ def _main(argv):
         print(f"mbej-cosim: error: {too_low}", file=sys.stderr)
         return 1
     try:
-        from threadpoolctl import threadpool_limits
-
         from cosim_common.ckernel import BuildError
         from cosim_common.parameters import ParameterError
 
         from master.coupling.simulator import InterfaceError
 
         from master.process import tempdirs
+        from master.process.side import one_blas_thread
 
         tempdirs.sweep()  # the temporary folders of commands that died without removing them (SIGKILL)
         args = make_parser().parse_args(argv)
         try:
             check_environment()  # a bogus MBEJ_JOINT_KERNEL / MBEJ_VEHICLE_KERNEL, before anything is loaded
             # the products are small (tens to hundreds of rows): BLAS threads never pay and fight over
-            # the cores with a process pool or with FMUs hosted in this process
-            with threadpool_limits(limits=1):
+            # the cores with a process pool or with FMUs hosted in this process (the libraries loaded
+            # later too: scipy's, with scipy.linalg)
+            with one_blas_thread():
                 return args.handler(args)
         except (ParameterError, InterfaceError) as exc:  # bad input or an FMU of another interface
             print(f"mbej-cosim: error: {exc}{as_given(exc, args)}", file=sys.stderr)

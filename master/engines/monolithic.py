@@ -29,20 +29,20 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
-from threadpoolctl import threadpool_limits
 
-from mbej_fmu.model import MBEJModel, modal_stepper
+from mbej_fmu.model import modal_stepper
 from vehicle_fmu.model import Vehicle
 
+from master.process.side import one_blas_thread
 from master.coupling.algorithms import Jacobi
 from master.engines import pair_loop
+from master.engines.joint_models import model_of
 from master.engines.far_steps import far_step_limits
 from master.coupling.crossing import far_multiple, simulate
 from master.engines.inprocess import JointSimulator, VehicleSimulator
 from master.coupling.history import History
 from master.inputs.scenario import Scenario
 
-_MODEL_CACHE = OrderedDict()
 _STEPPER_CACHE = OrderedDict()
 # least recently used out: a study's worker meets each joint and wheel path many times
 # (`master.study.execute` orders a study's crossings so that those of one joint follow each other);
@@ -65,7 +65,7 @@ def _cached(cache, key, make):
 def joint_model(sc: Scenario):
     """The assembled joint model of a scenario (cached per joint parameters: assembly and the
     eigen-solution are the expensive part and depend on nothing else)."""
-    return _cached(_MODEL_CACHE, sc.joint, lambda: MBEJModel(sc.joint))
+    return model_of(sc.joint)
 
 
 def joint_stepper(sc: Scenario):
@@ -125,7 +125,7 @@ class Monolithic:
         correction), else the Python loop of the co-simulation (`master.coupling.crossing.simulate`).
         ``time_loop`` "python" always takes the Python loop, "c" the C loop or a RuntimeError saying why
         not; None or "auto" (default: ``$MBEJ_PAIR_LOOP``, else auto) the C loop where it can."""
-        with threadpool_limits(limits=1):
+        with one_blas_thread():  # (scipy's BLAS too, loaded with the stepper's scipy.linalg)
             t0 = time.perf_counter()
             vehicle, joint = VehicleSimulator(make_vehicle(sc)), JointSimulator(joint_stepper(sc))
             setup = time.perf_counter() - t0

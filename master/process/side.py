@@ -15,6 +15,7 @@ work (the plot worker's figures drawn on both cores).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -22,6 +23,31 @@ import time
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 WATCH_THREAD = "mbej-parent-watch"
+# read by a BLAS library when it loads: scipy's OpenBLAS loads with scipy.linalg, which the master's
+# modules import only where they use it, after threadpoolctl's limit has been set on those loaded then
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """BLAS on one thread for the block: the libraries loaded now (``threadpool_limits``) and
+    those loaded meanwhile (`BLAS_THREAD_VARIABLES` set to 1, put back afterwards).  With the
+    limit alone, scipy's OpenBLAS, loaded later, ran on every core: a study's two workers and the
+    command each ran 2 BLAS threads, and a 1070-DOF Cholesky factorisation took 100 ms instead of
+    20 (``study all --monolithic``: 15-17 s of CPU on 2 workers, 11 s with one thread)."""
+    from threadpoolctl import threadpool_limits
+
+    before = {v: os.environ.get(v) for v in BLAS_THREAD_VARIABLES}
+    os.environ.update({v: "1" for v in BLAS_THREAD_VARIABLES})
+    try:
+        with threadpool_limits(limits=1):
+            yield
+    finally:
+        for v, value in before.items():
+            if value is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = value
 
 
 def die_with_parent(parent_pid):
@@ -112,6 +138,7 @@ def worker_init(parent_pid=None, then=None, args=(), kernels=(), forked=False):
         held.clear()
     if parent_pid is not None:
         die_with_parent(parent_pid)
+    os.environ.update({v: "1" for v in BLAS_THREAD_VARIABLES})  # and the libraries it loads later (one_blas_thread)
     threadpool_limits(limits=1)
     _use_kernels(kernels)
     if then is not None:

@@ -97,11 +97,10 @@ class Crossing:
 
 def static_deflections(sc: Scenario):
     """The static reference y_s of the scenario: {"front": (5,), "rear": (5,)} [m, down +]."""
-    from threadpoolctl import threadpool_limits
-
     from master.engines.static_reference import static_reference
+    from master.process.side import one_blas_thread
 
-    with threadpool_limits(limits=1):  # small products: BLAS threads only fight over the cores
+    with one_blas_thread():  # small products: BLAS threads only fight over the cores
         return static_reference(sc.vehicle, sc.surface, sc.run_params(), sc.joint, sc.monitor).as_dict()
 
 
