@@ -40,6 +40,8 @@ from mbej_fmu.params import MBEJParams
 from vehicle_fmu.model import Vehicle, wheel_paths
 from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
 
+from master.engines.joint_models import model_of
+
 _MM = 1e-3  # unknowns are solved in mm [m]
 _STEP_MAX = 5e-3  # longest Newton step in any unknown [m, rad]: half a static tread deflection (~11 mm)
 _RESIDUAL_MAX = 1e-6  # largest residual of an equilibrium accepted (forces relative, displacements in m) [-]
@@ -56,7 +58,7 @@ def joint_modes(joint_params: MBEJParams):
     if entry is None:
         if len(_JOINTS) >= _CACHE_MAX:
             _JOINTS.clear()
-        model = MBEJModel(joint_params)
+        model = model_of(joint_params)  # the monolithic engine's, where it has one
         basis = modal_basis(model, float(joint_params.f_cut))
         entry = _JOINTS[joint_params] = (model, basis["w2"], basis["phi"])
     return entry
