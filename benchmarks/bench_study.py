@@ -1,52 +1,60 @@
 """Wall time of ``mbej-cosim study all`` (the four studies of docs/model.md §6 with their references)
 per number of local workers, and the speed-up over one worker.
 
-    python benchmarks/bench_study.py [--workers 1 2] [--monolithic] [--step-far S] [--keep DIR]
+    python benchmarks/bench_study.py [--workers 1 2] [--repeats 3] [--monolithic] [--step-far S] [--keep DIR]
 
 Each configuration runs the whole study from scratch (a new output folder, the FMUs the study uses
-built beforehand: the native vehicle and the joint) through ``master.cli.main``.  Prints one line
-per worker count: wall time, crossings computed, the sum of the crossings' own wall times (the
-serial work), the parallel efficiency and the speed-up over one worker (give 1 first: ``--workers
-1 2``), and at the end the largest difference in mu and IM between the worker counts (must be 0:
-same numbers).  A fixed numpy workload measured before each configuration is printed as the
-reference (this machine's speed drifts 2x between moments).
+built beforehand: the native vehicle and the joint) as a user runs it: ``python -m master.cli study
+all ...`` in a fresh process (the benchmark's own process, warm from the configuration before, made
+the later ones look cheaper), the configurations interleaved, ``--repeats`` times.  Prints per
+worker count the median wall time and each repeat's, crossings computed, the sum of the crossings'
+own wall times (the serial work), the parallel efficiency and the speed-up of the medians over one
+worker (give 1 first: ``--workers 1 2``), and at the end the largest difference in mu and IM
+between the worker counts (must be 0: same numbers).  A fixed numpy workload measured before each
+repeat is printed as the reference (this machine's speed drifts 2x between moments).
 """
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
+import os
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 from reference_workload import workload  # noqa: E402
 
-from master.cli import main  # noqa: E402
 from master.run.fmus import fmu_paths  # noqa: E402
+
+ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
 def run(workers, extra, out):
-    buf = io.StringIO()
     t0 = time.perf_counter()
-    with contextlib.redirect_stdout(buf):
-        rc = main(["study", "all", "--workers", str(workers), "--out", str(out), "--json", "--no-progress",
-                   *extra])
+    done = subprocess.run([sys.executable, "-m", "master.cli", "study", "all", "--workers", str(workers), "--out",
+                           str(out), "--json", "--no-progress", *extra], capture_output=True, text=True, env=ENV,
+                          cwd=ROOT)
     wall = time.perf_counter() - t0
-    res = json.loads(buf.getvalue())
+    if done.returncode != 0:
+        raise SystemExit(f"study all --workers {workers} failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    res = json.loads(done.stdout)
     runs = [json.loads(line) for line in (Path(out) / "runs.jsonl").read_text().splitlines()]
-    return rc, wall, res, runs
+    return done.returncode, wall, res, runs
 
 
 def main_bench():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--monolithic", action="store_true")
     ap.add_argument("--step-far", type=float, help="far step [s] (default: the command's, 4e-3; 0: none)")
-    ap.add_argument("--keep", metavar="DIR", help="keep the outputs (DIR/w<N>)")
+    ap.add_argument("--keep", metavar="DIR", help="keep the outputs (DIR/w<N>r<K>)")
     a = ap.parse_args()
     extra = ["--monolithic"] if a.monolithic else []
     if a.step_far is not None:
@@ -55,21 +63,28 @@ def main_bench():
         fmu_paths("fmus")
     engine = ("monolithic" if a.monolithic else "co-simulation") + (f", step_far {a.step_far:g} s"
                                                                     if a.step_far is not None else "")
-    print(f"study all ({engine})")
+    print(f"study all ({engine}), {a.repeats} repeats, fresh processes, interleaved")
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="bench_study_"))
-    results = {}
-    t1 = None
+    walls = {w: [] for w in a.workers}
+    serial = {w: [] for w in a.workers}
+    refs, results, computed = [], {}, {}
+    for k in range(a.repeats):
+        refs.append(workload())
+        for w in a.workers:
+            rc, wall, res, runs = run(w, extra, base / f"w{w}r{k}")
+            walls[w].append(wall)
+            serial[w].append(sum(r["wall_time_s"] for r in runs))
+            results[w] = res["points"]
+            computed[w] = res["runs"]["computed"]
+    t1 = statistics.median(walls[1]) if 1 in walls else None
     for w in a.workers:
-        ref = workload()
-        rc, wall, res, runs = run(w, extra, base / f"w{w}")
-        serial = sum(r["wall_time_s"] for r in runs)
-        n_ok = sum(p["status"] == "ok" for p in res["points"])
-        t1 = wall if w == 1 else t1
+        wall = statistics.median(walls[w])
+        work = statistics.median(serial[w])
         speedup = f", speed-up {t1 / wall:.2f}x over 1 worker" if t1 and w != 1 else ""
-        print(f"  {w} worker(s): {wall:7.1f} s wall, {len(res['points'])} points ({n_ok} ok), "
-              f"{res['runs']['computed']} crossings, {serial:.1f} s of crossing time "
-              f"(efficiency {serial / (w * wall):.0%}){speedup}   rc={rc}; reference workload {ref:.3f} s")
-        results[w] = res["points"]
+        print(f"  {w} worker(s): median {wall:5.1f} s wall {[round(x, 1) for x in walls[w]]}, "
+              f"{len(results[w])} points, {computed[w]} crossings, {work:.1f} s of crossing time "
+              f"(efficiency {work / (w * wall):.0%}){speedup}")
+    print(f"  reference: numpy workload median {statistics.median(refs):.3f} s {[round(x, 3) for x in refs]}")
     if len(results) > 1:
         ref = results[a.workers[0]]
         diff = 0.0

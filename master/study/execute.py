@@ -278,30 +278,53 @@ def schedule(todo, engine, group=4):
     return order
 
 
+def _ready(p, store, failures):
+    """Give point ``p`` its result (stored) if it has one now: its own error, a failed crossing,
+    or both its crossings done; whether it got one."""
+    if p.error is not None:
+        p.result = _failed_point(p, p.error)
+    elif p.run_key in failures or p.ref_key in failures:
+        p.result = _failed_point(p, failures.get(p.run_key) or f"reference run: {failures[p.ref_key]}")
+    elif p.run_key in store.runs and (p.ref_key is None or p.ref_key in store.runs):
+        s = point_summary(p.sc, store.runs[p.run_key], store.runs.get(p.ref_key))
+        p.result = {"key": p.key, "study": p.study, "params": p.params, "status": s.get("error", "ok"), **s}
+    else:
+        return False
+    store.add_point(p.result)
+    return True
+
+
 def run_study(specs, base: ScenarioInput, engine: EngineSpec, fmus=None, executor=None, out=None, resume=False,
-              progress=True, retry_failed=False):
+              progress=True, retry_failed=False, on_study=None):
     """Plan, run and store the points of ``specs``; returns a StudyResult.
 
     ``base``: the scenario input every point starts from; ``fmus``: how the FMUs reach the
     workers (`engine_spec`); ``executor``: `PoolExecutor`, `SerialExecutor` (default) or
     `DaskExecutor`; ``out``: the storage folder (`Store`), ``resume`` reuses what it holds
-    (``retry_failed``: except the crossings that failed, which are computed again).
+    (``retry_failed``: except the crossings that failed, which are computed again); ``on_study``
+    as `run_points`'.
     """
     store = Store(out, resume)
     try:
         return run_points([(spec.name, params) for spec in specs for params in spec.grid()], base, engine,
-                          store, fmus, executor, progress, retry_failed=retry_failed)
+                          store, fmus, executor, progress, retry_failed=retry_failed, on_study=on_study)
     finally:
         store.close()
 
 
 def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Store, fmus=None, executor=None,
-               progress=True, desc="study", retry_failed=False):
+               progress=True, desc="study", retry_failed=False, on_study=None):
     """Run the points (study name, params) not in ``store`` yet, their crossings on ``executor``
     (computing only crossings the store does not hold, and with ``retry_failed`` those it holds as
     failed), storing each as it finishes; returns a StudyResult with the points in the given order.
     The store stays open (the caller closes it).  Ctrl-C (KeyboardInterrupt) ends it with
-    ``interrupted``: finished crossings and points are stored, a crossing cut short is not."""
+    ``interrupted``: finished crossings and points are stored, a crossing cut short is not.
+
+    ``on_study(name, points)``: called once per study, as soon as all its points are done (their
+    results, in the given order), while the other studies' crossings go on (the study's figure
+    drawn then, `study.job`).  An executor with a ``window`` (a local pool's) is given that many
+    crossings at a time, not all at once, so that what ``on_study`` submits is not queued behind
+    every crossing left."""
     t0 = time.perf_counter()
     if retry_failed:
         store.forget_failed()
@@ -321,25 +344,19 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
                 engines.setdefault(key, eng)
     reused = len({k for p in points if p.sc is not None for k in (p.run_key, p.ref_key) if k} - set(todo))
     failures = {}  # crossing key -> message of a task that raised (not stored: retried on resume)
+    left = {}  # study name -> its points not done yet (on_study called when it reaches 0)
+    for p in points:
+        left[p.study] = left.get(p.study, 0) + (p.result is None)
 
     def emit_ready():
-        for p in points:
-            if p.result is not None:
-                continue
-            if p.error is not None:
-                p.result = _failed_point(p, p.error)
-                store.add_point(p.result)
-                continue
-            if p.run_key in failures or p.ref_key in failures:
-                msg = failures.get(p.run_key) or f"reference run: {failures[p.ref_key]}"
-                p.result = _failed_point(p, msg)
-                store.add_point(p.result)
-                continue
-            if p.run_key in store.runs and (p.ref_key is None or p.ref_key in store.runs):
-                s = point_summary(p.sc, store.runs[p.run_key], store.runs.get(p.ref_key))
-                p.result = {"key": p.key, "study": p.study, "params": p.params,
-                            "status": s.get("error", "ok"), **s}
-                store.add_point(p.result)
+        finished = [p.study for p in points if p.result is None and _ready(p, store, failures)]
+        for name in dict.fromkeys(finished):
+            left[name] -= finished.count(name)
+        if on_study is not None:
+            for name, n in left.items():
+                if n == 0:
+                    left[name] = None  # said once
+                    on_study(name, [p.result for p in points if p.study == name])
 
     own = executor is None
     if own:
@@ -356,26 +373,39 @@ def run_points(named_params, base: ScenarioInput, engine: EngineSpec, store: Sto
             bar = tqdm(total=len(order), unit="run", desc=desc, file=sys.stderr, mininterval=0.5,
                        smoothing=0.1)
             bar.set_postfix_str(f"points {sum(p.result is not None for p in points)}/{len(points)}")
-        for n, k in enumerate(order):  # (a Dask scheduler runs the highest priority first)
-            f = executor.submit(compute_crossing, todo[k], engines[k], fmus, priority=len(order) - n,
-                                key=f"crossing-{k}")
-            futures[f] = k
-        for f in executor.as_completed(list(futures)):
-            k = futures[f]
-            try:
-                rec = f.result()
-            except Exception as exc:  # noqa: BLE001 - a crashed task fails its points only
-                failures[k] = f"{type(exc).__name__}: {exc}"
-            else:
-                rec["key"] = k
-                rec["scenario"] = {"speed_kmh": todo[k].speed_kmh, "gap_mm": todo[k].joint.B * 1e3,
-                                   "k1_kN_per_mm": todo[k].joint.k1 / 1e6, "wheel_x": todo[k].wheel_x}
-                store.add_run(rec)
-                computed += 1
-            emit_ready()
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"points {sum(p.result is not None for p in points)}/{len(points)}")
+        window = getattr(executor, "window", None)
+        queue = list(enumerate(order))[::-1]
+        seen = set()
+
+        def submit_more():  # (a Dask scheduler runs the highest priority first)
+            while queue and (window is None or len(futures) - len(seen) < window):
+                n, k = queue.pop()
+                f = executor.submit(compute_crossing, todo[k], engines[k], fmus, priority=len(order) - n,
+                                    key=f"crossing-{k}")
+                futures[f] = k
+
+        submit_more()
+        while len(seen) < len(futures):
+            for f in executor.as_completed([f for f in futures if f not in seen]):
+                seen.add(f)
+                k = futures[f]
+                try:
+                    rec = f.result()
+                except Exception as exc:  # noqa: BLE001 - a crashed task fails its points only
+                    failures[k] = f"{type(exc).__name__}: {exc}"
+                else:
+                    rec["key"] = k
+                    rec["scenario"] = {"speed_kmh": todo[k].speed_kmh, "gap_mm": todo[k].joint.B * 1e3,
+                                       "k1_kN_per_mm": todo[k].joint.k1 / 1e6, "wheel_x": todo[k].wheel_x}
+                    store.add_run(rec)
+                    computed += 1
+                emit_ready()
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix_str(f"points {sum(p.result is not None for p in points)}/{len(points)}")
+                if queue:
+                    submit_more()
+                    break  # again over the crossings in flight, the new one among them
     except KeyboardInterrupt:
         interrupted = True
         executor.cancel([f for f in futures if not f.done()])

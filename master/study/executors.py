@@ -37,9 +37,12 @@ class SerialExecutor:
 
 
 class PoolExecutor:
-    """A process pool over the local cores; workers are spawned (no forked threads or FMUs).
-    After an interruption (`cancel`) `close` terminates the workers instead of waiting for their
-    running crossings."""
+    """A process pool over the local cores; workers are forked where that is safe (`side.fork_safe`:
+    Linux, this process on one thread, no FMU loaded here: they start with this process's modules
+    imported), spawned elsewhere.  Given `window` tasks at a time (`execute.run_points`), so that a
+    study's figure, submitted when its points are done, runs before the crossings left.  After an
+    interruption (`cancel`) `close` terminates the workers instead of waiting for their running
+    crossings."""
 
     shares_files = True  # its workers write to this machine's files (the study's plots: `study.job`)
 
@@ -51,7 +54,8 @@ class PoolExecutor:
         # instruction (the parent stops the workers, none prints a traceback), ended with its parent (no
         # orphans after a SIGKILL of the study); the joint's modal bases shared through the basis cache on
         # disk ($MBEJ_BASIS_CACHE inherited), the temporary folders under the parent's ($MBEJ_TMP_ROOT)
-        self.pool = side_process.pool(workers)
+        self.pool = side_process.pool(workers, fork=True)
+        self.window = 2 * workers  # tasks in flight: one running and one queued per worker
         self._abort = False
 
     def submit(self, fn, *a, priority=0, key=None):

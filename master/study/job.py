@@ -12,7 +12,7 @@ from pathlib import Path
 
 from master.evaluation.summary import json_safe
 from master.study.execute import StudyResult, run_study
-from master.study.plots import plot_studies
+from master.study.plots import EarlyPlots, plot_studies
 from master.study.table import write_study_csv
 
 
@@ -39,9 +39,17 @@ class StudyJob:
 def study_job(specs, base, engine, fmus, executor, out=None, resume=False, progress=True, retry_failed=False,
               plots=True) -> StudyJob:
     """Run the study ``specs`` (`run_study`) and, with ``out``, write study.csv, study.json and (with
-    ``plots``, unless interrupted) the plots there."""
-    res = run_study(specs, base, engine, fmus, executor, out=out, resume=resume, progress=progress,
-                    retry_failed=retry_failed)
+    ``plots``, unless interrupted) the plots there: on a local pool each study's as soon as its
+    points are done (`EarlyPlots`), elsewhere all at the end."""
+    early = (EarlyPlots(out, executor.submit) if out and plots and getattr(executor, "shares_files", False)
+             else None)
+    try:
+        res = run_study(specs, base, engine, fmus, executor, out=out, resume=resume, progress=progress,
+                        retry_failed=retry_failed, on_study=early.study_done if early is not None else None)
+    except BaseException:
+        if early is not None:
+            early.cancel()
+        raise
     written, failed = [], []
     if out:
         out = Path(out)
@@ -53,11 +61,12 @@ def study_job(specs, base, engine, fmus, executor, out=None, resume=False, progr
                 written.append(out / what)
             except OSError as exc:
                 failed.append((what, exc.strerror or str(exc)))
+        if early is not None and res.interrupted:
+            written += early.cancel()  # the figures of the studies done before Ctrl-C
         if plots and not res.interrupted:
             try:
-                # on a local pool's workers, side by side; here on any other executor (Dask: another host)
-                written += plot_studies(out, res.points,
-                                        submit=executor.submit if getattr(executor, "shares_files", False) else None)
+                # drawn meanwhile on a local pool's workers; here on any other executor (Dask: another host)
+                written += early.paths() if early is not None else plot_studies(out, res.points)
             except (OSError, ValueError, RuntimeError) as exc:
                 failed.append(("plots", getattr(exc, "strerror", None) or str(exc)))
     return StudyJob(res, written, failed)

@@ -8,6 +8,7 @@ against its first parameter, one figure per combination of the others (at most 1
 """
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -65,9 +66,42 @@ def _figure(path, x_name, pts, title):
     # fixed margins, not tight_layout: the labels are known, and tight_layout draws the figure once
     # more to measure them (0.35 of a figure's 1.1 s)
     fig.subplots_adjust(left=0.045 if with_fatigue else 0.06, right=0.995, bottom=0.12, top=0.86, wspace=0.28)
-    fig.savefig(path, dpi=120, pil_kwargs={"compress_level": 1})  # as the run's plots (report._save)
-    plt.close(fig)
+    # as the run's plots (report._save); whole or not at all: a worker ended by Ctrl-C while it draws
+    # leaves no half file (`EarlyPlots.cancel`)
+    part = Path(f"{path}.part")
+    try:
+        fig.savefig(part, format="png", dpi=120, pil_kwargs={"compress_level": 1})
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+        plt.close(fig)
     return path
+
+
+class EarlyPlots:
+    """Each study's figures drawn as soon as its points are done (`execute.run_points`'
+    ``on_study``), on the local pool's workers, between the crossings left (4 figures of ~0.7 s
+    each were drawn after the last crossing of ``study all``: one worker idle, the other drawing);
+    `paths` waits for them.  Ctrl-C cancels those not begun."""
+
+    def __init__(self, out_dir, submit):
+        self._out, self._submit, self._futures = Path(out_dir), submit, []
+
+    def study_done(self, name, points):
+        for job in _figure_jobs(self._out, points):
+            self._futures.append(self._submit(_figure, *job))
+
+    def paths(self):
+        """The figures drawn (in the studies' order); the first failure raised."""
+        return [path for path in (f.result() for f in self._futures) if path is not None]
+
+    def cancel(self):
+        """Cancel the figures not begun (one being drawn ends with its worker, leaving no file:
+        `_figure` writes whole files); returns the paths of those drawn already."""
+        for f in self._futures:
+            f.cancel()
+        return [f.result() for f in self._futures
+                if f.done() and not f.cancelled() and f.exception() is None and f.result() is not None]
 
 
 def _slug(text):
