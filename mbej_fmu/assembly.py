@@ -197,11 +197,13 @@ class MBEJModel:
     def static_solve_columns(self, x):
         """``K^-1 L^T`` (ndof, N_CB p): the static displacement under a unit upward force on each CB at
         each position x (p,) [m], columns in `load_vector`'s row order (CB-major): one solve with all
-        of them at once (a fifth of the time of as many single solves).  numpy's LU solve, not
-        scipy's Cholesky: this is the static reference's one full solve (its check of the modal
-        truncation), and the import of scipy.linalg (0.16 s) was a tenth of a warm ``run``; the
-        two agree to 1.2e-12 of the largest value."""
-        return np.linalg.solve(self.K, self.influence(x).T)
+        of them at once (a fifth of the time of as many single solves).  scipy's Cholesky, whose
+        import (0.16 s) a warm ``run`` pays here: numpy's LU solve, which needs none, took 45-85 ms
+        against 20 (one thread), and a fit solves once per design (fit 5: 210 designs, 80 -> 103 s)."""
+        import scipy.linalg as sla
+        if self._chol is None:
+            self._chol = sla.cho_factor(self.K)
+        return sla.cho_solve(self._chol, self.influence(x).T, check_finite=False)
 
     def natural_frequencies(self, n):
         """The n lowest undamped natural frequencies (n,) [Hz] (``scipy.linalg.eigh(K, M)``)."""

@@ -166,9 +166,10 @@ def test_the_plots_in_two_halves_are_the_plots_in_one(crossing_args, tmp_path):
 
 
 def test_the_basis_caches_key_does_not_depend_on_whether_scipy_linalg_is_imported():
-    """A warm run no longer imports scipy.linalg (the stepper's and the assembly's imports are
-    lazy); the key listed scipy's OpenBLAS only once it was loaded, so a process that had not
-    imported it looked for another file (tests/test_basis_cache.py's two processes found none)."""
+    """The joint's modules import scipy.linalg where they use it (a warm run's master at its static
+    reference's full solve, after it read its basis); the key listed scipy's OpenBLAS only once it
+    was loaded, so a process that had not imported it looked for another file
+    (tests/test_basis_cache.py's two processes found none)."""
     code = """
         import sys
         {first}
@@ -181,27 +182,6 @@ def test_the_basis_caches_key_does_not_depend_on_whether_scipy_linalg_is_importe
     with_it = _python(code.format(first="import scipy.linalg")).splitlines()
     assert without[1] == "False" and with_it[1] == "True"
     assert without[0] == with_it[0]
-
-
-def test_the_master_of_a_run_reads_its_basis_without_scipy_linalg():
-    """The static reference of the basic scenario, its basis from the cache, imports no scipy.linalg
-    (0.16 s of a warm run)."""
-    out = _python("""
-        import sys
-        from master.inputs.scenario import Scenario
-        from master.run.job import static_deflections
-        static_deflections(Scenario())      # fills the cache if it was empty
-        print("scipy.linalg" in sys.modules)
-    """)
-    assert out.split()[-1] in ("True", "False")
-    again = _python("""
-        import sys
-        from master.inputs.scenario import Scenario
-        from master.run.job import static_deflections
-        static_deflections(Scenario())
-        print("scipy.linalg" in sys.modules)
-    """)
-    assert again.split()[-1] == "False"
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: every BLAS runs one thread anyway")
