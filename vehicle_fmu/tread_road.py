@@ -3,12 +3,12 @@
 A road piece (lo, hi, wa, g) is a fully supporting line at rest: Delta = d + wa + g (xi - lo) - h(xi),
 a line minus the circle cap, the closed form of `vehicle_fmu.tread_lines.line_load` with p = 0 and the
 loaded set Delta > emin (one interval).  Delta is concave on a piece, so a piece loaded at both ends is
-loaded all along, and a run of such pieces integrates in one closed form.  What does not depend on the
-compression is computed once per contact (`ramp_prep`): each piece's length, elevation integral, w - h
-at its ends and its largest w - h, the square roots of its ends, and, as the tread force asks for them,
-the integrals S of sqrt(r0^2 - xi^2) at its ends (shared by consecutive pieces; the same bits as
-`vehicle_fmu.chord.S_int`).  A piece loaded in part (`piece_load`) is `line_load`'s road case, operation
-for operation, with S at its fixed end from there and the derivative only of an end that moves.
+loaded all along.  What does not depend on the compression is computed once per contact (`ramp_prep`):
+each piece's length, elevation integral, w - h at its ends and its largest w - h, and the square roots
+of its ends.  All pieces' loads are one closed form (`road_load`): the loaded length, the elevation's
+integral over it and the integrals S of sqrt(r0^2 - xi^2) at the loaded intervals' ends, S only where an
+interval ends (at a crossing, `piece_part`, or where the next piece is not loaded from its start):
+where two pieces' loaded intervals meet, their S cancel and are not computed.
 ``vehicle_fmu/c/tread_road.c`` is the same in C, operation for operation.
 """
 from __future__ import annotations
@@ -22,11 +22,10 @@ _INF = float("inf")
 
 def ramp_prep(r0, ramps):
     """What the tread force needs of the road pieces that does not depend on the compression, once per
-    contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration: (M, top, rows, S)
+    contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration: (M, top, rows)
     with rows per piece (L, W, ul, ur, m, inner, sl, sr): its length, the integral of its elevation,
     w - h at its ends, the largest w - h on it and whether that lies inside (h'(lo) < g < h'(hi)), and
-    sqrt(r0^2 - xi^2) at its ends; M the largest m, top the highest end of a piece (the belt bracket's);
-    S the integral `S_int` at each piece's ends (lo, hi), None until `piece_S` computes it."""
+    sqrt(r0^2 - xi^2) at its ends; M the largest m, top the highest end of a piece (the belt bracket's)."""
     rows = []
     M = top = -_INF
     r2 = r0 * r0
@@ -48,35 +47,15 @@ def ramp_prep(r0, ramps):
             top = wa
         if wb > top:
             top = wb
-    return M, top, rows, [None] * (2 * len(ramps))
+    return M, top, rows
 
 
-def piece_S(r2, r0, ramps, prep, k, e):
-    """`S_int` at end e (0: lo, 1: hi) of piece k, computed once per contact (`ramp_prep`'s S) and
-    shared with the neighbouring piece that starts (ends) there."""
-    S = prep[3]
-    v = S[2 * k + e]
-    if v is None:
-        x = ramps[k][e]
-        v = S_of(r2, r0, x, prep[2][k][6 + e])
-        S[2 * k + e] = v
-        if e:
-            if k + 1 < len(ramps) and ramps[k + 1][0] == x:
-                S[2 * k + 2] = v
-        elif k > 0 and ramps[k - 1][1] == x:
-            S[2 * k - 1] = v
-    return v
-
-
-def piece_load(tire, A, g, e0, lo, hi, emin, ramps, prep, k):
-    """`vehicle_fmu.tread_lines.line_load(tire, A, g, e0, 0.0, lo, hi, False, emin)` of road piece k,
-    operation for operation: (q, dq/dd) or None.  S at an end of the piece is `piece_S`; the square
-    root at a crossing serves its S and its derivative; an end's derivative is computed only where
-    line_load uses it (a crossing, e0 > 0)."""
-    r0 = tire.r0
-    r2 = r0 * r0
-    Ktr = tire.K_tr
-    CT = tire.C_T
+def piece_part(r0, CT, A, g, e0, lo, hi, emin):
+    """The part of a road piece loaded in part: `line_span`'s interval of Delta > emin on [lo, hi]
+    (A = d + wa - g lo), as ``(ends, (alpha, beta, sa, sb, dqe))`` with ends = ia + 2 ib (an end at a
+    crossing), or None (nothing loaded).  At a crossing Delta = emin, so sqrt(r0^2 - xi^2) =
+    (r0 - (A - emin)) - g xi there (no square root); dqe: the derivative's part of the ends that move
+    with d (e0 > 0).  `vehicle_fmu.tread_lines.line_load`'s road case, rearranged."""
     span = line_span(r0, A - emin, g)  # Delta > emin
     if span is None:
         return None
@@ -89,76 +68,76 @@ def piece_load(tire, A, g, e0, lo, hi, emin, ramps, prep, k):
         beta = span[1]
     if beta <= alpha:
         return None
-    L = beta - alpha
-    X1 = 0.5 * L * (alpha + beta)
-    if ib:
-        sb = math.sqrt(r2 - beta * beta)
-        Sb = S_of(r2, r0, beta, sb)
-    else:
-        Sb = piece_S(r2, r0, ramps, prep, k, 1)
-    if ia:
-        sa = math.sqrt(r2 - alpha * alpha)
-        Sa = S_of(r2, r0, alpha, sa)
-    else:
-        Sa = piece_S(r2, r0, ramps, prep, k, 0)
-    q = Ktr * ((A - r0) * L + g * X1 + (Sb - Sa)) + CT * (e0 * L + 0.0 * X1)
-    dq = Ktr * L
-    if e0 > 0.0:  # an end where Delta = 0 moves with d, and the integrand jumps there by C e0
+    m = r0 - (A - emin)
+    sa = m - g * alpha if ia else 0.0
+    sb = m - g * beta if ib else 0.0
+    dqe = 0.0
+    if e0 > 0.0:  # an end where Delta = emin moves with d, and the integrand jumps there by C e0
         if ib and beta < r0:
             db = -1.0 / (g - beta / sb)
             if db != 0.0:
-                dq += CT * (e0 + 0.0 * beta) * db
+                dqe += CT * e0 * db
         if ia and -r0 < alpha:
             da = -1.0 / (g - alpha / sa)
             if da != 0.0:
-                dq -= CT * (e0 + 0.0 * alpha) * da
-    if q < 0.0:  # round-off only
-        q = 0.0
-    return q, dq
+                dqe -= CT * e0 * da
+    return int(ia) + 2 * int(ib), (alpha, beta, sa, sb, dqe)
 
 
 def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
-    """Q and dQ/dd (per unit 1/(2a)) with the road pieces' loads added, d = c - f_b, the deck at rest
-    (dDelta/dt = e0, loaded where Delta > emin): runs of consecutive pieces loaded all along in one
-    closed form (a run ends where the next piece does not start at its end: the decks on either side
-    of the joint), pieces loaded in part by `piece_load`, the others skipped."""
+    """Q and dQ/dd (per unit 1/(2a)) with the road pieces' load added, d = c - f_b, the deck at rest
+    (dDelta/dt = e0, loaded where Delta > emin), one closed form for all pieces:
+    Ktr ((d - r0) L + W + S) + C e0 L with L the loaded length, W the integral of the elevation over it
+    and S the sum of the integrals `S_of` at the loaded intervals' ends (+ at a right end, - at a left
+    end).  A piece loaded at both ends is loaded all along (Delta is concave on it); one loaded in part
+    takes `piece_part`'s interval; the others add nothing.  Where a loaded interval ends at a piece's end
+    and the next piece's starts there (the pieces meet: not so across the joint), the two S cancel and
+    neither is computed."""
     r0 = tire.r0
     r2 = r0 * r0
     Ktr = tire.K_tr
     CT = tire.C_T
     rows = prep[2]
-    run = False
-    k0 = k1 = 0
-    run_L = run_W = 0.0
+    L_sum = W_sum = S_sum = dqe = 0.0
+    pend = False  # a loaded interval reached the previous piece's hi, its S not yet added
+    found = False
+    pt = None
     for k, (lo, hi, wa, g) in enumerate(ramps):
-        L, W, ul, ur, m, inner, _, _ = rows[k]
-        if run and lo != ramps[k - 1][1]:  # not where the run ends (the other deck): the run ends there
-            run = False
-            q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, ramps, prep, k1, 1)
-                       - piece_S(r2, r0, ramps, prep, k0, 0)) + CT * e0 * run_L
-            Q += q if q > 0.0 else 0.0
-            dQ += Ktr * run_L
+        L, W, ul, ur, m, inner, sl, _ = rows[k]
         if d + ul > emin and d + ur > emin:
-            if not run:
-                run, k0, run_L, run_W = True, k, 0.0, 0.0
-            run_L += L
-            run_W += W
-            k1 = k
+            ends = 0
+        elif d + ul > emin or d + ur > emin or (inner and d + m > emin):
+            r = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, hi, emin)
+            if r is None:
+                ends = -1
+            else:
+                ends, pt = r
+                L = pt[1] - pt[0]
+                W = L * (wa + g * (0.5 * (pt[0] + pt[1]) - lo))
+                dqe += pt[4]
+        else:
+            ends = -1
+        if ends < 0:
+            if pend:
+                S_sum += S_of(r2, r0, ramps[k - 1][1], rows[k - 1][7])
+                pend = False
             continue
-        if run:
-            run = False
-            q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, ramps, prep, k1, 1)
-                       - piece_S(r2, r0, ramps, prep, k0, 0)) + CT * e0 * run_L
-            Q += q if q > 0.0 else 0.0
-            dQ += Ktr * run_L
-        if d + ul > emin or d + ur > emin or (inner and d + m > emin):
-            r = piece_load(tire, d + wa - g * lo, g, e0, lo, hi, emin, ramps, prep, k)
-            if r is not None:
-                Q += r[0]
-                dQ += r[1]
-    if run:
-        q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, ramps, prep, k1, 1)
-                   - piece_S(r2, r0, ramps, prep, k0, 0)) + CT * e0 * run_L
-        Q += q if q > 0.0 else 0.0
-        dQ += Ktr * run_L
+        if not (pend and not ends & 1 and lo == ramps[k - 1][1]):  # else the previous interval goes on
+            if pend:
+                S_sum += S_of(r2, r0, ramps[k - 1][1], rows[k - 1][7])
+            S_sum -= S_of(r2, r0, pt[0], pt[2]) if ends & 1 else S_of(r2, r0, lo, sl)
+        if ends & 2:
+            S_sum += S_of(r2, r0, pt[1], pt[3])
+            pend = False
+        else:
+            pend = True
+        L_sum += L
+        W_sum += W
+        found = True
+    if pend:
+        S_sum += S_of(r2, r0, ramps[-1][1], rows[-1][7])
+    if found:
+        q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum
+        Q += q if q > 0.0 else 0.0  # q < 0: round-off only
+        dQ += Ktr * L_sum + dqe
     return Q, dQ

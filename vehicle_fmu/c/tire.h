@@ -15,19 +15,19 @@
 #define NGAP_MAX (NSEG_MAX - 1)
 
 /* ramp_prep (tread_road.c): what the tread force needs of the road pieces independent of the compression,
- * once per contact: a row of TIRE_PREP_N per piece (tread_road.py's rows and the integrals S at the
- * piece's ends, filled as the tread force needs them), then M and top: TIRE_PREP_N nramp + 2 doubles */
-#define TIRE_PREP_N 10
+ * once per contact: a row of TIRE_PREP_N per piece (tread_road.py's rows), then M and top: TIRE_PREP_N nramp + 2
+ * doubles */
+#define TIRE_PREP_N 8
 #define TIRE_PREP_SIZE (TIRE_PREP_N * NRAMP_MAX + 2)
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep);
 /* road_load (tread_road.c): *Q, *dQ with the road pieces' loads added, d = c - f_b, dDelta/dt = e0 (the
- * deck at rest), loaded where Delta > emin; fills prep's S */
+ * deck at rest), loaded where Delta > emin */
 void tire_road_load(const double *tire, double d, double e0, double emin, int nramp, const double *ramps,
-                    double *prep, double *Q, double *dQ);
+                    const double *prep, double *Q, double *dQ);
 
 /* _tread_force: res = (F, dF_dd, f, a, df_dd, da_dd); out/dout (nseg), gout/dgout (2 ngap); ramps: nramp x
  * (lo, hi, wa, g), sloped road pieces on the decks (elevation wa + g (xi - lo), at rest); prep: their
- * ramp_prep (NULL: computed here), whose S it fills */
+ * ramp_prep (NULL: computed here) */
 void tire_tread_force(const double *tire, double c, double ydot_w, int nseg, const double *segs, int ngap,
                       const double *gaps, int nramp, const double *ramps, double *prep, double res[6], double *out,
                       double *dout, double *gout, double *dgout);

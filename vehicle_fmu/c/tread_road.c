@@ -7,10 +7,10 @@
 #include "chord.h"
 #include "tire.h"
 
-/* a piece's row of the prep (TIRE_PREP_N doubles): tread_road.py's rows and its S at the two ends */
-enum { P_L, P_W, P_UL, P_UR, P_M, P_INNER, P_SL, P_SR, P_S };
+/* a piece's row of the prep (TIRE_PREP_N doubles): tread_road.py's rows */
+enum { P_L, P_W, P_UL, P_UR, P_M, P_INNER, P_SL, P_SR };
 
-/* ramp_prep: rows (L, W, ul, ur, m, inner, sl, sr, S(lo), S(hi)) per piece (S NaN until piece_S),
+/* ramp_prep: rows (L, W, ul, ur, m, inner, sl, sr) per piece,
  * M (the largest m) and top (the highest end) after them */
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
 {
@@ -38,7 +38,6 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
         p[P_INNER] = inner ? 1.0 : 0.0;
         p[P_SL] = sl;
         p[P_SR] = sr;
-        p[P_S] = p[P_S + 1] = NAN;
         if (m > M)
             M = m;
         if (wa > top) /* a piece's highest point is one of its ends */
@@ -50,35 +49,16 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
     prep[TIRE_PREP_N * nramp + 1] = top;
 }
 
-/* piece_S: chord_S at end e (0: lo, 1: hi) of piece k, once per contact, shared with the neighbour */
-static double piece_S(double r2, double r0, int nramp, const double *ramps, double *prep, int k, int e)
+/* piece_part: the part of road piece k loaded in part, line_span's interval of Delta > emin on [lo, hi]
+ * (A = d + wa - g lo): pt = (alpha, beta, sa, sb, dqe) and ends = ia + 2 ib (an end at a crossing), or -1
+ * (nothing loaded).  At a crossing Delta = emin, so sqrt(r0^2 - xi^2) = (r0 - (A - emin)) - g xi there
+ * (no square root); dqe: the derivative's part of the ends that move with d (e0 > 0) */
+static inline int piece_part(double r0, double CT, double A, double g, double e0, double lo, double hi,
+                             double emin, double pt[5])
 {
-    double *slot = prep + TIRE_PREP_N * k + P_S + e;
-    if (isnan(*slot)) {
-        double x = ramps[4 * k + e];
-        double v = chord_S_of(r2, r0, x, prep[TIRE_PREP_N * k + P_SL + e]);
-        *slot = v;
-        if (e) {
-            if (k + 1 < nramp && ramps[4 * (k + 1)] == x)
-                prep[TIRE_PREP_N * (k + 1) + P_S] = v;
-        } else if (k > 0 && ramps[4 * (k - 1) + 1] == x) {
-            prep[TIRE_PREP_N * (k - 1) + P_S + 1] = v;
-        }
-    }
-    return *slot;
-}
-
-/* piece_load: line_load (tread.c) of road piece k, p = 0, loaded where Delta > emin; res = (q, dq) */
-static int piece_load(const double *tire, double A, double g, double e0, double lo, double hi, double emin,
-                      int nramp, const double *ramps, double *prep, int k, double res[2])
-{
-    double r0 = tire[T_R0];
-    double r2 = r0 * r0;
-    double Ktr = tire[T_KTR];
-    double CT = tire[T_CT];
     double span[2];
     if (!chord_line_span(r0, A - emin, g, span))
-        return 0;
+        return -1;
     double alpha = lo, beta = hi;
     int ia = span[0] > alpha;
     int ib = span[1] < beta;
@@ -87,99 +67,93 @@ static int piece_load(const double *tire, double A, double g, double e0, double 
     if (ib)
         beta = span[1];
     if (beta <= alpha)
-        return 0;
-    double L = beta - alpha;
-    double X1 = 0.5 * L * (alpha + beta);
-    double sa = 0.0, sb = 0.0, Sa, Sb;
-    if (ib) {
-        sb = sqrt(r2 - beta * beta);
-        Sb = chord_S_of(r2, r0, beta, sb);
-    } else {
-        Sb = piece_S(r2, r0, nramp, ramps, prep, k, 1);
-    }
-    if (ia) {
-        sa = sqrt(r2 - alpha * alpha);
-        Sa = chord_S_of(r2, r0, alpha, sa);
-    } else {
-        Sa = piece_S(r2, r0, nramp, ramps, prep, k, 0);
-    }
-    double q = Ktr * ((A - r0) * L + g * X1 + (Sb - Sa)) + CT * (e0 * L + 0.0 * X1);
-    double dq = Ktr * L;
-    if (e0 > 0.0) { /* an end where Delta = 0 moves with d, and the integrand jumps there by C e0 */
+        return -1;
+    double m = r0 - (A - emin);
+    double sa = ia ? m - g * alpha : 0.0, sb = ib ? m - g * beta : 0.0;
+    double dqe = 0.0;
+    if (e0 > 0.0) { /* an end where Delta = emin moves with d, and the integrand jumps there by C e0 */
         if (ib && beta < r0) {
             double db = -1.0 / (g - beta / sb);
             if (db != 0.0)
-                dq += CT * (e0 + 0.0 * beta) * db;
+                dqe += CT * e0 * db;
         }
         if (ia && -r0 < alpha) {
             double da = -1.0 / (g - alpha / sa);
             if (da != 0.0)
-                dq -= CT * (e0 + 0.0 * alpha) * da;
+                dqe -= CT * e0 * da;
         }
     }
-    if (q < 0.0)
-        q = 0.0;
-    res[0] = q;
-    res[1] = dq;
-    return 1;
+    pt[0] = alpha;
+    pt[1] = beta;
+    pt[2] = sa;
+    pt[3] = sb;
+    pt[4] = dqe;
+    return ia + 2 * ib;
 }
 
-/* road_load: *Q, *dQ with the road pieces' loads added (d = c - f_b, the deck at rest, dDelta/dt = e0,
- * loaded where Delta > emin): runs of consecutive pieces loaded all along (a run ends where the next piece
- * does not start at its end: the other deck), pieces loaded in part, the others skipped */
+/* road_load: *Q, *dQ with the road pieces' load added (d = c - f_b, the deck at rest, dDelta/dt = e0,
+ * loaded where Delta > emin), one closed form for all pieces: Ktr ((d - r0) L + W + S) + C e0 L with L the
+ * loaded length, W the integral of the elevation over it and S the sum of the integrals S at the loaded
+ * intervals' ends (+ at a right end, - at a left end).  A piece loaded at both ends is loaded all along
+ * (Delta is concave on it); one loaded in part takes piece_part's interval; the others add nothing.  Where
+ * a loaded interval ends at a piece's end and the next piece's starts there (the pieces meet: not so
+ * across the joint), the two S cancel and neither is computed. */
 void tire_road_load(const double *tire, double d, double e0, double emin, int nramp, const double *ramps,
-                    double *prep, double *Q, double *dQ)
+                    const double *prep, double *Q, double *dQ)
 {
     double r0 = tire[T_R0];
     double r2 = r0 * r0;
     double Ktr = tire[T_KTR];
     double CT = tire[T_CT];
-    double q_sum = *Q, dq_sum = *dQ, r[2];
-    int run = 0, k0 = 0, k1 = 0;
-    double run_L = 0.0, run_W = 0.0;
+    double L_sum = 0.0, W_sum = 0.0, S_sum = 0.0, dqe = 0.0, pt[5];
+    int pend = 0, any = 0; /* pend: a loaded interval reached the previous piece's hi, its S not yet added */
     for (int k = 0; k < nramp; k++) {
         const double *rp = ramps + 4 * k, *p = prep + TIRE_PREP_N * k;
-        double ul = p[P_UL], ur = p[P_UR];
-        if (run && rp[0] != rp[-3]) { /* not where the run ends (the other deck): the run ends there */
-            run = 0;
-            double q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, nramp, ramps, prep, k1, 1)
-                              - piece_S(r2, r0, nramp, ramps, prep, k0, 0)) + CT * e0 * run_L;
-            q_sum += q > 0.0 ? q : 0.0;
-            dq_sum += Ktr * run_L;
-        }
-        if (d + ul > emin && d + ur > emin) {
-            if (!run) {
-                run = 1;
-                k0 = k;
-                run_L = 0.0;
-                run_W = 0.0;
+        double lo = rp[0];
+        int ends;
+        double L, W;
+        if (d + p[P_UL] > emin && d + p[P_UR] > emin) {
+            ends = 0;
+            L = p[P_L];
+            W = p[P_W];
+        } else if (d + p[P_UL] > emin || d + p[P_UR] > emin || (p[P_INNER] != 0.0 && d + p[P_M] > emin)) {
+            double wa = rp[2], g = rp[3];
+            ends = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, rp[1], emin, pt);
+            if (ends >= 0) {
+                L = pt[1] - pt[0];
+                W = L * (wa + g * (0.5 * (pt[0] + pt[1]) - lo));
+                dqe += pt[4];
             }
-            run_L += p[P_L];
-            run_W += p[P_W];
-            k1 = k;
+        } else {
+            ends = -1;
+        }
+        if (ends < 0) {
+            if (pend) {
+                S_sum += chord_S_of(r2, r0, rp[-3], p[P_SR - TIRE_PREP_N]);
+                pend = 0;
+            }
             continue;
         }
-        if (run) {
-            run = 0;
-            double q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, nramp, ramps, prep, k1, 1)
-                              - piece_S(r2, r0, nramp, ramps, prep, k0, 0)) + CT * e0 * run_L;
-            q_sum += q > 0.0 ? q : 0.0;
-            dq_sum += Ktr * run_L;
+        if (!(pend && !(ends & 1) && lo == rp[-3])) { /* else the previous interval goes on: S cancels */
+            if (pend)
+                S_sum += chord_S_of(r2, r0, rp[-3], p[P_SR - TIRE_PREP_N]);
+            S_sum -= ends & 1 ? chord_S_of(r2, r0, pt[0], pt[2]) : chord_S_of(r2, r0, lo, p[P_SL]);
         }
-        if (d + ul > emin || d + ur > emin || (p[P_INNER] != 0.0 && d + p[P_M] > emin)) {
-            double lo = rp[0], hi = rp[1], wa = rp[2], g = rp[3];
-            if (piece_load(tire, d + wa - g * lo, g, e0, lo, hi, emin, nramp, ramps, prep, k, r)) {
-                q_sum += r[0];
-                dq_sum += r[1];
-            }
+        if (ends & 2) {
+            S_sum += chord_S_of(r2, r0, pt[1], pt[3]);
+            pend = 0;
+        } else {
+            pend = 1;
         }
+        L_sum += L;
+        W_sum += W;
+        any = 1;
     }
-    if (run) {
-        double q = Ktr * ((d - r0) * run_L + run_W + piece_S(r2, r0, nramp, ramps, prep, k1, 1)
-                          - piece_S(r2, r0, nramp, ramps, prep, k0, 0)) + CT * e0 * run_L;
-        q_sum += q > 0.0 ? q : 0.0;
-        dq_sum += Ktr * run_L;
+    if (pend)
+        S_sum += chord_S_of(r2, r0, ramps[4 * nramp - 3], prep[TIRE_PREP_N * (nramp - 1) + P_SR]);
+    if (any) {
+        double q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum;
+        *Q += q > 0.0 ? q : 0.0; /* q < 0: round-off only */
+        *dQ += Ktr * L_sum + dqe;
     }
-    *Q = q_sum;
-    *dQ = dq_sum;
 }
