@@ -358,18 +358,20 @@ def test_a_short_harmonic_is_enveloped(impl, lam):
 
 
 @pytest.mark.parametrize("impl", ["python", pytest.param("c", marks=needs_kernel)])
-def test_a_run_of_loaded_pieces_ends_at_the_joint(impl):
+@pytest.mark.parametrize("depth", [0.01, 0.2])
+def test_a_run_of_loaded_pieces_ends_at_the_joint(impl, depth):
     """On a joint narrower than the patch (B = BZ = 0.01 m: W = 0.11 m) a deep tread loads the road
     pieces of both decks all along: the pieces before and after the joint are two runs, not one (a run's
     closed form integrates over its whole span).  The road pieces' force, alone (no segments, the
-    tread at rest), is the penetration integral over the pieces by quadrature, to 1e-9."""
+    tread at rest), is the penetration integral over the pieces by quadrature, to 1e-9.  At 0.2 m deep the
+    loaded intervals reach |xi| > r0 / 2, where `tread_road.S_diff` takes S at each end, not one asin."""
     sp = SurfaceParams(B=0.01, BZ=0.01)
     veh = Vehicle(VP, sp, RunParams(), impl=impl)
     rng = np.random.default_rng(4)
     veh.set_road(*_rough(rng, sp=sp, dx=0.05, sigma=1e-3))
     tire, r0 = veh.tires[0], VP.r0
-    d = tire.y_Ts - tire.f_b_static + 0.01
-    spans = 0
+    d = tire.y_Ts - tire.f_b_static + depth
+    spans = wide = 0
     for zk in np.linspace(0.0, sp.W, 12):
         ramps = veh.surface_of(0, zk, Z5, Z5)[4]
         if impl == "c":
@@ -386,6 +388,40 @@ def test_a_run_of_loaded_pieces_ends_at_the_joint(impl):
             a_ = lo if delta(lo) >= 0.0 else brentq(delta, lo, xm, xtol=1e-15)
             b_ = hi if delta(hi) >= 0.0 else brentq(delta, xm, hi, xtol=1e-15)
             exact += quad(delta, a_, b_, epsabs=1e-16, epsrel=1e-13)[0]
+            wide += a_ * a_ + b_ * b_ > 0.5 * r0 * r0
         spans += any(ramps[k][1] < 0.0 < sp.W - zk <= ramps[k + 1][0] for k in range(len(ramps) - 1))
         assert abs(F * 2.0 * a / tire.K_tr - exact) <= 1e-9 * exact, zk
     assert spans >= 10  # the patch reaches over the joint onto both decks
+    assert (wide > 0) == (depth > 0.1)  # S_diff's two ways, one asin and S at each end
+
+
+def test_S_diff_and_inner_max_are_the_closed_forms_they_replace():
+    """`tread_road.S_diff` (one asin for S(xb) - S(xa) where xa^2 + xb^2 <= r0^2 / 2, else S at each end)
+    against `chord.S_of` at both ends, to round-off, on both sides of that bound; `tread_road.inner_max`
+    (a piece's top with one square root) against `chord.line_cap_max`, to round-off, and bit for bit where
+    the top falls outside the piece (the end's value)."""
+    from vehicle_fmu.chord import S_of, line_cap_max
+    from vehicle_fmu.tread_road import S_diff, inner_max
+    r0 = VP.r0
+    r2 = r0 * r0
+    rng = np.random.default_rng(8)
+    one = both = 0
+    for _ in range(2000):
+        xa, xb = np.sort(rng.uniform(-0.999 * r0, 0.999 * r0, 2))
+        sa, sb = math.sqrt(r2 - xa * xa), math.sqrt(r2 - xb * xb)
+        ref = S_of(r2, r0, xb, sb) - S_of(r2, r0, xa, sa)
+        assert abs(S_diff(r2, r0, xa, sa, xb, sb) - ref) <= 4e-16 * r2, (xa, xb)
+        one += xa * xa + xb * xb <= 0.5 * r2
+        both += xa * xa + xb * xb > 0.5 * r2
+    assert one > 300 and both > 300
+    for _ in range(500):
+        lo = float(rng.uniform(-0.3, 0.2))
+        hi, wa, g = lo + float(rng.uniform(0.001, 0.1)), float(rng.normal(0.0, 0.01)), float(rng.normal(0.0, 0.1))
+        ul = wa - (r0 - math.sqrt(r2 - lo * lo))
+        ur = (wa + g * (hi - lo)) - (r0 - math.sqrt(r2 - hi * hi))
+        got, ref = inner_max(r0, wa, g, lo, hi, ul, ur), line_cap_max(r0, wa, g, lo, lo, hi)
+        xs = g * r0 / math.sqrt(1.0 + g * g)
+        if lo <= xs <= hi:
+            assert abs(got - ref) <= 4e-16 * r0, (lo, hi, g)
+        else:
+            assert got == ref, (lo, hi, g)

@@ -6,18 +6,43 @@ loaded set Delta > emin (one interval).  Delta is concave on a piece, so a piece
 loaded all along.  What does not depend on the compression is computed once per contact (`ramp_prep`):
 each piece's length, elevation integral, w - h at its ends and its largest w - h, and the square roots
 of its ends.  All pieces' loads are one closed form (`road_load`): the loaded length, the elevation's
-integral over it and the integrals S of sqrt(r0^2 - xi^2) at the loaded intervals' ends, S only where an
-interval ends (at a crossing, `piece_part`, or where the next piece is not loaded from its start):
-where two pieces' loaded intervals meet, their S cancel and are not computed.
+integral over it and the integral of sqrt(r0^2 - xi^2) over the loaded intervals, each interval running
+on across the pieces that meet (an interval ends at a crossing, `piece_part`, or where the next piece is
+not loaded from its start), one asin per interval (`S_diff`).
 ``vehicle_fmu/c/tread_road.c`` is the same in C, operation for operation.
 """
 from __future__ import annotations
 
 import math
 
-from .chord import S_of, line_cap_max, line_span
+from cosim_common.pmath import asin  # the C model's own (pm_asin): the same bits
+
+from .chord import S_of, line_span
 
 _INF = float("inf")
+
+
+def inner_max(r0, wa, g, lo, hi, ul, ur):
+    """`line_cap_max(r0, wa, g, lo, lo, hi)` of a piece whose top lies inside it, with
+    sqrt(r0^2 - xs^2) = r0 / sqrt(1 + g^2) at the top xs = g r0 / sqrt(1 + g^2) (one square root, not
+    two); at an xs clipped to an end (round-off), that end's ul or ur (line_cap_max's bits there)."""
+    t = math.sqrt(1.0 + g * g)
+    xs = g * r0 / t
+    if xs < lo:
+        return ul
+    if xs > hi:
+        return ur
+    return wa + g * (xs - lo) - (r0 - r0 / t)
+
+
+def S_diff(r2, r0, xa, sa, xb, sb):
+    """S(xb) - S(xa), the integral of sqrt(r0^2 - xi^2) from xa to xb given sa, sb, its values there:
+    one asin by asin(u) - asin(v) = asin(u sqrt(1 - v^2) - v sqrt(1 - u^2)) (u = xb / r0, v = xa / r0)
+    where u^2 + v^2 <= 1/2 (the difference at most pi/3 if of opposite signs, pi/4 if not: far from
+    asin's edge), else `S_of` at each end."""
+    if xa * xa + xb * xb <= 0.5 * r2:
+        return 0.5 * ((xb * sb - xa * sa) + r2 * asin((xb * sa - xa * sb) / r2))
+    return S_of(r2, r0, xb, sb) - S_of(r2, r0, xa, sa)
 
 
 def ramp_prep(r0, ramps):
@@ -39,7 +64,7 @@ def ramp_prep(r0, ramps):
         ul = wa - (r0 - sl)
         ur = wb - (r0 - sr)
         inner = g * sl > lo and g * sr < hi  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g
-        m = line_cap_max(r0, wa, g, lo, lo, hi) if inner else (ul if ul > ur else ur)
+        m = inner_max(r0, wa, g, lo, hi, ul, ur) if inner else (ul if ul > ur else ur)
         rows.append((L, 0.5 * L * (wa + wb), ul, ur, m, inner, sl, sr))
         if m > M:
             M = m
@@ -74,11 +99,11 @@ def piece_part(r0, CT, A, g, e0, lo, hi, emin):
     dqe = 0.0
     if e0 > 0.0:  # an end where Delta = emin moves with d, and the integrand jumps there by C e0
         if ib and beta < r0:
-            db = -1.0 / (g - beta / sb)
+            db = -sb / (g * sb - beta)  # -1 / (g - beta / sb): one division
             if db != 0.0:
                 dqe += CT * e0 * db
         if ia and -r0 < alpha:
-            da = -1.0 / (g - alpha / sa)
+            da = -sa / (g * sa - alpha)
             if da != 0.0:
                 dqe -= CT * e0 * da
     return int(ia) + 2 * int(ib), (alpha, beta, sa, sb, dqe)
@@ -88,18 +113,16 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
     """Q and dQ/dd (per unit 1/(2a)) with the road pieces' load added, d = c - f_b, the deck at rest
     (dDelta/dt = e0, loaded where Delta > emin), one closed form for all pieces:
     Ktr ((d - r0) L + W + S) + C e0 L with L the loaded length, W the integral of the elevation over it
-    and S the sum of the integrals `S_of` at the loaded intervals' ends (+ at a right end, - at a left
-    end).  A piece loaded at both ends is loaded all along (Delta is concave on it); one loaded in part
+    and S the sum of the integrals of sqrt(r0^2 - xi^2) over the loaded intervals (`S_diff`).  A piece loaded at both ends is loaded all along (Delta is concave on it); one loaded in part
     takes `piece_part`'s interval; the others add nothing.  Where a loaded interval ends at a piece's end
-    and the next piece's starts there (the pieces meet: not so across the joint), the two S cancel and
-    neither is computed."""
+    and the next piece's starts there (the pieces meet: not so across the joint), the interval goes on."""
     r0 = tire.r0
     r2 = r0 * r0
     Ktr = tire.K_tr
     CT = tire.C_T
     rows = prep[2]
-    L_sum = W_sum = S_sum = dqe = 0.0
-    pend = False  # a loaded interval reached the previous piece's hi, its S not yet added
+    L_sum = W_sum = S_sum = dqe = xa = sa = 0.0
+    pend = False  # the interval open at xa (sa its root) reached the previous piece's hi
     found = False
     pt = None
     for k, (lo, hi, wa, g) in enumerate(ramps):
@@ -119,15 +142,16 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
             ends = -1
         if ends < 0:
             if pend:
-                S_sum += S_of(r2, r0, ramps[k - 1][1], rows[k - 1][7])
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][7])
                 pend = False
             continue
-        if not (pend and not ends & 1 and lo == ramps[k - 1][1]):  # else the previous interval goes on
+        if not (pend and not ends & 1 and lo == ramps[k - 1][1]):  # else the open interval goes on
             if pend:
-                S_sum += S_of(r2, r0, ramps[k - 1][1], rows[k - 1][7])
-            S_sum -= S_of(r2, r0, pt[0], pt[2]) if ends & 1 else S_of(r2, r0, lo, sl)
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][7])
+            xa = pt[0] if ends & 1 else lo
+            sa = pt[2] if ends & 1 else sl
         if ends & 2:
-            S_sum += S_of(r2, r0, pt[1], pt[3])
+            S_sum += S_diff(r2, r0, xa, sa, pt[1], pt[3])
             pend = False
         else:
             pend = True
@@ -135,7 +159,7 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
         W_sum += W
         found = True
     if pend:
-        S_sum += S_of(r2, r0, ramps[-1][1], rows[-1][7])
+        S_sum += S_diff(r2, r0, xa, sa, ramps[-1][1], rows[-1][7])
     if found:
         q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum
         Q += q if q > 0.0 else 0.0  # q < 0: round-off only

@@ -10,6 +10,20 @@
 /* a piece's row of the prep (TIRE_PREP_N doubles): tread_road.py's rows */
 enum { P_L, P_W, P_UL, P_UR, P_M, P_INNER, P_SL, P_SR };
 
+/* inner_max: chord_line_cap_max(r0, wa, g, lo, lo, hi) of a piece whose top lies inside it, with
+ * sqrt(r0^2 - xs^2) = r0 / sqrt(1 + g^2) at the top xs = g r0 / sqrt(1 + g^2) (one square root, not two);
+ * at an xs clipped to an end (round-off), that end's ul or ur (chord_line_cap_max's bits there) */
+static inline double inner_max(double r0, double wa, double g, double lo, double hi, double ul, double ur)
+{
+    double t = sqrt(1.0 + g * g);
+    double xs = g * r0 / t;
+    if (xs < lo)
+        return ul;
+    if (xs > hi)
+        return ur;
+    return wa + g * (xs - lo) - (r0 - r0 / t);
+}
+
 /* ramp_prep: rows (L, W, ul, ur, m, inner, sl, sr) per piece,
  * M (the largest m) and top (the highest end) after them */
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
@@ -28,7 +42,7 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
         double ul = wa - (r0 - sl);
         double ur = wb - (r0 - sr);
         int inner = g * sl > lo && g * sr < hi;
-        double m = inner ? chord_line_cap_max(r0, wa, g, lo, lo, hi) : (ul > ur ? ul : ur);
+        double m = inner ? inner_max(r0, wa, g, lo, hi, ul, ur) : (ul > ur ? ul : ur);
         double *p = prep + TIRE_PREP_N * k;
         p[P_L] = L;
         p[P_W] = 0.5 * L * (wa + wb);
@@ -73,12 +87,12 @@ static inline int piece_part(double r0, double CT, double A, double g, double e0
     double dqe = 0.0;
     if (e0 > 0.0) { /* an end where Delta = emin moves with d, and the integrand jumps there by C e0 */
         if (ib && beta < r0) {
-            double db = -1.0 / (g - beta / sb);
+            double db = -sb / (g * sb - beta); /* -1 / (g - beta / sb): one division */
             if (db != 0.0)
                 dqe += CT * e0 * db;
         }
         if (ia && -r0 < alpha) {
-            double da = -1.0 / (g - alpha / sa);
+            double da = -sa / (g * sa - alpha);
             if (da != 0.0)
                 dqe -= CT * e0 * da;
         }
@@ -91,13 +105,24 @@ static inline int piece_part(double r0, double CT, double A, double g, double e0
     return ia + 2 * ib;
 }
 
+/* S_diff: S(xb) - S(xa), the integral of sqrt(r0^2 - xi^2) from xa to xb given sa, sb, its values there:
+ * one asin by asin(u) - asin(v) = asin(u sqrt(1 - v^2) - v sqrt(1 - u^2)) (u = xb / r0, v = xa / r0) where
+ * u^2 + v^2 <= 1/2 (the difference at most pi/3 if of opposite signs, pi/4 if not: far from asin's
+ * edge), else S at each end */
+static inline double S_diff(double r2, double r0, double xa, double sa, double xb, double sb)
+{
+    if (xa * xa + xb * xb <= 0.5 * r2)
+        return 0.5 * ((xb * sb - xa * sa) + r2 * pm_asin((xb * sa - xa * sb) / r2));
+    return chord_S_of(r2, r0, xb, sb) - chord_S_of(r2, r0, xa, sa);
+}
+
 /* road_load: *Q, *dQ with the road pieces' load added (d = c - f_b, the deck at rest, dDelta/dt = e0,
  * loaded where Delta > emin), one closed form for all pieces: Ktr ((d - r0) L + W + S) + C e0 L with L the
- * loaded length, W the integral of the elevation over it and S the sum of the integrals S at the loaded
- * intervals' ends (+ at a right end, - at a left end).  A piece loaded at both ends is loaded all along
+ * loaded length, W the integral of the elevation over it and S the sum of the integrals of sqrt(r0^2 - xi^2)
+ * over the loaded intervals (S_diff).  A piece loaded at both ends is loaded all along
  * (Delta is concave on it); one loaded in part takes piece_part's interval; the others add nothing.  Where
  * a loaded interval ends at a piece's end and the next piece's starts there (the pieces meet: not so
- * across the joint), the two S cancel and neither is computed. */
+ * across the joint), the interval goes on. */
 void tire_road_load(const double *tire, double d, double e0, double emin, int nramp, const double *ramps,
                     const double *prep, double *Q, double *dQ)
 {
@@ -105,8 +130,8 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
     double r2 = r0 * r0;
     double Ktr = tire[T_KTR];
     double CT = tire[T_CT];
-    double L_sum = 0.0, W_sum = 0.0, S_sum = 0.0, dqe = 0.0, pt[5];
-    int pend = 0, any = 0; /* pend: a loaded interval reached the previous piece's hi, its S not yet added */
+    double L_sum = 0.0, W_sum = 0.0, S_sum = 0.0, dqe = 0.0, pt[5], xa = 0.0, sa = 0.0;
+    int pend = 0, any = 0; /* pend: the interval open at xa (sa its root) reached the previous piece's hi */
     for (int k = 0; k < nramp; k++) {
         const double *rp = ramps + 4 * k, *p = prep + TIRE_PREP_N * k;
         double lo = rp[0];
@@ -129,18 +154,19 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
         }
         if (ends < 0) {
             if (pend) {
-                S_sum += chord_S_of(r2, r0, rp[-3], p[P_SR - TIRE_PREP_N]);
+                S_sum += S_diff(r2, r0, xa, sa, rp[-3], p[P_SR - TIRE_PREP_N]);
                 pend = 0;
             }
             continue;
         }
-        if (!(pend && !(ends & 1) && lo == rp[-3])) { /* else the previous interval goes on: S cancels */
+        if (!(pend && !(ends & 1) && lo == rp[-3])) { /* else the open interval goes on */
             if (pend)
-                S_sum += chord_S_of(r2, r0, rp[-3], p[P_SR - TIRE_PREP_N]);
-            S_sum -= ends & 1 ? chord_S_of(r2, r0, pt[0], pt[2]) : chord_S_of(r2, r0, lo, p[P_SL]);
+                S_sum += S_diff(r2, r0, xa, sa, rp[-3], p[P_SR - TIRE_PREP_N]);
+            xa = ends & 1 ? pt[0] : lo;
+            sa = ends & 1 ? pt[2] : p[P_SL];
         }
         if (ends & 2) {
-            S_sum += chord_S_of(r2, r0, pt[1], pt[3]);
+            S_sum += S_diff(r2, r0, xa, sa, pt[1], pt[3]);
             pend = 0;
         } else {
             pend = 1;
@@ -150,7 +176,7 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
         any = 1;
     }
     if (pend)
-        S_sum += chord_S_of(r2, r0, ramps[4 * nramp - 3], prep[TIRE_PREP_N * (nramp - 1) + P_SR]);
+        S_sum += S_diff(r2, r0, xa, sa, ramps[4 * nramp - 3], prep[TIRE_PREP_N * (nramp - 1) + P_SR]);
     if (any) {
         double q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum;
         *Q += q > 0.0 ? q : 0.0; /* q < 0: round-off only */
