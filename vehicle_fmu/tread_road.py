@@ -48,8 +48,9 @@ def S_diff(r2, r0, xa, sa, xb, sb):
 def ramp_prep(r0, ramps):
     """What the tread force needs of the road pieces that does not depend on the compression, once per
     contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration: (M, top, rows)
-    with rows per piece (L, W, ul, ur, m, inner, sl, sr): its length, the integral of its elevation,
-    w - h at its ends, the largest w - h on it and whether that lies inside (h'(lo) < g < h'(hi)), and
+    with rows per piece (L, W, low, m, sl, sr): its length, the integral of its elevation, the lower of
+    w - h at its ends (the piece is loaded all along where d + low > emin), the largest w - h on it (at
+    an end, or inside where h'(lo) < g < h'(hi): loaded somewhere where d + m > emin), and
     sqrt(r0^2 - xi^2) at its ends; M the largest m, top the highest end of a piece (the belt bracket's)."""
     rows = []
     M = top = -_INF
@@ -63,9 +64,12 @@ def ramp_prep(r0, ramps):
         prev = hi
         ul = wa - (r0 - sl)
         ur = wb - (r0 - sr)
-        inner = g * sl > lo and g * sr < hi  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g
-        m = inner_max(r0, wa, g, lo, hi, ul, ur) if inner else (ul if ul > ur else ur)
-        rows.append((L, 0.5 * L * (wa + wb), ul, ur, m, inner, sl, sr))
+        m = ul if ul > ur else ur
+        if g * sl > lo and g * sr < hi:  # the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g
+            top_in = inner_max(r0, wa, g, lo, hi, ul, ur)
+            if top_in > m:
+                m = top_in
+        rows.append((L, 0.5 * L * (wa + wb), ul if ul < ur else ur, m, sl, sr))
         if m > M:
             M = m
         if wa > top:  # a piece's highest point is one of its ends
@@ -121,15 +125,16 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
     Ktr = tire.K_tr
     CT = tire.C_T
     rows = prep[2]
+    thr = emin - d  # loaded where w - h > emin - d
     L_sum = W_sum = S_sum = dqe = xa = sa = 0.0
     pend = False  # the interval open at xa (sa its root) reached the previous piece's hi
     found = False
     pt = None
     for k, (lo, hi, wa, g) in enumerate(ramps):
-        L, W, ul, ur, m, inner, sl, _ = rows[k]
-        if d + ul > emin and d + ur > emin:
+        L, W, low, m, sl, _ = rows[k]
+        if low > thr:  # loaded at both ends
             ends = 0
-        elif d + ul > emin or d + ur > emin or (inner and d + m > emin):
+        elif m > thr:  # loaded somewhere
             r = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, hi, emin)
             if r is None:
                 ends = -1
@@ -142,12 +147,12 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
             ends = -1
         if ends < 0:
             if pend:
-                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][7])
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][5])
                 pend = False
             continue
         if not (pend and not ends & 1 and lo == ramps[k - 1][1]):  # else the open interval goes on
             if pend:
-                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][7])
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][5])
             xa = pt[0] if ends & 1 else lo
             sa = pt[2] if ends & 1 else sl
         if ends & 2:
@@ -159,7 +164,7 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
         W_sum += W
         found = True
     if pend:
-        S_sum += S_diff(r2, r0, xa, sa, ramps[-1][1], rows[-1][7])
+        S_sum += S_diff(r2, r0, xa, sa, ramps[-1][1], rows[-1][5])
     if found:
         q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum
         Q += q if q > 0.0 else 0.0  # q < 0: round-off only

@@ -8,7 +8,7 @@
 #include "tire.h"
 
 /* a piece's row of the prep (TIRE_PREP_N doubles): tread_road.py's rows */
-enum { P_L, P_W, P_UL, P_UR, P_M, P_INNER, P_SL, P_SR };
+enum { P_L, P_W, P_LOW, P_M, P_SL, P_SR };
 
 /* inner_max: chord_line_cap_max(r0, wa, g, lo, lo, hi) of a piece whose top lies inside it, with
  * sqrt(r0^2 - xs^2) = r0 / sqrt(1 + g^2) at the top xs = g r0 / sqrt(1 + g^2) (one square root, not two);
@@ -24,8 +24,8 @@ static inline double inner_max(double r0, double wa, double g, double lo, double
     return wa + g * (xs - lo) - (r0 - r0 / t);
 }
 
-/* ramp_prep: rows (L, W, ul, ur, m, inner, sl, sr) per piece,
- * M (the largest m) and top (the highest end) after them */
+/* ramp_prep: rows (L, W, low, m, sl, sr) per piece (low: the lower of w - h at its ends, m the largest w - h
+ * on it), M (the largest m) and top (the highest end) after them */
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
 {
     double M = -INFINITY, top = -INFINITY;
@@ -41,15 +41,17 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
         prev = hi;
         double ul = wa - (r0 - sl);
         double ur = wb - (r0 - sr);
-        int inner = g * sl > lo && g * sr < hi;
-        double m = inner ? inner_max(r0, wa, g, lo, hi, ul, ur) : (ul > ur ? ul : ur);
+        double m = ul > ur ? ul : ur;
+        if (g * sl > lo && g * sr < hi) { /* the slope of the cap h' = xi / sqrt(r0^2 - xi^2) passes g */
+            double top_in = inner_max(r0, wa, g, lo, hi, ul, ur);
+            if (top_in > m)
+                m = top_in;
+        }
         double *p = prep + TIRE_PREP_N * k;
         p[P_L] = L;
         p[P_W] = 0.5 * L * (wa + wb);
-        p[P_UL] = ul;
-        p[P_UR] = ur;
+        p[P_LOW] = ul < ur ? ul : ur;
         p[P_M] = m;
-        p[P_INNER] = inner ? 1.0 : 0.0;
         p[P_SL] = sl;
         p[P_SR] = sr;
         if (m > M)
@@ -130,6 +132,7 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
     double r2 = r0 * r0;
     double Ktr = tire[T_KTR];
     double CT = tire[T_CT];
+    double thr = emin - d; /* loaded where w - h > emin - d */
     double L_sum = 0.0, W_sum = 0.0, S_sum = 0.0, dqe = 0.0, pt[5], xa = 0.0, sa = 0.0;
     int pend = 0, any = 0; /* pend: the interval open at xa (sa its root) reached the previous piece's hi */
     for (int k = 0; k < nramp; k++) {
@@ -137,11 +140,11 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
         double lo = rp[0];
         int ends;
         double L, W;
-        if (d + p[P_UL] > emin && d + p[P_UR] > emin) {
+        if (p[P_LOW] > thr) { /* loaded at both ends */
             ends = 0;
             L = p[P_L];
             W = p[P_W];
-        } else if (d + p[P_UL] > emin || d + p[P_UR] > emin || (p[P_INNER] != 0.0 && d + p[P_M] > emin)) {
+        } else if (p[P_M] > thr) { /* loaded somewhere */
             double wa = rp[2], g = rp[3];
             ends = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, rp[1], emin, pt);
             if (ends >= 0) {
