@@ -396,7 +396,7 @@ def test_a_run_of_loaded_pieces_ends_at_the_joint(impl, depth):
 
 
 def test_S_diff_and_inner_max_are_the_closed_forms_they_replace():
-    """`tread_road.S_diff` (one asin for S(xb) - S(xa) where xa^2 + xb^2 <= r0^2 / 2, else S at each end)
+    """`tread_road.line_root` against `chord.line_span`, bit for bit; `tread_road.S_diff` (one asin for S(xb) - S(xa) where xa^2 + xb^2 <= r0^2 / 2, else S at each end)
     against `chord.S_of` at both ends, to round-off, on both sides of that bound; `tread_road.inner_max`
     (a piece's top with one square root) against `chord.line_cap_max`, to round-off, and bit for bit where
     the top falls outside the piece (the end's value)."""
@@ -425,3 +425,15 @@ def test_S_diff_and_inner_max_are_the_closed_forms_they_replace():
             assert abs(got - ref) <= 4e-16 * r0, (lo, hi, g)
         else:
             assert got == ref, (lo, hi, g)
+    from vehicle_fmu.chord import line_span
+    from vehicle_fmu.tread_road import line_root
+    roots = 0
+    for _ in range(2000):  # line_root: line_span's end where it is a root on the cap, the same bits
+        A, g = float(rng.uniform(-0.01, 0.06)), float(rng.normal(0.0, 0.2))
+        span = line_span(r0, A, g)
+        for up in (True, False):
+            x = line_root(r0, A, g, up)
+            if x is not None and -r0 < x < r0:
+                assert x == span[1 if up else 0], (A, g, up)
+                roots += 1
+    assert roots > 1500

@@ -48,9 +48,9 @@ def S_diff(r2, r0, xa, sa, xb, sb):
 def ramp_prep(r0, ramps):
     """What the tread force needs of the road pieces that does not depend on the compression, once per
     contact (`vehicle_fmu.tire.FlexibleRollerTire.contact`), not per belt iteration: (M, top, rows)
-    with rows per piece (L, W, low, m, sl, sr): its length, the integral of its elevation, the lower of
-    w - h at its ends (the piece is loaded all along where d + low > emin), the largest w - h on it (at
-    an end, or inside where h'(lo) < g < h'(hi): loaded somewhere where d + m > emin), and
+    with rows per piece (L, W, ul, ur, m, sl, sr): its length, the integral of its elevation, w - h at
+    its ends (the piece is loaded all along where both exceed emin - d), the largest w - h on it (at an
+    end, or inside where h'(lo) < g < h'(hi): loaded somewhere where m > emin - d), and
     sqrt(r0^2 - xi^2) at its ends; M the largest m, top the highest end of a piece (the belt bracket's)."""
     rows = []
     M = top = -_INF
@@ -69,7 +69,7 @@ def ramp_prep(r0, ramps):
             top_in = inner_max(r0, wa, g, lo, hi, ul, ur)
             if top_in > m:
                 m = top_in
-        rows.append((L, 0.5 * L * (wa + wb), ul if ul < ur else ur, m, sl, sr))
+        rows.append((L, 0.5 * L * (wa + wb), ul, ur, m, sl, sr))
         if m > M:
             M = m
         if wa > top:  # a piece's highest point is one of its ends
@@ -79,22 +79,55 @@ def ramp_prep(r0, ramps):
     return M, top, rows
 
 
-def piece_part(r0, CT, A, g, e0, lo, hi, emin):
+def line_root(r0, A, g, up):
+    """`line_span`'s upper (up) or lower end where that end is a root on the cap, the same bits, or None
+    where line_span's other branches would decide (D <= 0, the root off the cap)."""
+    m = r0 - A
+    D = g * g * r0 * r0 + A * (2.0 * r0 - A)
+    if D <= 0.0:
+        return None
+    sD = math.sqrt(D)
+    mg = m * g
+    if mg >= 0.0:
+        q = mg + sD
+        x = q / (1.0 + g * g) if up else -A * (2.0 * r0 - A) / q
+    else:
+        q = mg - sD
+        x = -A * (2.0 * r0 - A) / q if up else q / (1.0 + g * g)
+    if not m - g * x >= 0.0:
+        return None
+    return x
+
+
+def piece_part(r0, CT, A, g, e0, lo, hi, emin, side):
     """The part of a road piece loaded in part: `line_span`'s interval of Delta > emin on [lo, hi]
-    (A = d + wa - g lo), as ``(ends, (alpha, beta, sa, sb, dqe))`` with ends = ia + 2 ib (an end at a
+    (A = d + wa - g lo; side 1: lo is loaded and hi not, so the interval ends at the upper root, 2: it
+    starts at the lower root, 0: either, line_span), as ``(ends, (alpha, beta, sa, sb, dqe))`` with ends = ia + 2 ib (an end at a
     crossing), or None (nothing loaded).  At a crossing Delta = emin, so sqrt(r0^2 - xi^2) =
     (r0 - (A - emin)) - g xi there (no square root); dqe: the derivative's part of the ends that move
     with d (e0 > 0).  `vehicle_fmu.tread_lines.line_load`'s road case, rearranged."""
-    span = line_span(r0, A - emin, g)  # Delta > emin
-    if span is None:
-        return None
     alpha, beta = lo, hi
-    ia = span[0] > alpha
-    ib = span[1] < beta
-    if ia:
-        alpha = span[0]
-    if ib:
-        beta = span[1]
+    ia = ib = False
+    x = line_root(r0, A - emin, g, side == 1) if side else None
+    if x is not None:  # one root: the concave Delta crosses once
+        if side == 1:
+            ib = x < hi
+            if ib:
+                beta = x
+        else:
+            ia = x > lo
+            if ia:
+                alpha = x
+    else:
+        span = line_span(r0, A - emin, g)  # Delta > emin
+        if span is None:
+            return None
+        ia = span[0] > alpha
+        ib = span[1] < beta
+        if ia:
+            alpha = span[0]
+        if ib:
+            beta = span[1]
     if beta <= alpha:
         return None
     m = r0 - (A - emin)
@@ -131,11 +164,12 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
     found = False
     pt = None
     for k, (lo, hi, wa, g) in enumerate(ramps):
-        L, W, low, m, sl, _ = rows[k]
-        if low > thr:  # loaded at both ends
+        L, W, ul, ur, m, sl, _ = rows[k]
+        left, right = ul > thr, ur > thr
+        if left and right:  # loaded at both ends
             ends = 0
-        elif m > thr:  # loaded somewhere
-            r = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, hi, emin)
+        elif left or right or m > thr:  # loaded somewhere
+            r = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, hi, emin, 1 if left else (2 if right else 0))
             if r is None:
                 ends = -1
             else:
@@ -147,12 +181,12 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
             ends = -1
         if ends < 0:
             if pend:
-                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][5])
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][6])
                 pend = False
             continue
         if not (pend and not ends & 1 and lo == ramps[k - 1][1]):  # else the open interval goes on
             if pend:
-                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][5])
+                S_sum += S_diff(r2, r0, xa, sa, ramps[k - 1][1], rows[k - 1][6])
             xa = pt[0] if ends & 1 else lo
             sa = pt[2] if ends & 1 else sl
         if ends & 2:
@@ -164,7 +198,7 @@ def road_load(tire, d, e0, emin, ramps, prep, Q, dQ):
         W_sum += W
         found = True
     if pend:
-        S_sum += S_diff(r2, r0, xa, sa, ramps[-1][1], rows[-1][5])
+        S_sum += S_diff(r2, r0, xa, sa, ramps[-1][1], rows[-1][6])
     if found:
         q = Ktr * ((d - r0) * L_sum + W_sum + S_sum) + CT * e0 * L_sum
         Q += q if q > 0.0 else 0.0  # q < 0: round-off only

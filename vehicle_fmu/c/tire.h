@@ -17,7 +17,7 @@
 /* ramp_prep (tread_road.c): what the tread force needs of the road pieces independent of the compression,
  * once per contact: a row of TIRE_PREP_N per piece (tread_road.py's rows), then M and top: TIRE_PREP_N nramp + 2
  * doubles */
-#define TIRE_PREP_N 6
+#define TIRE_PREP_N 7
 #define TIRE_PREP_SIZE (TIRE_PREP_N * NRAMP_MAX + 2)
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep);
 /* road_load (tread_road.c): *Q, *dQ with the road pieces' loads added, d = c - f_b, dDelta/dt = e0 (the

@@ -8,7 +8,7 @@
 #include "tire.h"
 
 /* a piece's row of the prep (TIRE_PREP_N doubles): tread_road.py's rows */
-enum { P_L, P_W, P_LOW, P_M, P_SL, P_SR };
+enum { P_L, P_W, P_UL, P_UR, P_M, P_SL, P_SR };
 
 /* inner_max: chord_line_cap_max(r0, wa, g, lo, lo, hi) of a piece whose top lies inside it, with
  * sqrt(r0^2 - xs^2) = r0 / sqrt(1 + g^2) at the top xs = g r0 / sqrt(1 + g^2) (one square root, not two);
@@ -24,8 +24,7 @@ static inline double inner_max(double r0, double wa, double g, double lo, double
     return wa + g * (xs - lo) - (r0 - r0 / t);
 }
 
-/* ramp_prep: rows (L, W, low, m, sl, sr) per piece (low: the lower of w - h at its ends, m the largest w - h
- * on it), M (the largest m) and top (the highest end) after them */
+/* ramp_prep: rows (L, W, ul, ur, m, sl, sr) per piece (ul, ur: w - h at its ends, m the largest w - h on it), M (the largest m) and top (the highest end) after them */
 void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
 {
     double M = -INFINITY, top = -INFINITY;
@@ -50,7 +49,8 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
         double *p = prep + TIRE_PREP_N * k;
         p[P_L] = L;
         p[P_W] = 0.5 * L * (wa + wb);
-        p[P_LOW] = ul < ur ? ul : ur;
+        p[P_UL] = ul;
+        p[P_UR] = ur;
         p[P_M] = m;
         p[P_SL] = sl;
         p[P_SR] = sr;
@@ -65,23 +65,61 @@ void tire_ramp_prep(double r0, int nramp, const double *ramps, double *prep)
     prep[TIRE_PREP_N * nramp + 1] = top;
 }
 
+/* line_root: chord_line_span's upper (up = 1) or lower (up = 0) end where that end is a root on the cap, the
+ * same bits, in *x and 1; 0 where line_span's other branches would decide (D <= 0, the root off the cap) */
+static inline int line_root(double r0, double A, double g, int up, double *x)
+{
+    double m = r0 - A;
+    double D = g * g * r0 * r0 + A * (2.0 * r0 - A);
+    if (D <= 0.0)
+        return 0;
+    double sD = sqrt(D);
+    double mg = m * g;
+    double xr;
+    if (mg >= 0.0) {
+        double q = mg + sD;
+        xr = up ? q / (1.0 + g * g) : -A * (2.0 * r0 - A) / q;
+    } else {
+        double q = mg - sD;
+        xr = up ? -A * (2.0 * r0 - A) / q : q / (1.0 + g * g);
+    }
+    if (!(m - g * xr >= 0.0))
+        return 0;
+    *x = xr;
+    return 1;
+}
+
 /* piece_part: the part of road piece k loaded in part, line_span's interval of Delta > emin on [lo, hi]
- * (A = d + wa - g lo): pt = (alpha, beta, sa, sb, dqe) and ends = ia + 2 ib (an end at a crossing), or -1
+ * (A = d + wa - g lo); side 1: lo is loaded and hi not, so the interval ends at the upper root (2: starts at
+ * the lower root; 0: either, line_span): pt = (alpha, beta, sa, sb, dqe) and ends = ia + 2 ib (an end at a crossing), or -1
  * (nothing loaded).  At a crossing Delta = emin, so sqrt(r0^2 - xi^2) = (r0 - (A - emin)) - g xi there
  * (no square root); dqe: the derivative's part of the ends that move with d (e0 > 0) */
 static inline int piece_part(double r0, double CT, double A, double g, double e0, double lo, double hi,
-                             double emin, double pt[5])
+                             double emin, int side, double pt[5])
 {
-    double span[2];
-    if (!chord_line_span(r0, A - emin, g, span))
-        return -1;
+    double span[2], x;
     double alpha = lo, beta = hi;
-    int ia = span[0] > alpha;
-    int ib = span[1] < beta;
-    if (ia)
-        alpha = span[0];
-    if (ib)
-        beta = span[1];
+    int ia = 0, ib = 0;
+    if (side && line_root(r0, A - emin, g, side == 1, &x)) { /* one root: the concave Delta crosses once */
+        if (side == 1) {
+            ib = x < hi;
+            if (ib)
+                beta = x;
+        } else {
+            ia = x > lo;
+            if (ia)
+                alpha = x;
+        }
+    } else {
+        if (!chord_line_span(r0, A - emin, g, span))
+            return -1;
+        ia = span[0] > alpha;
+        ib = span[1] < beta;
+        if (ia)
+            alpha = span[0];
+        if (ib)
+            beta = span[1];
+    }
     if (beta <= alpha)
         return -1;
     double m = r0 - (A - emin);
@@ -140,13 +178,14 @@ void tire_road_load(const double *tire, double d, double e0, double emin, int nr
         double lo = rp[0];
         int ends;
         double L, W;
-        if (p[P_LOW] > thr) { /* loaded at both ends */
+        int l = p[P_UL] > thr, r = p[P_UR] > thr;
+        if (l && r) { /* loaded at both ends */
             ends = 0;
             L = p[P_L];
             W = p[P_W];
-        } else if (p[P_M] > thr) { /* loaded somewhere */
+        } else if (l || r || p[P_M] > thr) { /* loaded somewhere */
             double wa = rp[2], g = rp[3];
-            ends = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, rp[1], emin, pt);
+            ends = piece_part(r0, CT, d + wa - g * lo, g, e0, lo, rp[1], emin, l ? 1 : (r ? 2 : 0), pt);
             if (ends >= 0) {
                 L = pt[1] - pt[0];
                 W = L * (wa + g * (0.5 * (pt[0] + pt[1]) - lo));
