@@ -1,7 +1,7 @@
 """The tread on a sloped line (docs/model.md §3, `vehicle_fmu.tread`): a line minus the circle cap,
 Delta(xi) = A + g xi - h(xi), concave, so its loaded part is one interval with elementary force and
 moment integrals.  The bridged gaps' virtual surfaces (`bridge`) and the road's pieces under the decks
-(issue 28, `vehicle_fmu.tread_road.piece_load`) both take this closed form (`line_load`);
+(issue 28, `vehicle_fmu.tread_road.road_load`, rearranged) both take this closed form (`line_load`);
 `supported_length` is the supported patch of the "supported" patch-length reading.
 ``vehicle_fmu/c/tread.c`` is the same in C.
 """
@@ -49,7 +49,7 @@ def line_load(tire, A, g, e0, p, lo, hi, moment):
     line-above-cap intervals and [lo, hi].  Returns None if it is empty, else (q, dq/dd, m, dm/dd):
     the force, its first moment about xi = 0 and their derivatives with respect to A (m and dm/dd
     are 0.0 unless ``moment``).  A road piece, a surface at rest (p = 0), is loaded where
-    Delta > emin, one interval: `vehicle_fmu.tread_road.piece_load`, this closed form for it."""
+    Delta > emin, one interval: `vehicle_fmu.tread_road.road_load`, this closed form rearranged."""
     r0 = tire.r0
     r2 = r0 * r0
     Ktr = tire.K_tr

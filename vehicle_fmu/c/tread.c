@@ -9,7 +9,7 @@
 
 /* line_load: the tread load over [lo, hi] on Delta = A + g xi - h(xi), dDelta/dt = e0 + p xi, per
  * unit 1/(2a); res = (q, dq, m, dm) and 1 (m, dm 0.0 unless moment), or 0 if nothing is loaded (a road
- * piece, a surface at rest: tread_road.c's piece_load) */
+ * piece, a surface at rest: tread_road.c's road_load, rearranged) */
 static int line_load(const double *tire, double A, double g, double e0, double p, double lo, double hi,
                      int moment, double res[4])
 {
