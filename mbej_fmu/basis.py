@@ -57,6 +57,27 @@ def modal_basis(model, f_cut, method="auto"):
     return _keep(key, _complete(model, b))
 
 
+def static_flexibility(model, x_out, x_in):
+    """The full FE model's static flexibility between CB positions, ``R(x_out) K^-1 R(x_in)^T``
+    ((N_CB p_out, N_CB p_in) [m/N]: the deflection of each CB at x_out under a unit upward force on
+    each CB at x_in, `MBEJModel.influence`'s row order), kept on disk beside the bases (`basis_cache`,
+    kind "flex", the same key with the positions): the static reference's check of the modal
+    truncation at the monitor point.  Its one solve with ``K`` is scipy's Cholesky; read back, a
+    warm run's command needs no scipy.linalg (0.16 s of import).  The same bits either way."""
+    x_out = tuple(float(x) for x in np.atleast_1d(x_out))
+    x_in = tuple(float(x) for x in np.atleast_1d(x_in))
+    key = (model.p, 0.0, f"static_flexibility x_out={x_out!r} x_in={x_in!r}")
+    path = basis_cache.path_of(key, "flex")
+    got = basis_cache.load(path, key) if path is not None else None
+    if got is not None:
+        return got["G"]
+    with single_blas_thread():
+        G = model.influence(np.array(x_out)) @ model.static_solve_columns(np.array(x_in))
+    if path is not None:
+        basis_cache.save(path, key, {"G": G})
+    return G
+
+
 def _put_together(classes, ndof):
     """The whole joint's modes from its symmetry classes' (w2, phi, C_r): (w2 (m,) ascending, the place in
     them of each class's modes, phi (ndof, m), C_r (m, m); the class's own arrays where there is one)."""

@@ -50,6 +50,7 @@ ENV = "MBEJ_BASIS_CACHE"  # a folder for the bases, or "off"; unset or empty: th
 OFF = ("off", "0", "no", "false", "none")  # values of $MBEJ_BASIS_CACHE that turn the cache off
 FORMAT = 2        # layout of the files (meta and arrays); part of the key [-]
 MAX_FILES = 16    # bases kept in the folder, the most recently used [-]
+MAX_FLEX = 64     # static flexibilities kept (``flex_*.npz``, `basis.static_flexibility`: ~1 kB each) [-]
 STALE_TMP_S = 3600.0  # age after which a temporary file is a dead writer's [s]
 # the modules that compute a basis: the mesh and the parameters' derived geometry (params.py: x_xb,
 # z_axes, z_box), the elements, the assembly, the welds, the eigen-solution (tests/test_basis_cache.py
@@ -137,12 +138,13 @@ def key_text(key):
                        "blas": [list(map(str, b)) for b in _blas()]}, sort_keys=True)
 
 
-def path_of(key):
-    """The file of a basis, or None when the cache is off (or the code cannot be read)."""
+def path_of(key, kind="basis"):
+    """The file of a basis (``kind`` "flex": of a static flexibility, `basis.static_flexibility`), or
+    None when the cache is off (or the code cannot be read)."""
     where = folder()
     if where is None or _CODE_DIGEST is None:
         return None
-    return os.path.join(where, f"basis_{hashlib.sha256(key_text(key).encode()).hexdigest()[:32]}.npz")
+    return os.path.join(where, f"{kind}_{hashlib.sha256(key_text(key).encode()).hexdigest()[:32]}.npz")
 
 
 def _checksum(arrays):
@@ -197,17 +199,17 @@ def save(path, key, b):
     prune(where)
 
 
-_BASIS_FILE = re.compile(r"basis_[0-9a-f]{32}\.npz")
-_TMP_FILE = re.compile(r"\.basis_[0-9a-f]{32}\.npz\.\d+\.[0-9a-f]{8}\.tmp")
+_BASIS_FILE = re.compile(r"(basis|flex)_[0-9a-f]{32}\.npz")
+_TMP_FILE = re.compile(r"\.(basis|flex)_[0-9a-f]{32}\.npz\.\d+\.[0-9a-f]{8}\.tmp")
 
 
 def prune(where, keep=None):
-    """Keep the ``keep`` (default `MAX_FILES`) most recently used bases in ``where``; drop the
-    others and temporary files older than `STALE_TMP_S`.  Other processes may do the same at
-    once: a file already gone is no error."""
-    keep = MAX_FILES if keep is None else keep
+    """Keep the ``keep`` (default `MAX_FILES`) most recently used bases in ``where``, and the
+    `MAX_FLEX` most recently used static flexibilities; drop the others and temporary files older
+    than `STALE_TMP_S`.  Other processes may do the same at once: a file already gone is no error."""
+    keeps = {"basis": MAX_FILES if keep is None else keep, "flex": MAX_FLEX}
     now = time.time()
-    found = []
+    found = {kind: [] for kind in keeps}
     try:
         names = os.listdir(where)
     except OSError:
@@ -215,14 +217,16 @@ def prune(where, keep=None):
     for name in names:
         path = os.path.join(where, name)
         try:
-            if _BASIS_FILE.fullmatch(name):
-                found.append((os.stat(path).st_mtime, name))
+            m = _BASIS_FILE.fullmatch(name)
+            if m:
+                found[m.group(1)].append((os.stat(path).st_mtime, name))
             elif _TMP_FILE.fullmatch(name) and now - os.stat(path).st_mtime > STALE_TMP_S:
                 os.remove(path)
         except OSError:
             pass
-    for _, name in sorted(found, reverse=True)[keep:]:
-        try:
-            os.remove(os.path.join(where, name))
-        except OSError:
-            pass
+    for kind, files in found.items():
+        for _, name in sorted(files, reverse=True)[keeps[kind]:]:
+            try:
+                os.remove(os.path.join(where, name))
+            except OSError:
+                pass

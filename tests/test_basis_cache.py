@@ -273,3 +273,31 @@ def test_the_fmu_shares_the_source_tree_basis_and_runs_without_a_cache(fmus_buil
     blocker = tmp_path / "a file"
     blocker.write_text("not a folder")
     assert run(blocker / "bases", 6.1e7) < 0
+
+
+def test_a_static_flexibility_is_kept_beside_the_bases_and_read_back_bit_for_bit(coarse, cache, monkeypatch):
+    """`basis.static_flexibility` (the static reference's full FE check at the monitor) is computed
+    once, written as flex_*.npz, and read back to the bit, for those positions only; the folder keeps
+    `MAX_FLEX` of them apart from the bases' `MAX_FILES` (a fit's designs do not push bases out)."""
+    x_in = [0.1, 0.2, 1.0, 1.3]
+    computed = basis.static_flexibility(coarse, [0.5], x_in)
+    expected = coarse.influence(np.array([0.5])) @ coarse.static_solve_columns(np.array(x_in))
+    assert np.array_equal(computed, expected)
+    flex = [n for n in _files(cache) if n.startswith("flex_")]
+    assert len(flex) == 1
+    calls = []
+    monkeypatch.setattr(MBEJModel, "static_solve_columns", lambda self, x: calls.append(x))
+    assert np.array_equal(basis.static_flexibility(coarse, [0.5], x_in), computed)   # read, not solved
+    assert calls == []
+    with pytest.raises(ValueError):
+        basis.static_flexibility(coarse, [0.6], x_in)  # other positions: solved (the stub gives None)
+    assert len(calls) == 1
+    monkeypatch.undo()
+    monkeypatch.setenv(basis_cache.ENV, str(cache))
+    monkeypatch.setattr(basis_cache, "MAX_FLEX", 2)
+    monkeypatch.setattr(basis_cache, "MAX_FILES", 1)
+    basis.modal_basis(coarse, F_CUT)
+    for x in (0.6, 0.7, 0.8):
+        basis.static_flexibility(coarse, [x], x_in)
+    names = _files(cache)
+    assert sum(n.startswith("flex_") for n in names) == 2 and sum(n.startswith("basis_") for n in names) == 1

@@ -184,6 +184,29 @@ def test_the_basis_caches_key_does_not_depend_on_whether_scipy_linalg_is_importe
     assert without[0] == with_it[0]
 
 
+def test_a_warm_static_reference_imports_no_scipy_linalg(tmp_path):
+    """The run's static reference with its basis and its flexibility in the cache (a second process:
+    `basis.static_flexibility` kept beside the basis) imports no scipy.linalg, 0.16 s of a warm run;
+    the first process, which solves, does, and both give the same bits."""
+    code = """
+        import json, sys
+        from master.inputs.scenario import Scenario
+        from master.run.job import static_deflections
+        y = static_deflections(Scenario())
+        print(json.dumps({"scipy.linalg": "scipy.linalg" in sys.modules, "y": {k: list(map(float.hex, map(float, v)))
+                                                                             for k, v in y.items()}}))
+    """
+    env = dict(ENV, MBEJ_BASIS_CACHE=str(tmp_path / "cache"))
+    runs = []
+    for _ in range(2):
+        run = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, env=env,
+                             timeout=300)
+        assert run.returncode == 0, run.stderr[-3000:]
+        runs.append(json.loads(run.stdout.splitlines()[-1]))
+    assert runs[0]["scipy.linalg"] is True and runs[1]["scipy.linalg"] is False
+    assert runs[0]["y"] == runs[1]["y"]
+
+
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: every BLAS runs one thread anyway")
 def test_a_blas_library_loaded_inside_the_command_runs_one_thread_too():
     """scipy's OpenBLAS, loaded with scipy.linalg inside `one_blas_thread` (the command's, the

@@ -35,6 +35,7 @@ import numpy as np
 
 from cosim_common.parameters import ParameterError
 from mbej_fmu.assembly import wi_to_rows
+from mbej_fmu.basis import static_flexibility
 from mbej_fmu.model import MBEJModel, modal_basis
 from mbej_fmu.params import MBEJParams
 from vehicle_fmu.model import Vehicle, wheel_paths
@@ -99,7 +100,7 @@ class Flexibility:
     def _full_mon_rows(self):
         """(5, 20): the full FE model's monitor deflection per unit upward force on each CB under each
         wheel, columns CB-major (`mbej_fmu.assembly.wi_to_rows`)."""
-        return _rows_wi(self.model, [self.x_monitor]) @ self.model.static_solve_columns(self.x_wheels)
+        return static_flexibility(self.model, [self.x_monitor], self.x_wheels)  # (one position: rows_wi's order)
 
     def full_wheels(self, F_beam):
         """Deflection under the wheels (4, 5) [m, up +] of the unreduced FE model under F_beam."""
