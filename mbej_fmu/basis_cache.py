@@ -21,6 +21,8 @@ key and holds the key itself, which is compared on reading.
 
 File ``basis_<digest>.npz``: the computed arrays and ``meta`` (JSON: the key, the method, cond(V),
 the SHA-256 of the arrays' names, types, shapes and bytes).  Read with ``allow_pickle=False``.
+Beside them ``flex_<digest>.npz``: a design's static flexibility between CB positions
+(`basis.static_flexibility`, the same key with the positions; `MAX_FLEX` kept apart from the bases).
 
 * Reading (:func:`load`): a file that is absent, truncated, damaged, of another key or of another
   format gives None: the basis is computed again and the file replaced.  A hit touches the file.
