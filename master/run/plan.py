@@ -54,8 +54,8 @@ COSTS = {
     "cosim_exchange": 57e-6, "cosim_exchange_fatigue": 98e-6, "cosim_internal": 1.2e-6, "cosim_setup": 0.1,
     "cosim_exchange_c": 5e-6, "cosim_exchange_c_fatigue": 13.5e-6,
     "python_vehicle_step": 70e-6,
-    "static_reference": 0.3,   # the parked vehicle's equilibrium, one process alone (scipy.linalg's import
-                               # included: a warm command imports it there, 0.33-0.38 s, workload 0.25 s)
+    "static_reference": 0.3,   # the parked vehicle's equilibrium, one process alone: 0.33-0.38 s where its full
+                               # FE check solves (scipy.linalg imported), 0.13 s where the cache has it (workload 0.25 s)
     "worker_start": 0.6,       # a spawned worker's interpreter and imports before the reference run begins
 }
 
