@@ -187,9 +187,21 @@ def test_the_basis_caches_key_does_not_depend_on_whether_scipy_linalg_is_importe
 def test_a_warm_static_reference_imports_no_scipy_linalg(tmp_path):
     """The run's static reference with its basis and its flexibility in the cache (a second process:
     `basis.static_flexibility` kept beside the basis) imports no scipy.linalg, 0.16 s of a warm run;
-    the first process, which solves, does, and both give the same bits."""
+    the first process, which solves, does, and both give the same bits.  On the compiled kernels, as
+    a run has them (this process's: a fresh clone's are built beside, conftest; the Python vehicle's
+    tire imports scipy.optimize for its brentq)."""
+    from mbej_fmu import kernel as joint_kernel
+    from vehicle_fmu import kernel
+
+    paths = [kernel.status()["path"], joint_kernel.status()["path"]]
+    if None in paths:
+        pytest.skip("no compiled kernels here")
     code = """
         import json, sys
+        from mbej_fmu import kernel as joint_kernel
+        from vehicle_fmu import kernel
+        kernel.load(sys.argv[1])
+        joint_kernel.load(sys.argv[2])
         from master.inputs.scenario import Scenario
         from master.run.job import static_deflections
         y = static_deflections(Scenario())
@@ -199,8 +211,8 @@ def test_a_warm_static_reference_imports_no_scipy_linalg(tmp_path):
     env = dict(ENV, MBEJ_BASIS_CACHE=str(tmp_path / "cache"))
     runs = []
     for _ in range(2):
-        run = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, env=env,
-                             timeout=300)
+        run = subprocess.run([sys.executable, "-c", textwrap.dedent(code), *paths], capture_output=True, text=True,
+                             env=env, timeout=300)
         assert run.returncode == 0, run.stderr[-3000:]
         runs.append(json.loads(run.stdout.splitlines()[-1]))
     assert runs[0]["scipy.linalg"] is True and runs[1]["scipy.linalg"] is False
