@@ -11,7 +11,10 @@ worker count the median wall time and each repeat's, crossings computed, the sum
 own wall times (the serial work), the parallel efficiency and the speed-up of the medians over one
 worker (give 1 first: ``--workers 1 2``), and at the end the largest difference in mu and IM
 between the worker counts (must be 0: same numbers).  A fixed numpy workload measured before each
-repeat is printed as the reference (this machine's speed drifts 2x between moments).
+repeat is printed as the reference (this machine's speed drifts 2x between moments), and with it
+the machine's own two-process ceiling: the same workload four times in one process against twice in
+each of two processes started together (`ceiling`).  A speed-up is read against that ceiling of
+the same moment: work that shares nothing cannot go faster on two workers than it.
 """
 from __future__ import annotations
 
@@ -33,6 +36,26 @@ from reference_workload import workload  # noqa: E402
 from master.run.fmus import fmu_paths  # noqa: E402
 
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def _twice(_):
+    return workload() + workload()
+
+
+def ceiling():
+    """The speed-up this machine gives two processes that share nothing, now: the reference workload
+    4 times in this process against 2 times in each of two forked processes started together."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    _twice(0), _twice(0)
+    one = time.perf_counter() - t0
+    with mp.get_context("fork" if sys.platform == "linux" else "spawn").Pool(2) as pool:
+        pool.map(_twice, [0, 0])  # the workers started and warm
+        t0 = time.perf_counter()
+        pool.map(_twice, [0, 1], chunksize=1)
+        two = time.perf_counter() - t0
+    return one / two
 
 
 def run(workers, extra, out):
@@ -67,9 +90,10 @@ def main_bench():
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="bench_study_"))
     walls = {w: [] for w in a.workers}
     serial = {w: [] for w in a.workers}
-    refs, results, computed = [], {}, {}
+    refs, ceilings, results, computed = [], [], {}, {}
     for k in range(a.repeats):
         refs.append(workload())
+        ceilings.append(ceiling())
         for w in a.workers:
             rc, wall, res, runs = run(w, extra, base / f"w{w}r{k}")
             walls[w].append(wall)
@@ -85,6 +109,8 @@ def main_bench():
               f"{len(results[w])} points, {computed[w]} crossings, {work:.1f} s of crossing time "
               f"(efficiency {work / (w * wall):.0%}){speedup}")
     print(f"  reference: numpy workload median {statistics.median(refs):.3f} s {[round(x, 3) for x in refs]}")
+    print(f"  this machine's two-process ceiling (the workload in 2 processes against 1): median "
+          f"{statistics.median(ceilings):.2f}x {[round(x, 2) for x in ceilings]}")
     if len(results) > 1:
         ref = results[a.workers[0]]
         diff = 0.0

@@ -162,7 +162,8 @@ def test_the_plots_in_two_halves_are_the_plots_in_one(crossing_args, tmp_path):
     for p in two:
         assert Path(p).stat().st_size > 10_000
     half, _ = outputs.plot_files(tmp_path / "half", h, sc, None, outputs.HALVES[1])   # no fatigue result
-    assert [Path(p).stem for p in half] == ["beam_displacements"]
+    assert [Path(p).stem for p in half] == [f for f in report.CROSSING_FIGURES if f in outputs.HALVES[1]]
+    assert half  # (a half with crossing figures: the test says something)
 
 
 def test_the_basis_caches_key_does_not_depend_on_whether_scipy_linalg_is_imported():

@@ -90,10 +90,12 @@ def _attempt(out, written, failed, what, fn, *args):
     return result
 
 
-# the plot worker's figures in two halves of about the same cost (drawn in two processes, `plot_files_in_two`;
-# ~0.45 s each for the basic crossing)
-HALVES = (("tire_loads", "wheels", "beam_contact_forces"),
-          ("beam_displacements", "fatigue_damage", "fatigue_governing_stress"))
+# the plot worker's figures in two halves of about the same cost (drawn in two processes, `plot_files_in_two`),
+# after each figure's own time (the basic crossing, warm, medians of 3 [s]): tire_loads 0.16, wheels 0.17,
+# beam_displacements 0.12, fatigue_governing_stress 0.09 (0.53 in all) against beam_contact_forces 0.29 (five
+# panels) and fatigue_damage 0.22 (0.51); the halves before, the first three and the last three, took 0.62 and 0.42
+HALVES = (("tire_loads", "wheels", "beam_displacements", "fatigue_governing_stress"),
+          ("beam_contact_forces", "fatigue_damage"))
 
 
 def plot_files(out_dir, history, scenario, fatigue, figures=None):
