@@ -108,6 +108,7 @@ VehicleRoad *vehicle_road_new(double r0, double x0, double dx, long n, const dou
         }
     }
     road->rough = road->sloped[0][n - 1] > 0.0 || road->sloped[1][n - 1] > 0.0;
+    road->same_tracks = memcmp(road->track[0], road->track[1], (size_t)n * sizeof(double)) == 0;
     return road;
 }
 

@@ -2,7 +2,9 @@
  * the accelerations and Zhai steps of any length (PythonBackend.advance, advance_span; cosim_common/zhai.py,
  * clock.py), in C, operation for operation (see vehicle.h; the setup is setup.c).  The one exception
  * to bit-identity with the Python reference: the 7 x 7 products of the accelerations, which numpy
- * hands to BLAS (its own summation order): round-off, ~1e-16 relative. */
+ * hands to BLAS (its own summation order): round-off, ~1e-16 relative.  One shortcut the reference does
+ * not take, with the same bits: a right tire whose inputs are its left one's takes that one's contact
+ * (same_as_left: a symmetric vehicle on one profile, before its axle reaches the joint). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -158,7 +160,25 @@ static void roots_step(double *V)
     V[V_FBNOW] = 0.0;
 }
 
-/* PythonBackend.contact(t): contact of the four tires and the accelerations */
+/* whether tire w (FR or RR) has all the inputs of the tire before it on its axle (FL, RL), bit for bit: its
+ * parameters, wheel displacement and velocity, belt start, the centre beams' displacements and velocities
+ * under it, and (on a road) the same track values.  A symmetric vehicle on one profile for both tracks has so
+ * until its axle reaches the joint (the wheel paths then cross the beams at other points): its contact is then
+ * the other's, bit for bit (the same computation), and is not done twice. */
+static int same_as_left(const double *V, const VehicleRoad *road, int w, const double *guess)
+{
+    if (road != NULL && !road->same_tracks)
+        return 0;
+    const double *X = V + V_X, *Vel = V + V_VEL;
+    return memcmp(X + 3 + w, X + 2 + w, sizeof(double)) == 0 && memcmp(Vel + 3 + w, Vel + 2 + w, sizeof(double)) == 0
+        && memcmp(guess + w, guess + w - 1, sizeof(double)) == 0
+        && memcmp(V + V_BY + N_CB * w, V + V_BY + N_CB * (w - 1), N_CB * sizeof(double)) == 0
+        && memcmp(V + V_BV + N_CB * w, V + V_BV + N_CB * (w - 1), N_CB * sizeof(double)) == 0
+        && memcmp(V + V_TIRES + TIRE_N * w, V + V_TIRES + TIRE_N * (w - 1), TIRE_N * sizeof(double)) == 0;
+}
+
+/* PythonBackend.contact(t): contact of the four tires and the accelerations (a right tire whose inputs are
+ * its left one's, bit for bit, takes that one's answer: same_as_left) */
 int vehicle_contact(double *V, const VehicleRoad *road, double t)
 {
     double zf = V[V_ZSTART] + V[V_SPEED] * t;
@@ -169,6 +189,13 @@ int vehicle_contact(double *V, const VehicleRoad *road, double t)
     belt_guess(V, road, guess);
     for (int w = 0; w < 4; w++) {
         double zk = w < 2 ? zf : zr;
+        if ((w & 1) && same_as_left(V, road, w, guess)) { /* res holds the left tire's answer */
+            memcpy(F_beam + N_CB * w, F_beam + N_CB * (w - 1), N_CB * sizeof(double));
+            V[V_FB + w] = res[1];
+            F_tire[w] = res[0];
+            a_patch[w] = res[2];
+            continue;
+        }
         int rc = vehicle_tire(V, road, w, zk, X[3 + w], Vel[3 + w], V + V_BY + N_CB * w, V + V_BV + N_CB * w, tau,
                               guess[w], res, F_beam + N_CB * w);
         if (rc) {

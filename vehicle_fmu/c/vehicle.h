@@ -37,6 +37,7 @@ typedef struct {
     int levels;       /* range-maximum levels, min(ROAD_LEVELS, floor(log2 n)) */
     double *sloped[2]; /* the cells before j with a slope != 0, j = 0 .. n - 1: n values each */
     int rough;         /* 1 if a cell of either track is sloped (a level road is the flat decks') */
+    int same_tracks;   /* 1 if both tracks have the same values, bit for bit (vehicle.c's same_as_left) */
     double *upper[2][ROAD_LEVELS]; /* level k: the largest of v[j .. j + 2^(k+1) - 1], n - 2^(k+1) + 1 each
                                     * (ROAD_LEVELS: vehicle_fmu/layout.py) */
 } VehicleRoad;
