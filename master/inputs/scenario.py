@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import math
 import sys
+from functools import cached_property
 from dataclasses import dataclass, field, fields, replace
 
 from cosim_common.parameters import ParameterError, in_range, one_of, parameter, positive, require, same_as
@@ -160,9 +161,11 @@ class Scenario:
         """Driving speed [m/s]."""
         return self.speed_kmh / 3.6
 
-    @property
+    @cached_property
     def surface(self):
-        """The joint surface the vehicle rolls over: the joint's geometry and the height offsets."""
+        """The joint surface the vehicle rolls over: the joint's geometry and the height offsets
+        (made once: a frozen scenario's fields do not change, and a study's plan asked for it ~30
+        times per point, each a checked SurfaceParams)."""
         return SurfaceParams(B=self.joint.B, BZ=self.joint.BZ, HZ=self.joint.HZ,
                              **{name: getattr(self, name) for name in OFFSETS})
 
