@@ -10,8 +10,9 @@ steppers: nothing left to import, read or assemble).  Then, per repeat and inter
 * **crossings**: all of them in this process (t1), against all of them in each of two processes
   forked from it and started together (t2): the ceiling is 2 t1 / t2, the same work on each CPU, so
   neither waits for the other (no scheduling, no imbalance, no IPC, no start-up);
-* **workload**: the same with the reference workload (benchmarks/reference_workload.py, BLAS on
-  one thread), 4 times against 4 times in each of two processes.
+* **workload**: the reference workload's ceiling measured the same way (benchmarks/reference_workload.py
+  ``ceiling``: BLAS on one thread, 4 times against 2 times in each of two processes), as
+  bench_study.py prints it.
 
 Prints each repeat and the medians.  A study's speed-up cannot pass the crossings' ceiling of the
 same moment: its crossings are most of its work.
@@ -28,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reference_workload import workload  # noqa: E402
+from reference_workload import ceiling  # noqa: E402
 
 
 def _crossings():
@@ -94,20 +95,14 @@ def main():
             for task in tasks:
                 compute_crossing(*task)
 
-        def four():
-            for _ in range(4):
-                workload()
-
         ceil = {"crossings": [], "workload": []}
         for k in range(a.repeats):
             t1 = _timed(crossings)
             t2 = _two(crossings)
-            w1 = _timed(four)
-            w2 = _two(four)
             ceil["crossings"].append(2 * t1 / t2)
-            ceil["workload"].append(2 * w1 / w2)
+            ceil["workload"].append(ceiling())
             print(f"  repeat {k + 1}: crossings {t1:.2f} s in one process, {t2:.2f} s for twice the work in two: "
-                  f"{2 * t1 / t2:.2f}x; workload {w1:.2f} / {w2:.2f} s: {2 * w1 / w2:.2f}x", flush=True)
+                  f"{2 * t1 / t2:.2f}x; workload {ceil['workload'][-1]:.2f}x", flush=True)
     for name, xs in ceil.items():
         print(f"  {name}: median ceiling {statistics.median(xs):.2f}x {[round(x, 2) for x in xs]}")
 

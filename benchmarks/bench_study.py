@@ -13,7 +13,7 @@ worker (give 1 first: ``--workers 1 2``), and at the end the largest difference 
 between the worker counts (must be 0: same numbers).  A fixed numpy workload measured before each
 repeat is printed as the reference (this machine's speed drifts 2x between moments), and with it
 the machine's own two-process ceiling: the same workload four times in one process against twice in
-each of two processes started together (`ceiling`).  A speed-up is read against that ceiling of
+each of two processes started together (`reference_workload.ceiling`).  A speed-up is read against that ceiling of
 the same moment: work that shares nothing cannot go faster on two workers than it.
 """
 from __future__ import annotations
@@ -31,31 +31,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reference_workload import workload  # noqa: E402
+from reference_workload import ceiling, workload  # noqa: E402
 
 from master.run.fmus import fmu_paths  # noqa: E402
 
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-
-
-def _twice(_):
-    return workload() + workload()
-
-
-def ceiling():
-    """The speed-up this machine gives two processes that share nothing, now: the reference workload
-    4 times in this process against 2 times in each of two forked processes started together."""
-    import multiprocessing as mp
-
-    t0 = time.perf_counter()
-    _twice(0), _twice(0)
-    one = time.perf_counter() - t0
-    with mp.get_context("fork" if sys.platform == "linux" else "spawn").Pool(2) as pool:
-        pool.map(_twice, [0, 0])  # the workers started and warm
-        t0 = time.perf_counter()
-        pool.map(_twice, [0, 1], chunksize=1)
-        two = time.perf_counter() - t0
-    return one / two
 
 
 def run(workers, extra, out):

@@ -29,7 +29,6 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
-
 from mbej_fmu.model import modal_stepper
 from vehicle_fmu.model import Vehicle
 
