@@ -21,35 +21,14 @@ import numpy as np
 import pytest
 
 from vehicle_fmu import kernel, layout
-from vehicle_fmu.model import Vehicle
-from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams
 from vehicle_fmu.python_backend import PythonBackend
 from vehicle_fmu.tire import FlexibleRollerTire
 from fmus_helpers import Instance, _drive, fmus  # noqa: F401  (fmus: a fixture)
+from tests.vehicle_pair_helpers import rough_road, vehicle_on
 
-VP, SP = VehicleParams(), SurfaceParams()
 needs_kernel = pytest.mark.skipif(not kernel.status()["available"],
                                   reason=f"no compiled kernel: {kernel.status()['reason']}")
 IMPLS = ["python", pytest.param("c", marks=needs_kernel)]
-
-
-def _road(level=False):
-    """A random road over both decks and the joint (x0 off the joint's grid), or a level one."""
-    rng = np.random.default_rng(3)
-    dx, n = 0.05, int((SP.W + 11.0) / 0.05)
-    if level:
-        return -8.013, dx, np.zeros(n), np.zeros(n)
-    left = np.cumsum(rng.normal(0.0, 2e-3, n)) * 0.3
-    right = 0.5 * left + rng.normal(0.0, 2e-3, n)
-    return -8.013, dx, left - left.mean(), right - right.mean()
-
-
-def _vehicle(impl, road, z_start=-0.8):
-    veh = Vehicle(VP, SP, RunParams(z_start=z_start), impl=impl)
-    if road is not None:
-        veh.set_road(*road)
-    veh.reset()
-    return veh
 
 
 def _beams(k):
@@ -75,7 +54,7 @@ def _extrapolated(s):
 
 
 def test_on_a_rough_road_the_start_is_the_last_three_steps_extrapolated(monkeypatch):
-    veh = _vehicle("python", _road())
+    veh = vehicle_on("python", rough_road())
     s = veh.state
     calls = _guesses(monkeypatch)
     assert s.n_fb_hist == 0 and s.fb_now   # the reset's evaluation
@@ -111,7 +90,7 @@ def test_the_extrapolated_start_saves_the_second_evaluation(monkeypatch):
     per_contact = {}
     for name, guess in (("extrapolated", PythonBackend._belt_guess), ("last root", lambda b: b.state.fb.tolist())):
         monkeypatch.setattr(PythonBackend, "_belt_guess", guess)
-        veh = _vehicle("python", _road(), z_start=-2.0)   # both axles on the rough approach deck
+        veh = vehicle_on("python", rough_road(), z_start=-2.0)   # both axles on the rough approach deck
         veh.advance(10)
         count[0] = 0
         veh.advance(600)
@@ -122,7 +101,7 @@ def test_the_extrapolated_start_saves_the_second_evaluation(monkeypatch):
 
 @pytest.mark.parametrize("road", [None, "level"])
 def test_on_flat_decks_and_a_level_road_the_start_is_the_last_root(monkeypatch, road):
-    veh = _vehicle("python", None if road is None else _road(level=True))
+    veh = vehicle_on("python", None if road is None else rough_road("level"))
     s = veh.state
     calls = _guesses(monkeypatch)
     for k in range(30):
@@ -136,7 +115,7 @@ def test_on_flat_decks_and_a_level_road_the_start_is_the_last_root(monkeypatch, 
 
 @needs_kernel
 def test_c_and_python_start_from_the_same_value():
-    py, c = _vehicle("python", _road()), _vehicle("c", _road())
+    py, c = vehicle_on("python", rough_road()), vehicle_on("c", rough_road())
     for k in range(30):
         py.set_beam(*_beams(k))
         py.advance(1)
@@ -170,13 +149,13 @@ def _continue(veh, k0, steps):
 
 @pytest.mark.parametrize("impl", IMPLS)
 def test_a_state_restored_on_a_rough_road_continues_bit_for_bit(impl):
-    veh = _vehicle(impl, _road())
+    veh = vehicle_on(impl, rough_road())
     _continue(veh, 0, 150)
     saved = veh.get_state()
     first = _continue(veh, 150, 100)
     veh.set_state(saved)
     assert np.array_equal(_continue(veh, 150, 100), first)
-    other = _vehicle(impl, _road())          # a fresh vehicle on the same road
+    other = vehicle_on(impl, rough_road())          # a fresh vehicle on the same road
     other.set_state(saved)
     assert np.array_equal(_continue(other, 150, 100), first)
     forgot = dict(saved, state=saved["state"].copy())   # the history wiped: the results move, by round-off

@@ -17,33 +17,17 @@ import numpy as np
 import pytest
 
 from vehicle_fmu import kernel, layout
-from vehicle_fmu.model import Vehicle
-from vehicle_fmu.params import N_CB, RunParams, SurfaceParams, VehicleParams
-from tests.vehicle_pair_helpers import cross_side_by_side, worst_differences
+from vehicle_fmu.params import N_CB, SurfaceParams
+from tests.vehicle_pair_helpers import cross_side_by_side, rough_road, vehicle_on, worst_differences
 
-VP, SP = VehicleParams(), SurfaceParams()
+SP = SurfaceParams()
 pytestmark = pytest.mark.skipif(not kernel.status()["available"],
                                 reason=f"no compiled kernel: {kernel.status()['reason']}")
 KEYS = ("f_b", "F_tire", "F_beam", "a_patch")
 
 
-def _road(same=True):
-    """A rough road over both decks and the joint: one profile for both tracks, or two."""
-    rng = np.random.default_rng(5)
-    dx, n = 0.05, int((SP.W + 11.0) / 0.05)
-    left = np.cumsum(rng.normal(0.0, 2e-3, n)) * 0.3
-    right = left.copy() if same else 0.5 * left + rng.normal(0.0, 2e-3, n)
-    return -8.013, dx, left - left.mean(), right - right.mean()
-
-
 def _pair(road, z_start=-6.0):
-    out = []
-    for impl in ("python", "c"):
-        veh = Vehicle(VP, SP, RunParams(z_start=z_start), impl=impl)
-        veh.set_road(*road)
-        veh.reset()
-        out.append(veh)
-    return out
+    return vehicle_on("python", road, z_start), vehicle_on("c", road, z_start)
 
 
 def _answers(veh):
@@ -75,7 +59,7 @@ def _drive(c, steps, beams=None):
 
 
 def test_on_one_profile_the_right_tires_answer_is_the_left_ones_and_pythons():
-    py, c = _pair(_road())
+    py, c = _pair(rough_road("one", seed=5))
     for block in range(6):
         _drive(c, 40)
         p, k = _evaluate_both(py, c, c.get_state())
@@ -107,7 +91,7 @@ CASES = [("X", 3, -6.0), ("VEL", 3, -6.0), ("FB", 0, -6.0), ("BY", None, SP.W / 
 
 @pytest.mark.parametrize("what,first,z_start", CASES, ids=[c[0] for c in CASES])
 def test_where_one_input_of_the_right_tire_differs_its_answer_is_its_own(what, first, z_start):
-    py, c = _pair(_road(), z_start)
+    py, c = _pair(rough_road("one", seed=5), z_start)
     _drive(c, 60, _beams_alike)
     base = c.get_state()
     p, k = _evaluate_both(py, c, base)
@@ -121,7 +105,7 @@ def test_where_one_input_of_the_right_tire_differs_its_answer_is_its_own(what, f
 
 
 def test_on_two_tracks_the_right_tires_answer_is_its_own():
-    py, c = _pair(_road(same=False))
+    py, c = _pair(rough_road("two", seed=5))
     for block in range(4):
         _drive(c, 40)
         p, k = _evaluate_both(py, c, c.get_state())
@@ -135,7 +119,7 @@ def test_a_crossing_over_the_joint_is_pythons():
     tests/test_kernel.py (1e-12 of each quantity's scale; the accelerations' 7 x 7 products differ
     by round-off, which the states carry along), every 50 communication steps each one's state
     moved into the other."""
-    py, c = _pair(_road(), z_start=-0.9)
+    py, c = _pair(rough_road("one", seed=5), z_start=-0.9)
     hist = cross_side_by_side(py, c, 700, ("X", "F_tire", "F_beam", "f_b"))
     F = hist["F_tire"][0]
     assert np.array_equal(F[:20, 1], F[:20, 0])  # before the joint: the symmetric case

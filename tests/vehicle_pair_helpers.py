@@ -78,3 +78,29 @@ def contact_worst(found, tire, y_w, ydot, segs, guess, gaps, scale_F, ramps=None
                        ("a", worst(ak, a, tire.r0)), ("seg", worst(outk, out, scale_F)),
                        ("gap", worst(goutk.reshape(-1), np.ravel(gout), scale_F) if gout else 0.0)):
         found[key] = max(found.get(key, 0.0), value)
+
+
+# --------------------------------------------------------------------------- a vehicle on a rough road
+def rough_road(tracks="two", seed=3):
+    """A random road over both decks and the joint (x0 off the joint's grid), as `Vehicle.set_road`
+    takes it: (x0, dx, left, right).  ``tracks``: "two" (the right track half the left plus its own
+    noise), "one" (the right track the left one's values) or "level" (zeros)."""
+    from vehicle_fmu.params import SurfaceParams
+    rng = np.random.default_rng(seed)
+    dx, n = 0.05, int((SurfaceParams().W + 11.0) / 0.05)
+    if tracks == "level":
+        return -8.013, dx, np.zeros(n), np.zeros(n)
+    left = np.cumsum(rng.normal(0.0, 2e-3, n)) * 0.3
+    right = left.copy() if tracks == "one" else 0.5 * left + rng.normal(0.0, 2e-3, n)
+    return -8.013, dx, left - left.mean(), right - right.mean()
+
+
+def vehicle_on(impl, road, z_start=-0.8):
+    """The default vehicle (``impl`` "python" or "c") reset at ``z_start`` [m] on ``road`` (None: the flat decks)."""
+    from vehicle_fmu.model import Vehicle
+    from vehicle_fmu.params import RunParams, SurfaceParams, VehicleParams
+    veh = Vehicle(VehicleParams(), SurfaceParams(), RunParams(z_start=z_start), impl=impl)
+    if road is not None:
+        veh.set_road(*road)
+    veh.reset()
+    return veh
